@@ -1,0 +1,14 @@
+//! egomap: an egocentric multi-resolution local map for lidar robots, with multi-resolution
+//! surfel registration for 6D motion estimation, occupancy by ray casting, and obstacle queries.
+//!
+//! The core (map, registration, pipeline) knows nothing of transports; Zenoh and MCAP live
+//! behind the `zenoh` and `mcap` features and convert wire types at the edge.
+
+pub mod config;
+pub mod map;
+pub mod math;
+pub mod scan;
+pub mod surfel;
+
+pub use config::{Config, ConfigError};
+pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};

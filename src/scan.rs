@@ -1,0 +1,98 @@
+//! The domain type of one 3D scan, as every source (simulator, files, Zenoh, MCAP) delivers it.
+
+use nalgebra::Vector3;
+
+/// One measured return, in the sensor frame at the instant it was measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanPoint {
+    /// Position in the sensor frame (m), measured at `stamp + time_offset_secs`.
+    pub position: Vector3<f32>,
+    /// Seconds since the scan's `stamp` (≥ 0).
+    pub time_offset_secs: f32,
+    /// Return intensity as the sensor reports it (unitless; 0 when unknown).
+    pub intensity: f32,
+    /// Scan line: the ring of a multi-beam lidar, the line index of a rotating 2D scanner.
+    pub ring: u16,
+}
+
+/// A beam that returned nothing (sky, or beyond range): its direction clears free space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoReturn {
+    /// Unit direction in the sensor frame at the instant of the beam.
+    pub direction: Vector3<f32>,
+    /// Seconds since the scan's `stamp` (≥ 0).
+    pub time_offset_secs: f32,
+}
+
+/// One 3D scan: points in acquisition order (line by line), each with its own time.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scan {
+    /// Sequence number from the source (monotonic per source).
+    pub seq: u64,
+    /// Time of the first point (s, any fixed epoch; UNIX time for real sensors).
+    pub stamp_secs: f64,
+    /// Returns in acquisition order.
+    pub points: Vec<ScanPoint>,
+    /// Beams without a return, for free-space clearing (may be empty).
+    pub no_returns: Vec<NoReturn>,
+}
+
+impl ScanPoint {
+    /// A point with no intensity, ring 0, measured at the scan stamp.
+    pub fn at(x: f32, y: f32, z: f32) -> Self {
+        Self {
+            position: Vector3::new(x, y, z),
+            time_offset_secs: 0.0,
+            intensity: 0.0,
+            ring: 0,
+        }
+    }
+
+    /// `true` when all coordinates and the time are finite.
+    pub fn is_finite(&self) -> bool {
+        self.position.iter().all(|c| c.is_finite()) && self.time_offset_secs.is_finite()
+    }
+}
+
+impl Scan {
+    /// A scan of points measured all at `stamp_secs` (no motion during the scan).
+    pub fn from_positions(
+        seq: u64,
+        stamp_secs: f64,
+        positions: impl IntoIterator<Item = Vector3<f32>>,
+    ) -> Self {
+        let points = positions
+            .into_iter()
+            .map(|position| ScanPoint {
+                position,
+                time_offset_secs: 0.0,
+                intensity: 0.0,
+                ring: 0,
+            })
+            .collect();
+        Self {
+            seq,
+            stamp_secs,
+            points,
+            no_returns: Vec::new(),
+        }
+    }
+
+    /// Seconds from the first to the last measurement (0 for an empty scan).
+    pub fn duration_secs(&self) -> f32 {
+        self.points
+            .iter()
+            .map(|p| p.time_offset_secs)
+            .fold(0.0, f32::max)
+    }
+}
+
+/// One sample of an odometry source (visual odometry, wheel odometry, IMU integration): the
+/// sensor pose in the odometry's own drifting frame. Only its motion between samples is used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdomSample {
+    /// Time of the sample (s, the same epoch as [`Scan::stamp_secs`]).
+    pub stamp_secs: f64,
+    /// `odom_from_sensor` at that time.
+    pub odom_from_sensor: crate::math::Pose,
+}

@@ -1,0 +1,3 @@
+//! The integration tests: one binary, a module per area (keeps link time down).
+
+mod support;
