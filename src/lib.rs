@@ -7,6 +7,8 @@
 pub mod config;
 pub mod map;
 pub mod math;
+pub mod pipeline;
+pub mod registration;
 pub mod scan;
 pub mod surfel;
 

@@ -1,0 +1,117 @@
+//! Settings of scan registration (`[registration]` in the config file).
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// Which registration method to run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Multi-resolution surfel-to-surfel Gaussian mixture (mrs_laser_map), the default.
+    #[default]
+    SurfelGmm,
+    /// Point-to-plane ICP of subsampled scan points against the map surfels (the baseline).
+    PointToPlane,
+}
+
+/// Registration settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegistrationConfig {
+    /// The method.
+    pub method: Method,
+    /// Levenberg–Marquardt iterations (linearisations), over all coarse-to-fine stages.
+    pub max_iterations: usize,
+    /// Converged when a step moves less than this (m)...
+    pub converged_translation_m: f64,
+    /// ...and rotates less than this (rad).
+    pub converged_rotation_rad: f64,
+    /// GMM: the isotropic association noise σ as a fraction of the cell edge.
+    pub sigma_cell_fraction: f64,
+    /// GMM: prior probability that a scan surfel has no counterpart in the map.
+    pub outlier_prior: f64,
+    /// Points a scan cell needs to form a surfel.
+    pub min_surfel_points: u32,
+    /// Fewer scan surfels (GMM) or points (point-to-plane) than this: `TooFewPoints`.
+    pub min_scan_features: usize,
+    /// Fewer than this fraction of the scan features associated: `NoOverlap`.
+    pub min_overlap_fraction: f64,
+    /// Register the coarsest level first, then all levels (wider basin of convergence).
+    pub coarse_to_fine: bool,
+    /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
+    /// information is below this.
+    pub degeneracy_ratio: f64,
+}
+
+impl Default for RegistrationConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::SurfelGmm,
+            max_iterations: 30,
+            converged_translation_m: 1e-4,
+            converged_rotation_rad: 1e-4,
+            sigma_cell_fraction: 0.45,
+            outlier_prior: 0.25,
+            min_surfel_points: 10,
+            min_scan_features: 20,
+            min_overlap_fraction: 0.2,
+            coarse_to_fine: true,
+            degeneracy_ratio: 1e-4,
+        }
+    }
+}
+
+impl RegistrationConfig {
+    /// Rejects values registration cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(key, "must be finite and > 0"))
+            }
+        };
+        let fraction = |key: &str, v: f64| {
+            if (0.0..1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(key, "must be in [0, 1)"))
+            }
+        };
+        if self.max_iterations == 0 {
+            return Err(ConfigError::invalid(
+                "registration.max_iterations",
+                "must be ≥ 1",
+            ));
+        }
+        positive(
+            "registration.converged_translation_m",
+            self.converged_translation_m,
+        )?;
+        positive(
+            "registration.converged_rotation_rad",
+            self.converged_rotation_rad,
+        )?;
+        positive("registration.sigma_cell_fraction", self.sigma_cell_fraction)?;
+        fraction("registration.outlier_prior", self.outlier_prior)?;
+        fraction(
+            "registration.min_overlap_fraction",
+            self.min_overlap_fraction,
+        )?;
+        fraction("registration.degeneracy_ratio", self.degeneracy_ratio)?;
+        if self.min_surfel_points < 3 {
+            return Err(ConfigError::invalid(
+                "registration.min_surfel_points",
+                "must be ≥ 3",
+            ));
+        }
+        if self.min_scan_features == 0 {
+            return Err(ConfigError::invalid(
+                "registration.min_scan_features",
+                "must be ≥ 1",
+            ));
+        }
+        Ok(())
+    }
+}

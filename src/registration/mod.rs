@@ -1,0 +1,77 @@
+//! Scan-to-map registration on the multi-resolution surfel geometry (DESIGN.md §3).
+//!
+//! The scan is summarised as surfels on the map's cell sizes ([`SurfelGrid`]); each scan surfel
+//! is associated at the finest map level whose 3×3×3 neighbourhood around it lies inside that
+//! level, softly (a Gaussian mixture with an outlier term), and the pose is found with
+//! Levenberg–Marquardt on SE(3) with the left update of [`crate::math::se3`]. The second method,
+//! point-to-plane ICP of (subsampled) scan points against the same map surfels, shares the
+//! association, the optimiser and the result.
+
+mod config;
+mod degeneracy;
+pub mod deskew;
+mod gmm;
+mod linear_system;
+mod lm;
+mod point_to_plane;
+mod register;
+mod surfel_grid;
+
+pub use config::{Method, RegistrationConfig};
+pub use degeneracy::{Information, information_of};
+pub use gmm::{GmmObjective, SurfelPairFactor};
+pub use linear_system::LinearSystem;
+pub use lm::{LmOutcome, Objective, optimize};
+pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective};
+pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
+pub use surfel_grid::{CellKey, CellMap, FxHasher, ScanSurfel, SurfelGrid, cell_centre, cell_key};
+
+use crate::surfel::Surfel;
+
+/// The map as registration sees it: levels of cubic cells holding valid surfels.
+///
+/// Cell keys are `floor(p / cell_size(level))` of world coordinates.
+pub trait SurfelMap {
+    /// Number of levels (0 finest).
+    fn num_levels(&self) -> usize;
+    /// Cell edge of `level` (m).
+    fn cell_size(&self, level: usize) -> f64;
+    /// `true` when the 3×3×3 neighbourhood of `key` lies inside `level`.
+    fn neighbourhood_inside(&self, level: usize, key: CellKey) -> bool;
+    /// The valid surfel of a cell, if any.
+    fn surfel(&self, level: usize, key: CellKey) -> Option<&Surfel>;
+    /// `true` when the map holds no point.
+    fn is_empty(&self) -> bool;
+}
+
+/// Visits the valid surfels of the 3×3×3 neighbourhood of `key` on `level`.
+pub fn for_each_neighbour<M: SurfelMap + ?Sized>(
+    map: &M,
+    level: usize,
+    key: CellKey,
+    mut visit: impl FnMut(&Surfel),
+) {
+    for dx in -1..=1 {
+        for dy in -1..=1 {
+            for dz in -1..=1 {
+                let k = [key[0] + dx, key[1] + dy, key[2] + dz];
+                if let Some(s) = map.surfel(level, k) {
+                    visit(s);
+                }
+            }
+        }
+    }
+}
+
+/// The finest level `≥ from_level` whose neighbourhood around `p` lies inside the map, with
+/// the key of `p` on it.
+pub fn association_level<M: SurfelMap + ?Sized>(
+    map: &M,
+    from_level: usize,
+    p: &nalgebra::Vector3<f64>,
+) -> Option<(usize, CellKey)> {
+    (from_level..map.num_levels()).find_map(|level| {
+        let key = cell_key(p, map.cell_size(level));
+        map.neighbourhood_inside(level, key).then_some((level, key))
+    })
+}

@@ -1,0 +1,331 @@
+//! One registration: a scan (points in the sensor frame) against a [`SurfelMap`] from a guess.
+
+use nalgebra::{Matrix6, Vector3};
+use serde::Serialize;
+
+use super::{
+    GmmObjective, Information, Method, Objective, PointToPlaneObjective, RegistrationConfig,
+    ScanSurfel, SurfelGrid, SurfelMap, information_of, optimize,
+};
+use crate::map::MapConfig;
+use crate::math::Pose;
+
+/// Why registration stopped. Every outcome is a value; only some are usable poses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Termination {
+    /// The step fell below the thresholds.
+    Converged,
+    /// The iteration budget ran out (the pose is still the best found).
+    MaxIterations,
+    /// The geometry leaves a direction unconstrained; see the covariance.
+    Degenerate,
+    /// The map holds nothing to register against.
+    EmptyMap,
+    /// The scan has too few surfels (or points) to register.
+    TooFewPoints,
+    /// Too few scan features found a counterpart in the map (far from the map, or diverged).
+    NoOverlap,
+}
+
+impl Termination {
+    /// `true` for outcomes whose pose may be used and inserted (converged, out of iterations, or
+    /// degenerate: the unconstrained direction stays at the prediction).
+    pub fn is_usable(self) -> bool {
+        matches!(
+            self,
+            Self::Converged | Self::MaxIterations | Self::Degenerate
+        )
+    }
+
+    /// Lower-case name, as in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::MaxIterations => "max-iterations",
+            Self::Degenerate => "degenerate",
+            Self::EmptyMap => "empty-map",
+            Self::TooFewPoints => "too-few-points",
+            Self::NoOverlap => "no-overlap",
+        }
+    }
+}
+
+/// The outcome of one registration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RegistrationResult {
+    /// The estimate (the guess when registration could not run).
+    pub world_from_sensor: Pose,
+    /// Pose covariance over the left twist `(ρ, φ)`: the inverse of the geometric information.
+    pub covariance: Matrix6<f64>,
+    /// Linearisations used.
+    pub iterations: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+    /// Scan features (surfels or points) with a counterpart in the map.
+    pub inliers: usize,
+    /// Scan features offered to registration.
+    pub features: usize,
+    /// Weighted squared error per associated pair at the last linearisation.
+    pub residual: f64,
+    /// Smallest / largest eigenvalue of the lever-scaled information (observability).
+    pub condition: f64,
+}
+
+/// The scan side of the map geometry: cell edges and the range each level is used up to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanGeometry {
+    /// Cell edge per level (m), finest first.
+    pub cell_sizes: Vec<f64>,
+    /// A scan point at range `r` forms surfels on every level with `r < radii[level]`.
+    pub radii: Vec<f64>,
+}
+
+impl ScanGeometry {
+    /// The map's levels; a level takes points up to two cells inside its half extent, so the
+    /// 3×3×3 neighbourhood stays inside even when the map centre is a cell off the sensor.
+    pub fn of_map(config: &MapConfig) -> Self {
+        let half_cells = config.cells_per_axis as f64 / 2.0;
+        let cell_sizes: Vec<f64> = (0..config.levels)
+            .map(|l| config.finest_cell_m * f64::from(1u32 << l))
+            .collect();
+        let radii = cell_sizes
+            .iter()
+            .map(|s| (half_cells - 2.0).max(1.0) * s)
+            .collect();
+        Self { cell_sizes, radii }
+    }
+
+    /// The same levels with the coarsest unbounded (for a target cloud that is not a map).
+    pub fn unbounded(mut self) -> Self {
+        if let Some(last) = self.radii.last_mut() {
+            *last = f64::INFINITY;
+        }
+        self
+    }
+
+    /// The multi-resolution surfels of `points` (sensor frame).
+    pub fn surfels(&self, points: &[Vector3<f64>], min_points: u32) -> SurfelGrid {
+        let mut grid = SurfelGrid::new(self.cell_sizes.clone(), self.radii.clone());
+        points.iter().for_each(|p| grid.insert(p));
+        grid.finish(min_points);
+        grid
+    }
+}
+
+/// A configured registration method on one scan geometry.
+#[derive(Clone, Debug)]
+pub struct Registration {
+    config: RegistrationConfig,
+    geometry: ScanGeometry,
+}
+
+impl Registration {
+    /// Registration with `config` on `geometry`.
+    pub fn new(config: RegistrationConfig, geometry: ScanGeometry) -> Self {
+        Self { config, geometry }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &RegistrationConfig {
+        &self.config
+    }
+
+    /// The scan geometry.
+    pub fn geometry(&self) -> &ScanGeometry {
+        &self.geometry
+    }
+
+    /// Registers `points_in_sensor` against `map` starting from `guess` (`world_from_sensor`).
+    pub fn register<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        points_in_sensor: &[Vector3<f64>],
+        guess: &Pose,
+    ) -> RegistrationResult {
+        match self.config.method {
+            Method::SurfelGmm => {
+                let grid = self
+                    .geometry
+                    .surfels(points_in_sensor, self.config.min_surfel_points);
+                self.register_surfels(map, &grid.scan_surfels(), guess)
+            }
+            Method::PointToPlane => self.register_points(map, points_in_sensor, guess),
+        }
+    }
+
+    /// The GMM on precomputed scan surfels (sensor frame), coarse to fine.
+    pub fn register_surfels<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        scan: &[ScanSurfel],
+        guess: &Pose,
+    ) -> RegistrationResult {
+        if let Some(early) = self.precheck(map, scan.len(), guess) {
+            return early;
+        }
+        let c = &self.config;
+        let coarsest = map.num_levels().saturating_sub(1);
+        let stages: &[usize] = if c.coarse_to_fine && coarsest > 0 {
+            &[coarsest, 0]
+        } else {
+            &[0]
+        };
+        let (mut pose, mut used) = (*guess, 0);
+        let mut result = None;
+        for &from_level in stages {
+            let subset: Vec<ScanSurfel> = scan
+                .iter()
+                .filter(|s| s.level >= from_level)
+                .copied()
+                .collect();
+            if subset.len() < c.min_scan_features && from_level > 0 {
+                continue;
+            }
+            let mut objective =
+                GmmObjective::new(map, &subset, c.sigma_cell_fraction, c.outlier_prior);
+            let budget = (c.max_iterations - used).max(1);
+            let out = optimize(
+                &mut objective,
+                &pose,
+                budget,
+                c.converged_translation_m,
+                c.converged_rotation_rad,
+            );
+            (pose, used) = (out.pose, used + out.iterations);
+            let info: Matrix6<f64> = objective
+                .pairs()
+                .iter()
+                .map(|p| p.normal_information(&pose))
+                .sum();
+            let lever = rms_norm(subset.iter().map(|s| s.surfel.mean));
+            result = Some((
+                out,
+                objective.matched,
+                subset.len(),
+                information_of(&info, lever),
+            ));
+        }
+        let Some((out, matched, features, info)) = result else {
+            return self.failure(guess, Termination::TooFewPoints, scan.len());
+        };
+        self.finish(
+            pose,
+            used,
+            out.converged,
+            out.last.error,
+            out.last.inliers,
+            matched,
+            features,
+            &info,
+        )
+    }
+
+    /// Point-to-plane ICP of `points` (sensor frame).
+    fn register_points<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        points: &[Vector3<f64>],
+        guess: &Pose,
+    ) -> RegistrationResult {
+        if let Some(early) = self.precheck(map, points.len(), guess) {
+            return early;
+        }
+        let c = &self.config;
+        let mut objective = PointToPlaneObjective::new(map, points, c.sigma_cell_fraction);
+        let out = optimize(
+            &mut objective,
+            guess,
+            c.max_iterations,
+            c.converged_translation_m,
+            c.converged_rotation_rad,
+        );
+        let sys = objective.linearize(&out.pose);
+        let info = information_of(&sys.h, rms_norm(points.iter().copied()));
+        let matched = objective.matched();
+        self.finish(
+            out.pose,
+            out.iterations,
+            out.converged,
+            sys.error,
+            sys.inliers,
+            matched,
+            points.len(),
+            &info,
+        )
+    }
+
+    fn precheck<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        features: usize,
+        guess: &Pose,
+    ) -> Option<RegistrationResult> {
+        if map.is_empty() {
+            return Some(self.failure(guess, Termination::EmptyMap, features));
+        }
+        (features < self.config.min_scan_features)
+            .then(|| self.failure(guess, Termination::TooFewPoints, features))
+    }
+
+    fn failure(
+        &self,
+        guess: &Pose,
+        termination: Termination,
+        features: usize,
+    ) -> RegistrationResult {
+        RegistrationResult {
+            world_from_sensor: *guess,
+            covariance: Matrix6::from_diagonal_element(f64::INFINITY),
+            iterations: 0,
+            termination,
+            inliers: 0,
+            features,
+            residual: f64::NAN,
+            condition: 0.0,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &self,
+        pose: Pose,
+        iterations: usize,
+        converged: bool,
+        error: f64,
+        pairs: usize,
+        matched: usize,
+        features: usize,
+        info: &Information,
+    ) -> RegistrationResult {
+        let termination = if (matched as f64) < self.config.min_overlap_fraction * features as f64 {
+            Termination::NoOverlap
+        } else if info.condition < self.config.degeneracy_ratio {
+            Termination::Degenerate
+        } else if converged {
+            Termination::Converged
+        } else {
+            Termination::MaxIterations
+        };
+        RegistrationResult {
+            world_from_sensor: pose,
+            covariance: info.covariance,
+            iterations,
+            termination,
+            inliers: matched,
+            features,
+            residual: if pairs > 0 {
+                error / pairs as f64
+            } else {
+                f64::NAN
+            },
+            condition: info.condition,
+        }
+    }
+}
+
+/// `sqrt(mean |v|²)`.
+fn rms_norm(vs: impl Iterator<Item = Vector3<f64>>) -> f64 {
+    let (sum, n) = vs.fold((0.0, 0usize), |(s, n), v| (s + v.norm_squared(), n + 1));
+    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+}

@@ -1,0 +1,207 @@
+//! A light multi-resolution surfel structure for one scan (or one target cloud): per level a
+//! hash of cell key → [`SurfelStats`], on the same cell sizes as the map. No dense grid is
+//! allocated: only the cells the points fall into exist.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::Vector3;
+
+use super::SurfelMap;
+use crate::surfel::{Surfel, SurfelStats};
+
+/// A cell key `floor(p / cell_size)` per axis.
+pub type CellKey = [i32; 3];
+
+/// FxHash (rustc's multiply–rotate hash): a few cycles per key, ample for integer cell keys.
+#[derive(Default, Clone, Copy)]
+pub struct FxHasher(u64);
+
+impl Hasher for FxHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        bytes.iter().for_each(|&b| self.write_u64(u64::from(b)));
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.write_u64(u64::from(v as u32));
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// A `HashMap` keyed by cell keys with [`FxHasher`].
+pub type CellMap<V> = HashMap<CellKey, V, BuildHasherDefault<FxHasher>>;
+
+/// The key of the cell of edge `size` containing `p`.
+pub fn cell_key(p: &Vector3<f64>, size: f64) -> CellKey {
+    [
+        (p.x / size).floor() as i32,
+        (p.y / size).floor() as i32,
+        (p.z / size).floor() as i32,
+    ]
+}
+
+/// The centre of cell `key` of edge `size`.
+pub fn cell_centre(key: CellKey, size: f64) -> Vector3<f64> {
+    Vector3::new(
+        (f64::from(key[0]) + 0.5) * size,
+        (f64::from(key[1]) + 0.5) * size,
+        (f64::from(key[2]) + 0.5) * size,
+    )
+}
+
+/// The smallest eigenvalue spread (as a fraction of the cell edge) that makes a valid surfel:
+/// a single scan line through a cell (spread ~ sensor noise) is rejected.
+pub const MIN_SPREAD_CELL_FRACTION: f64 = 0.05;
+
+/// One surfel of a scan, in the scan's sensor frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanSurfel {
+    /// Level of the cell it summarises (0 finest).
+    pub level: usize,
+    /// The Gaussian of its points.
+    pub surfel: Surfel,
+}
+
+/// Per-level hashes of surfel statistics around an origin (the sensor).
+#[derive(Clone, Debug)]
+pub struct SurfelGrid {
+    cell_sizes: Vec<f64>,
+    radii: Vec<f64>,
+    stats: Vec<CellMap<SurfelStats>>,
+    surfels: Vec<CellMap<Surfel>>,
+}
+
+impl SurfelGrid {
+    /// An empty grid; a point at range `r` enters every level `l` with `r < radii[l]`
+    /// (use `f64::INFINITY` for an unbounded level).
+    pub fn new(cell_sizes: Vec<f64>, radii: Vec<f64>) -> Self {
+        assert_eq!(cell_sizes.len(), radii.len(), "one radius per level");
+        let levels = cell_sizes.len();
+        Self {
+            cell_sizes,
+            radii,
+            stats: vec![CellMap::default(); levels],
+            surfels: vec![CellMap::default(); levels],
+        }
+    }
+
+    /// Adds a point (in the grid's frame) to every level that covers it.
+    pub fn insert(&mut self, p: &Vector3<f64>) {
+        let range = p.norm();
+        for level in 0..self.cell_sizes.len() {
+            if range >= self.radii[level] {
+                continue;
+            }
+            let size = self.cell_sizes[level];
+            let key = cell_key(p, size);
+            let local = p - cell_centre(key, size);
+            self.stats[level].entry(key).or_default().add(&local);
+        }
+    }
+
+    /// Computes the valid surfels (at least `min_points` points, spread in two directions).
+    pub fn finish(&mut self, min_points: u32) {
+        for level in 0..self.cell_sizes.len() {
+            let size = self.cell_sizes[level];
+            let min_eig = (MIN_SPREAD_CELL_FRACTION * size).powi(2);
+            self.surfels[level] = self.stats[level]
+                .iter()
+                .filter_map(|(&key, stats)| {
+                    let s = stats.surfel(&cell_centre(key, size), min_points, min_eig)?;
+                    Some((key, s))
+                })
+                .collect();
+        }
+    }
+
+    /// All valid surfels, sorted by level then key (deterministic order).
+    pub fn scan_surfels(&self) -> Vec<ScanSurfel> {
+        let mut out = Vec::new();
+        for (level, map) in self.surfels.iter().enumerate() {
+            let mut keys: Vec<_> = map.keys().copied().collect();
+            keys.sort_unstable();
+            out.extend(keys.iter().map(|k| ScanSurfel {
+                level,
+                surfel: map[k],
+            }));
+        }
+        out
+    }
+
+    /// Number of valid surfels over all levels.
+    pub fn len(&self) -> usize {
+        self.surfels.iter().map(CellMap::len).sum()
+    }
+
+    /// `true` when there is no valid surfel.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl SurfelMap for SurfelGrid {
+    fn num_levels(&self) -> usize {
+        self.cell_sizes.len()
+    }
+    fn cell_size(&self, level: usize) -> f64 {
+        self.cell_sizes[level]
+    }
+    fn neighbourhood_inside(&self, level: usize, key: CellKey) -> bool {
+        let size = self.cell_sizes[level];
+        let reach = cell_centre(key, size).norm() + 1.5 * size * 3f64.sqrt();
+        reach < self.radii[level]
+    }
+    fn surfel(&self, level: usize, key: CellKey) -> Option<&Surfel> {
+        self.surfels[level].get(&key)
+    }
+    fn is_empty(&self) -> bool {
+        SurfelGrid::is_empty(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_floor_negative_coordinates() {
+        assert_eq!(cell_key(&Vector3::new(-0.1, 0.0, 0.99), 0.5), [-1, 0, 1]);
+        let c = cell_centre([-1, 0, 1], 0.5);
+        assert_eq!(cell_key(&c, 0.5), [-1, 0, 1]);
+    }
+
+    #[test]
+    fn plane_gives_one_surfel_per_covered_cell_and_level() {
+        let mut grid = SurfelGrid::new(vec![0.5, 1.0], vec![3.0, f64::INFINITY]);
+        for i in 0..100 {
+            for j in 0..100 {
+                grid.insert(&Vector3::new(i as f64 * 0.01, j as f64 * 0.01, 0.25));
+            }
+        }
+        grid.finish(10);
+        let surfels = grid.scan_surfels();
+        assert_eq!(surfels.iter().filter(|s| s.level == 0).count(), 4);
+        assert_eq!(surfels.iter().filter(|s| s.level == 1).count(), 1);
+        assert!(surfels.iter().all(|s| s.surfel.normal.z.abs() > 0.999));
+        let total: u32 = surfels
+            .iter()
+            .filter(|s| s.level == 0)
+            .map(|s| s.surfel.count)
+            .sum();
+        assert_eq!(total, 10_000);
+    }
+
+    #[test]
+    fn radius_limits_levels() {
+        let mut grid = SurfelGrid::new(vec![0.5, 1.0], vec![1.0, 10.0]);
+        grid.insert(&Vector3::new(5.0, 0.0, 0.0));
+        assert!(grid.stats[0].is_empty());
+        assert_eq!(grid.stats[1].len(), 1);
+        assert!(grid.neighbourhood_inside(1, [0, 0, 0]));
+        assert!(!grid.neighbourhood_inside(1, [9, 0, 0]));
+    }
+}
