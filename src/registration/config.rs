@@ -51,13 +51,13 @@ impl Default for RegistrationConfig {
             max_iterations: 30,
             converged_translation_m: 1e-4,
             converged_rotation_rad: 1e-4,
-            sigma_cell_fraction: 0.45,
+            sigma_cell_fraction: 0.1,
             outlier_prior: 0.25,
             min_surfel_points: 10,
             min_scan_features: 20,
             min_overlap_fraction: 0.2,
             coarse_to_fine: true,
-            degeneracy_ratio: 1e-4,
+            degeneracy_ratio: 5e-3,
         }
     }
 }

@@ -3,8 +3,9 @@
 //! For scan surfel `i` at `q = T μᵢ` and a candidate map surfel `j`:
 //! `Σ = Σⱼ + R Σᵢ Rᵀ + σ² I`, `d = μⱼ − q`, and the soft assignment
 //! `wᵢⱼ ∝ Nⱼ · exp(−½ dᵀ Σ⁻¹ d) / sqrt(|Σ|)` normalised with an outlier term, then scaled by the
-//! scan surfel's point count. The error `Σ wᵢⱼ dᵀ Σ⁻¹ d` is minimised with the weights and Σ
-//! frozen per linearisation (EM).
+//! scan surfel's point count. The error `Σ wᵢⱼ dᵀ Ωᵢⱼ d` is minimised with the weights and Ω
+//! frozen per linearisation (EM), where `Ω = n nᵀ / (nᵀ Σ n)` keeps only the information along
+//! the map surfel's normal (see [`plane_information`]).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -14,16 +15,14 @@ use super::{
 use crate::math::{Pose, se3};
 use crate::surfel::Surfel;
 
-/// One frozen surfel pair: the map mean, the information `Σ⁻¹` and the weight.
+/// One frozen surfel pair: the map mean, the information `Ω` and the weight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SurfelPairFactor {
     /// Scan surfel mean in the sensor frame.
     pub scan_mean: Vector3<f64>,
     /// Map surfel mean in the world frame.
     pub map_mean: Vector3<f64>,
-    /// Map surfel normal (world frame), for the geometric information.
-    pub map_normal: Vector3<f64>,
-    /// `Σ⁻¹` of the pair.
+    /// `Ω` of the pair (see [`plane_information`]).
     pub information: Matrix3<f64>,
     /// Assignment weight times the scan surfel's point count.
     pub weight: f64,
@@ -39,15 +38,6 @@ impl SurfelPairFactor {
     pub fn error(&self, pose: &Pose) -> f64 {
         let d = self.residual(pose);
         self.weight * d.dot(&(self.information * d))
-    }
-
-    /// The information along the map normal only, `w Jᵀ n (nᵀΩn) nᵀ J`: what the surface
-    /// geometry really constrains (the in-plane curvature of the mixture is a cell artefact).
-    pub fn normal_information(&self, pose: &Pose) -> nalgebra::Matrix6<f64> {
-        let q = pose.transform_vector(&self.scan_mean) + pose.translation.vector;
-        let n = self.map_normal;
-        let j = (n.transpose() * se3::point_jacobian(&q)).transpose();
-        self.weight * n.dot(&(self.information * n)) * j * j.transpose()
     }
 
     /// The normal equations of this pair: `J = ∂d/∂δ = −[I, −[q]×]` (left update).
@@ -138,17 +128,15 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         for m in &cache.surfels {
             let cov = m.covariance + scan_cov + Matrix3::from_diagonal_element(sigma_sq);
             let Some(chol) = cov.cholesky() else { continue };
-            let information = chol.inverse();
             let d = m.mean - q.coords;
-            let mahalanobis = d.dot(&(information * d));
+            let mahalanobis = d.dot(&chol.solve(&d));
             let density = f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp()
                 / cov.determinant().sqrt();
             normaliser += density;
             self.pairs.push(SurfelPairFactor {
                 scan_mean: s.surfel.mean,
                 map_mean: m.mean,
-                map_normal: m.normal,
-                information,
+                information: plane_information(&m.normal, &cov),
                 weight: density,
             });
         }
@@ -163,6 +151,13 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         self.pairs.truncate(kept);
         assigned
     }
+}
+
+/// The residual's information along the map normal only, `n nᵀ / (nᵀ Σ n)`: the full
+/// `Σ⁻¹` also penalises the in-plane offset of the two means, which is an artefact of where the
+/// cells cut the surface (it biased the synthetic room by 0.2–0.5°), not information.
+pub fn plane_information(normal: &Vector3<f64>, cov: &Matrix3<f64>) -> Matrix3<f64> {
+    normal * normal.transpose() / normal.dot(&(cov * normal))
 }
 
 /// Moves the pairs with weight ≥ `min` to the front; returns how many there are.
@@ -207,7 +202,6 @@ mod tests {
         SurfelPairFactor {
             scan_mean: Vector3::new(1.2, -0.4, 2.5),
             map_mean: Vector3::new(0.7, 0.9, -1.1),
-            map_normal: Vector3::z(),
             information: a * a.transpose(),
             weight: 3.5,
         }

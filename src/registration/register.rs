@@ -56,7 +56,7 @@ impl Termination {
 pub struct RegistrationResult {
     /// The estimate (the guess when registration could not run).
     pub world_from_sensor: Pose,
-    /// Pose covariance over the left twist `(ρ, φ)`: the inverse of the geometric information.
+    /// Pose covariance over the left twist `(ρ, φ)`: the inverse Hessian at the estimate.
     pub covariance: Matrix6<f64>,
     /// Linearisations used.
     pub iterations: usize,
@@ -176,7 +176,13 @@ impl Registration {
         for &from_level in stages {
             let subset: Vec<ScanSurfel> = scan
                 .iter()
-                .filter(|s| s.level >= from_level)
+                .filter(|s| {
+                    if from_level > 0 {
+                        s.level >= from_level
+                    } else {
+                        s.finest
+                    }
+                })
                 .copied()
                 .collect();
             if subset.len() < c.min_scan_features && from_level > 0 {
@@ -193,11 +199,7 @@ impl Registration {
                 c.converged_rotation_rad,
             );
             (pose, used) = (out.pose, used + out.iterations);
-            let info: Matrix6<f64> = objective
-                .pairs()
-                .iter()
-                .map(|p| p.normal_information(&pose))
-                .sum();
+            let info: Matrix6<f64> = objective.pairs().iter().map(|p| p.linearize(&pose).h).sum();
             let lever = rms_norm(subset.iter().map(|s| s.surfel.mean));
             result = Some((
                 out,

@@ -62,6 +62,8 @@ pub const MIN_SPREAD_CELL_FRACTION: f64 = 0.05;
 pub struct ScanSurfel {
     /// Level of the cell it summarises (0 finest).
     pub level: usize,
+    /// `true` when no finer level covers its cell: the level its points really belong to.
+    pub finest: bool,
     /// The Gaussian of its points.
     pub surfel: Surfel,
 }
@@ -124,9 +126,16 @@ impl SurfelGrid {
         for (level, map) in self.surfels.iter().enumerate() {
             let mut keys: Vec<_> = map.keys().copied().collect();
             keys.sort_unstable();
-            out.extend(keys.iter().map(|k| ScanSurfel {
+            let size = self.cell_sizes[level];
+            let finer_radius = if level == 0 {
+                0.0
+            } else {
+                self.radii[level - 1]
+            };
+            out.extend(keys.iter().map(|&k| ScanSurfel {
                 level,
-                surfel: map[k],
+                finest: cell_centre(k, size).norm() >= finer_radius,
+                surfel: map[&k],
             }));
         }
         out
