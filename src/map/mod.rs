@@ -1,40 +1,29 @@
-//! The egocentric multi-resolution grid map.
+//! The egocentric multi-resolution grid map (DESIGN.md section 2).
+//!
+//! L levels, each a window of N³ cells whose edge doubles per level, centred on the robot and
+//! translated (never rotated) by whole cells with ring addressing. A cell keeps a bounded ring
+//! buffer of its most recent points, their sufficient statistics (f64, relative to the cell
+//! centre, updated on insert and eviction) and a cached surfel; occupancy is a dense per-level
+//! log-odds array updated by 3D DDA ray casting. Queries run on an immutable [`MapView`].
+//!
+//! Keys: a point `p` lies in the cell `floor(p · (1 / cell_size))` of a level (global integer
+//! coordinates, [`CellKey`]). Level `i`'s window is `[min_key, min_key + N)` per axis; every
+//! finer window is aligned to the next coarser grid and nested inside it.
 
-use serde::{Deserialize, Serialize};
+mod cell;
+mod check;
+mod config;
+mod level;
+mod multires;
+mod occupancy;
+mod raycast;
+mod report;
 
-use crate::config::ConfigError;
+pub use cell::PointRecord;
+pub use config::{MapConfig, OccupancyConfig};
+pub use multires::{MultiResMap, ScanUpdate};
+pub use occupancy::{CastMode, LevelCastReport};
+pub use report::{IntegrateReport, ScanRejection};
 
-/// Geometry and cell contents of the multi-resolution map.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MapConfig {
-    /// Number of levels L (level 0 finest).
-    pub levels: usize,
-    /// Cells per axis N on every level (even).
-    pub cells_per_axis: usize,
-    /// Cell edge of level 0 (m); level i has `finest_cell_m · 2^i`.
-    pub finest_cell_m: f64,
-    /// Capacity of a cell's point ring buffer.
-    pub points_per_cell: usize,
-}
-
-impl Default for MapConfig {
-    fn default() -> Self {
-        Self {
-            levels: 3,
-            cells_per_axis: 32,
-            finest_cell_m: 0.5,
-            points_per_cell: 100,
-        }
-    }
-}
-
-impl MapConfig {
-    /// Rejects values the map cannot work with.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(1..=8).contains(&self.levels) {
-            return Err(ConfigError::invalid("map.levels", "must be 1..=8"));
-        }
-        Ok(())
-    }
-}
+/// Global integer cell coordinates at a level: `floor(p_world / cell_size)` per axis.
+pub type CellKey = [i32; 3];

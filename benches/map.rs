@@ -1,0 +1,3 @@
+//! Map benchmarks (filled in next).
+
+fn main() {}

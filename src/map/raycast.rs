@@ -1,0 +1,127 @@
+//! 3D DDA (Amanatides & Woo) over one level's window, in cell units.
+
+use nalgebra::Vector3;
+
+use super::CellKey;
+
+/// Visits, in order, the cells of the window `[min, min + n)³` (cell units) that the segment
+/// `a → b` (cell units) crosses, stopping before the cell `stop` (the cell of the ray's end).
+/// Cells outside the window are skipped: the segment is clipped to the window first.
+pub fn walk(
+    min: CellKey,
+    n: usize,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    stop: CellKey,
+    mut visit: impl FnMut(CellKey),
+) {
+    let d = b - a;
+    let Some((t0, t1)) = clip(min, n as f64, a, &d) else {
+        return;
+    };
+    let start = a + d * t0;
+    let hi = [
+        min[0] + n as i32 - 1,
+        min[1] + n as i32 - 1,
+        min[2] + n as i32 - 1,
+    ];
+    let mut cell = [0i32; 3];
+    let mut step = [0i32; 3];
+    let mut t_max = [f64::INFINITY; 3];
+    let mut t_delta = [f64::INFINITY; 3];
+    for ax in 0..3 {
+        cell[ax] = (start[ax].floor() as i32).clamp(min[ax], hi[ax]);
+        if d[ax] > 0.0 {
+            step[ax] = 1;
+            t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
+            t_delta[ax] = 1.0 / d[ax];
+        } else if d[ax] < 0.0 {
+            step[ax] = -1;
+            t_max[ax] = (f64::from(cell[ax]) - a[ax]) / d[ax];
+            t_delta[ax] = -1.0 / d[ax];
+        }
+    }
+    for _ in 0..3 * n + 3 {
+        if cell == stop {
+            return;
+        }
+        visit(cell);
+        let ax = if t_max[0] < t_max[1] {
+            if t_max[0] < t_max[2] { 0 } else { 2 }
+        } else if t_max[1] < t_max[2] {
+            1
+        } else {
+            2
+        };
+        if t_max[ax] >= t1 {
+            return;
+        }
+        cell[ax] += step[ax];
+        if cell[ax] < min[ax] || cell[ax] > hi[ax] {
+            return;
+        }
+        t_max[ax] += t_delta[ax];
+    }
+}
+
+/// The parameter interval of `a + t·d`, t ∈ [0, 1], inside the box `[min, min + n]`.
+fn clip(min: CellKey, n: f64, a: &Vector3<f64>, d: &Vector3<f64>) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for ax in 0..3 {
+        let lo = f64::from(min[ax]);
+        let hi = lo + n;
+        if d[ax] == 0.0 {
+            if a[ax] < lo || a[ax] >= hi {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo - a[ax]) / d[ax], (hi - a[ax]) / d[ax]);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    (t0 < t1).then_some((t0, t1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cells(a: [f64; 3], b: [f64; 3]) -> Vec<CellKey> {
+        let (a, b) = (Vector3::from(a), Vector3::from(b));
+        let stop = [b.x.floor() as i32, b.y.floor() as i32, b.z.floor() as i32];
+        let mut out = Vec::new();
+        walk([-8, -8, -8], 16, &a, &b, stop, |k| out.push(k));
+        out
+    }
+
+    #[test]
+    fn axis_ray_visits_each_cell_once_and_stops_before_the_end() {
+        let v = cells([0.5, 0.5, 0.5], [4.5, 0.5, 0.5]);
+        assert_eq!(v, vec![[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]);
+    }
+
+    #[test]
+    fn ray_from_outside_is_clipped_to_the_window() {
+        let v = cells([-20.5, 0.5, 0.5], [-5.5, 0.5, 0.5]);
+        assert_eq!(v, vec![[-8, 0, 0], [-7, 0, 0]]);
+    }
+
+    #[test]
+    fn diagonal_ray_visits_face_connected_cells() {
+        let v = cells([0.2, 0.3, 0.1], [5.7, 3.9, -2.6]);
+        for w in v.windows(2) {
+            let dist: i32 = (0..3).map(|a| (w[0][a] - w[1][a]).abs()).sum();
+            assert_eq!(dist, 1, "{w:?}");
+        }
+        assert_eq!(v[0], [0, 0, 0]);
+        let last = *v.last().unwrap();
+        let dist: i32 = (0..3).map(|a| (last[a] - [5, 3, -3][a]).abs()).sum();
+        assert_eq!(dist, 1);
+    }
+
+    #[test]
+    fn ray_missing_the_window_visits_nothing() {
+        assert!(cells([-20.0, 20.0, 0.5], [-19.0, 25.0, 0.5]).is_empty());
+    }
+}

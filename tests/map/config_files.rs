@@ -1,0 +1,82 @@
+//! The shipped profiles and the rejection of nonsense.
+
+use egomap::{Config, ConfigError};
+
+fn shipped(name: &str) -> String {
+    let path = format!("{}/config/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+#[test]
+fn default_file_equals_config_default() {
+    let parsed = Config::from_toml_str(&shipped("egomap.toml")).expect("egomap.toml parses");
+    assert_eq!(parsed, Config::default());
+}
+
+#[test]
+fn mav_profile_is_the_default() {
+    let parsed = Config::from_toml_str(&shipped("mav.toml")).expect("mav.toml parses");
+    assert_eq!(parsed, Config::default());
+}
+
+#[test]
+fn car_profile_has_four_levels_and_decay() {
+    let car = Config::from_toml_str(&shipped("car.toml")).expect("car.toml parses");
+    assert_eq!(car.map.levels, 4);
+    assert_eq!(car.map.cell_size(3), 4.0);
+    assert_eq!(car.map.occupancy.decay_half_life_secs, Some(10.0));
+}
+
+#[test]
+fn nonsense_values_are_rejected_with_their_key() {
+    let cases = [
+        ("[map]\nlevels = 0", "map.levels"),
+        ("[map]\nlevels = 12", "map.levels"),
+        ("[map]\ncells_per_axis = 30", "map.cells_per_axis"),
+        ("[map]\ncells_per_axis = 8", "map.cells_per_axis"),
+        ("[map]\nfinest_cell_m = -0.5", "map.finest_cell_m"),
+        ("[map]\nfinest_cell_m = nan", "map.finest_cell_m"),
+        ("[map]\npoints_per_cell = 0", "map.points_per_cell"),
+        ("[map]\nsurfel_min_points = 1", "map.surfel_min_points"),
+        ("[map]\nmax_range_m = inf", "map.max_range_m"),
+        ("[map]\nmax_range_m = 0.0", "map.max_range_m"),
+        ("[map.occupancy]\nhit = -0.85", "map.occupancy.hit"),
+        ("[map.occupancy]\nmiss = 0.4", "map.occupancy.miss"),
+        (
+            "[map.occupancy]\nclamp_max = -1.0",
+            "map.occupancy.clamp_max",
+        ),
+        (
+            "[map.occupancy]\nfree_below = 1.0",
+            "map.occupancy.free_below",
+        ),
+        (
+            "[map.occupancy]\noccupied_above = 9.0",
+            "map.occupancy.occupied_above",
+        ),
+        (
+            "[map.occupancy]\nno_return_clear_m = 50.0",
+            "map.occupancy.no_return_clear_m",
+        ),
+        (
+            "[map.occupancy]\ndecay_half_life_secs = 0.0",
+            "map.occupancy.decay_half_life_secs",
+        ),
+    ];
+    for (text, key) in cases {
+        match Config::from_toml_str(text) {
+            Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
+            other => panic!("{text}: expected Invalid({key}), got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn unknown_keys_and_wrong_types_are_parse_errors() {
+    for text in ["[map]\nlevles = 3", "[map]\nlevels = \"three\""] {
+        assert!(
+            matches!(Config::from_toml_str(text), Err(ConfigError::Parse(_))),
+            "{text}"
+        );
+    }
+}
