@@ -26,7 +26,29 @@ pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{CellKey, CellMap, FxHasher, ScanSurfel, SurfelGrid, cell_centre, cell_key};
 
+use crate::map::MultiResMap;
 use crate::surfel::Surfel;
+
+impl SurfelMap for MultiResMap {
+    fn num_levels(&self) -> usize {
+        MultiResMap::num_levels(self)
+    }
+    fn cell_size(&self, level: usize) -> f64 {
+        MultiResMap::cell_size(self, level)
+    }
+    fn cell_key(&self, level: usize, p: &nalgebra::Vector3<f64>) -> CellKey {
+        MultiResMap::cell_key(self, level, p)
+    }
+    fn neighbourhood_inside(&self, level: usize, key: CellKey) -> bool {
+        MultiResMap::neighbourhood_inside(self, level, key)
+    }
+    fn surfel(&self, level: usize, key: CellKey) -> Option<&Surfel> {
+        MultiResMap::surfel(self, level, key)
+    }
+    fn is_empty(&self) -> bool {
+        MultiResMap::is_empty(self)
+    }
+}
 
 /// The map as registration sees it: levels of cubic cells holding valid surfels.
 ///
@@ -36,6 +58,10 @@ pub trait SurfelMap {
     fn num_levels(&self) -> usize;
     /// Cell edge of `level` (m).
     fn cell_size(&self, level: usize) -> f64;
+    /// The key of the cell of `level` holding `p` (world frame).
+    fn cell_key(&self, level: usize, p: &nalgebra::Vector3<f64>) -> CellKey {
+        cell_key(p, self.cell_size(level))
+    }
     /// `true` when the 3×3×3 neighbourhood of `key` lies inside `level`.
     fn neighbourhood_inside(&self, level: usize, key: CellKey) -> bool;
     /// The valid surfel of a cell, if any.
@@ -71,7 +97,7 @@ pub fn association_level<M: SurfelMap + ?Sized>(
     p: &nalgebra::Vector3<f64>,
 ) -> Option<(usize, CellKey)> {
     (from_level..map.num_levels()).find_map(|level| {
-        let key = cell_key(p, map.cell_size(level));
+        let key = map.cell_key(level, p);
         map.neighbourhood_inside(level, key).then_some((level, key))
     })
 }

@@ -82,8 +82,8 @@ pub struct ScanGeometry {
 }
 
 impl ScanGeometry {
-    /// The map's levels; a level takes points up to two cells inside its half extent, so the
-    /// 3×3×3 neighbourhood stays inside even when the map centre is a cell off the sensor.
+    /// The map's levels; a level takes points up to three cells inside its half extent, so the
+    /// 3×3×3 neighbourhood stays inside while the map centre lags the sensor by its shift step.
     pub fn of_map(config: &MapConfig) -> Self {
         let half_cells = config.cells_per_axis as f64 / 2.0;
         let cell_sizes: Vec<f64> = (0..config.levels)
@@ -91,7 +91,7 @@ impl ScanGeometry {
             .collect();
         let radii = cell_sizes
             .iter()
-            .map(|s| (half_cells - 2.0).max(1.0) * s)
+            .map(|s| (half_cells - 3.0).max(1.0) * s)
             .collect();
         Self { cell_sizes, radii }
     }
