@@ -1,3 +1,5 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+mod sim;
+#[allow(dead_code)] // not every test module uses every helper
 mod support;

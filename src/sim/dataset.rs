@@ -1,0 +1,283 @@
+//! `egomap sim`: a simulated dataset on disk, in a form other tools read too.
+//!
+//! ```text
+//! OUT/frames/000000.pcd ...  binary PCD, FIELDS x y z intensity t ring (t: s from scan start)
+//! OUT/gt.tum                 t tx ty tz qx qy qz qw: world_from_sensor at every scan stamp
+//! OUT/odom.tum               the same for the drifting odometry, at its own rate
+//! OUT/dataset.json           what was simulated (world, scanner, seed, noise, counts)
+//! OUT/README                 the same in two sentences
+//! ```
+
+use std::fmt;
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde_json::json;
+
+use super::pcd::write_pcd;
+use super::{OdometryModel, ScannerKind, ScannerModel, SimError, Simulation, Trajectory, World};
+use crate::math::Pose;
+
+/// File formats `egomap sim` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DatasetFormat {
+    /// A folder of binary PCD frames with TUM ground truth and odometry.
+    Pcd,
+}
+
+impl FromStr for DatasetFormat {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "pcd" => Ok(Self::Pcd),
+            other => Err(SimError::UnsupportedFormat(other.to_owned())),
+        }
+    }
+}
+
+/// The vehicle that carries the scanner.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Platform {
+    /// A multicopter flight ([`Trajectory::mav_flight`]); every world.
+    #[default]
+    Mav,
+    /// A car on the road loop ([`Trajectory::ground_vehicle`]); the outdoor world only.
+    Car,
+}
+
+impl FromStr for Platform {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "mav" => Ok(Self::Mav),
+            "car" => Ok(Self::Car),
+            other => Err(SimError::UnknownPlatform(other.to_owned())),
+        }
+    }
+}
+
+impl fmt::Display for Platform {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Mav => "mav",
+            Self::Car => "car",
+        })
+    }
+}
+
+/// What to simulate and how to write it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetOptions {
+    /// Simulated time (s); the scans that fit entirely in it are written.
+    pub seconds: f64,
+    /// Seed of the path variation, range noise, dropouts and odometry noise.
+    pub seed: u64,
+    /// `"indoor"`, `"outdoor"` or `"mixed"`.
+    pub world: String,
+    /// The scanner (with its default model).
+    pub scanner: ScannerKind,
+    /// The vehicle.
+    pub platform: Platform,
+    /// The output format.
+    pub format: DatasetFormat,
+}
+
+impl Default for DatasetOptions {
+    /// 30 s of the rotating 2D scanner on a MAV in the indoor world, seed 0, PCD.
+    fn default() -> Self {
+        Self {
+            seconds: 30.0,
+            seed: 0,
+            world: "indoor".to_owned(),
+            scanner: ScannerKind::Rotating2d,
+            platform: Platform::Mav,
+            format: DatasetFormat::Pcd,
+        }
+    }
+}
+
+impl DatasetOptions {
+    /// The simulation these options describe (default scanner and odometry models).
+    pub fn simulation(&self) -> Result<Simulation, SimError> {
+        const MAX_SECONDS: f64 = 24.0 * 3600.0;
+        if !(self.seconds > 0.0 && self.seconds <= MAX_SECONDS) {
+            let reason = format!("must be in (0, {MAX_SECONDS}] s, got {}", self.seconds);
+            return Err(SimError::InvalidOption {
+                option: "seconds",
+                reason,
+            });
+        }
+        let world = World::by_name(&self.world)
+            .ok_or_else(|| SimError::UnknownWorld(self.world.clone()))?;
+        let trajectory = match (self.platform, self.world.as_str()) {
+            (Platform::Mav, name) => Trajectory::mav_flight(name, self.seed)?,
+            (Platform::Car, "outdoor") => Trajectory::ground_vehicle(self.seed),
+            (Platform::Car, other) => {
+                let reason = format!("the car drives only in the outdoor world, not in `{other}`");
+                return Err(SimError::InvalidOption {
+                    option: "platform",
+                    reason,
+                });
+            }
+        };
+        let scanner = ScannerModel::new(self.scanner);
+        Ok(Simulation::new(
+            world,
+            scanner,
+            trajectory,
+            OdometryModel::default(),
+            self.seed,
+        ))
+    }
+}
+
+/// What [`write_dataset`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetSummary {
+    /// The output folder.
+    pub out: PathBuf,
+    /// Scans written.
+    pub frames: usize,
+    /// Returns over all scans.
+    pub points: usize,
+    /// Beams without a return over all scans (not in the PCD files).
+    pub no_returns: usize,
+    /// Odometry samples in `odom.tum`.
+    pub odom_samples: usize,
+}
+
+/// Simulates and writes a dataset into the folder `out` (created if missing; files in it are
+/// overwritten).
+pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSummary, SimError> {
+    let DatasetFormat::Pcd = options.format;
+    let sim = options.simulation()?;
+    let frames_dir = out.join("frames");
+    fs::create_dir_all(&frames_dir).map_err(|e| SimError::io(&frames_dir, e))?;
+    let mut summary = DatasetSummary {
+        out: out.to_owned(),
+        frames: 0,
+        points: 0,
+        no_returns: 0,
+        odom_samples: 0,
+    };
+    let mut gt = Vec::new();
+    let mut last_end = 0.0f64;
+    for frame in sim.frames(options.seconds) {
+        let path = frames_dir.join(format!("{:06}.pcd", frame.scan.seq));
+        write_file(&path, |w| write_pcd(w, &frame.scan))?;
+        gt.push((frame.scan.stamp_secs, frame.gt_world_from_sensor));
+        summary.frames += 1;
+        summary.points += frame.scan.points.len();
+        summary.no_returns += frame.scan.no_returns.len();
+        last_end = frame.scan.stamp_secs + sim.scan_duration_secs();
+    }
+    let odom: Vec<(f64, Pose)> = sim
+        .odom_samples(0.0, last_end)
+        .into_iter()
+        .map(|s| (s.stamp_secs, s.odom_from_sensor))
+        .collect();
+    summary.odom_samples = odom.len();
+    write_file(&out.join("gt.tum"), |w| write_tum(w, &gt))?;
+    write_file(&out.join("odom.tum"), |w| write_tum(w, &odom))?;
+    let description = describe(options, &sim, &summary);
+    write_file(&out.join("dataset.json"), |w| {
+        writeln!(
+            w,
+            "{}",
+            serde_json::to_string_pretty(&description).unwrap_or_default()
+        )
+    })?;
+    write_file(&out.join("README"), |w| write_readme(w, options, &summary))?;
+    Ok(summary)
+}
+
+/// Writes poses as TUM lines `t tx ty tz qx qy qz qw`.
+pub fn write_tum(out: &mut impl Write, poses: &[(f64, Pose)]) -> std::io::Result<()> {
+    for (t, pose) in poses {
+        let p = pose.translation.vector;
+        let q = pose.rotation.quaternion();
+        writeln!(
+            out,
+            "{t:.6} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
+            p.x, p.y, p.z, q.i, q.j, q.k, q.w
+        )?;
+    }
+    Ok(())
+}
+
+fn write_file(
+    path: &Path,
+    body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<(), SimError> {
+    let file = File::create(path).map_err(|e| SimError::io(path, e))?;
+    let mut writer = BufWriter::new(file);
+    body(&mut writer)
+        .and_then(|_| writer.flush())
+        .map_err(|e| SimError::io(path, e))
+}
+
+fn describe(
+    options: &DatasetOptions,
+    sim: &Simulation,
+    summary: &DatasetSummary,
+) -> serde_json::Value {
+    let s = sim.scanner();
+    let o = sim.odometry();
+    json!({
+        "format": "egomap-sim-pcd",
+        "version": 1,
+        "world": options.world,
+        "scanner": options.scanner.to_string(),
+        "platform": options.platform.to_string(),
+        "seed": options.seed,
+        "seconds": options.seconds,
+        "frames": summary.frames,
+        "points": summary.points,
+        "no_returns": summary.no_returns,
+        "scan_period_secs": s.scan_period_secs(),
+        "scan_duration_secs": sim.scan_duration_secs(),
+        "frame_files": "frames/%06d.pcd",
+        "pcd_fields": ["x", "y", "z", "intensity", "t", "ring"],
+        "point_frame": "sensor frame at the instant of each point (t seconds after the scan stamp)",
+        "gt": "gt.tum",
+        "gt_pose": "world_from_sensor at each scan stamp (the first point's time)",
+        "odom": "odom.tum",
+        "odom_pose": "odom_from_sensor; only its motion is meaningful",
+        "range_noise_sigma_m": s.range_noise_sigma_m,
+        "dropout_probability": s.dropout_probability,
+        "min_range_m": s.min_range_m,
+        "max_range_m": s.max_range_m,
+        "odom_rate_hz": o.rate_hz,
+        "odom_drift_fraction": o.drift_fraction,
+        "odom_yaw_drift_rad_per_s": o.yaw_drift_rad_per_s,
+    })
+}
+
+fn write_readme(
+    w: &mut impl Write,
+    options: &DatasetOptions,
+    summary: &DatasetSummary,
+) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "Simulated by `egomap sim`: {} s, world {}, scanner {}, platform {}, seed {}: {} scans, {} points.",
+        options.seconds,
+        options.world,
+        options.scanner,
+        options.platform,
+        options.seed,
+        summary.frames,
+        summary.points
+    )?;
+    writeln!(
+        w,
+        "frames/*.pcd: binary PCD, fields x y z intensity t ring, points in the sensor frame at their own time \
+         t (s after the scan stamp). gt.tum: true world_from_sensor at each scan stamp (TUM: t tx ty tz qx qy qz qw). \
+         odom.tum: drifting odometry at {} Hz. dataset.json: all parameters.",
+        OdometryModel::default().rate_hz
+    )
+}

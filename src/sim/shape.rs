@@ -1,0 +1,344 @@
+//! Analytic primitives with exact ray intersection: planes, boxes, cylinders, spheres.
+//!
+//! Every shape is a solid. A ray that starts inside a solid hits its inner surface (a sensor
+//! inside a box sees the box's walls), so `contains` and `hit_distance` agree.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// Smallest accepted hit distance (m): hits closer than this are ignored (self-intersection).
+const MIN_HIT: f64 = 1e-9;
+
+/// An infinite plane `normal · p = offset`; the solid is the half-space `normal · p < offset`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// Unit normal, pointing out of the solid.
+    pub normal: Vector3<f64>,
+    /// Signed distance of the plane from the origin along `normal` (m).
+    pub offset: f64,
+}
+
+/// A box with arbitrary orientation (axis-aligned when `rotation` is the identity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrientedBox {
+    /// Centre in the world (m).
+    pub center: Vector3<f64>,
+    /// Half the edge lengths along the box's own axes (m).
+    pub half_extents: Vector3<f64>,
+    /// `world_from_box` rotation.
+    pub rotation: UnitQuaternion<f64>,
+    /// `box_from_world` rotation matrix (cached from `rotation`).
+    box_from_world: Matrix3<f64>,
+}
+
+/// A capped cylinder from `base` along the unit `axis` for `length` metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cylinder {
+    /// Centre of the bottom cap (m).
+    pub base: Vector3<f64>,
+    /// Unit axis direction.
+    pub axis: Vector3<f64>,
+    /// Length along the axis (m).
+    pub length: f64,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+/// A solid sphere.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sphere {
+    /// Centre (m).
+    pub center: Vector3<f64>,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+/// One analytic primitive.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    /// An unbounded half-space (ground, a ceiling).
+    Plane(Plane),
+    /// A box, axis-aligned or oriented.
+    Box(OrientedBox),
+    /// A capped cylinder (pillar, trunk, pole).
+    Cylinder(Cylinder),
+    /// A sphere (tree crown, ball).
+    Sphere(Sphere),
+}
+
+impl Plane {
+    /// The plane through `point` with outward `normal` (normalised here).
+    pub fn new(normal: Vector3<f64>, point: Vector3<f64>) -> Self {
+        let normal = normal.normalize();
+        Self {
+            normal,
+            offset: normal.dot(&point),
+        }
+    }
+
+    fn hit_distance(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        let denom = self.normal.dot(dir);
+        if denom == 0.0 {
+            return None;
+        }
+        let t = (self.offset - self.normal.dot(origin)) / denom;
+        (t > MIN_HIT).then_some(t)
+    }
+}
+
+impl OrientedBox {
+    /// A box with centre, half extents and orientation.
+    pub fn new(
+        center: Vector3<f64>,
+        half_extents: Vector3<f64>,
+        rotation: UnitQuaternion<f64>,
+    ) -> Self {
+        Self {
+            center,
+            half_extents,
+            rotation,
+            box_from_world: rotation.inverse().to_rotation_matrix().into_inner(),
+        }
+    }
+
+    /// The axis-aligned box between the corners `min` and `max`.
+    pub fn axis_aligned(min: Vector3<f64>, max: Vector3<f64>) -> Self {
+        Self::new(
+            (min + max) / 2.0,
+            (max - min) / 2.0,
+            UnitQuaternion::identity(),
+        )
+    }
+
+    /// A box of the given `size` whose bottom face is centred at `bottom`, turned by `yaw`
+    /// (rad) about the vertical.
+    pub fn standing(bottom: Vector3<f64>, size: Vector3<f64>, yaw: f64) -> Self {
+        let center = bottom + Vector3::new(0.0, 0.0, size.z / 2.0);
+        Self::new(
+            center,
+            size / 2.0,
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        )
+    }
+
+    fn ray_in_box(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        (
+            self.box_from_world * (origin - self.center),
+            self.box_from_world * dir,
+        )
+    }
+
+    /// Slab test: the entry and exit parameters of the ray, if it meets the box.
+    fn slabs(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<(f64, f64)> {
+        let (o, d) = self.ray_in_box(origin, dir);
+        let (mut t_near, mut t_far) = (f64::NEG_INFINITY, f64::INFINITY);
+        for k in 0..3 {
+            let inv = 1.0 / d[k];
+            let t0 = (-self.half_extents[k] - o[k]) * inv;
+            let t1 = (self.half_extents[k] - o[k]) * inv;
+            t_near = t_near.max(t0.min(t1));
+            t_far = t_far.min(t0.max(t1));
+        }
+        // NaN (ray parallel to and on a face) compares false and is treated as a miss.
+        (t_near <= t_far).then_some((t_near, t_far))
+    }
+
+    fn normal_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let local = self.box_from_world * (p - self.center);
+        let mut best = 0;
+        let mut best_gap = f64::INFINITY;
+        for k in 0..3 {
+            let gap = self.half_extents[k] - local[k].abs();
+            if gap < best_gap {
+                best_gap = gap;
+                best = k;
+            }
+        }
+        let mut n = Vector3::zeros();
+        n[best] = local[best].signum();
+        self.rotation * n
+    }
+
+    fn corners(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        (0..8).map(move |i| {
+            let sign = |bit: u32| if i & (1 << bit) == 0 { -1.0 } else { 1.0 };
+            let local = Vector3::new(
+                sign(0) * self.half_extents.x,
+                sign(1) * self.half_extents.y,
+                sign(2) * self.half_extents.z,
+            );
+            self.center + self.rotation * local
+        })
+    }
+}
+
+impl Cylinder {
+    /// A vertical cylinder standing on `base`.
+    pub fn vertical(base: Vector3<f64>, radius: f64, height: f64) -> Self {
+        Self {
+            base,
+            axis: Vector3::z(),
+            length: height,
+            radius,
+        }
+    }
+
+    /// Entry and exit parameters of the ray through the infinite tube and the cap slab.
+    fn span(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<(f64, f64)> {
+        let rel = origin - self.base;
+        let (oa, da) = (rel.dot(&self.axis), dir.dot(&self.axis));
+        let (o_perp, d_perp) = (rel - self.axis * oa, dir - self.axis * da);
+        let a = d_perp.norm_squared();
+        let b = o_perp.dot(&d_perp);
+        let c = o_perp.norm_squared() - self.radius * self.radius;
+        let (mut t_near, mut t_far) = if a < 1e-18 {
+            if c > 0.0 {
+                return None;
+            }
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return None;
+            }
+            let root = disc.sqrt();
+            ((-b - root) / a, (-b + root) / a)
+        };
+        if da == 0.0 {
+            if oa < 0.0 || oa > self.length {
+                return None;
+            }
+        } else {
+            let (t0, t1) = (-oa / da, (self.length - oa) / da);
+            t_near = t_near.max(t0.min(t1));
+            t_far = t_far.min(t0.max(t1));
+        }
+        (t_near <= t_far).then_some((t_near, t_far))
+    }
+
+    fn normal_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let rel = p - self.base;
+        let along = rel.dot(&self.axis);
+        let radial = rel - self.axis * along;
+        let side_gap = self.radius - radial.norm();
+        let cap_gap = along.min(self.length - along);
+        if cap_gap < side_gap {
+            if along < self.length / 2.0 {
+                -self.axis
+            } else {
+                self.axis
+            }
+        } else {
+            radial.normalize()
+        }
+    }
+}
+
+impl Sphere {
+    fn span(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<(f64, f64)> {
+        let rel = origin - self.center;
+        let a = dir.norm_squared();
+        let b = rel.dot(dir);
+        let c = rel.norm_squared() - self.radius * self.radius;
+        let disc = b * b - a * c;
+        if disc < 0.0 {
+            return None;
+        }
+        let root = disc.sqrt();
+        Some(((-b - root) / a, (-b + root) / a))
+    }
+}
+
+/// The first `t > 0` of an entry/exit span: the entry, or the exit when the origin is inside.
+fn first_positive(span: Option<(f64, f64)>) -> Option<f64> {
+    let (t_near, t_far) = span?;
+    if t_near > MIN_HIT {
+        Some(t_near)
+    } else if t_far > MIN_HIT {
+        Some(t_far)
+    } else {
+        None
+    }
+}
+
+impl Shape {
+    /// Ray parameter of the first surface hit (`origin + t·dir`, `t > 0`), if any.
+    /// With a unit `dir`, `t` is the distance in metres.
+    pub fn hit_distance(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        match self {
+            Shape::Plane(p) => p.hit_distance(origin, dir),
+            Shape::Box(b) => first_positive(b.slabs(origin, dir)),
+            Shape::Cylinder(c) => first_positive(c.span(origin, dir)),
+            Shape::Sphere(s) => first_positive(s.span(origin, dir)),
+        }
+    }
+
+    /// Outward unit surface normal at a point `p` on (or near) the surface.
+    pub fn normal_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Shape::Plane(plane) => plane.normal,
+            Shape::Box(b) => b.normal_at(p),
+            Shape::Cylinder(c) => c.normal_at(p),
+            Shape::Sphere(s) => (p - s.center).normalize(),
+        }
+    }
+
+    /// `true` when `p` lies inside the solid (or on its surface).
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        match self {
+            Shape::Plane(plane) => plane.normal.dot(p) <= plane.offset,
+            Shape::Box(b) => {
+                let local = b.box_from_world * (p - b.center);
+                (0..3).all(|k| local[k].abs() <= b.half_extents[k])
+            }
+            Shape::Cylinder(c) => {
+                let rel = p - c.base;
+                let along = rel.dot(&c.axis);
+                let radial = rel - c.axis * along;
+                (0.0..=c.length).contains(&along) && radial.norm() <= c.radius
+            }
+            Shape::Sphere(s) => (p - s.center).norm() <= s.radius,
+        }
+    }
+
+    /// The axis-aligned bounds `(min, max)`, or `None` for an unbounded plane.
+    pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        match self {
+            Shape::Plane(_) => None,
+            Shape::Box(b) => {
+                let mut lo = Vector3::repeat(f64::INFINITY);
+                let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+                for c in b.corners() {
+                    lo = lo.inf(&c);
+                    hi = hi.sup(&c);
+                }
+                Some((lo, hi))
+            }
+            Shape::Cylinder(c) => {
+                let top = c.base + c.axis * c.length;
+                // Per axis, a disc of radius r perpendicular to `axis` extends r·sqrt(1 − a_k²).
+                let reach = c.axis.map(|a| c.radius * (1.0 - a * a).max(0.0).sqrt());
+                Some((c.base.inf(&top) - reach, c.base.sup(&top) + reach))
+            }
+            Shape::Sphere(s) => {
+                let r = Vector3::repeat(s.radius);
+                Some((s.center - r, s.center + r))
+            }
+        }
+    }
+
+    /// The shape moved by `offset`.
+    pub fn translated(&self, offset: &Vector3<f64>) -> Shape {
+        let mut moved = *self;
+        match &mut moved {
+            Shape::Plane(p) => p.offset += p.normal.dot(offset),
+            Shape::Box(b) => b.center += offset,
+            Shape::Cylinder(c) => c.base += offset,
+            Shape::Sphere(s) => s.center += offset,
+        }
+        moved
+    }
+}
