@@ -5,8 +5,11 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+pub mod eval;
+pub mod io;
 pub mod map;
 pub mod math;
+pub mod plot;
 pub mod scan;
 pub mod surfel;
 
