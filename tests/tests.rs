@@ -3,4 +3,5 @@
 mod map;
 mod sim;
 #[allow(dead_code)] // not every test module uses every helper
+mod io;
 mod support;
