@@ -5,11 +5,15 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+pub mod eval;
+pub mod io;
 pub mod map;
 pub mod math;
 pub mod pipeline;
+pub mod plot;
 pub mod registration;
 pub mod scan;
+pub mod sim;
 pub mod surfel;
 
 pub use config::{Config, ConfigError};

@@ -2,4 +2,7 @@
 
 mod map;
 mod registration;
+mod sim;
+#[allow(dead_code)] // not every test module uses every helper
+mod io;
 mod support;
