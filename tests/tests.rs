@@ -1,8 +1,9 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
-mod map;
-mod registration;
-mod sim;
 #[allow(dead_code)] // not every test module uses every helper
 mod io;
+mod map;
+mod pipeline;
+mod registration;
+mod sim;
 mod support;

@@ -32,6 +32,8 @@ pub struct PoseEstimate {
     pub stamp_secs: f64,
     /// `world_from_sensor` at the stamp.
     pub world_from_sensor: Pose,
+    /// The prediction registration started from (odometry or constant velocity).
+    pub predicted: Pose,
     /// Covariance over the left twist (infinite for the first scan, which defines the world).
     pub covariance: Matrix6<f64>,
     /// The registration behind it (`EmptyMap` for the first scan).

@@ -82,6 +82,7 @@ impl LocalMapper {
             seq: scan.seq,
             stamp_secs: scan.stamp_secs,
             world_from_sensor: pose,
+            predicted: prepared.guess,
             covariance: if first {
                 Matrix6::from_diagonal_element(f64::INFINITY)
             } else {

@@ -39,6 +39,9 @@ pub struct RegistrationConfig {
     pub min_overlap_fraction: f64,
     /// Register the coarsest level first, then all levels (wider basin of convergence).
     pub coarse_to_fine: bool,
+    /// GMM: refine the mixture's estimate with point-to-plane ICP of the scan points against
+    /// the same map surfels (the mixture's scan surfels from one sparse scan are biased by cm).
+    pub refine_with_points: bool,
     /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
     /// information is below this.
     pub degeneracy_ratio: f64,
@@ -56,7 +59,8 @@ impl Default for RegistrationConfig {
             min_surfel_points: 10,
             min_scan_features: 20,
             min_overlap_fraction: 0.2,
-            coarse_to_fine: true,
+            coarse_to_fine: false,
+            refine_with_points: true,
             degeneracy_ratio: 5e-3,
         }
     }

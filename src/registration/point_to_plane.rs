@@ -1,8 +1,9 @@
 //! The baseline: point-to-plane ICP of scan points against the map surfels.
 //!
-//! Each point `q = T p` is associated with the surfel of the 3×3×3 neighbourhood (at the finest
-//! level whose neighbourhood lies inside the map) whose plane it is closest to, among surfels
-//! whose mean is within one cell; the residual is `r = nᵀ(q − μ)` with a Geman–McClure weight.
+//! Each point `q = T p` is associated, at the finest level whose neighbourhood lies inside the
+//! map, with the surfel of its own cell, or when that has none with the surfel of the 3×3×3
+//! neighbourhood whose plane it is closest to (means within one cell); the residual is
+//! `r = nᵀ(q − μ)` with a Geman–McClure weight.
 
 use nalgebra::Vector3;
 
@@ -77,14 +78,21 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
         let q = (pose * nalgebra::Point3::from(*p)).coords;
         let (level, key) = association_level(self.map, 0, &q)?;
         let size = self.map.cell_size(level);
-        let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
-        for_each_neighbour(self.map, level, key, |s| {
+        let plane_of = |s: &crate::surfel::Surfel| {
             let d = q - s.mean;
-            let plane = s.normal.dot(&d).abs();
-            if d.norm_squared() < size * size && best.is_none_or(|b| plane < b.0) {
-                best = Some((plane, s.mean, s.normal));
-            }
-        });
+            (d.norm_squared() < size * size).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
+        };
+        // The point's own cell first: on a surface it almost always holds the surfel.
+        let mut best = self.map.surfel(level, key).and_then(plane_of);
+        if best.is_none() {
+            for_each_neighbour(self.map, level, key, |s| {
+                if let Some(c) = plane_of(s)
+                    && best.is_none_or(|b| c.0 < b.0)
+                {
+                    best = Some(c);
+                }
+            });
+        }
         let (plane, mean, normal) = best?;
         let k = self.kernel_cell_fraction * size;
         let weight = (k * k / (k * k + plane * plane)).powi(2);

@@ -148,7 +148,14 @@ impl Registration {
                 let grid = self
                     .geometry
                     .surfels(points_in_sensor, self.config.min_surfel_points);
-                self.register_surfels(map, &grid.scan_surfels(), guess)
+                let coarse = self.register_surfels(map, &grid.scan_surfels(), guess);
+                if !self.config.refine_with_points || !coarse.termination.is_usable() {
+                    return coarse;
+                }
+                let mut fine =
+                    self.register_points(map, points_in_sensor, &coarse.world_from_sensor);
+                fine.iterations += coarse.iterations;
+                fine
             }
             Method::PointToPlane => self.register_points(map, points_in_sensor, guess),
         }

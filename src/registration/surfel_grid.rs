@@ -109,7 +109,11 @@ impl SurfelGrid {
     pub fn finish(&mut self, min_points: u32) {
         for level in 0..self.cell_sizes.len() {
             let size = self.cell_sizes[level];
-            let min_eig = (MIN_SPREAD_CELL_FRACTION * size).powi(2);
+            let frac = std::env::var("SPREAD")
+                .ok()
+                .map(|v| v.parse().unwrap())
+                .unwrap_or(MIN_SPREAD_CELL_FRACTION);
+            let min_eig = (frac * size).powi(2);
             self.surfels[level] = self.stats[level]
                 .iter()
                 .filter_map(|(&key, stats)| {
