@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod run_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "egomap",
@@ -22,6 +24,10 @@ enum Command {
     },
     /// Writes a simulated dataset: PCD frames with per-point time, gt.tum and odom.tum.
     Sim(SimArgs),
+    /// Offline odometry over a folder of frames (PCD/KITTI, or an `egomap sim` dataset).
+    Run(run_cmd::RunArgs),
+    /// Pairwise registration: prints T_target_source (p_target = T · p_source).
+    Align(run_cmd::AlignArgs),
 }
 
 #[derive(clap::Args)]
@@ -79,6 +85,8 @@ fn main() -> anyhow::Result<()> {
             print!("{}", toml::to_string_pretty(&config)?);
         }
         Command::Sim(args) => sim(args)?,
+        Command::Run(args) => run_cmd::run(args)?,
+        Command::Align(args) => run_cmd::align(args)?,
     }
     Ok(())
 }

@@ -1,4 +1,6 @@
 //! The odometry pipeline on simulated flights and drives, real sequences, and bad input.
 
+mod bad_input;
 mod metrics;
+mod real_data;
 mod sim_runs;

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use nalgebra::{Matrix6, Vector3};
 
-use super::preprocess::{crop, is_collapsed, voxel_subsample};
+use super::preprocess::{crop, is_collapsed};
 use super::{MotionHistory, PipelineConfig, PoseEstimate, ProcessError, StageTimings};
 use crate::config::Config;
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
@@ -170,14 +170,7 @@ impl LocalMapper {
 
     /// Registration against the map (the first scan keeps the prediction: `EmptyMap`).
     fn register(&self, prepared: &Prepared) -> (RegistrationResult, usize) {
-        let subsampled;
-        let points = match self.config.registration_voxel_m {
-            Some(voxel) => {
-                subsampled = voxel_subsample(&prepared.points, voxel);
-                &subsampled
-            }
-            None => &prepared.points,
-        };
+        let points = &prepared.points;
         let result = self
             .registration
             .register(&self.map, points, &prepared.guess);

@@ -1,12 +1,17 @@
 //! The odometry pipeline: one [`LocalMapper::process`] per scan, reading like DESIGN.md's
 //! picture: preprocess → predict → deskew → register → update the map → recentre.
 
+mod align;
 mod config;
 mod estimate;
 mod mapper;
+pub mod metrics;
 mod motion;
+pub mod offline;
+pub mod plots;
 pub mod preprocess;
 
+pub use align::{Alignment, align, target_surfels};
 pub use config::PipelineConfig;
 pub use estimate::{PoseEstimate, ProcessError, StageTimings};
 pub use mapper::LocalMapper;

@@ -7,6 +7,10 @@ use crate::math::{Pose, se3};
 use crate::registration::deskew::{ScanMotion, body_velocity, odometry_at};
 use crate::scan::OdomSample;
 
+/// Odometry is used only for times at most this far beyond its samples (s); past that a
+/// stale or broken prior would be extrapolated blindly, so constant velocity takes over.
+const ODOM_EXTRAPOLATE_SECS: f64 = 0.1;
+
 /// Odometry older than this before the last accepted scan is forgotten (s).
 const ODOM_KEEP_SECS: f64 = 2.0;
 
@@ -53,10 +57,12 @@ impl MotionHistory {
         let Some(&(last_stamp, last_pose)) = self.last() else {
             return Pose::identity();
         };
-        if let (Some(a), Some(b)) = (
-            odometry_at(&self.odom, last_stamp),
-            odometry_at(&self.odom, stamp_secs),
-        ) {
+        if self.odometry_covers(last_stamp, stamp_secs)
+            && let (Some(a), Some(b)) = (
+                odometry_at(&self.odom, last_stamp),
+                odometry_at(&self.odom, stamp_secs),
+            )
+        {
             return last_pose * (a.inverse() * b);
         }
         match self.velocity() {
@@ -67,12 +73,25 @@ impl MotionHistory {
 
     /// The motion over a scan of `duration_secs` starting at `stamp_secs`.
     pub fn scan_motion(&self, stamp_secs: f64, duration_secs: f64) -> ScanMotion {
-        if let Some(m) = ScanMotion::from_odometry(&self.odom, stamp_secs, duration_secs) {
+        if self.odometry_covers(stamp_secs, stamp_secs + duration_secs)
+            && let Some(m) = ScanMotion::from_odometry(&self.odom, stamp_secs, duration_secs)
+        {
             return m;
         }
         match self.velocity() {
             Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
             None => ScanMotion::identity(),
+        }
+    }
+
+    /// `true` when the odometry samples span `[from, to]` (up to the extrapolation margin).
+    fn odometry_covers(&self, from: f64, to: f64) -> bool {
+        match (self.odom.first(), self.odom.last()) {
+            (Some(a), Some(b)) => {
+                a.stamp_secs - ODOM_EXTRAPOLATE_SECS <= from
+                    && to <= b.stamp_secs + ODOM_EXTRAPOLATE_SECS
+            }
+            _ => false,
         }
     }
 

@@ -1,9 +1,7 @@
-//! Preprocessing: drop non-finite points and those outside the range band (counted), and the
-//! optional voxel subsampling of the points registration sees.
+//! Preprocessing: drop non-finite points and those outside the range band (counted).
 
 use nalgebra::Vector3;
 
-use crate::registration::{CellMap, cell_key};
 use crate::scan::{Scan, ScanPoint};
 
 /// The usable points of a scan and what was dropped.
@@ -36,17 +34,6 @@ pub fn crop(scan: &Scan, min_range_m: f64, max_range_m: f64) -> Preprocessed {
         out.points.push(*p);
     }
     out
-}
-
-/// The first point of every voxel of edge `voxel_m`, in input order.
-pub fn voxel_subsample(points: &[Vector3<f64>], voxel_m: f64) -> Vec<Vector3<f64>> {
-    let mut seen: CellMap<()> = CellMap::default();
-    seen.reserve(points.len() / 4);
-    points
-        .iter()
-        .filter(|p| seen.insert(cell_key(p, voxel_m), ()).is_none())
-        .copied()
-        .collect()
 }
 
 /// `true` when the points span less than `extent_m` on every axis (all at one spot).
@@ -85,13 +72,11 @@ mod tests {
     }
 
     #[test]
-    fn voxel_subsample_keeps_one_point_per_voxel() {
+    fn collapsed_scans_are_detected() {
         let points: Vec<_> = (0..100)
             .map(|i| Vector3::new(i as f64 * 0.01, 0.0, 0.0))
             .collect();
-        let kept = voxel_subsample(&points, 0.1);
-        assert_eq!(kept.len(), 10);
-        assert_eq!(kept[0], points[0]);
+        assert!(is_collapsed(&[], 0.5));
         assert!(is_collapsed(&[Vector3::zeros(); 5], 0.01));
         assert!(!is_collapsed(&points, 0.5));
     }

@@ -42,6 +42,8 @@ pub struct RegistrationConfig {
     /// GMM: refine the mixture's estimate with point-to-plane ICP of the scan points against
     /// the same map surfels (the mixture's scan surfels from one sparse scan are biased by cm).
     pub refine_with_points: bool,
+    /// Voxel edge for subsampling the points point-to-plane sees (m); absent: all points.
+    pub point_voxel_m: Option<f64>,
     /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
     /// information is below this.
     pub degeneracy_ratio: f64,
@@ -61,6 +63,7 @@ impl Default for RegistrationConfig {
             min_overlap_fraction: 0.2,
             coarse_to_fine: false,
             refine_with_points: true,
+            point_voxel_m: Some(0.1),
             degeneracy_ratio: 5e-3,
         }
     }
@@ -104,6 +107,9 @@ impl RegistrationConfig {
             self.min_overlap_fraction,
         )?;
         fraction("registration.degeneracy_ratio", self.degeneracy_ratio)?;
+        if let Some(v) = self.point_voxel_m {
+            positive("registration.point_voxel_m", v)?;
+        }
         if self.min_surfel_points < 3 {
             return Err(ConfigError::invalid(
                 "registration.min_surfel_points",

@@ -7,8 +7,9 @@
 
 use nalgebra::Vector3;
 
-use super::{LinearSystem, Objective, SurfelMap, association_level, for_each_neighbour};
+use super::{CellKey, LinearSystem, Objective, SurfelMap, association_level, for_each_neighbour};
 use crate::math::{Pose, se3};
+use crate::surfel::Surfel;
 
 /// One frozen point-plane pair.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -55,6 +56,7 @@ pub struct PointToPlaneObjective<'a, M: SurfelMap + ?Sized> {
     points: &'a [Vector3<f64>],
     kernel_cell_fraction: f64,
     pairs: Vec<PointPlaneFactor>,
+    cache: Vec<Option<CachedPlane>>,
 }
 
 impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
@@ -66,6 +68,7 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
             points,
             kernel_cell_fraction,
             pairs: Vec::new(),
+            cache: vec![None; points.len()],
         }
     }
 
@@ -74,48 +77,78 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
         self.pairs.len()
     }
 
-    fn associate(&self, p: &Vector3<f64>, pose: &Pose) -> Option<PointPlaneFactor> {
-        let q = (pose * nalgebra::Point3::from(*p)).coords;
+    /// The factor of point `i` at `pose`, re-searching the map only when its cell changed.
+    fn associate(&mut self, i: usize, pose: &Pose) -> Option<PointPlaneFactor> {
+        let p = self.points[i];
+        let q = (pose * nalgebra::Point3::from(p)).coords;
         let (level, key) = association_level(self.map, 0, &q)?;
         let size = self.map.cell_size(level);
-        let plane_of = |s: &crate::surfel::Surfel| {
-            let d = q - s.mean;
-            (d.norm_squared() < size * size).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
+        let plane = match self.cache[i] {
+            Some(c) if c.level == level && c.key == key => c.plane,
+            _ => {
+                let plane = self.search(level, key, &q);
+                self.cache[i] = Some(CachedPlane { level, key, plane });
+                plane
+            }
         };
-        // The point's own cell first: on a surface it almost always holds the surfel.
-        let mut best = self.map.surfel(level, key).and_then(plane_of);
-        if best.is_none() {
-            for_each_neighbour(self.map, level, key, |s| {
-                if let Some(c) = plane_of(s)
-                    && best.is_none_or(|b| c.0 < b.0)
-                {
-                    best = Some(c);
-                }
-            });
-        }
-        let (plane, mean, normal) = best?;
+        let (mean, normal) = plane?;
+        let distance = normal.dot(&(q - mean));
         let k = self.kernel_cell_fraction * size;
-        let weight = (k * k / (k * k + plane * plane)).powi(2);
+        let weight = (k * k / (k * k + distance * distance)).powi(2);
         Some(PointPlaneFactor {
-            point: *p,
+            point: p,
             plane_point: mean,
             normal,
             weight,
         })
     }
+
+    /// The surfel of the point's own cell, else the neighbour whose plane is closest.
+    fn search(
+        &self,
+        level: usize,
+        key: CellKey,
+        q: &Vector3<f64>,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let size_sq = self.map.cell_size(level).powi(2);
+        let plane_of = |s: &Surfel| {
+            let d = q - s.mean;
+            (d.norm_squared() < size_sq).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
+        };
+        if let Some((_, mean, normal)) = self.map.surfel(level, key).and_then(plane_of) {
+            return Some((mean, normal));
+        }
+        let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
+        for_each_neighbour(self.map, level, key, |s| {
+            if let Some(c) = plane_of(s)
+                && best.is_none_or(|b| c.0 < b.0)
+            {
+                best = Some(c);
+            }
+        });
+        best.map(|(_, mean, normal)| (mean, normal))
+    }
+}
+
+/// The plane a point was associated with, valid while it stays in the same cell.
+#[derive(Clone, Copy, Debug)]
+struct CachedPlane {
+    level: usize,
+    key: CellKey,
+    plane: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 impl<M: SurfelMap + ?Sized> Objective for PointToPlaneObjective<'_, M> {
     fn linearize(&mut self, pose: &Pose) -> LinearSystem {
-        let pairs: Vec<_> = self
-            .points
-            .iter()
-            .filter_map(|p| self.associate(p, pose))
-            .collect();
-        self.pairs = pairs;
-        self.pairs
-            .iter()
-            .fold(LinearSystem::default(), |acc, f| acc + f.linearize(pose))
+        self.pairs.clear();
+        let mut sum = LinearSystem::default();
+        for i in 0..self.points.len() {
+            if let Some(f) = self.associate(i, pose) {
+                sum += f.linearize(pose);
+                self.pairs.push(f);
+            }
+        }
+        sum
     }
 
     fn error(&self, pose: &Pose) -> f64 {

@@ -3,6 +3,7 @@
 use nalgebra::{Matrix6, Vector3};
 use serde::Serialize;
 
+use super::surfel_grid::voxel_subsample;
 use super::{
     GmmObjective, Information, Method, Objective, PointToPlaneObjective, RegistrationConfig,
     ScanSurfel, SurfelGrid, SurfelMap, information_of, optimize,
@@ -152,12 +153,25 @@ impl Registration {
                 if !self.config.refine_with_points || !coarse.termination.is_usable() {
                     return coarse;
                 }
-                let mut fine =
-                    self.register_points(map, points_in_sensor, &coarse.world_from_sensor);
+                let mut fine = self.register_points(
+                    map,
+                    &self.point_subset(points_in_sensor),
+                    &coarse.world_from_sensor,
+                );
                 fine.iterations += coarse.iterations;
                 fine
             }
-            Method::PointToPlane => self.register_points(map, points_in_sensor, guess),
+            Method::PointToPlane => {
+                self.register_points(map, &self.point_subset(points_in_sensor), guess)
+            }
+        }
+    }
+
+    /// The points point-to-plane sees: one per `point_voxel_m` voxel, or all.
+    fn point_subset<'p>(&self, points: &'p [Vector3<f64>]) -> std::borrow::Cow<'p, [Vector3<f64>]> {
+        match self.config.point_voxel_m {
+            Some(voxel) => std::borrow::Cow::Owned(voxel_subsample(points, voxel)),
+            None => std::borrow::Cow::Borrowed(points),
         }
     }
 

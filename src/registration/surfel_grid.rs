@@ -53,6 +53,17 @@ pub fn cell_centre(key: CellKey, size: f64) -> Vector3<f64> {
     )
 }
 
+/// The first point of every voxel of edge `voxel_m`, in input order.
+pub fn voxel_subsample(points: &[Vector3<f64>], voxel_m: f64) -> Vec<Vector3<f64>> {
+    let mut seen: CellMap<()> = CellMap::default();
+    seen.reserve(points.len() / 4);
+    points
+        .iter()
+        .filter(|p| seen.insert(cell_key(p, voxel_m), ()).is_none())
+        .copied()
+        .collect()
+}
+
 /// The smallest eigenvalue spread (as a fraction of the cell edge) that makes a valid surfel:
 /// a single scan line through a cell (spread ~ sensor noise) is rejected.
 pub const MIN_SPREAD_CELL_FRACTION: f64 = 0.05;
@@ -109,11 +120,7 @@ impl SurfelGrid {
     pub fn finish(&mut self, min_points: u32) {
         for level in 0..self.cell_sizes.len() {
             let size = self.cell_sizes[level];
-            let frac = std::env::var("SPREAD")
-                .ok()
-                .map(|v| v.parse().unwrap())
-                .unwrap_or(MIN_SPREAD_CELL_FRACTION);
-            let min_eig = (frac * size).powi(2);
+            let min_eig = (MIN_SPREAD_CELL_FRACTION * size).powi(2);
             self.surfels[level] = self.stats[level]
                 .iter()
                 .filter_map(|(&key, stats)| {
@@ -179,6 +186,17 @@ impl SurfelMap for SurfelGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn voxel_subsample_keeps_the_first_point_of_each_voxel() {
+        let points: Vec<_> = (0..100)
+            .map(|i| Vector3::new(i as f64 * 0.01, 0.0, 0.0))
+            .collect();
+        let kept = voxel_subsample(&points, 0.1);
+        assert_eq!(kept.len(), 10);
+        assert_eq!(kept[0], points[0]);
+        assert_eq!(kept[1], points[10]);
+    }
 
     #[test]
     fn keys_floor_negative_coordinates() {

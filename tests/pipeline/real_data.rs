@@ -1,0 +1,132 @@
+//! Real data: the fast_gicp pair and the BALM keyframe sequence.
+
+use egomap::Config;
+use egomap::io::frames::read_frame;
+use egomap::io::poses::{PoseFormat, read_poses};
+use egomap::math::{Pose, se3};
+use egomap::pipeline::{LocalMapper, align};
+use egomap::registration::Method;
+use nalgebra::{Matrix4, Vector3};
+
+use super::metrics::{median, rpe};
+use crate::support::test_data;
+
+fn points(path: &std::path::Path) -> Vec<Vector3<f64>> {
+    let cloud = read_frame(path).expect("readable frame");
+    cloud
+        .positions
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .map(|p| p.cast())
+        .collect()
+}
+
+fn relative_txt(path: &std::path::Path) -> Pose {
+    let text = std::fs::read_to_string(path).expect("relative.txt");
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .map(|s| s.parse().unwrap())
+        .collect();
+    let m = Matrix4::from_row_slice(&v[..16]);
+    let r = nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
+    Pose::from_parts(
+        nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        r.into(),
+    )
+}
+
+pub fn pair_config(method: Method) -> Config {
+    let mut config = Config::default();
+    config.registration.method = method;
+    config
+}
+
+/// Source cloud, target cloud and `relative.txt` (`T_target_source`).
+pub type Pair = (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Pose);
+
+/// The fast_gicp pair.
+pub fn fast_gicp_pair() -> Option<Pair> {
+    let dir = test_data("fast_gicp_pair")?;
+    let target = points(&dir.join("251370668.pcd"));
+    let source = points(&dir.join("251371071.pcd"));
+    Some((source, target, relative_txt(&dir.join("relative.txt"))))
+}
+
+#[test]
+fn fast_gicp_pair_from_identity() {
+    let Some((source, target, reference)) = fast_gicp_pair() else {
+        return;
+    };
+    // Every point in the refinement: with 10 cm voxels the result is 3.1 cm / 0.29° off.
+    let mut config = pair_config(Method::SurfelGmm);
+    config.registration.point_voxel_m = None;
+    let a = align(&source, &target, &Pose::identity(), &config);
+    let (dt, dr) = se3::magnitude(&(reference.inverse() * a.target_from_source));
+    println!(
+        "pair: {dt:.4} m {:.3}° {:?} it {} target {:.1} ms register {:.1} ms",
+        dr.to_degrees(),
+        a.result.termination,
+        a.result.iterations,
+        a.target_secs * 1e3,
+        a.register_secs * 1e3
+    );
+    assert_eq!(
+        a.result.termination,
+        egomap::registration::Termination::Converged
+    );
+    assert!(
+        dt <= 0.03 && dr.to_degrees() <= 0.3,
+        "{dt} m {}°",
+        dr.to_degrees()
+    );
+}
+
+#[test]
+fn balm_sequence() {
+    let Some(dir) = test_data("balm_realworld") else {
+        return;
+    };
+    let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
+    let mut results = Vec::new();
+    for method in [Method::SurfelGmm, Method::PointToPlane] {
+        let mut mapper = LocalMapper::new(&pair_config(method));
+        let (mut truth, mut est) = (Vec::new(), Vec::new());
+        let mut failed = 0;
+        let mut times = Vec::new();
+        for i in 24..=41u64 {
+            let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
+            let stamp = poses[i as usize].stamp_secs.unwrap_or(i as f64 * 0.5);
+            let scan = cloud.into_scan(i, stamp);
+            match mapper.process(&scan, &[]) {
+                Ok(e) => {
+                    truth.push(poses[i as usize].pose);
+                    est.push(e.world_from_sensor);
+                    times.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
+                }
+                Err(e) => {
+                    println!("  {i}: {e}");
+                    failed += 1;
+                }
+            }
+        }
+        let errors = rpe(&truth, &est);
+        let (t, r) = (
+            median(errors.iter().map(|e| e.0).collect()),
+            median(errors.iter().map(|e| e.1.to_degrees()).collect()),
+        );
+        println!(
+            "BALM {method:?}: failed {failed} RPE median {t:.4} m {r:.3}° time median {:.1} ms",
+            median(times)
+        );
+        results.push((failed, t, r));
+    }
+    // The mixture (with point refinement) meets the bounds without any prior; point-to-plane
+    // alone from constant velocity does not converge over the 3–29° steps (kept for the record).
+    let (failed, t, r) = results[0];
+    assert_eq!(failed, 0);
+    assert!(t <= 0.015 && r <= 0.15, "BALM RPE {t} m {r}°");
+    assert!(
+        results[1].2 > r,
+        "point-to-plane alone is expected to be worse here"
+    );
+}
