@@ -1,0 +1,101 @@
+//! Registration and map update per scan, single thread (`cargo bench --bench registration`):
+//! - `sim_rotating2d`: one 21,600-point rotating-2D scan of the simulated indoor MAV flight,
+//!   `LocalMapper::process` (deskew, register, insert with ray casting, recentre) on a map of
+//!   the 20 scans before it;
+//! - `balm`: one 76–90k-point BALM keyframe on a map of the 7 before it;
+//! - `fast_gicp_pair`: `egomap align` of the pair (target surfels included), from identity.
+//!
+//! The mapper is cloned outside the timed part, so every sample processes the same scan on the
+//! same map.
+
+use std::path::PathBuf;
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use egomap::Config;
+use egomap::io::frames::read_frame;
+use egomap::io::poses::{PoseFormat, read_poses};
+use egomap::math::Pose;
+use egomap::pipeline::{LocalMapper, align};
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use nalgebra::Vector3;
+
+fn data(subdir: &str) -> Option<PathBuf> {
+    let root = std::env::var_os("EGOMAP_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data")));
+    let dir = root.join(subdir);
+    dir.is_dir().then_some(dir)
+}
+
+fn sim_rotating2d(c: &mut Criterion) {
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", 0).expect("indoor"),
+        OdometryModel::default(),
+        0,
+    );
+    let frames: Vec<_> = sim.frames(11.0).collect();
+    let mut mapper = LocalMapper::new(&Config::default());
+    for f in &frames[..20] {
+        mapper.process(&f.scan, &f.odom).expect("warm-up scan");
+    }
+    let next = &frames[20];
+    c.bench_function("sim_rotating2d", |b| {
+        b.iter_batched(
+            || mapper.clone(),
+            |mut m| m.process(&next.scan, &next.odom).expect("scan"),
+            BatchSize::LargeInput,
+        )
+    });
+}
+
+fn balm(c: &mut Criterion) {
+    let Some(dir) = data("balm_realworld") else {
+        return;
+    };
+    let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
+    let scan = |i: usize| {
+        let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
+        cloud.into_scan(i as u64, poses[i].stamp_secs.unwrap_or(i as f64))
+    };
+    let mut mapper = LocalMapper::new(&Config::default());
+    for i in 24..31 {
+        mapper.process(&scan(i), &[]).expect("warm-up frame");
+    }
+    let next = scan(31);
+    c.bench_function("balm", |b| {
+        b.iter_batched(
+            || mapper.clone(),
+            |mut m| m.process(&next, &[]).expect("frame"),
+            BatchSize::LargeInput,
+        )
+    });
+}
+
+fn fast_gicp_pair(c: &mut Criterion) {
+    let Some(dir) = data("fast_gicp_pair") else {
+        return;
+    };
+    let points = |name: &str| -> Vec<Vector3<f64>> {
+        read_frame(&dir.join(name))
+            .expect("pcd")
+            .positions
+            .iter()
+            .map(|p| p.cast())
+            .collect()
+    };
+    let (target, source) = (points("251370668.pcd"), points("251371071.pcd"));
+    let mut config = Config::default();
+    config.registration.point_voxel_m = None;
+    c.bench_function("fast_gicp_pair", |b| {
+        b.iter(|| align(&source, &target, &Pose::identity(), &config))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).without_plots();
+    targets = sim_rotating2d, balm, fast_gicp_pair
+}
+criterion_main!(benches);
