@@ -8,6 +8,8 @@
 //! The mapper is cloned outside the timed part, so every sample processes the same scan on the
 //! same map.
 
+#![allow(missing_docs)] // criterion_group! generates an undocumented function
+
 use std::path::PathBuf;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};

@@ -130,3 +130,128 @@ fn balm_sequence() {
         "point-to-plane alone is expected to be worse here"
     );
 }
+
+/// Robustness sweep on the real pair: 100 seeded initial offsets up to 1 m and 15° (uniform in
+/// magnitude, random direction); success is ≤ 5 cm and ≤ 0.5° from `relative.txt`.
+#[test]
+fn fast_gicp_pair_robustness_sweep() {
+    use rand::{Rng, SeedableRng};
+    let Some((source, target, reference)) = fast_gicp_pair() else {
+        return;
+    };
+    let config = pair_config(Method::SurfelGmm);
+    let grid = egomap::pipeline::target_surfels(&target, &config);
+    let registration = egomap::registration::Registration::new(
+        config.registration.clone(),
+        egomap::registration::ScanGeometry::of_map(&config.map).unbounded(),
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut bins = [(0usize, 0usize); 4];
+    for _ in 0..100 {
+        let s: f64 = rng.random();
+        let dir = |rng: &mut rand_chacha::ChaCha8Rng| {
+            Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            )
+            .normalize()
+        };
+        let (t, r) = (dir(&mut rng) * s, dir(&mut rng) * s * 15f64.to_radians());
+        let offset = se3::exp(&egomap::math::Twist::new(t.x, t.y, t.z, r.x, r.y, r.z));
+        let init = offset * reference;
+        let result = registration.register(&grid, &source, &init);
+        let (dt, dr) = se3::magnitude(&(reference.inverse() * result.world_from_sensor));
+        let bin = ((s * 4.0) as usize).min(3);
+        bins[bin].1 += 1;
+        if dt <= 0.05 && dr.to_degrees() <= 0.5 {
+            bins[bin].0 += 1;
+        }
+    }
+    let total: usize = bins.iter().map(|b| b.0).sum();
+    for (k, (ok, n)) in bins.iter().enumerate() {
+        println!(
+            "offset {:.2}–{:.2} m / {:.1}–{:.1}°: {ok}/{n}",
+            k as f64 * 0.25,
+            (k + 1) as f64 * 0.25,
+            k as f64 * 3.75,
+            (k + 1) as f64 * 3.75
+        );
+    }
+    println!("success {total}/100");
+    assert!(total >= 95, "success {total}/100");
+}
+
+/// The same sweep on a simulated VLP-16 pair (two static scans 0.4 m and 5° apart, outdoor).
+#[test]
+fn simulated_pair_robustness_sweep() {
+    use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+    use rand::{Rng, SeedableRng};
+    let scan_from = |pose: Pose| {
+        let sim = Simulation::new(
+            World::outdoor(),
+            ScannerModel::new(ScannerKind::Vlp16),
+            Trajectory::stationary(pose),
+            OdometryModel::perfect(50.0),
+            7,
+        );
+        let frame = sim.frames(0.2).next().expect("one scan");
+        frame
+            .scan
+            .points
+            .iter()
+            .map(|p| p.position.cast::<f64>())
+            .collect::<Vec<_>>()
+    };
+    let a = Pose::translation(0.0, 0.0, 1.8);
+    let b = a * se3::exp(&egomap::math::Twist::new(
+        0.4,
+        0.1,
+        0.0,
+        0.0,
+        0.0,
+        5f64.to_radians(),
+    ));
+    let (target, source) = (scan_from(a), scan_from(b));
+    let reference = a.inverse() * b;
+    let config = pair_config(Method::SurfelGmm);
+    let grid = egomap::pipeline::target_surfels(&target, &config);
+    let registration = egomap::registration::Registration::new(
+        config.registration.clone(),
+        egomap::registration::ScanGeometry::of_map(&config.map).unbounded(),
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut bins = [(0usize, 0usize); 4];
+    for _ in 0..100 {
+        let s: f64 = rng.random();
+        let dir = |rng: &mut rand_chacha::ChaCha8Rng| {
+            Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            )
+            .normalize()
+        };
+        let (t, r) = (dir(&mut rng) * s, dir(&mut rng) * s * 15f64.to_radians());
+        let init = se3::exp(&egomap::math::Twist::new(t.x, t.y, t.z, r.x, r.y, r.z)) * reference;
+        let result = registration.register(&grid, &source, &init);
+        let (dt, dr) = se3::magnitude(&(reference.inverse() * result.world_from_sensor));
+        let bin = ((s * 4.0) as usize).min(3);
+        bins[bin].1 += 1;
+        if dt <= 0.05 && dr.to_degrees() <= 0.5 {
+            bins[bin].0 += 1;
+        }
+    }
+    let total: usize = bins.iter().map(|b| b.0).sum();
+    for (k, (ok, n)) in bins.iter().enumerate() {
+        println!(
+            "sim offset {:.2}–{:.2} m / {:.1}–{:.1}°: {ok}/{n}",
+            k as f64 * 0.25,
+            (k + 1) as f64 * 0.25,
+            k as f64 * 3.75,
+            (k + 1) as f64 * 3.75
+        );
+    }
+    println!("sim success {total}/100");
+    assert!(total >= 95, "success {total}/100");
+}
