@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::map::MapConfig;
+use crate::server::ServerConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -15,6 +16,8 @@ use crate::map::MapConfig;
 pub struct Config {
     /// The multi-resolution map.
     pub map: MapConfig,
+    /// The Zenoh map server.
+    pub server: ServerConfig,
 }
 
 /// Why a configuration was rejected.
@@ -70,6 +73,7 @@ impl Config {
 
     /// Checks every section.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.map.validate()
+        self.map.validate()?;
+        self.server.validate()
     }
 }

@@ -8,6 +8,7 @@ pub mod config;
 pub mod map;
 pub mod math;
 pub mod scan;
+pub mod server;
 pub mod surfel;
 
 pub use config::{Config, ConfigError};

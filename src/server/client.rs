@@ -1,0 +1,241 @@
+//! A client of one robot's server: typed requests over Zenoh queriers. Used by `egomap query`,
+//! the tests and the benchmark; a template for other clients (see `examples/python_client.py`).
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use prost::{Message, Name};
+use zenoh::Session;
+use zenoh::qos::CongestionControl;
+use zenoh::query::{Querier, QueryTarget};
+
+use super::handlers::Request;
+use super::keys::{Endpoint, Keys};
+use crate::wire::proto;
+
+/// Why a request got no answer.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The server answered with an error.
+    #[error("server error ({code:?}): {message}")]
+    Server {
+        /// The kind of error.
+        code: proto::ErrorCode,
+        /// What the server says is wrong.
+        message: String,
+    },
+    /// No reply before the timeout (no server, or it is stuck).
+    #[error("no reply from {key} within {timeout_ms} ms")]
+    NoReply {
+        /// The key asked.
+        key: String,
+        /// The timeout.
+        timeout_ms: u128,
+    },
+    /// A server did not appear before the timeout.
+    #[error("no server answers on {prefix}/** after {timeout_ms} ms")]
+    NotFound {
+        /// The key prefix.
+        prefix: String,
+        /// How long it waited.
+        timeout_ms: u128,
+    },
+    /// The reply is not the expected protobuf message.
+    #[error("cannot decode the reply as {expected}: {message}")]
+    Decode {
+        /// The expected type.
+        expected: String,
+        /// The decoder's message.
+        message: String,
+    },
+    /// Zenoh failed.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn zenoh(e: zenoh::Error) -> ClientError {
+    ClientError::Zenoh(e.to_string())
+}
+
+/// A client of the server under one key prefix.
+pub struct Client {
+    keys: Keys,
+    queriers: HashMap<&'static str, Querier<'static>>,
+    timeout: Duration,
+}
+
+impl Client {
+    /// Declares one querier per queryable of the server under `prefix` on `session`.
+    pub async fn new(session: &Session, prefix: &str, timeout: Duration) -> Result<Self, ClientError> {
+        let keys = Keys::new(prefix);
+        let mut queriers = HashMap::new();
+        for endpoint in Endpoint::ALL {
+            let congestion = match endpoint {
+                Endpoint::Snapshot => CongestionControl::Block,
+                _ => CongestionControl::Drop,
+            };
+            let querier = session
+                .declare_querier(keys.endpoint(endpoint))
+                .target(QueryTarget::BestMatching)
+                .congestion_control(congestion)
+                .timeout(timeout)
+                .await
+                .map_err(zenoh)?;
+            queriers.insert(endpoint.suffix(), querier);
+        }
+        Ok(Self {
+            keys,
+            queriers,
+            timeout,
+        })
+    }
+
+    /// The server's key space.
+    pub fn keys(&self) -> &Keys {
+        &self.keys
+    }
+
+    /// Waits until every queryable of the server is routed to this client (a `get` issued right
+    /// after the server declared them can otherwise find no route yet).
+    pub async fn wait_for_server(&self, timeout: Duration) -> Result<(), ClientError> {
+        let deadline = Instant::now() + timeout;
+        for querier in self.queriers.values() {
+            while !querier.matching_status().await.map_err(zenoh)?.matching() {
+                if Instant::now() > deadline {
+                    return Err(ClientError::NotFound {
+                        prefix: self.keys.prefix.clone(),
+                        timeout_ms: timeout.as_millis(),
+                    });
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends `request` to `endpoint` and decodes the first reply as `M`.
+    pub async fn ask<M: Message + Name + Default>(
+        &self,
+        endpoint: Endpoint,
+        request: &Request,
+    ) -> Result<M, ClientError> {
+        let bytes = self.ask_raw(endpoint, request).await?;
+        M::decode(bytes.as_slice()).map_err(|e| ClientError::Decode {
+            expected: M::full_name(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Sends `request` to `endpoint` and returns the first reply's payload.
+    pub async fn ask_raw(&self, endpoint: Endpoint, request: &Request) -> Result<Vec<u8>, ClientError> {
+        let querier = &self.queriers[endpoint.suffix()];
+        let mut get = querier.get().parameters(request.params.as_str());
+        if let Some(payload) = &request.payload {
+            get = get.payload(payload.clone());
+            if let Some(schema) = &request.schema {
+                get = get.encoding(zenoh::bytes::Encoding::APPLICATION_PROTOBUF.with_schema(schema.clone()));
+            }
+        }
+        let replies = get.await.map_err(zenoh)?;
+        let no_reply = || ClientError::NoReply {
+            key: self.keys.endpoint(endpoint),
+            timeout_ms: self.timeout.as_millis(),
+        };
+        let reply = replies.recv_async().await.map_err(|_| no_reply())?;
+        match reply.result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(error) => Err(server_error(&error.payload().to_bytes())),
+        }
+    }
+
+    /// `query/nearest` for one point.
+    pub async fn nearest(&self, p: [f64; 3], radius_m: Option<f64>) -> Result<proto::NearestReply, ClientError> {
+        let mut params = point_params(["x", "y", "z"], p);
+        if let Some(r) = radius_m {
+            params.push_str(&format!(";radius={r}"));
+        }
+        self.ask(Endpoint::Nearest, &Request::params(params)).await
+    }
+
+    /// `query/occupancy` for one point.
+    pub async fn occupancy(&self, p: [f64; 3], level: Option<u32>) -> Result<proto::OccupancyReply, ClientError> {
+        let mut params = point_params(["x", "y", "z"], p);
+        if let Some(l) = level {
+            params.push_str(&format!(";level={l}"));
+        }
+        self.ask(Endpoint::Occupancy, &Request::params(params)).await
+    }
+
+    /// `query/box`.
+    pub async fn boxed(&self, min: [f64; 3], max: [f64; 3], level: Option<u32>) -> Result<proto::BoxReply, ClientError> {
+        let mut params = box_params(min, max);
+        if let Some(l) = level {
+            params.push_str(&format!(";level={l}"));
+        }
+        self.ask(Endpoint::Box, &Request::params(params)).await
+    }
+
+    /// `query/ray`.
+    pub async fn ray(&self, origin: [f64; 3], dir: [f64; 3], max_range_m: f64, unknown_occupied: bool) -> Result<proto::RayReply, ClientError> {
+        let unknown = if unknown_occupied { "occupied" } else { "free" };
+        let params = format!(
+            "{};{};max_range={max_range_m};unknown={unknown}",
+            point_params(["ox", "oy", "oz"], origin),
+            point_params(["dx", "dy", "dz"], dir)
+        );
+        self.ask(Endpoint::Ray, &Request::params(params)).await
+    }
+
+    /// `query/path`.
+    pub async fn path(&self, request: &proto::PathRequest) -> Result<proto::PathReply, ClientError> {
+        self.ask(Endpoint::Path, &Request::message(request)).await
+    }
+
+    /// `map/snapshot`.
+    pub async fn snapshot(&self, request: &proto::MapSnapshotRequest) -> Result<proto::MapSnapshot, ClientError> {
+        self.ask(Endpoint::Snapshot, &Request::message(request)).await
+    }
+
+    /// `status`.
+    pub async fn status(&self) -> Result<proto::Status, ClientError> {
+        self.ask(Endpoint::Status, &Request::default()).await
+    }
+
+    /// `control/reset`.
+    pub async fn reset(&self) -> Result<proto::ControlReply, ClientError> {
+        self.ask(Endpoint::Reset, &Request::default()).await
+    }
+
+    /// `control/clear` of a box.
+    pub async fn clear(&self, min: [f64; 3], max: [f64; 3]) -> Result<proto::ControlReply, ClientError> {
+        self.ask(Endpoint::Clear, &Request::params(box_params(min, max))).await
+    }
+}
+
+/// The error an error reply carries (or a decode error when it is not an `egomap.v1.Error`).
+pub fn server_error(payload: &[u8]) -> ClientError {
+    match proto::Error::decode(payload) {
+        Ok(e) => ClientError::Server {
+            code: e.code(),
+            message: e.message,
+        },
+        Err(e) => ClientError::Decode {
+            expected: proto::Error::full_name(),
+            message: e.to_string(),
+        },
+    }
+}
+
+/// `x=..;y=..;z=..` with the given names.
+pub fn point_params(names: [&str; 3], p: [f64; 3]) -> String {
+    format!("{}={};{}={};{}={}", names[0], p[0], names[1], p[1], names[2], p[2])
+}
+
+/// `min_x=..;..;max_z=..`.
+pub fn box_params(min: [f64; 3], max: [f64; 3]) -> String {
+    format!(
+        "{};{}",
+        point_params(["min_x", "min_y", "min_z"], min),
+        point_params(["max_x", "max_y", "max_z"], max)
+    )
+}

@@ -1,0 +1,104 @@
+//! The Zenoh map server over real Zenoh sessions on unix sockets in a temp dir (multicast
+//! scouting off everywhere), with a timeout on every await.
+
+mod bad_input;
+mod distribution;
+mod process;
+mod python;
+mod queries;
+
+use std::future::Future;
+use std::path::Path;
+use std::time::Duration;
+
+use egomap::server::client::Client;
+use egomap::server::{Mapper, ServerConfig, ServerReport};
+use tokio::sync::oneshot;
+
+/// Every await in these tests is bounded by this.
+pub const TIMEOUT: Duration = Duration::from_secs(20);
+
+/// `fut`, or a panic naming `what` after [`TIMEOUT`].
+pub async fn within<T>(what: &str, fut: impl Future<Output = T>) -> T {
+    match tokio::time::timeout(TIMEOUT, fut).await {
+        Ok(value) => value,
+        Err(_) => panic!("timed out after {TIMEOUT:?}: {what}"),
+    }
+}
+
+/// A unix-socket endpoint in `dir`.
+pub fn socket(dir: &Path, name: &str) -> String {
+    format!("unixsock-stream/{}", dir.join(format!("{name}.sock")).display())
+}
+
+/// A Zenoh config: `mode`, listening on `listen`, connecting to `connect`, multicast off.
+pub fn zenoh_config(mode: &str, listen: &[String], connect: &[String]) -> zenoh::Config {
+    let json = serde_json::json!({
+        "mode": mode,
+        "listen": {"endpoints": listen},
+        "connect": {"endpoints": connect},
+        "scouting": {"multicast": {"enabled": false}},
+    });
+    zenoh::Config::from_json5(&json.to_string()).expect("valid zenoh config")
+}
+
+/// Opens a session.
+pub async fn open(config: zenoh::Config) -> zenoh::Session {
+    within("open a zenoh session", zenoh::open(config))
+        .await
+        .expect("zenoh session")
+}
+
+/// A server running in this process.
+pub struct Running {
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<Result<ServerReport, egomap::server::ServerError>>,
+}
+
+impl Running {
+    /// Starts `mapper` under `config` on `session`.
+    pub fn start<M: Mapper>(session: zenoh::Session, config: ServerConfig, mapper: M) -> Self {
+        let (stop, stopped) = oneshot::channel::<()>();
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        let task = tokio::spawn(egomap::server::run(session, config, mapper, shutdown));
+        Self {
+            stop: Some(stop),
+            task,
+        }
+    }
+
+    /// Stops the server and returns its report.
+    pub async fn stop(mut self) -> ServerReport {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        within("server stops", &mut self.task)
+            .await
+            .expect("server task")
+            .expect("server result")
+    }
+}
+
+/// A server config for `robot` with a fast status.
+pub fn server_config(robot: &str) -> ServerConfig {
+    ServerConfig {
+        robot: robot.into(),
+        status_period_secs: 0.2,
+        queue_capacity: 64,
+        ..ServerConfig::default()
+    }
+}
+
+/// A client session connected to `endpoint` and a client of `prefix`, once the server answers.
+pub async fn client(endpoint: &str, prefix: &str) -> (zenoh::Session, Client) {
+    let session = open(zenoh_config("peer", &[], &[endpoint.to_owned()])).await;
+    let client = within("declare queriers", Client::new(&session, prefix, TIMEOUT))
+        .await
+        .expect("client");
+    within("server appears", client.wait_for_server(TIMEOUT))
+        .await
+        .expect("server found");
+    (session, client)
+}
