@@ -9,6 +9,7 @@ pub mod map;
 pub mod math;
 pub mod scan;
 pub mod surfel;
+pub mod wire;
 
 pub use config::{Config, ConfigError};
 pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};

@@ -1,3 +1,4 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
 mod support;
+mod wire;
