@@ -5,6 +5,7 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+pub mod io;
 pub mod map;
 pub mod math;
 pub mod scan;
