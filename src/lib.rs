@@ -5,11 +5,13 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+pub mod io;
 pub mod map;
 pub mod math;
 pub mod scan;
 pub mod server;
 pub mod surfel;
+pub mod wire;
 
 pub use config::{Config, ConfigError};
 pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};
