@@ -8,6 +8,8 @@ pub mod config;
 pub mod io;
 pub mod map;
 pub mod math;
+pub mod pipeline;
+pub mod registration;
 pub mod scan;
 pub mod server;
 pub mod surfel;
