@@ -113,9 +113,15 @@ enum QueryKind {
 }
 
 /// Opens a Zenoh session from a JSON5 file, with endpoint overrides.
-pub async fn open_session(path: &Path, listen: &[String], connect: &[String]) -> Result<zenoh::Session> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut config = zenoh::Config::from_json5(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+pub async fn open_session(
+    path: &Path,
+    listen: &[String],
+    connect: &[String],
+) -> Result<zenoh::Session> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut config =
+        zenoh::Config::from_json5(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if !listen.is_empty() {
         config
             .insert_json5("listen/endpoints", &serde_json::to_string(listen)?)
@@ -126,7 +132,9 @@ pub async fn open_session(path: &Path, listen: &[String], connect: &[String]) ->
             .insert_json5("connect/endpoints", &serde_json::to_string(connect)?)
             .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
     }
-    zenoh::open(config).await.map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
+    zenoh::open(config)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
 }
 
 /// `egomap serve`.
@@ -139,10 +147,12 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         config.server.robot = robot;
     }
     config.validate()?;
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async {
         let session = open_session(&args.zenoh, &args.listen, &args.connect).await?;
-        let mapper = egomap::server::PipelineMapper::new(&config)?;
+        let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
         eprintln!("egomap serve: {} (Ctrl-C to stop)", config.server.key_prefix());
         let shutdown = async {
             let _ = tokio::signal::ctrl_c().await;
@@ -160,7 +170,9 @@ pub fn serve(args: ServeArgs) -> Result<()> {
 
 /// `egomap query`.
 pub fn query(args: QueryArgs) -> Result<()> {
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async {
         let session = open_session(&args.zenoh, &[], &args.connect).await?;
         let timeout = Duration::from_secs_f64(args.timeout);
@@ -176,14 +188,31 @@ pub fn query(args: QueryArgs) -> Result<()> {
 async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
     use crate::server_output as out;
     Ok(match what {
-        QueryKind::Nearest { point, radius } => out::nearest(&client.nearest(xyz(point)?, *radius).await?, json),
-        QueryKind::Occupancy { point, level } => out::occupancy(&client.occupancy(xyz(point)?, *level).await?, json),
+        QueryKind::Nearest { point, radius } => {
+            out::nearest(&client.nearest(xyz(point)?, *radius).await?, json)
+        }
+        QueryKind::Occupancy { point, level } => {
+            out::occupancy(&client.occupancy(xyz(point)?, *level).await?, json)
+        }
         QueryKind::Box { corners, level } => {
-            let reply = client.boxed(xyz(&corners[..3])?, xyz(&corners[3..])?, *level).await?;
+            let reply = client
+                .boxed(xyz(&corners[..3])?, xyz(&corners[3..])?, *level)
+                .await?;
             out::boxed(&reply, json)
         }
-        QueryKind::Ray { ray, max_range, unknown_occupied } => {
-            let reply = client.ray(xyz(&ray[..3])?, xyz(&ray[3..])?, *max_range, *unknown_occupied).await?;
+        QueryKind::Ray {
+            ray,
+            max_range,
+            unknown_occupied,
+        } => {
+            let reply = client
+                .ray(
+                    xyz(&ray[..3])?,
+                    xyz(&ray[3..])?,
+                    *max_range,
+                    *unknown_occupied,
+                )
+                .await?;
             out::ray(&reply, json)
         }
         QueryKind::Path { waypoints, radius } => {

@@ -34,13 +34,22 @@ fn render(value: Value, text: String, as_json: bool) -> String {
 pub fn nearest(reply: &proto::NearestReply, as_json: bool) -> String {
     let r = reply.result.clone().unwrap_or_default();
     let text = if r.found {
-        format!("nearest obstacle {} at {:.3} m (level {})", fmt3(&r.point), r.distance_m, r.level)
+        format!(
+            "nearest obstacle {} at {:.3} m (level {})",
+            fmt3(&r.point),
+            r.distance_m,
+            r.level
+        )
     } else {
         "no obstacle within the radius".to_owned()
     };
     let value = json!({"state": state(&reply.state), "found": r.found, "point": v3(&r.point),
         "distance_m": r.distance_m, "level": r.level});
-    render(value, format!("{text}\n{}", state_line(&reply.state)), as_json)
+    render(
+        value,
+        format!("{text}\n{}", state_line(&reply.state)),
+        as_json,
+    )
 }
 
 /// `query occupancy`.
@@ -54,7 +63,11 @@ pub fn occupancy(reply: &proto::OccupancyReply, as_json: bool) -> String {
     );
     let value = json!({"state": state(&reply.state), "cell_state": cell_state, "log_odds": r.log_odds,
         "level": r.level, "index": [i.x, i.y, i.z], "inside_map": r.inside_map});
-    render(value, format!("{text}\n{}", state_line(&reply.state)), as_json)
+    render(
+        value,
+        format!("{text}\n{}", state_line(&reply.state)),
+        as_json,
+    )
 }
 
 /// `query box`.
@@ -68,30 +81,51 @@ pub fn boxed(reply: &proto::BoxReply, as_json: bool) -> String {
     let mut text = format!(
         "{} occupied cells{}",
         reply.occupied.len(),
-        if reply.truncated { " (truncated at the server's limit)" } else { "" }
+        if reply.truncated {
+            " (truncated at the server's limit)"
+        } else {
+            ""
+        }
     );
     for (c, level) in reply.occupied.iter().zip(&reply.levels).take(20) {
-        text.push_str(&format!("\n  level {level} centre {} log-odds {:.2}", fmt3(&c.center), c.log_odds));
+        text.push_str(&format!(
+            "\n  level {level} centre {} log-odds {:.2}",
+            fmt3(&c.center),
+            c.log_odds
+        ));
     }
     if reply.occupied.len() > 20 {
         text.push_str("\n  ...");
     }
     let value = json!({"state": state(&reply.state), "any_occupied": reply.any_occupied,
         "truncated": reply.truncated, "occupied": cells});
-    render(value, format!("{text}\n{}", state_line(&reply.state)), as_json)
+    render(
+        value,
+        format!("{text}\n{}", state_line(&reply.state)),
+        as_json,
+    )
 }
 
 /// `query ray`.
 pub fn ray(reply: &proto::RayReply, as_json: bool) -> String {
     let r = reply.result.clone().unwrap_or_default();
     let text = if r.hit {
-        format!("hit at {:.3} m, point {} (level {})", r.distance_m, fmt3(&r.point), r.level)
+        format!(
+            "hit at {:.3} m, point {} (level {})",
+            r.distance_m,
+            fmt3(&r.point),
+            r.level
+        )
     } else {
         "no obstacle within the range".to_owned()
     };
     let value = json!({"state": state(&reply.state), "hit": r.hit, "distance_m": r.distance_m,
         "point": v3(&r.point), "level": r.level});
-    render(value, format!("{text}\n{}", state_line(&reply.state)), as_json)
+    render(
+        value,
+        format!("{text}\n{}", state_line(&reply.state)),
+        as_json,
+    )
 }
 
 /// `query path`.
@@ -110,7 +144,11 @@ pub fn path(reply: &proto::PathReply, as_json: bool) -> String {
     let value = json!({"state": state(&reply.state), "free": reply.free, "segment": reply.segment,
         "distance_along_m": reply.distance_along_m, "path_point": v3(&reply.path_point),
         "obstacle": v3(&reply.obstacle)});
-    render(value, format!("{text}\n{}", state_line(&reply.state)), as_json)
+    render(
+        value,
+        format!("{text}\n{}", state_line(&reply.state)),
+        as_json,
+    )
 }
 
 /// `query snapshot`.
@@ -134,7 +172,11 @@ pub fn snapshot(snap: &proto::MapSnapshot, as_json: bool) -> String {
             l.occupied.len()
         ));
     }
-    render(json!({"state": state(&snap.state), "levels": levels}), format!("{text}{}", state_line(&snap.state)), as_json)
+    render(
+        json!({"state": state(&snap.state), "levels": levels}),
+        format!("{text}{}", state_line(&snap.state)),
+        as_json,
+    )
 }
 
 /// `query status`.

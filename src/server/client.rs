@@ -66,18 +66,20 @@ pub struct Client {
 
 impl Client {
     /// Declares one querier per queryable of the server under `prefix` on `session`.
-    pub async fn new(session: &Session, prefix: &str, timeout: Duration) -> Result<Self, ClientError> {
+    pub async fn new(
+        session: &Session,
+        prefix: &str,
+        timeout: Duration,
+    ) -> Result<Self, ClientError> {
         let keys = Keys::new(prefix);
         let mut queriers = HashMap::new();
         for endpoint in Endpoint::ALL {
-            let congestion = match endpoint {
-                Endpoint::Snapshot => CongestionControl::Block,
-                _ => CongestionControl::Drop,
-            };
+            // Block, not Drop: a large request (a long path, a batch) or a snapshot reply must
+            // not vanish under congestion.
             let querier = session
                 .declare_querier(keys.endpoint(endpoint))
                 .target(QueryTarget::BestMatching)
-                .congestion_control(congestion)
+                .congestion_control(CongestionControl::Block)
                 .timeout(timeout)
                 .await
                 .map_err(zenoh)?;
@@ -127,13 +129,19 @@ impl Client {
     }
 
     /// Sends `request` to `endpoint` and returns the first reply's payload.
-    pub async fn ask_raw(&self, endpoint: Endpoint, request: &Request) -> Result<Vec<u8>, ClientError> {
+    pub async fn ask_raw(
+        &self,
+        endpoint: Endpoint,
+        request: &Request,
+    ) -> Result<Vec<u8>, ClientError> {
         let querier = &self.queriers[endpoint.suffix()];
         let mut get = querier.get().parameters(request.params.as_str());
         if let Some(payload) = &request.payload {
             get = get.payload(payload.clone());
             if let Some(schema) = &request.schema {
-                get = get.encoding(zenoh::bytes::Encoding::APPLICATION_PROTOBUF.with_schema(schema.clone()));
+                get = get.encoding(
+                    zenoh::bytes::Encoding::APPLICATION_PROTOBUF.with_schema(schema.clone()),
+                );
             }
         }
         let replies = get.await.map_err(zenoh)?;
@@ -149,7 +157,11 @@ impl Client {
     }
 
     /// `query/nearest` for one point.
-    pub async fn nearest(&self, p: [f64; 3], radius_m: Option<f64>) -> Result<proto::NearestReply, ClientError> {
+    pub async fn nearest(
+        &self,
+        p: [f64; 3],
+        radius_m: Option<f64>,
+    ) -> Result<proto::NearestReply, ClientError> {
         let mut params = point_params(["x", "y", "z"], p);
         if let Some(r) = radius_m {
             params.push_str(&format!(";radius={r}"));
@@ -158,16 +170,26 @@ impl Client {
     }
 
     /// `query/occupancy` for one point.
-    pub async fn occupancy(&self, p: [f64; 3], level: Option<u32>) -> Result<proto::OccupancyReply, ClientError> {
+    pub async fn occupancy(
+        &self,
+        p: [f64; 3],
+        level: Option<u32>,
+    ) -> Result<proto::OccupancyReply, ClientError> {
         let mut params = point_params(["x", "y", "z"], p);
         if let Some(l) = level {
             params.push_str(&format!(";level={l}"));
         }
-        self.ask(Endpoint::Occupancy, &Request::params(params)).await
+        self.ask(Endpoint::Occupancy, &Request::params(params))
+            .await
     }
 
     /// `query/box`.
-    pub async fn boxed(&self, min: [f64; 3], max: [f64; 3], level: Option<u32>) -> Result<proto::BoxReply, ClientError> {
+    pub async fn boxed(
+        &self,
+        min: [f64; 3],
+        max: [f64; 3],
+        level: Option<u32>,
+    ) -> Result<proto::BoxReply, ClientError> {
         let mut params = box_params(min, max);
         if let Some(l) = level {
             params.push_str(&format!(";level={l}"));
@@ -176,7 +198,13 @@ impl Client {
     }
 
     /// `query/ray`.
-    pub async fn ray(&self, origin: [f64; 3], dir: [f64; 3], max_range_m: f64, unknown_occupied: bool) -> Result<proto::RayReply, ClientError> {
+    pub async fn ray(
+        &self,
+        origin: [f64; 3],
+        dir: [f64; 3],
+        max_range_m: f64,
+        unknown_occupied: bool,
+    ) -> Result<proto::RayReply, ClientError> {
         let unknown = if unknown_occupied { "occupied" } else { "free" };
         let params = format!(
             "{};{};max_range={max_range_m};unknown={unknown}",
@@ -187,13 +215,20 @@ impl Client {
     }
 
     /// `query/path`.
-    pub async fn path(&self, request: &proto::PathRequest) -> Result<proto::PathReply, ClientError> {
+    pub async fn path(
+        &self,
+        request: &proto::PathRequest,
+    ) -> Result<proto::PathReply, ClientError> {
         self.ask(Endpoint::Path, &Request::message(request)).await
     }
 
     /// `map/snapshot`.
-    pub async fn snapshot(&self, request: &proto::MapSnapshotRequest) -> Result<proto::MapSnapshot, ClientError> {
-        self.ask(Endpoint::Snapshot, &Request::message(request)).await
+    pub async fn snapshot(
+        &self,
+        request: &proto::MapSnapshotRequest,
+    ) -> Result<proto::MapSnapshot, ClientError> {
+        self.ask(Endpoint::Snapshot, &Request::message(request))
+            .await
     }
 
     /// `status`.
@@ -207,8 +242,13 @@ impl Client {
     }
 
     /// `control/clear` of a box.
-    pub async fn clear(&self, min: [f64; 3], max: [f64; 3]) -> Result<proto::ControlReply, ClientError> {
-        self.ask(Endpoint::Clear, &Request::params(box_params(min, max))).await
+    pub async fn clear(
+        &self,
+        min: [f64; 3],
+        max: [f64; 3],
+    ) -> Result<proto::ControlReply, ClientError> {
+        self.ask(Endpoint::Clear, &Request::params(box_params(min, max)))
+            .await
     }
 }
 
@@ -228,7 +268,10 @@ pub fn server_error(payload: &[u8]) -> ClientError {
 
 /// `x=..;y=..;z=..` with the given names.
 pub fn point_params(names: [&str; 3], p: [f64; 3]) -> String {
-    format!("{}={};{}={};{}={}", names[0], p[0], names[1], p[1], names[2], p[2])
+    format!(
+        "{}={};{}={};{}={}",
+        names[0], p[0], names[1], p[1], names[2], p[2]
+    )
 }
 
 /// `min_x=..;..;max_z=..`.

@@ -93,7 +93,9 @@ impl ServerConfig {
             ));
         }
         if let Some(prefix) = &self.prefix {
-            let chunks_ok = prefix.split('/').all(|c| !c.is_empty() && c.chars().all(is_key_chunk_char));
+            let chunks_ok = prefix
+                .split('/')
+                .all(|c| !c.is_empty() && c.chars().all(is_key_chunk_char));
             if !chunks_ok {
                 return Err(ConfigError::invalid(
                     "server.prefix",
@@ -105,7 +107,10 @@ impl ServerConfig {
         positive("server.odom_capacity", self.odom_capacity)?;
         positive("server.max_points_per_scan", self.max_points_per_scan)?;
         if !(self.status_period_secs.is_finite() && self.status_period_secs > 0.0) {
-            return Err(ConfigError::invalid("server.status_period_secs", "must be > 0"));
+            return Err(ConfigError::invalid(
+                "server.status_period_secs",
+                "must be > 0",
+            ));
         }
         self.limits.validate()
     }
@@ -119,7 +124,10 @@ impl QueryLimits {
         positive("server.limits.max_box_results", self.max_box_results)?;
         positive("server.limits.max_snapshot_bytes", self.max_snapshot_bytes)?;
         for (key, value) in [
-            ("server.limits.max_nearest_radius_m", self.max_nearest_radius_m),
+            (
+                "server.limits.max_nearest_radius_m",
+                self.max_nearest_radius_m,
+            ),
             ("server.limits.max_ray_range_m", self.max_ray_range_m),
             ("server.limits.max_box_edge_m", self.max_box_edge_m),
         ] {

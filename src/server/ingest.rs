@@ -1,5 +1,7 @@
 //! The mapping thread: takes scans from the bounded queue, runs the pipeline, publishes the pose,
-//! the delta and a new immutable map state; also executes control commands, which change the map.
+//! the delta and a new immutable map state. It also answers the requests that need the whole map
+//! (control commands, which change it, and snapshots, which read its points and surfels), between
+//! two scans, so they see a consistent state.
 
 use std::sync::Arc;
 use std::sync::mpsc::Receiver;
@@ -10,7 +12,7 @@ use zenoh::Wait;
 use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
 
-use super::handlers::{self, Encoded};
+use super::handlers::{self, Encoded, OccupiedIndex};
 use super::keys::Endpoint;
 use super::mapper::Mapper;
 use super::queue::Popped;
@@ -26,8 +28,8 @@ pub(crate) struct Inbound {
     pub(crate) received: Instant,
 }
 
-/// A control request, answered by the mapping thread (the only writer of the map).
-pub(crate) struct ControlJob {
+/// A request for the mapping thread (control, snapshot).
+pub(crate) struct MapJob {
     pub(crate) endpoint: Endpoint,
     pub(crate) key: String,
     pub(crate) query: Query,
@@ -39,75 +41,43 @@ pub(crate) struct Outputs {
     pub(crate) delta: Publisher<'static>,
 }
 
+/// The mapping thread's own state.
+struct Mapping<M> {
+    mapper: M,
+    shared: Arc<Shared>,
+    outputs: Outputs,
+    id: StateId,
+    occupied: OccupiedIndex,
+}
+
 /// Runs until the queue is closed.
 pub(crate) fn mapping_loop<M: Mapper>(
-    mut mapper: M,
+    mapper: M,
     shared: Arc<Shared>,
-    controls: Receiver<ControlJob>,
+    jobs: Receiver<MapJob>,
     outputs: Outputs,
 ) {
-    let mut id = StateId::default();
+    let mut m = Mapping {
+        mapper,
+        shared,
+        outputs,
+        id: StateId::default(),
+        occupied: OccupiedIndex::new(),
+    };
     loop {
-        while let Ok(job) = controls.try_recv() {
-            control(&mut mapper, &shared, &mut id, job);
+        while let Ok(job) = jobs.try_recv() {
+            m.job(job);
         }
-        match shared.queue.pop_timeout(Duration::from_millis(5)) {
-            Popped::Item(inbound) => ingest(&mut mapper, &shared, &mut id, &outputs, inbound),
+        match m.shared.queue.pop_timeout(Duration::from_millis(2)) {
+            Popped::Item(inbound) => m.ingest(inbound),
             Popped::Timeout => {}
             Popped::Closed => break,
         }
     }
 }
 
-fn ingest<M: Mapper>(
-    mapper: &mut M,
-    shared: &Shared,
-    id: &mut StateId,
-    outputs: &Outputs,
-    inbound: Inbound,
-) {
-    let started = Instant::now();
-    let queue_wait_ms = ms(started - inbound.received);
-    let scan = match decode_scan(&inbound.payload, shared.config.max_points_per_scan) {
-        Ok(scan) => scan,
-        Err(message) => {
-            Counters::bump(&shared.counters.messages_malformed);
-            tracing::warn!("scan rejected: {message}");
-            return;
-        }
-    };
-    let odom = shared.odom_samples();
-    let result = mapper.process(&scan, &odom);
-    let registration_ms = ms(started.elapsed());
-    Counters::bump(&shared.counters.scans_processed);
-    let mut pose = match result {
-        Ok(pose) => pose,
-        Err(message) => {
-            Counters::bump(&shared.counters.scans_failed);
-            tracing::warn!("scan {} failed: {message}", scan.seq);
-            return;
-        }
-    };
-    *id = StateId {
-        scan_seq: scan.seq,
-        stamp_secs: scan.stamp_secs,
-        scans_integrated: id.scans_integrated + 1,
-    };
-    publish_state(mapper, shared, *id);
-    let timings = pose.timings.get_or_insert_with(Default::default);
-    timings.queue_wait_ms = queue_wait_ms;
-    let total_ms = ms(started.elapsed());
-    shared.scan_time.record(total_ms);
-    shared.registration_time.record(registration_ms);
-    if let Err(e) = outputs.pose.put(pose.encode_to_vec()).wait() {
-        tracing::warn!("cannot publish pose: {e}");
-    }
-    if shared.config.publish_deltas {
-        let delta = handlers::delta(&shared.state.load(), id);
-        if let Err(e) = outputs.delta.put(delta.encode_to_vec()).wait() {
-            tracing::warn!("cannot publish delta: {e}");
-        }
-    }
+fn ms(duration: Duration) -> f64 {
+    duration.as_secs_f64() * 1e3
 }
 
 fn decode_scan(payload: &[u8], max_points: usize) -> Result<crate::scan::Scan, String> {
@@ -116,34 +86,105 @@ fn decode_scan(payload: &[u8], max_points: usize) -> Result<crate::scan::Scan, S
     wire::scan_from_proto(&msg, &limits).map_err(|e| e.to_string())
 }
 
-fn publish_state<M: Mapper>(mapper: &M, shared: &Shared, id: StateId) {
-    shared.state.store(Published {
-        id,
-        view: mapper.view(),
-        world_from_sensor: mapper.world_from_sensor(),
-    });
-    shared.set_map_bytes(mapper.memory_bytes());
-}
-
-fn control<M: Mapper>(mapper: &mut M, shared: &Shared, id: &mut StateId, job: ControlJob) {
-    let request = request(&job.query);
-    let done = handlers::control(mapper, job.endpoint, &shared.config.limits, &request);
-    if let Ok(done) = &done {
-        if done.reset {
-            *id = StateId::default();
+impl<M: Mapper> Mapping<M> {
+    fn ingest(&mut self, inbound: Inbound) {
+        let started = Instant::now();
+        let queue_wait_ms = ms(started - inbound.received);
+        let shared = self.shared.clone();
+        let scan = match decode_scan(&inbound.payload, shared.config.max_points_per_scan) {
+            Ok(scan) => scan,
+            Err(message) => {
+                Counters::bump(&shared.counters.messages_malformed);
+                tracing::warn!("scan rejected: {message}");
+                return;
+            }
+        };
+        let odom = shared.odom_samples();
+        let result = self.mapper.process(&scan, &odom);
+        let registration_ms = ms(started.elapsed());
+        Counters::bump(&shared.counters.scans_processed);
+        let mut pose = match result {
+            Ok(pose) => pose,
+            Err(message) => {
+                Counters::bump(&shared.counters.scans_failed);
+                tracing::warn!("scan {} failed: {message}", scan.seq);
+                return;
+            }
+        };
+        let before = self.id;
+        self.id = StateId {
+            scan_seq: scan.seq,
+            stamp_secs: scan.stamp_secs,
+            scans_integrated: before.scans_integrated + 1,
+        };
+        self.publish_state();
+        let timings = pose.timings.get_or_insert_with(Default::default);
+        timings.queue_wait_ms = queue_wait_ms;
+        shared.scan_time.record(ms(started.elapsed()));
+        shared.registration_time.record(registration_ms);
+        if let Err(e) = self.outputs.pose.put(pose.encode_to_vec()).wait() {
+            tracing::warn!("cannot publish pose: {e}");
         }
-        publish_state(mapper, shared, *id);
+        if shared.config.publish_deltas {
+            self.publish_delta(before);
+        }
     }
-    let answer = done.map(|done| {
-        Encoded::of(&proto::ControlReply {
-            state: Some((*id).into()),
+
+    fn publish_delta(&mut self, before: StateId) {
+        let (delta, now) = handlers::delta(self.mapper.map(), &self.occupied, before, self.id);
+        self.occupied = now;
+        if let Err(e) = self.outputs.delta.put(delta.encode_to_vec()).wait() {
+            tracing::warn!("cannot publish delta: {e}");
+        }
+    }
+
+    fn publish_state(&self) {
+        let map = self.mapper.map();
+        self.shared.state.store(Published {
+            id: self.id,
+            view: map.view(),
+            world_from_sensor: self.mapper.world_from_sensor(),
+            cell_sizes: (0..map.num_levels()).map(|l| map.cell_size(l)).collect(),
+        });
+        self.shared.set_map_bytes(map.memory_bytes());
+    }
+
+    fn job(&mut self, job: MapJob) {
+        let request = request(&job.query);
+        let limits = &self.shared.config.limits;
+        let answer = match job.endpoint {
+            Endpoint::Snapshot => requests_snapshot(&request, limits).and_then(|q| {
+                let pose = self.mapper.world_from_sensor();
+                handlers::answer_snapshot(self.mapper.map(), self.id, &pose, limits, &q)
+            }),
+            _ => self.control(job.endpoint, &request),
+        };
+        reply::send(&job.query, &job.key, &self.shared, answer);
+    }
+
+    fn control(
+        &mut self,
+        endpoint: Endpoint,
+        request: &handlers::Request,
+    ) -> Result<Encoded, super::RequestError> {
+        let limits = self.shared.config.limits.clone();
+        let done = handlers::control(&mut self.mapper, endpoint, &limits, request)?;
+        if done.reset {
+            self.id = StateId::default();
+            self.occupied.clear();
+        }
+        self.publish_state();
+        Ok(Encoded::of(&proto::ControlReply {
+            state: Some(self.id.into()),
             cells_cleared: done.cells_cleared as u64,
             message: done.message,
-        })
-    });
-    reply::send(&job.query, &job.key, shared, answer);
+        }))
+    }
 }
 
-fn ms(duration: Duration) -> f64 {
-    duration.as_secs_f64() * 1e3
+fn requests_snapshot(
+    request: &handlers::Request,
+    limits: &super::QueryLimits,
+) -> Result<handlers::parse::SnapshotQuery, super::RequestError> {
+    handlers::requests::snapshot(request, limits).map(|parsed| parsed.query)
 }

@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 
-use crate::map::MapView;
+use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::scan::{OdomSample, Scan};
 use crate::wire::proto;
@@ -14,8 +14,8 @@ pub trait Mapper: Send + 'static {
     /// The error is a message for a person; the scan then counts as failed.
     fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<proto::PoseEstimate, String>;
 
-    /// The map now, as an immutable view (`Send + Sync`).
-    fn view(&self) -> MapView;
+    /// The map.
+    fn map(&self) -> &MultiResMap;
 
     /// The sensor pose after the last processed scan (identity before the first).
     fn world_from_sensor(&self) -> Pose;
@@ -23,10 +23,6 @@ pub trait Mapper: Send + 'static {
     /// Empties the map and restarts the trajectory at the next scan.
     fn reset(&mut self);
 
-    /// Empties the cells inside the box `[min, max]` (world frame) on `level` or every level;
-    /// returns how many cells were emptied.
-    fn clear_box(&mut self, min: Vector3<f64>, max: Vector3<f64>, level: Option<usize>) -> usize;
-
-    /// Bytes held by the map (estimate).
-    fn memory_bytes(&self) -> usize;
+    /// Empties the cells inside the box `[min, max]` (world frame) on every level.
+    fn clear_box(&mut self, min: &Vector3<f64>, max: &Vector3<f64>);
 }

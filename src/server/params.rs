@@ -122,7 +122,11 @@ impl<'a> Params<'a> {
 
     /// A required point from three parameters, e.g. `x`, `y`, `z`.
     pub fn point(&self, names: [&str; 3]) -> Result<[f64; 3], RequestError> {
-        Ok([self.f64(names[0])?, self.f64(names[1])?, self.f64(names[2])?])
+        Ok([
+            self.f64(names[0])?,
+            self.f64(names[1])?,
+            self.f64(names[2])?,
+        ])
     }
 }
 
@@ -142,7 +146,10 @@ mod tests {
     fn missing_non_numeric_and_unknown_parameters_name_the_culprit() {
         let params = Params::parse("x=1;y=abc;zz=1;w=NaN");
         let missing = params.f64("z").unwrap_err();
-        assert!(missing.message.contains("missing parameter `z`"), "{missing}");
+        assert!(
+            missing.message.contains("missing parameter `z`"),
+            "{missing}"
+        );
         let not_number = params.f64("y").unwrap_err();
         assert!(not_number.message.contains("`y` = `abc`"), "{not_number}");
         let nan = params.f64("w").unwrap_err();

@@ -15,9 +15,10 @@ use zenoh::query::Query;
 
 use super::config::ServerConfig;
 use super::handlers::{self, Encoded, Request};
-use super::ingest::{ControlJob, Inbound, Outputs, mapping_loop};
+use super::ingest::{Inbound, MapJob, Outputs, mapping_loop};
 use super::keys::{Endpoint, Keys};
 use super::mapper::Mapper;
+use super::params::{ErrorKind, RequestError};
 use super::queue::LatestQueue;
 use super::reply::{self, encoding_of};
 use super::state::{LatestState, Published, StateId};
@@ -151,11 +152,14 @@ pub async fn run<M: Mapper>(
 ) -> Result<ServerReport, ServerError> {
     config.validate()?;
     let keys = Keys::new(config.key_prefix());
+    let map = mapper.map();
     let first = Published {
         id: StateId::default(),
-        view: mapper.view(),
+        view: map.view(),
         world_from_sensor: mapper.world_from_sensor(),
+        cell_sizes: (0..map.num_levels()).map(|l| map.cell_size(l)).collect(),
     };
+    let map_bytes = map.memory_bytes() as u64;
     let shared = Arc::new(Shared {
         queue: LatestQueue::new(config.queue_capacity),
         scan_time: TimingWindow::new(100),
@@ -163,7 +167,7 @@ pub async fn run<M: Mapper>(
         counters: Counters::default(),
         state: LatestState::new(first),
         odom: Mutex::new(VecDeque::with_capacity(config.odom_capacity)),
-        map_bytes: AtomicU64::new(mapper.memory_bytes() as u64),
+        map_bytes: AtomicU64::new(map_bytes),
         started: Instant::now(),
         keys,
         config,
@@ -220,20 +224,20 @@ struct Declarations {
 async fn declare_all(
     session: &Session,
     shared: &Arc<Shared>,
-    control_tx: Sender<ControlJob>,
+    control_tx: Sender<MapJob>,
 ) -> Result<Declarations, ServerError> {
-    let subscribers = vec![scan_subscriber(session, shared).await?, odom_subscriber(session, shared).await?];
-    let runtime = tokio::runtime::Handle::current();
+    let subscribers = vec![
+        scan_subscriber(session, shared).await?,
+        odom_subscriber(session, shared).await?,
+    ];
     let mut queryables = Vec::new();
     for endpoint in Endpoint::ALL {
         let key = shared.keys.endpoint(endpoint);
         let shared = shared.clone();
         let control_tx = control_tx.clone();
-        let runtime = runtime.clone();
         let reply_key = key.clone();
-        let callback = move |query: Query| {
-            dispatch(endpoint, &reply_key, query, &shared, &control_tx, &runtime)
-        };
+        let callback =
+            move |query: Query| dispatch(endpoint, &reply_key, query, &shared, &control_tx);
         let queryable = session
             .declare_queryable(key.clone())
             .callback(callback)
@@ -253,36 +257,28 @@ async fn declare_all(
     })
 }
 
-/// Answers cheap queries inline (on the network thread: lowest latency), sends the snapshot to a
-/// blocking worker and control commands to the mapping thread, the only writer of the map.
+/// Answers obstacle queries inline from the latest map view (on the network thread: lowest
+/// latency, never waits for the mapper); sends control commands and snapshots, which need the
+/// whole map, to the mapping thread, the only owner of the map.
 fn dispatch(
     endpoint: Endpoint,
     key: &str,
     query: Query,
     shared: &Arc<Shared>,
-    control_tx: &Sender<ControlJob>,
-    runtime: &tokio::runtime::Handle,
+    control_tx: &Sender<MapJob>,
 ) {
     match endpoint {
-        Endpoint::Reset | Endpoint::Clear => {
-            let job = ControlJob {
+        Endpoint::Reset | Endpoint::Clear | Endpoint::Snapshot => {
+            let job = MapJob {
                 endpoint,
                 key: key.to_owned(),
                 query,
             };
             if let Err(refused) = control_tx.send(job) {
                 let job = refused.0;
-                let error = super::RequestError::new(super::ErrorKind::NotReady, "the server is stopping");
+                let error = RequestError::new(ErrorKind::NotReady, "the server is stopping");
                 reply::send(&job.query, &job.key, shared, Err(error));
             }
-        }
-        Endpoint::Snapshot => {
-            let shared = shared.clone();
-            let key = key.to_owned();
-            runtime.spawn_blocking(move || {
-                let answer = handlers::answer(endpoint, &shared.state.load(), &shared.config.limits, &request(&query));
-                reply::send(&query, &key, &shared, answer);
-            });
         }
         Endpoint::Schema => {
             let schema = Encoded {
@@ -296,7 +292,12 @@ fn dispatch(
             reply::send(&query, key, shared, answer);
         }
         _ => {
-            let answer = handlers::answer(endpoint, &shared.state.load(), &shared.config.limits, &request(&query));
+            let answer = handlers::answer(
+                endpoint,
+                &shared.state.load(),
+                &shared.config.limits,
+                &request(&query),
+            );
             reply::send(&query, key, shared, answer);
         }
     }
@@ -306,7 +307,8 @@ fn dispatch(
 pub(crate) fn request(query: &Query) -> Request {
     let schema = query.encoding().and_then(|encoding| {
         let text = encoding.to_string();
-        text.strip_prefix("application/protobuf;").map(str::to_owned)
+        text.strip_prefix("application/protobuf;")
+            .map(str::to_owned)
     });
     Request {
         params: query.parameters().as_str().to_owned(),
@@ -365,7 +367,8 @@ async fn status_loop(
     publisher: &zenoh::pubsub::Publisher<'static>,
     shutdown: impl Future<Output = ()>,
 ) {
-    let mut ticks = tokio::time::interval(Duration::from_secs_f64(shared.config.status_period_secs));
+    let mut ticks =
+        tokio::time::interval(Duration::from_secs_f64(shared.config.status_period_secs));
     ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(shutdown);
     loop {

@@ -29,6 +29,8 @@ pub struct Published {
     pub view: MapView,
     /// The sensor pose at that state.
     pub world_from_sensor: Pose,
+    /// Cell edge of each level (m).
+    pub cell_sizes: Vec<f64>,
 }
 
 /// The latest [`Published`] state, swapped atomically by the mapping thread.

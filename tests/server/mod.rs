@@ -7,7 +7,7 @@ mod process;
 mod python;
 mod queries;
 
-use std::future::Future;
+use std::future::IntoFuture;
 use std::path::Path;
 use std::time::Duration;
 
@@ -19,7 +19,7 @@ use tokio::sync::oneshot;
 pub const TIMEOUT: Duration = Duration::from_secs(20);
 
 /// `fut`, or a panic naming `what` after [`TIMEOUT`].
-pub async fn within<T>(what: &str, fut: impl Future<Output = T>) -> T {
+pub async fn within<T>(what: &str, fut: impl IntoFuture<Output = T>) -> T {
     match tokio::time::timeout(TIMEOUT, fut).await {
         Ok(value) => value,
         Err(_) => panic!("timed out after {TIMEOUT:?}: {what}"),
@@ -28,7 +28,10 @@ pub async fn within<T>(what: &str, fut: impl Future<Output = T>) -> T {
 
 /// A unix-socket endpoint in `dir`.
 pub fn socket(dir: &Path, name: &str) -> String {
-    format!("unixsock-stream/{}", dir.join(format!("{name}.sock")).display())
+    format!(
+        "unixsock-stream/{}",
+        dir.join(format!("{name}.sock")).display()
+    )
 }
 
 /// A Zenoh config: `mode`, listening on `listen`, connecting to `connect`, multicast off.
@@ -101,4 +104,76 @@ pub async fn client(endpoint: &str, prefix: &str) -> (zenoh::Session, Client) {
         .await
         .expect("server found");
     (session, client)
+}
+
+/// The server's mapper in these tests: the map at the odometry's poses (deterministic, so a
+/// reference instance in the test process holds the very same map).
+pub fn test_mapper() -> egomap::server::OdometryMapper {
+    egomap::server::OdometryMapper::new(egomap::map::MapConfig::default())
+        .expect("default map config")
+}
+
+/// A publisher on `<prefix>/scan` (blocking under congestion), once the server subscribes.
+pub async fn scan_publisher(
+    session: &zenoh::Session,
+    prefix: &str,
+) -> zenoh::pubsub::Publisher<'static> {
+    let publisher = within(
+        "declare scan publisher",
+        session
+            .declare_publisher(format!("{prefix}/scan"))
+            .congestion_control(zenoh::qos::CongestionControl::Block),
+    )
+    .await
+    .expect("publisher");
+    within("server subscribes to scans", async {
+        while !publisher
+            .matching_status()
+            .await
+            .expect("matching status")
+            .matching()
+        {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+    publisher
+}
+
+/// Polls `status` until `done` holds.
+pub async fn wait_for_status(
+    client: &Client,
+    done: impl Fn(&egomap::wire::proto::Status) -> bool,
+) -> egomap::wire::proto::Status {
+    within("status condition", async {
+        loop {
+            let status = client.status().await.expect("status");
+            if done(&status) {
+                return status;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await
+}
+
+/// A synthetic scan of a room seen from the origin: a wall at x = 4 m, a wall at y = -3 m and a
+/// floor at z = -1 m, points every 0.1 m, stamped `seq · 0.1` s.
+pub fn room_scan(seq: u64) -> egomap::Scan {
+    let mut points = Vec::new();
+    for i in 0..60 {
+        for j in 0..30 {
+            let (a, b) = (-3.0 + 0.1 * i as f32, -1.0 + 0.1 * j as f32);
+            points.push(nalgebra::Vector3::new(4.0, a, b));
+            points.push(nalgebra::Vector3::new(a, -3.0, b));
+        }
+        for j in 0..40 {
+            points.push(nalgebra::Vector3::new(
+                0.1 * j as f32,
+                -3.0 + 0.1 * i as f32,
+                -1.0,
+            ));
+        }
+    }
+    egomap::Scan::from_positions(seq, seq as f64 * 0.1, points)
 }

@@ -16,7 +16,7 @@ use crate::wire::proto;
 pub struct ControlDone {
     /// Whether the map and trajectory were reset.
     pub reset: bool,
-    /// Cells emptied.
+    /// Occupied cells emptied.
     pub cells_cleared: usize,
     /// What was done, for a person.
     pub message: String,
@@ -44,17 +44,22 @@ pub fn control<M: Mapper + ?Sized>(
         }
         Endpoint::Clear => {
             let query = requests::clear(request, limits)?;
-            let levels = mapper.view().num_levels();
-            if let Some(level) = query.level.filter(|&l| l >= levels) {
-                return Err(RequestError::invalid(format!(
-                    "level {level} does not exist: the map has levels 0..{levels}"
-                )));
+            if query.level.is_some() {
+                return Err(RequestError::invalid(
+                    "control/clear empties the box on every level; `level` is not supported",
+                ));
             }
-            let cleared = mapper.clear_box(query.aabb.min, query.aabb.max, query.level);
+            let (min, max) = (query.aabb.min, query.aabb.max);
+            let occupied = mapper
+                .map()
+                .view()
+                .obstacles_in_box(&min, &max, usize::MAX)
+                .len();
+            mapper.clear_box(&min, &max);
             Ok(ControlDone {
                 reset: false,
-                cells_cleared: cleared,
-                message: format!("cleared {cleared} cells"),
+                cells_cleared: occupied,
+                message: format!("emptied the box on every level ({occupied} occupied cells)"),
             })
         }
         _ => Err(RequestError::new(
@@ -66,6 +71,7 @@ pub fn control<M: Mapper + ?Sized>(
 
 /// Decodes an `egomap.v1.OdometrySample`.
 pub fn decode_odom(payload: &[u8]) -> Result<OdomSample, String> {
-    let msg = proto::OdometrySample::decode(payload).map_err(|e| format!("malformed protobuf: {e}"))?;
+    let msg =
+        proto::OdometrySample::decode(payload).map_err(|e| format!("malformed protobuf: {e}"))?;
     OdomSample::try_from(&msg).map_err(|e| e.to_string())
 }

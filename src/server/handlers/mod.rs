@@ -12,7 +12,7 @@ use prost::{Message, Name};
 
 pub use answers::{answer_box, answer_nearest, answer_occupancy, answer_path, answer_ray};
 pub use control::{ControlDone, control, decode_odom};
-pub use snapshot::{answer_snapshot, delta};
+pub use snapshot::{OccupiedIndex, answer_snapshot, delta, occupied_index, surfel_to_proto};
 
 use super::config::QueryLimits;
 use super::keys::Endpoint;
@@ -87,10 +87,13 @@ pub fn answer(
         Endpoint::Box => answer_box(state, limits, &requests::boxed(request, limits)?.query),
         Endpoint::Ray => answer_ray(state, &requests::ray(request, limits)?),
         Endpoint::Path => answer_path(state, &requests::path(request, limits)?.query),
-        Endpoint::Snapshot => answer_snapshot(state, limits, &requests::snapshot(request, limits)?.query),
-        Endpoint::Reset | Endpoint::Clear | Endpoint::Status | Endpoint::Schema => Err(RequestError::new(
+        Endpoint::Snapshot
+        | Endpoint::Reset
+        | Endpoint::Clear
+        | Endpoint::Status
+        | Endpoint::Schema => Err(RequestError::new(
             ErrorKind::Internal,
-            format!("{} is not a map query", endpoint.suffix()),
+            format!("{} is not answered from a map view", endpoint.suffix()),
         )),
     }
 }

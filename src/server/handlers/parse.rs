@@ -101,11 +101,16 @@ pub(crate) fn decode<M: Message + Name + Default>(request: &Request) -> Result<M
         )));
     }
     let payload = request.payload.as_deref().unwrap_or_default();
-    M::decode(payload).map_err(|e| RequestError::malformed(format!("payload is not a valid {expected}: {e}")))
+    M::decode(payload)
+        .map_err(|e| RequestError::malformed(format!("payload is not a valid {expected}: {e}")))
 }
 
 /// Points from a packed `x0 y0 z0 x1 ...` array, at most `max` of them.
-pub(crate) fn points(xyz: &[f64], field: &str, max: usize) -> Result<Vec<Vector3<f64>>, RequestError> {
+pub(crate) fn points(
+    xyz: &[f64],
+    field: &str,
+    max: usize,
+) -> Result<Vec<Vector3<f64>>, RequestError> {
     if !xyz.len().is_multiple_of(3) {
         return Err(RequestError::invalid(format!(
             "`{field}` has {} values, not a multiple of 3",
@@ -119,9 +124,14 @@ pub(crate) fn points(xyz: &[f64], field: &str, max: usize) -> Result<Vec<Vector3
         )));
     }
     if let Some(index) = xyz.iter().position(|v| !v.is_finite()) {
-        return Err(RequestError::invalid(format!("`{field}`[{index}] is not finite")));
+        return Err(RequestError::invalid(format!(
+            "`{field}`[{index}] is not finite"
+        )));
     }
-    Ok(xyz.chunks_exact(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect())
+    Ok(xyz
+        .chunks_exact(3)
+        .map(|c| Vector3::new(c[0], c[1], c[2]))
+        .collect())
 }
 
 /// A finite vector from a message field.
@@ -135,7 +145,11 @@ pub(crate) fn vec3(v: Option<&proto::Vec3>, field: &str) -> Result<Vector3<f64>,
 }
 
 /// A box no longer than the limit on any edge, `min <= max`.
-pub(crate) fn aabb(min: Vector3<f64>, max: Vector3<f64>, limits: &QueryLimits) -> Result<Aabb, RequestError> {
+pub(crate) fn aabb(
+    min: Vector3<f64>,
+    max: Vector3<f64>,
+    limits: &QueryLimits,
+) -> Result<Aabb, RequestError> {
     if (0..3).any(|i| min[i] > max[i]) {
         return Err(RequestError::invalid(format!(
             "box min {:?} exceeds max {:?} on some axis",
@@ -153,13 +167,23 @@ pub(crate) fn aabb(min: Vector3<f64>, max: Vector3<f64>, limits: &QueryLimits) -
     Ok(Aabb { min, max })
 }
 
-pub(crate) fn proto_box(b: Option<&proto::Box3>, limits: &QueryLimits) -> Result<Aabb, RequestError> {
+pub(crate) fn proto_box(
+    b: Option<&proto::Box3>,
+    limits: &QueryLimits,
+) -> Result<Aabb, RequestError> {
     let b = b.ok_or_else(|| RequestError::invalid("missing `box`"))?;
-    aabb(vec3(b.min.as_ref(), "box.min")?, vec3(b.max.as_ref(), "box.max")?, limits)
+    aabb(
+        vec3(b.min.as_ref(), "box.min")?,
+        vec3(b.max.as_ref(), "box.max")?,
+        limits,
+    )
 }
 
 /// A box from `min_x` ... `max_z` selector parameters, if any of them is given.
-pub(crate) fn param_box(params: &Params, limits: &QueryLimits) -> Result<Option<Aabb>, RequestError> {
+pub(crate) fn param_box(
+    params: &Params,
+    limits: &QueryLimits,
+) -> Result<Option<Aabb>, RequestError> {
     const NAMES: [&str; 6] = ["min_x", "min_y", "min_z", "max_x", "max_y", "max_z"];
     if NAMES.iter().all(|n| params.get(n).is_none()) {
         return Ok(None);
@@ -173,7 +197,9 @@ pub(crate) fn param_box(params: &Params, limits: &QueryLimits) -> Result<Option<
 pub(crate) fn radius(value: Option<f64>, name: &str, max: f64) -> Result<f64, RequestError> {
     let r = value.unwrap_or(max);
     if !(r.is_finite() && r > 0.0 && r <= max) {
-        return Err(RequestError::invalid(format!("`{name}` = {r} must be in (0, {max}] m")));
+        return Err(RequestError::invalid(format!(
+            "`{name}` = {r} must be in (0, {max}] m"
+        )));
     }
     Ok(r)
 }
@@ -182,7 +208,9 @@ pub(crate) fn unknown_from_proto(value: i32) -> Result<Unknown, RequestError> {
     match proto::UnknownPolicy::try_from(value) {
         Ok(proto::UnknownPolicy::Unspecified | proto::UnknownPolicy::Free) => Ok(Unknown::Free),
         Ok(proto::UnknownPolicy::Occupied) => Ok(Unknown::Occupied),
-        Err(_) => Err(RequestError::invalid(format!("unknown policy {value} is not 0, 1 or 2"))),
+        Err(_) => Err(RequestError::invalid(format!(
+            "unknown policy {value} is not 0, 1 or 2"
+        ))),
     }
 }
 
@@ -204,7 +232,9 @@ pub(crate) fn level(value: Option<u32>) -> Option<usize> {
 pub(crate) fn direction(d: Vector3<f64>, field: &str) -> Result<Vector3<f64>, RequestError> {
     let norm = d.norm();
     if !(norm.is_finite() && norm > 1e-12) {
-        return Err(RequestError::invalid(format!("`{field}` must be a non-zero vector")));
+        return Err(RequestError::invalid(format!(
+            "`{field}` must be a non-zero vector"
+        )));
     }
     Ok(d / norm)
 }

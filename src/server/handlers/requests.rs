@@ -19,7 +19,10 @@ pub struct Parsed<Q> {
 }
 
 fn single<Q>(query: Q) -> Parsed<Q> {
-    Parsed { query, batch: false }
+    Parsed {
+        query,
+        batch: false,
+    }
 }
 
 fn batch<Q>(query: Q) -> Parsed<Q> {
@@ -27,7 +30,10 @@ fn batch<Q>(query: Q) -> Parsed<Q> {
 }
 
 /// Takes either selector parameters or a payload, never both (one source of truth).
-fn params_only<'a>(request: &'a Request, known: &[&str]) -> Result<Option<Params<'a>>, RequestError> {
+fn params_only<'a>(
+    request: &'a Request,
+    known: &[&str],
+) -> Result<Option<Params<'a>>, RequestError> {
     let params = Params::parse(&request.params);
     if request.has_payload() {
         if !params.is_empty() {
@@ -42,7 +48,10 @@ fn params_only<'a>(request: &'a Request, known: &[&str]) -> Result<Option<Params
 }
 
 /// `query/nearest?x=;y=;z=[;radius=]` or a `NearestBatchRequest`.
-pub fn nearest(request: &Request, limits: &QueryLimits) -> Result<Parsed<NearestQuery>, RequestError> {
+pub fn nearest(
+    request: &Request,
+    limits: &QueryLimits,
+) -> Result<Parsed<NearestQuery>, RequestError> {
     let max = limits.max_nearest_radius_m;
     match params_only(request, &["x", "y", "z", "radius"])? {
         Some(p) => Ok(single(NearestQuery {
@@ -60,7 +69,10 @@ pub fn nearest(request: &Request, limits: &QueryLimits) -> Result<Parsed<Nearest
 }
 
 /// `query/occupancy?x=;y=;z=[;level=]` or an `OccupancyBatchRequest`.
-pub fn occupancy(request: &Request, limits: &QueryLimits) -> Result<Parsed<OccupancyQuery>, RequestError> {
+pub fn occupancy(
+    request: &Request,
+    limits: &QueryLimits,
+) -> Result<Parsed<OccupancyQuery>, RequestError> {
     match params_only(request, &["x", "y", "z", "level"])? {
         Some(p) => Ok(single(OccupancyQuery {
             points: vec![p.point(["x", "y", "z"])?.into()],
@@ -76,7 +88,9 @@ pub fn occupancy(request: &Request, limits: &QueryLimits) -> Result<Parsed<Occup
     }
 }
 
-const BOX_PARAMS: [&str; 7] = ["min_x", "min_y", "min_z", "max_x", "max_y", "max_z", "level"];
+const BOX_PARAMS: [&str; 7] = [
+    "min_x", "min_y", "min_z", "max_x", "max_y", "max_z", "level",
+];
 
 /// `query/box?min_x=;..;max_z=[;level=]` or a `BoxRequest`.
 pub fn boxed(request: &Request, limits: &QueryLimits) -> Result<Parsed<BoxQuery>, RequestError> {
@@ -116,7 +130,11 @@ pub fn ray(request: &Request, limits: &QueryLimits) -> Result<Parsed<RayQuery>, 
         None => {
             let msg: proto::RayBatchRequest = decode(request)?;
             let origins = points(&msg.origins_xyz, "origins_xyz", limits.max_batch_points)?;
-            let dirs = points(&msg.directions_xyz, "directions_xyz", limits.max_batch_points)?;
+            let dirs = points(
+                &msg.directions_xyz,
+                "directions_xyz",
+                limits.max_batch_points,
+            )?;
             if origins.len() != dirs.len() {
                 return Err(RequestError::invalid(format!(
                     "{} origins but {} directions",
@@ -156,11 +174,18 @@ pub fn path(request: &Request, limits: &QueryLimits) -> Result<Parsed<PathQuery>
         )));
     }
     let msg: proto::PathRequest = decode(request)?;
-    let waypoints = points(&msg.waypoints_xyz, "waypoints_xyz", limits.max_path_waypoints)?;
+    let waypoints = points(
+        &msg.waypoints_xyz,
+        "waypoints_xyz",
+        limits.max_path_waypoints,
+    )?;
     if waypoints.is_empty() {
         return Err(RequestError::invalid("a path needs at least one waypoint"));
     }
-    if !(msg.radius_m.is_finite() && msg.radius_m >= 0.0 && msg.radius_m <= limits.max_nearest_radius_m) {
+    if !(msg.radius_m.is_finite()
+        && msg.radius_m >= 0.0
+        && msg.radius_m <= limits.max_nearest_radius_m)
+    {
         return Err(RequestError::invalid(format!(
             "`radius_m` = {} must be in [0, {}] m",
             msg.radius_m, limits.max_nearest_radius_m
@@ -174,7 +199,10 @@ pub fn path(request: &Request, limits: &QueryLimits) -> Result<Parsed<PathQuery>
 }
 
 /// `map/snapshot[?level=;content=;min_x=..]` or a `MapSnapshotRequest`.
-pub fn snapshot(request: &Request, limits: &QueryLimits) -> Result<Parsed<SnapshotQuery>, RequestError> {
+pub fn snapshot(
+    request: &Request,
+    limits: &QueryLimits,
+) -> Result<Parsed<SnapshotQuery>, RequestError> {
     let mut known = BOX_PARAMS.to_vec();
     known.push("content");
     let query = match params_only(request, &known)? {

@@ -1,0 +1,119 @@
+//! The `egomap` binary as separate processes: `egomap serve` answering `egomap query`.
+
+use std::process::{Child, Command, Stdio};
+
+use super::*;
+
+const EGOMAP: &str = env!("CARGO_BIN_EXE_egomap");
+
+/// Kills the child when the test ends, whatever happens.
+struct Reaper(Child);
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn query(endpoint: &str, args: &[&str]) -> std::process::Output {
+    Command::new(EGOMAP)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "query",
+            "--prefix",
+            "egomap/proc",
+            "--connect",
+            endpoint,
+            "--timeout",
+            "20",
+        ])
+        .args(args)
+        .output()
+        .expect("run egomap query")
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn serve_and_query_as_separate_processes() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "proc");
+    let child = Command::new(EGOMAP)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["serve", "--robot", "proc", "--listen", &endpoint])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start egomap serve");
+    let mut server = Reaper(child);
+
+    let status = within(
+        "egomap query status",
+        tokio::task::spawn_blocking({
+            let endpoint = endpoint.clone();
+            move || query(&endpoint, &["status", "--json"])
+        }),
+    )
+    .await
+    .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&status.stdout).expect("JSON status");
+    assert_eq!(json["robot"], "proc");
+    assert_eq!(json["scans_processed"], 0);
+
+    let bad = within(
+        "egomap query with a bad box",
+        tokio::task::spawn_blocking({
+            let endpoint = endpoint.clone();
+            move || query(&endpoint, &["box", "1", "0", "0", "0", "1", "1"])
+        }),
+    )
+    .await
+    .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("exceeds max"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+
+    let nearest = within(
+        "egomap query nearest",
+        tokio::task::spawn_blocking({
+            let endpoint = endpoint.clone();
+            move || query(&endpoint, &["nearest", "1", "2", "-0.5"])
+        }),
+    )
+    .await
+    .unwrap();
+    assert!(
+        nearest.status.success(),
+        "{}",
+        String::from_utf8_lossy(&nearest.stderr)
+    );
+    assert!(String::from_utf8_lossy(&nearest.stdout).contains("no obstacle"));
+
+    // SIGINT stops the server cleanly.
+    let pid = server.0.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let exit = within(
+        "server exits",
+        tokio::task::spawn_blocking(move || {
+            let code = server.0.wait();
+            (code, server)
+        }),
+    )
+    .await
+    .unwrap();
+    assert!(exit.0.unwrap().success());
+}

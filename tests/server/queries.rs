@@ -1,0 +1,272 @@
+//! Every queryable answers exactly what the in-process map answers; snapshots round-trip;
+//! reset and clear work; the liveliness token follows the server's life.
+
+use egomap::map::PathCheck;
+use egomap::server::handlers::{self, Request};
+use egomap::server::{Endpoint, Mapper, QueryLimits, StateId};
+use egomap::wire::{self, proto};
+use nalgebra::Vector3;
+use prost::Message;
+
+use super::*;
+
+/// Publishes `scans` and waits for each pose; returns the poses.
+async fn feed(
+    session: &zenoh::Session,
+    prefix: &str,
+    scans: &[egomap::Scan],
+) -> Vec<proto::PoseEstimate> {
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber(format!("{prefix}/pose")),
+    )
+    .await
+    .unwrap();
+    let publisher = scan_publisher(session, prefix).await;
+    let mut out = Vec::new();
+    for scan in scans {
+        let msg = wire::scan_to_proto(scan, "sensor");
+        within("put scan", publisher.put(msg.encode_to_vec()))
+            .await
+            .unwrap();
+        let sample = within("pose arrives", poses.recv_async()).await.unwrap();
+        out.push(proto::PoseEstimate::decode(&*sample.payload().to_bytes()).unwrap());
+    }
+    out
+}
+
+fn v(p: [f64; 3]) -> Vector3<f64> {
+    Vector3::from(p)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn every_queryable_answers_like_the_in_process_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "queries");
+    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let server = Running::start(session, server_config("q"), test_mapper());
+    let (session, client) = client(&endpoint, "egomap/q").await;
+    let scans: Vec<_> = (1..=3).map(room_scan).collect();
+    let poses = feed(&session, "egomap/q", &scans).await;
+    assert_eq!(
+        poses.iter().map(|p| p.scan_seq).collect::<Vec<_>>(),
+        [1, 2, 3]
+    );
+
+    let mut reference = test_mapper();
+    for scan in &scans {
+        reference.process(scan, &[]).unwrap();
+    }
+    let view = reference.map().view();
+    let stamp_secs = scans[2].stamp_secs;
+    let state = proto::MapState {
+        scan_seq: 3,
+        stamp_secs,
+        scans_integrated: 3,
+    };
+
+    for p in [
+        [0.0, 0.0, 0.0],
+        [3.5, 0.2, 0.1],
+        [-2.0, -2.5, -0.5],
+        [30.0, 0.0, 0.0],
+    ] {
+        let reply = within("nearest", client.nearest(p, Some(2.0)))
+            .await
+            .unwrap();
+        assert_eq!(reply.state, Some(state.clone()));
+        let expected = view.nearest_obstacle(&v(p), 2.0);
+        let got = reply.result.unwrap();
+        assert_eq!(got.found, expected.is_some(), "{p:?}");
+        if let Some(n) = expected {
+            assert_eq!((got.distance_m, got.level as usize), (n.distance, n.level));
+            assert_eq!(got.point, Some(proto::Vec3::from(&n.point)));
+        }
+        let occ = within("occupancy", client.occupancy(p, None))
+            .await
+            .unwrap();
+        let expected = view.occupancy(&v(p));
+        assert_eq!(
+            occ.result.unwrap().log_odds,
+            expected.log_odds.unwrap_or(0.0),
+            "{p:?}"
+        );
+    }
+    assert!(
+        within(
+            "nearest at the wall",
+            client.nearest([3.9, 0.0, 0.0], Some(1.0))
+        )
+        .await
+        .unwrap()
+        .result
+        .unwrap()
+        .found
+    );
+
+    let batch = proto::NearestBatchRequest {
+        points_xyz: vec![0.0, 0.0, 0.0, 3.5, 0.0, 0.0],
+        max_distance_m: Some(1.0),
+    };
+    let reply: proto::NearestBatchReply = within(
+        "nearest batch",
+        client.ask(Endpoint::Nearest, &Request::message(&batch)),
+    )
+    .await
+    .unwrap();
+    let expected = view.nearest_obstacle_batch(&[v([0.0; 3]), v([3.5, 0.0, 0.0])], 1.0);
+    assert_eq!(
+        reply.results.iter().map(|r| r.found).collect::<Vec<_>>(),
+        expected.iter().map(Option::is_some).collect::<Vec<_>>()
+    );
+
+    let boxed = within(
+        "box",
+        client.boxed([3.0, -1.0, -1.0], [5.0, 1.0, 1.0], None),
+    )
+    .await
+    .unwrap();
+    let expected = view.obstacles_in_box(&v([3.0, -1.0, -1.0]), &v([5.0, 1.0, 1.0]), 100_000);
+    assert!(!expected.is_empty());
+    assert_eq!(boxed.occupied.len(), expected.len());
+    assert_eq!(
+        boxed.occupied[0].center,
+        Some(proto::Vec3::from(&expected[0].center))
+    );
+
+    let ray = within(
+        "ray",
+        client.ray([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], 20.0, false),
+    )
+    .await
+    .unwrap();
+    let expected = view
+        .raycast(&v([0.0; 3]), &v([1.0, 0.0, 0.0]), 20.0)
+        .expect("the wall is hit");
+    let got = ray.result.unwrap();
+    assert!(got.hit);
+    assert_eq!(got.distance_m, expected.distance);
+
+    let path = proto::PathRequest {
+        waypoints_xyz: vec![0.0, 0.0, 0.0, 8.0, 0.0, 0.0],
+        radius_m: 0.3,
+        unknown: 0,
+    };
+    let reply = within("path", client.path(&path)).await.unwrap();
+    match view.check_path(&[v([0.0; 3]), v([8.0, 0.0, 0.0])], 0.3) {
+        PathCheck::Collision {
+            segment, distance, ..
+        } => {
+            assert!(!reply.free);
+            assert_eq!(
+                (reply.segment as usize, reply.distance_along_m),
+                (segment, distance)
+            );
+        }
+        PathCheck::Clear => panic!("the path through the wall must collide"),
+    }
+
+    // Snapshot: the server's bytes decode to what the in-process map gives.
+    let request = proto::MapSnapshotRequest::default();
+    let snapshot = within("snapshot", client.snapshot(&request)).await.unwrap();
+    let id = StateId {
+        scan_seq: 3,
+        stamp_secs,
+        scans_integrated: 3,
+    };
+    let query = handlers::requests::snapshot(&Request::message(&request), &QueryLimits::default())
+        .unwrap()
+        .query;
+    let local = handlers::answer_snapshot(
+        reference.map(),
+        id,
+        &reference.world_from_sensor(),
+        &QueryLimits::default(),
+        &query,
+    )
+    .unwrap();
+    assert_eq!(snapshot, proto::MapSnapshot::decode(&*local.bytes).unwrap());
+    assert!(
+        snapshot
+            .levels
+            .iter()
+            .any(|l| !l.occupied.is_empty() && !l.surfels.is_empty() && !l.points_xyz.is_empty())
+    );
+
+    drop(session);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn clear_and_reset_empty_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "control");
+    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let server = Running::start(session, server_config("c"), test_mapper());
+    let (session, client) = client(&endpoint, "egomap/c").await;
+    feed(&session, "egomap/c", &[room_scan(1)]).await;
+
+    let (min, max) = ([3.0, -4.0, -2.0], [5.0, 4.0, 3.0]);
+    let before = within("box before clear", client.boxed(min, max, None))
+        .await
+        .unwrap();
+    assert!(before.any_occupied);
+    let cleared = within("clear", client.clear(min, max)).await.unwrap();
+    assert_eq!(cleared.cells_cleared as usize, before.occupied.len());
+    let after = within("box after clear", client.boxed(min, max, None))
+        .await
+        .unwrap();
+    assert!(!after.any_occupied, "{} cells left", after.occupied.len());
+    assert!(
+        within(
+            "other wall kept",
+            client.nearest([0.0, -2.8, 0.0], Some(0.5))
+        )
+        .await
+        .unwrap()
+        .result
+        .unwrap()
+        .found
+    );
+
+    let reset = within("reset", client.reset()).await.unwrap();
+    assert_eq!(reset.state.unwrap().scans_integrated, 0);
+    let nearest = within(
+        "nearest after reset",
+        client.nearest([0.0, -2.8, 0.0], Some(0.5)),
+    )
+    .await
+    .unwrap();
+    assert!(!nearest.result.unwrap().found);
+    assert_eq!(nearest.state.unwrap().scans_integrated, 0);
+    let poses = feed(&session, "egomap/c", &[room_scan(2)]).await;
+    assert_eq!(poses[0].scan_seq, 2);
+    let status = within("status", client.status()).await.unwrap();
+    assert_eq!(status.state.unwrap().scans_integrated, 1);
+    drop(session);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn liveliness_token_appears_and_disappears() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "alive");
+    let server_session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let watcher = open(zenoh_config("peer", &[], &[endpoint.clone()])).await;
+    let tokens = within(
+        "liveliness subscriber",
+        watcher.liveliness().declare_subscriber("egomap/*/alive"),
+    )
+    .await
+    .unwrap();
+    let server = Running::start(server_session.clone(), server_config("live"), test_mapper());
+    let appeared = within("token appears", tokens.recv_async()).await.unwrap();
+    assert_eq!(appeared.key_expr().as_str(), "egomap/live/alive");
+    assert_eq!(appeared.kind(), zenoh::sample::SampleKind::Put);
+    server.stop().await;
+    let gone = within("token disappears", tokens.recv_async())
+        .await
+        .unwrap();
+    assert_eq!(gone.key_expr().as_str(), "egomap/live/alive");
+    assert_eq!(gone.kind(), zenoh::sample::SampleKind::Delete);
+}
