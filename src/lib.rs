@@ -13,6 +13,7 @@ pub mod plot;
 pub mod scan;
 pub mod sim;
 pub mod surfel;
+pub mod wire;
 
 pub use config::{Config, ConfigError};
 pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};

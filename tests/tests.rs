@@ -5,3 +5,4 @@ mod sim;
 #[allow(dead_code)] // not every test module uses every helper
 mod io;
 mod support;
+mod wire;
