@@ -206,7 +206,11 @@ impl<R: Read> RecordingReader<R> {
     fn decode(&mut self, message: &mcap::Message<'_>) -> Option<Result<Record, McapReadError>> {
         let topic = &message.channel.topic;
         let kind = kind(&message.channel);
-        let wanted_scan_topic = self.options.scan_topic.as_deref().is_none_or(|t| t == topic);
+        let wanted_scan_topic = self
+            .options
+            .scan_topic
+            .as_deref()
+            .is_none_or(|t| t == topic);
         let is_scan = matches!(kind, Kind::Scan | Kind::PointCloud2);
         if is_scan && !wanted_scan_topic {
             return None;
@@ -385,8 +389,16 @@ pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>
             .entry(c.topic.clone())
             .or_insert_with(|| TopicInfo {
                 topic: c.topic.clone(),
-                schema_name: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                schema_encoding: c.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
+                schema_name: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                schema_encoding: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.encoding.clone())
+                    .unwrap_or_default(),
                 message_encoding: c.message_encoding.clone(),
                 messages: 0,
             })

@@ -138,7 +138,9 @@ impl Column {
 }
 
 fn float_column(cloud: &PointCloud2, name: &'static str) -> Result<Column, PointCloud2Error> {
-    let f = cloud.field(name).ok_or(PointCloud2Error::MissingField(name))?;
+    let f = cloud
+        .field(name)
+        .ok_or(PointCloud2Error::MissingField(name))?;
     if f.datatype != FLOAT32 && f.datatype != FLOAT64 {
         return Err(PointCloud2Error::FieldType {
             name: f.name.clone(),
@@ -287,8 +289,14 @@ fn earliest(raw: &[RawPoint], stamp: f64, name: &str) -> Result<f64, PointCloud2
     if let Some(p) = raw.iter().find(|p| !p.time_secs.is_finite()) {
         return Err(bad(format!("non-finite time {}", p.time_secs)));
     }
-    let first = raw.iter().map(|p| p.time_secs).fold(f64::INFINITY, f64::min);
-    let last = raw.iter().map(|p| p.time_secs).fold(f64::NEG_INFINITY, f64::max);
+    let first = raw
+        .iter()
+        .map(|p| p.time_secs)
+        .fold(f64::INFINITY, f64::min);
+    let last = raw
+        .iter()
+        .map(|p| p.time_secs)
+        .fold(f64::NEG_INFINITY, f64::max);
     if raw.is_empty() {
         return Ok(stamp);
     }
