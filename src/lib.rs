@@ -5,13 +5,16 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+pub mod eval;
 pub mod io;
 pub mod map;
 pub mod math;
 pub mod pipeline;
+pub mod plot;
 pub mod registration;
 pub mod scan;
 pub mod server;
+pub mod sim;
 pub mod surfel;
 pub mod wire;
 

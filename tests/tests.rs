@@ -1,7 +1,10 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+#[allow(dead_code)] // not every test module uses every helper
+mod io;
 mod map;
 #[cfg(feature = "zenoh")]
 mod server;
+mod sim;
 mod support;
 mod wire;
