@@ -3,6 +3,7 @@
 mod config_files;
 mod insert;
 mod occupancy;
+mod queries;
 mod real_data;
 mod wraparound;
 

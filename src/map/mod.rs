@@ -16,14 +16,22 @@ mod config;
 mod level;
 mod multires;
 mod occupancy;
+mod query;
+mod ray_query;
 mod raycast;
 mod report;
+mod snapshot;
+mod view;
 
 pub use cell::PointRecord;
 pub use config::{MapConfig, OccupancyConfig};
 pub use multires::{MultiResMap, ScanUpdate};
 pub use occupancy::{CastMode, LevelCastReport};
+pub use query::{Nearest, Obstacle};
+pub use ray_query::{PathCheck, RayHit};
 pub use report::{IntegrateReport, ScanRejection};
+pub use snapshot::OccupiedCell;
+pub use view::{MapView, Occupancy, OccupancyState};
 
 /// Global integer cell coordinates at a level: `floor(p_world / cell_size)` per axis.
 pub type CellKey = [i32; 3];

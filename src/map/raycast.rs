@@ -46,13 +46,7 @@ pub fn walk(
             return;
         }
         visit(cell);
-        let ax = if t_max[0] < t_max[1] {
-            if t_max[0] < t_max[2] { 0 } else { 2 }
-        } else if t_max[1] < t_max[2] {
-            1
-        } else {
-            2
-        };
+        let ax = argmin3(&t_max);
         if t_max[ax] >= t1 {
             return;
         }
@@ -61,6 +55,70 @@ pub fn walk(
             return;
         }
         t_max[ax] += t_delta[ax];
+    }
+}
+
+/// The first cell (inside the window `[min, min + n)³`) along the segment `a → b` (cell units)
+/// for which `pred` holds, with the segment parameter `u ∈ [0, 1]` at which the segment enters
+/// it.
+pub fn first_cell(
+    min: CellKey,
+    n: usize,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    mut pred: impl FnMut(CellKey) -> bool,
+) -> Option<(CellKey, f64)> {
+    let d = b - a;
+    let (t0, t1) = clip(min, n as f64, a, &d)?;
+    let start = a + d * t0;
+    let hi = [
+        min[0] + n as i32 - 1,
+        min[1] + n as i32 - 1,
+        min[2] + n as i32 - 1,
+    ];
+    let mut cell = [0i32; 3];
+    let mut step = [0i32; 3];
+    let mut t_max = [f64::INFINITY; 3];
+    let mut t_delta = [f64::INFINITY; 3];
+    for ax in 0..3 {
+        cell[ax] = (start[ax].floor() as i32).clamp(min[ax], hi[ax]);
+        if d[ax] > 0.0 {
+            step[ax] = 1;
+            t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
+            t_delta[ax] = 1.0 / d[ax];
+        } else if d[ax] < 0.0 {
+            step[ax] = -1;
+            t_max[ax] = (f64::from(cell[ax]) - a[ax]) / d[ax];
+            t_delta[ax] = -1.0 / d[ax];
+        }
+    }
+    let mut entry = t0;
+    for _ in 0..3 * n + 3 {
+        if pred(cell) {
+            return Some((cell, entry));
+        }
+        let ax = argmin3(&t_max);
+        if t_max[ax] >= t1 {
+            return None;
+        }
+        entry = t_max[ax];
+        cell[ax] += step[ax];
+        if cell[ax] < min[ax] || cell[ax] > hi[ax] {
+            return None;
+        }
+        t_max[ax] += t_delta[ax];
+    }
+    None
+}
+
+#[inline]
+fn argmin3(t: &[f64; 3]) -> usize {
+    if t[0] < t[1] {
+        if t[0] < t[2] { 0 } else { 2 }
+    } else if t[1] < t[2] {
+        1
+    } else {
+        2
     }
 }
 

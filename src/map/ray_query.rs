@@ -1,0 +1,259 @@
+//! Ray and path queries on a [`MapView`] (obstacles as in [`super::query`]: effectively
+//! occupied cells; unknown space is not an obstacle).
+
+use nalgebra::Vector3;
+
+use super::query::{closest_on_cube, for_each_occupied};
+use super::raycast::first_cell;
+use super::view::{LevelView, MapView};
+
+/// The first obstacle along a ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// Distance from the origin to where the ray enters the obstacle's cell (m).
+    pub distance: f64,
+    /// That entry point (world frame).
+    pub point: Vector3<f64>,
+    /// The level of the obstacle's cell.
+    pub level: usize,
+}
+
+/// The answer of [`MapView::check_path`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PathCheck {
+    /// No point of the path comes within the radius of an obstacle.
+    Clear,
+    /// The first point of the path within the radius of an obstacle.
+    Collision {
+        /// Index of the segment `waypoints[segment] → waypoints[segment + 1]` (0 for a
+        /// single waypoint).
+        segment: usize,
+        /// The first colliding point of the path (world frame).
+        point: Vector3<f64>,
+        /// Path length from the first waypoint to `point` (m).
+        distance: f64,
+    },
+}
+
+/// Bisection steps for the first contact of a segment with an inflated cube (2^-48 of it).
+const CONTACT_STEPS: usize = 48;
+
+impl MapView {
+    /// The first obstacle along the ray `origin + t·dir`, `0 ≤ t ≤ max_range` (`dir` need not be
+    /// unit; distances are in metres along it). At each point the finest level whose window
+    /// holds it answers; the ray ends where it leaves the map. `None`: no obstacle, or
+    /// non-finite or zero input.
+    pub fn raycast(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+    ) -> Option<RayHit> {
+        let norm = dir.norm();
+        let finite = origin.iter().chain(dir.iter()).all(|v| v.is_finite());
+        if !(finite && norm > 0.0 && max_range.is_finite() && max_range >= 0.0) {
+            return None;
+        }
+        let d = dir / norm;
+        let mut cuts = vec![0.0, max_range];
+        for l in &self.levels {
+            let (lo, hi) = l.bounds();
+            if let Some((a, b)) = slab(origin, &d, &lo, &hi, max_range) {
+                cuts.extend([a, b]);
+            }
+        }
+        cuts.sort_by(f64::total_cmp);
+        cuts.dedup();
+        for w in cuts.windows(2) {
+            let (t0, t1) = (w[0], w[1]);
+            let Some(level) = self.level_at(&(origin + d * (0.5 * (t0 + t1)))) else {
+                continue;
+            };
+            if let Some(hit) = hit_in_piece(&self.levels[level], level, origin, &d, t0, t1) {
+                return Some(hit);
+            }
+        }
+        None
+    }
+
+    /// [`MapView::raycast`] for many rays `(origin, dir)`.
+    pub fn raycast_batch(
+        &self,
+        rays: &[(Vector3<f64>, Vector3<f64>)],
+        max_range: f64,
+    ) -> Vec<Option<RayHit>> {
+        rays.iter()
+            .map(|(o, d)| self.raycast(o, d, max_range))
+            .collect()
+    }
+
+    /// The first point of the polyline `waypoints` that comes within `radius` of an obstacle
+    /// (a swept sphere). Empty or non-finite input is [`PathCheck::Clear`].
+    pub fn check_path(&self, waypoints: &[Vector3<f64>], radius: f64) -> PathCheck {
+        let finite = waypoints.iter().all(|w| w.iter().all(|v| v.is_finite()));
+        if !(finite && radius.is_finite() && radius >= 0.0) || waypoints.is_empty() {
+            return PathCheck::Clear;
+        }
+        let single = [waypoints[0], waypoints[0]];
+        let pairs: &[Vector3<f64>] = if waypoints.len() == 1 {
+            &single
+        } else {
+            waypoints
+        };
+        let mut travelled = 0.0;
+        for (segment, w) in pairs.windows(2).enumerate() {
+            if let Some(t) = self.first_contact_on_segment(&w[0], &w[1], radius) {
+                let point = w[0] + (w[1] - w[0]) * t;
+                let distance = travelled + (point - w[0]).norm();
+                return PathCheck::Collision {
+                    segment,
+                    point,
+                    distance,
+                };
+            }
+            travelled += (w[1] - w[0]).norm();
+        }
+        PathCheck::Clear
+    }
+
+    /// [`MapView::check_path`] for many paths with one radius.
+    pub fn check_path_batch(&self, paths: &[Vec<Vector3<f64>>], radius: f64) -> Vec<PathCheck> {
+        paths.iter().map(|p| self.check_path(p, radius)).collect()
+    }
+
+    /// Smallest `t ∈ [0, 1]` with `a + t(b − a)` within `radius` of an obstacle.
+    fn first_contact_on_segment(
+        &self,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        radius: f64,
+    ) -> Option<f64> {
+        let r = Vector3::repeat(radius);
+        let (min, max) = (a.inf(b) - r, a.sup(b) + r);
+        let mut best: Option<f64> = None;
+        for l in &self.levels {
+            let Some(range) = l.key_range(&min, &max) else {
+                continue;
+            };
+            let half_diag = 0.5 * 3f64.sqrt() * l.cell_size;
+            for_each_occupied(
+                l,
+                range,
+                |_, _| false,
+                |key| {
+                    let cube = l.cube(key);
+                    let centre = (cube.0 + cube.1) * 0.5;
+                    if point_segment_distance(&centre, a, b) > radius + half_diag {
+                        return;
+                    }
+                    let upto = best.unwrap_or(1.0);
+                    if let Some(t) = first_contact(a, b, cube, radius, upto) {
+                        best = Some(best.map_or(t, |x| x.min(t)));
+                    }
+                },
+            );
+        }
+        best
+    }
+}
+
+/// The parameter interval `[t0, t1] ⊂ [0, t_max]` of `o + t·d` inside the box `[lo, hi]`.
+fn slab(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    lo: &Vector3<f64>,
+    hi: &Vector3<f64>,
+    t_max: f64,
+) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, t_max);
+    for a in 0..3 {
+        if d[a] == 0.0 {
+            if o[a] < lo[a] || o[a] >= hi[a] {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    (t0 < t1).then_some((t0, t1))
+}
+
+/// The first obstacle of `l` on the piece `t0..t1` of the ray.
+fn hit_in_piece(
+    l: &LevelView,
+    level: usize,
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    t0: f64,
+    t1: f64,
+) -> Option<RayHit> {
+    let a = (o + d * t0) * l.inv_cell;
+    let b = (o + d * t1) * l.inv_cell;
+    let (_, u) = first_cell(l.min_key, l.n, &a, &b, |k| l.is_occupied(k))?;
+    let distance = t0 + u * (t1 - t0);
+    Some(RayHit {
+        distance,
+        point: o + d * distance,
+        level,
+    })
+}
+
+fn point_segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let d = b - a;
+    let len_sq = d.norm_squared();
+    let t = if len_sq > 0.0 {
+        ((p - a).dot(&d) / len_sq).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + d * t - p).norm()
+}
+
+/// Smallest `t ∈ [0, upto]` with `dist(a + t(b − a), cube) ≤ radius`. The distance to a convex
+/// set is convex along a line, so the contact set is an interval: locate its minimum by
+/// golden-section search, then the interval's start by bisection.
+pub fn first_contact(
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    cube: (Vector3<f64>, Vector3<f64>),
+    radius: f64,
+    upto: f64,
+) -> Option<f64> {
+    let f = |t: f64| {
+        let x = a + (b - a) * t;
+        (closest_on_cube(&x, cube) - x).norm() - radius
+    };
+    if f(0.0) <= 0.0 {
+        return Some(0.0);
+    }
+    let inside = any_contact(&f, upto)?;
+    let (mut inside, mut outside) = (inside, 0.0);
+    for _ in 0..CONTACT_STEPS {
+        let m = 0.5 * (inside + outside);
+        if f(m) <= 0.0 { inside = m } else { outside = m }
+    }
+    Some(inside)
+}
+
+/// Some `t ∈ [0, upto]` with `f(t) ≤ 0` for a convex `f`, by golden-section search.
+fn any_contact(f: &impl Fn(f64) -> f64, upto: f64) -> Option<f64> {
+    if f(upto) <= 0.0 {
+        return Some(upto);
+    }
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut lo, mut hi) = (0.0, upto);
+    for _ in 0..2 * CONTACT_STEPS {
+        let (m1, m2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        let (f1, f2) = (f(m1), f(m2));
+        if f1 <= 0.0 {
+            return Some(m1);
+        }
+        if f2 <= 0.0 {
+            return Some(m2);
+        }
+        if f1 < f2 { hi = m2 } else { lo = m1 }
+    }
+    None
+}

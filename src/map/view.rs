@@ -1,0 +1,268 @@
+//! [`MapView`]: an immutable snapshot of the map's occupancy for queries.
+//!
+//! The view copies each level's dense log-odds array and derives a bitmap of *effective*
+//! occupied cells: occupied, and not inside the next finer level's window (which is aligned to
+//! this level's cells, so a cell is wholly inside or outside it). Together the levels form one
+//! map: at a point, the finest level whose window contains it is authoritative.
+
+use nalgebra::Vector3;
+
+use super::level::{Level, key_of};
+use super::{CellKey, MultiResMap};
+
+/// Occupancy state of a point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OccupancyState {
+    /// Log-odds above `occupied_above`.
+    Occupied,
+    /// Log-odds below `free_below`.
+    Free,
+    /// Never observed, or in between the thresholds.
+    Unknown,
+    /// Outside every level's window.
+    Outside,
+}
+
+/// The answer of [`MapView::occupancy`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Occupancy {
+    /// The state.
+    pub state: OccupancyState,
+    /// Log-odds of the cell (`None` when never observed or outside).
+    pub log_odds: Option<f32>,
+    /// The level that answered (`None` when outside).
+    pub level: Option<usize>,
+}
+
+/// One level of a view.
+#[derive(Clone, Debug)]
+pub(super) struct LevelView {
+    pub n: usize,
+    pub bits: u32,
+    pub cell_size: f64,
+    pub inv_cell: f64,
+    pub min_key: CellKey,
+    pub log_odds: Vec<f32>,
+    /// Per column (x slot, y slot): bit z slot set when the cell is effectively occupied.
+    pub occupied: Vec<u64>,
+}
+
+/// An immutable, `Send + Sync` snapshot of the map's occupancy; every query is in the world
+/// frame and answers points outside the map instead of panicking.
+#[derive(Clone, Debug)]
+pub struct MapView {
+    pub(super) levels: Vec<LevelView>,
+    pub(super) occupied_above: f32,
+    pub(super) free_below: f32,
+    /// Stamp of the last integrated scan (s).
+    pub stamp_secs: Option<f64>,
+}
+
+impl LevelView {
+    fn new(l: &Level, finer: Option<&Level>, occupied_above: f32) -> Self {
+        let inner = finer.map(|f| f.min_key.map(|k| k >> 1));
+        let n = l.n;
+        let mut v = Self {
+            n,
+            bits: l.bits,
+            cell_size: l.cell_size,
+            inv_cell: l.inv_cell,
+            min_key: l.min_key,
+            log_odds: l.log_odds.clone(),
+            occupied: vec![0; n * n],
+        };
+        for (col, chunk) in v.log_odds.chunks_exact(n).enumerate() {
+            let mut word = 0u64;
+            for (z, &lo) in chunk.iter().enumerate() {
+                word |= u64::from(lo > occupied_above) << z;
+            }
+            v.occupied[col] = word;
+        }
+        // The finer level's window in this level's keys: `[lo, lo + N/2)` per axis.
+        if let Some(inner) = inner {
+            v.mask_inner(inner);
+        }
+        v
+    }
+
+    /// Clears the bits of cells covered by the finer level.
+    fn mask_inner(&mut self, lo: CellKey) {
+        let half = (self.n / 2) as i32;
+        let zmask = self.z_mask(lo[2], lo[2] + half - 1);
+        for x in lo[0]..lo[0] + half {
+            for y in lo[1]..lo[1] + half {
+                let col = self.column(x, y);
+                self.occupied[col] &= !zmask;
+            }
+        }
+    }
+
+    #[inline]
+    pub fn key(&self, p: &Vector3<f64>) -> CellKey {
+        key_of(p, self.inv_cell)
+    }
+
+    #[inline]
+    pub fn contains(&self, key: CellKey) -> bool {
+        let n = self.n as u32;
+        (0..3).all(|a| (key[a].wrapping_sub(self.min_key[a]) as u32) < n)
+    }
+
+    #[inline]
+    pub fn slot(&self, key: CellKey) -> usize {
+        let m = (self.n - 1) as i32;
+        let b = self.bits;
+        (((key[0] & m) as usize) << (2 * b))
+            | (((key[1] & m) as usize) << b)
+            | (key[2] & m) as usize
+    }
+
+    /// Index of the column of keys `(x, y)` in `occupied`.
+    #[inline]
+    pub fn column(&self, x: i32, y: i32) -> usize {
+        let m = (self.n - 1) as i32;
+        (((x & m) as usize) << self.bits) | (y & m) as usize
+    }
+
+    /// Bits of the z keys `lo..=hi` (inside the window, `hi - lo < N`) in a column word.
+    #[inline]
+    pub fn z_mask(&self, lo: i32, hi: i32) -> u64 {
+        let n = self.n as u32;
+        let len = (hi - lo + 1) as u32;
+        let full = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+        let m = if len >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << len) - 1
+        };
+        let s = (lo & (self.n as i32 - 1)) as u32;
+        if n == 64 {
+            m.rotate_left(s)
+        } else if s == 0 {
+            m & full
+        } else {
+            ((m << s) | (m >> (n - s))) & full
+        }
+    }
+
+    /// The key in the window whose z slot is `slot`.
+    #[inline]
+    pub fn z_key(&self, slot: u32) -> i32 {
+        let m = self.n as i32 - 1;
+        let lo = self.min_key[2];
+        lo + ((slot as i32 - lo) & m)
+    }
+
+    /// Keys `lo..=hi` of the box `[min, max]` clipped to the window, or `None` if disjoint.
+    pub fn key_range(&self, min: &Vector3<f64>, max: &Vector3<f64>) -> Option<(CellKey, CellKey)> {
+        let (a, b) = (self.key(min), self.key(max));
+        let n = self.n as i32;
+        let lo: CellKey = std::array::from_fn(|i| a[i].max(self.min_key[i]));
+        let hi: CellKey = std::array::from_fn(|i| b[i].min(self.min_key[i] + n - 1));
+        (0..3).all(|i| lo[i] <= hi[i]).then_some((lo, hi))
+    }
+
+    /// World bounds of the cell `key`.
+    #[inline]
+    pub fn cube(&self, key: CellKey) -> (Vector3<f64>, Vector3<f64>) {
+        let lo =
+            Vector3::new(f64::from(key[0]), f64::from(key[1]), f64::from(key[2])) * self.cell_size;
+        (lo, lo + Vector3::repeat(self.cell_size))
+    }
+
+    /// Whether the cell `key` (inside the window) is effectively occupied.
+    #[inline]
+    pub fn is_occupied(&self, key: CellKey) -> bool {
+        let m = self.n as i32 - 1;
+        (self.occupied[self.column(key[0], key[1])] >> (key[2] & m)) & 1 == 1
+    }
+
+    /// World bounds of the window.
+    pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let lo = Vector3::new(
+            f64::from(self.min_key[0]),
+            f64::from(self.min_key[1]),
+            f64::from(self.min_key[2]),
+        ) * self.cell_size;
+        (lo, lo + Vector3::repeat(self.n as f64 * self.cell_size))
+    }
+}
+
+impl MultiResMap {
+    /// An immutable snapshot for queries (copies the dense occupancy arrays; no points).
+    pub fn view(&self) -> MapView {
+        let occ = &self.config.occupancy;
+        let levels = (0..self.levels.len())
+            .map(|i| {
+                let finer = i.checked_sub(1).map(|f| &self.levels[f]);
+                LevelView::new(&self.levels[i], finer, occ.occupied_above)
+            })
+            .collect();
+        MapView {
+            levels,
+            occupied_above: occ.occupied_above,
+            free_below: occ.free_below,
+            stamp_secs: self.last_stamp,
+        }
+    }
+}
+
+impl MapView {
+    /// Number of levels.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// The finest level whose window contains `p`, if any.
+    pub fn level_at(&self, p: &Vector3<f64>) -> Option<usize> {
+        if !p.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        self.levels.iter().position(|l| l.contains(l.key(p)))
+    }
+
+    /// Occupancy at `p`, answered by the finest level whose window contains it. Unknown: never
+    /// observed, or log-odds between the thresholds. Outside: no window contains `p` (or `p` is
+    /// not finite).
+    pub fn occupancy(&self, p: &Vector3<f64>) -> Occupancy {
+        let Some(level) = self.level_at(p) else {
+            return Occupancy {
+                state: OccupancyState::Outside,
+                log_odds: None,
+                level: None,
+            };
+        };
+        let l = &self.levels[level];
+        let v = l.log_odds[l.slot(l.key(p))];
+        let state = if v > self.occupied_above {
+            OccupancyState::Occupied
+        } else if v < self.free_below {
+            OccupancyState::Free
+        } else {
+            OccupancyState::Unknown
+        };
+        Occupancy {
+            state,
+            log_odds: (!v.is_nan()).then_some(v),
+            level: Some(level),
+        }
+    }
+
+    /// [`MapView::occupancy`] for many points.
+    pub fn occupancy_batch(&self, points: &[Vector3<f64>]) -> Vec<Occupancy> {
+        points.iter().map(|p| self.occupancy(p)).collect()
+    }
+
+    /// World bounds `(min, max)` of `level`'s window (`None` for a level out of range).
+    pub fn level_bounds(&self, level: usize) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.levels.get(level).map(LevelView::bounds)
+    }
+
+    /// Heap bytes of the snapshot.
+    pub fn memory_bytes(&self) -> usize {
+        self.levels
+            .iter()
+            .map(|l| l.log_odds.capacity() * 4 + l.occupied.capacity() * 8)
+            .sum()
+    }
+}
