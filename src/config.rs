@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::map::MapConfig;
 use crate::server::ServerConfig;
+use crate::pipeline::PipelineConfig;
+use crate::registration::RegistrationConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -18,6 +20,10 @@ pub struct Config {
     pub map: MapConfig,
     /// The Zenoh map server.
     pub server: ServerConfig,
+    /// Scan registration.
+    pub registration: RegistrationConfig,
+    /// The odometry pipeline around registration.
+    pub pipeline: PipelineConfig,
 }
 
 /// Why a configuration was rejected.
@@ -74,6 +80,8 @@ impl Config {
     /// Checks every section.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.map.validate()?;
+        self.registration.validate()?;
+        self.pipeline.validate()?;
         self.server.validate()
     }
 }

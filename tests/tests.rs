@@ -3,6 +3,7 @@
 #[allow(dead_code)] // not every test module uses every helper
 mod io;
 mod map;
+mod registration;
 #[cfg(feature = "zenoh")]
 mod server;
 mod sim;
