@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::map::MapConfig;
-use crate::server::ServerConfig;
 use crate::pipeline::PipelineConfig;
 use crate::registration::RegistrationConfig;
+use crate::server::ServerConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -26,6 +26,9 @@ pub struct ServeArgs {
     /// Override `server.robot`.
     #[arg(long)]
     robot: Option<String>,
+    /// Insert scans at the odometry's poses instead of registering them (external localisation).
+    #[arg(long)]
+    no_registration: bool,
 }
 
 /// Arguments of `egomap query`.
@@ -152,12 +155,18 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         .build()?;
     runtime.block_on(async {
         let session = open_session(&args.zenoh, &args.listen, &args.connect).await?;
-        let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
         eprintln!("egomap serve: {} (Ctrl-C to stop)", config.server.key_prefix());
         let shutdown = async {
             let _ = tokio::signal::ctrl_c().await;
         };
-        let report = egomap::server::run(session.clone(), config.server.clone(), mapper, shutdown).await?;
+        let server = config.server.clone();
+        let report = if args.no_registration {
+            let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
+            egomap::server::run(session.clone(), server, mapper, shutdown).await?
+        } else {
+            let mapper = egomap::server::PipelineMapper::new(&config)?;
+            egomap::server::run(session.clone(), server, mapper, shutdown).await?
+        };
         let s = report.status;
         eprintln!(
             "egomap serve: stopped; scans received {} processed {} dropped {} malformed {}, queries {}",

@@ -4,12 +4,12 @@ use egomap::wire::proto;
 use serde_json::{Value, json};
 
 fn state(s: &Option<proto::MapState>) -> Value {
-    let s = s.clone().unwrap_or_default();
+    let s = s.unwrap_or_default();
     json!({"scan_seq": s.scan_seq, "stamp_secs": s.stamp_secs, "scans_integrated": s.scans_integrated})
 }
 
 fn state_line(s: &Option<proto::MapState>) -> String {
-    let s = s.clone().unwrap_or_default();
+    let s = s.unwrap_or_default();
     format!(
         "map state: scan {} at {:.3} s ({} scans integrated)",
         s.scan_seq, s.stamp_secs, s.scans_integrated
@@ -17,7 +17,7 @@ fn state_line(s: &Option<proto::MapState>) -> String {
 }
 
 fn v3(v: &Option<proto::Vec3>) -> [f64; 3] {
-    let v = v.clone().unwrap_or_default();
+    let v = v.unwrap_or_default();
     [v.x, v.y, v.z]
 }
 
@@ -32,7 +32,7 @@ fn render(value: Value, text: String, as_json: bool) -> String {
 
 /// `query nearest`.
 pub fn nearest(reply: &proto::NearestReply, as_json: bool) -> String {
-    let r = reply.result.clone().unwrap_or_default();
+    let r = reply.result.unwrap_or_default();
     let text = if r.found {
         format!(
             "nearest obstacle {} at {:.3} m (level {})",
@@ -54,9 +54,9 @@ pub fn nearest(reply: &proto::NearestReply, as_json: bool) -> String {
 
 /// `query occupancy`.
 pub fn occupancy(reply: &proto::OccupancyReply, as_json: bool) -> String {
-    let r = reply.result.clone().unwrap_or_default();
+    let r = reply.result.unwrap_or_default();
     let cell_state = r.state().as_str_name();
-    let i = r.index.clone().unwrap_or_default();
+    let i = r.index.unwrap_or_default();
     let text = format!(
         "{cell_state} (log-odds {:.2}, level {}, cell [{}, {}, {}], inside map: {})",
         r.log_odds, r.level, i.x, i.y, i.z, r.inside_map
@@ -108,7 +108,7 @@ pub fn boxed(reply: &proto::BoxReply, as_json: bool) -> String {
 
 /// `query ray`.
 pub fn ray(reply: &proto::RayReply, as_json: bool) -> String {
-    let r = reply.result.clone().unwrap_or_default();
+    let r = reply.result.unwrap_or_default();
     let text = if r.hit {
         format!(
             "hit at {:.3} m, point {} (level {})",
@@ -181,7 +181,7 @@ pub fn snapshot(snap: &proto::MapSnapshot, as_json: bool) -> String {
 
 /// `query status`.
 pub fn status(s: &proto::Status, as_json: bool) -> String {
-    let t = s.scan_time.clone().unwrap_or_default();
+    let t = s.scan_time.unwrap_or_default();
     let value = json!({"robot": s.robot, "state": state(&s.state), "scans_received": s.scans_received,
         "scans_processed": s.scans_processed, "scans_dropped": s.scans_dropped,
         "messages_malformed": s.messages_malformed, "scans_failed": s.scans_failed,

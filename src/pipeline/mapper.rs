@@ -52,6 +52,12 @@ impl LocalMapper {
         &self.map
     }
 
+    /// Empties the map's cells inside the box `[min, max]` (world frame) on every level (the
+    /// server's `control/clear`); the trajectory goes on.
+    pub fn clear_box(&mut self, min: &Vector3<f64>, max: &Vector3<f64>) {
+        self.map.clear_box(min, max);
+    }
+
     /// Processes one scan with the odometry samples received since the last call (may be empty).
     pub fn process(
         &mut self,

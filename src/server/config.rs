@@ -14,7 +14,8 @@ pub struct ServerConfig {
     pub prefix: Option<String>,
     /// Scans the input queue holds; when full the oldest is dropped (and counted).
     pub queue_capacity: usize,
-    /// Odometry samples kept for the prior; older ones are forgotten.
+    /// Odometry samples buffered between two scans (the mapper takes them all); beyond, the
+    /// oldest are dropped.
     pub odom_capacity: usize,
     /// Largest scan accepted (points); larger scans are rejected as malformed.
     pub max_points_per_scan: usize,

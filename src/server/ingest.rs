@@ -99,9 +99,10 @@ impl<M: Mapper> Mapping<M> {
                 return;
             }
         };
-        let odom = shared.odom_samples();
+        let odom = shared.take_odom();
+        let processing = Instant::now();
         let result = self.mapper.process(&scan, &odom);
-        let registration_ms = ms(started.elapsed());
+        let registration_ms = ms(processing.elapsed());
         Counters::bump(&shared.counters.scans_processed);
         let mut pose = match result {
             Ok(pose) => pose,
@@ -120,14 +121,15 @@ impl<M: Mapper> Mapping<M> {
         self.publish_state();
         let timings = pose.timings.get_or_insert_with(Default::default);
         timings.queue_wait_ms = queue_wait_ms;
-        shared.scan_time.record(ms(started.elapsed()));
-        shared.registration_time.record(registration_ms);
         if let Err(e) = self.outputs.pose.put(pose.encode_to_vec()).wait() {
             tracing::warn!("cannot publish pose: {e}");
         }
         if shared.config.publish_deltas {
             self.publish_delta(before);
         }
+        // Dequeue to published, and the pipeline alone: their difference is the server's cost.
+        shared.scan_time.record(ms(started.elapsed()));
+        shared.registration_time.record(registration_ms);
     }
 
     fn publish_delta(&mut self, before: StateId) {

@@ -2,6 +2,7 @@
 //! closest to its stamp (identity without odometry). For robots with an external localisation,
 //! and to test the server independently of the registration pipeline.
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -18,7 +19,11 @@ pub struct OdometryMapper {
     map: MultiResMap,
     config: MapConfig,
     world_from_sensor: Pose,
+    odom: VecDeque<OdomSample>,
 }
+
+/// Odometry samples kept to find the one closest to a scan.
+const ODOM_KEPT: usize = 1000;
 
 impl OdometryMapper {
     /// An empty map of `config` (validated by the caller, see [`MultiResMap::try_new`]).
@@ -27,13 +32,17 @@ impl OdometryMapper {
             map: MultiResMap::try_new(config.clone())?,
             config,
             world_from_sensor: Pose::identity(),
+            odom: VecDeque::new(),
         })
     }
 }
 
 /// The sample closest in time to `stamp_secs`.
-fn closest(odom: &[OdomSample], stamp_secs: f64) -> Option<&OdomSample> {
-    odom.iter().min_by(|a, b| {
+fn closest<'a>(
+    odom: impl Iterator<Item = &'a OdomSample>,
+    stamp_secs: f64,
+) -> Option<&'a OdomSample> {
+    odom.min_by(|a, b| {
         (a.stamp_secs - stamp_secs)
             .abs()
             .total_cmp(&(b.stamp_secs - stamp_secs).abs())
@@ -43,8 +52,12 @@ fn closest(odom: &[OdomSample], stamp_secs: f64) -> Option<&OdomSample> {
 impl Mapper for OdometryMapper {
     fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<proto::PoseEstimate, String> {
         let started = Instant::now();
-        let pose =
-            closest(odom, scan.stamp_secs).map_or_else(Pose::identity, |s| s.odom_from_sensor);
+        self.odom.extend(odom);
+        while self.odom.len() > ODOM_KEPT {
+            self.odom.pop_front();
+        }
+        let pose = closest(self.odom.iter(), scan.stamp_secs)
+            .map_or_else(Pose::identity, |s| s.odom_from_sensor);
         let points: Vec<_> = scan
             .points
             .iter()
@@ -95,6 +108,7 @@ impl Mapper for OdometryMapper {
     fn reset(&mut self) {
         self.map = MultiResMap::new(self.config.clone());
         self.world_from_sensor = Pose::identity();
+        self.odom.clear();
     }
 
     fn clear_box(&mut self, min: &Vector3<f64>, max: &Vector3<f64>) {

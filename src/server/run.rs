@@ -42,10 +42,10 @@ pub(crate) struct Shared {
 }
 
 impl Shared {
-    /// The buffered odometry samples, oldest first.
-    pub(crate) fn odom_samples(&self) -> Vec<OdomSample> {
-        let odom = self.odom.lock().unwrap_or_else(|p| p.into_inner());
-        odom.iter().copied().collect()
+    /// The odometry samples received since the last call, oldest first.
+    pub(crate) fn take_odom(&self) -> Vec<OdomSample> {
+        let mut odom = self.odom.lock().unwrap_or_else(|p| p.into_inner());
+        odom.drain(..).collect()
     }
 
     fn push_odom(&self, sample: OdomSample) {

@@ -30,7 +30,7 @@ fn assert_error<T: std::fmt::Debug>(
 async fn bad_scans_are_counted_and_the_server_keeps_serving() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "bad-scans");
-    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let config = ServerConfig {
         max_points_per_scan: 1000,
         ..server_config("bad")
@@ -72,7 +72,7 @@ async fn bad_scans_are_counted_and_the_server_keeps_serving() {
 async fn bad_queries_get_error_replies_that_say_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "bad-queries");
-    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let server = Running::start(session, server_config("badq"), test_mapper());
     let (_session, client) = client(&endpoint, "egomap/badq").await;
     use proto::ErrorCode::*;

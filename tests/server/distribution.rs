@@ -12,8 +12,8 @@ use super::*;
 async fn a_router_connects_two_robots_and_a_monitor() {
     let dir = tempfile::tempdir().unwrap();
     let router_endpoint = socket(dir.path(), "router");
-    let router = open(zenoh_config("router", &[router_endpoint.clone()], &[])).await;
-    let connect = [router_endpoint.clone()];
+    let router = open(zenoh_config("router", &[router_endpoint.as_str()], &[])).await;
+    let connect = [router_endpoint.as_str()];
     let mut servers = Vec::new();
     for robot in ["alpha", "beta"] {
         let session = open(zenoh_config("client", &[], &connect)).await;

@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod distribution;
+mod pipeline;
 mod process;
 mod python;
 mod queries;
@@ -35,7 +36,7 @@ pub fn socket(dir: &Path, name: &str) -> String {
 }
 
 /// A Zenoh config: `mode`, listening on `listen`, connecting to `connect`, multicast off.
-pub fn zenoh_config(mode: &str, listen: &[String], connect: &[String]) -> zenoh::Config {
+pub fn zenoh_config(mode: &str, listen: &[&str], connect: &[&str]) -> zenoh::Config {
     let json = serde_json::json!({
         "mode": mode,
         "listen": {"endpoints": listen},
@@ -96,7 +97,7 @@ pub fn server_config(robot: &str) -> ServerConfig {
 
 /// A client session connected to `endpoint` and a client of `prefix`, once the server answers.
 pub async fn client(endpoint: &str, prefix: &str) -> (zenoh::Session, Client) {
-    let session = open(zenoh_config("peer", &[], &[endpoint.to_owned()])).await;
+    let session = open(zenoh_config("peer", &[], &[endpoint])).await;
     let client = within("declare queriers", Client::new(&session, prefix, TIMEOUT))
         .await
         .expect("client");

@@ -13,7 +13,7 @@ async fn python_client_example_talks_to_the_server() {
     };
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "py");
-    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let server = Running::start(session, server_config("py"), test_mapper());
     let (session, client) = client(&endpoint, "egomap/py").await;
     let publisher = scan_publisher(&session, "egomap/py").await;

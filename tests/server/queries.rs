@@ -43,7 +43,7 @@ fn v(p: [f64; 3]) -> Vector3<f64> {
 async fn every_queryable_answers_like_the_in_process_map() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "queries");
-    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let server = Running::start(session, server_config("q"), test_mapper());
     let (session, client) = client(&endpoint, "egomap/q").await;
     let scans: Vec<_> = (1..=3).map(room_scan).collect();
@@ -74,7 +74,7 @@ async fn every_queryable_answers_like_the_in_process_map() {
         let reply = within("nearest", client.nearest(p, Some(2.0)))
             .await
             .unwrap();
-        assert_eq!(reply.state, Some(state.clone()));
+        assert_eq!(reply.state, Some(state));
         let expected = view.nearest_obstacle(&v(p), 2.0);
         let got = reply.result.unwrap();
         assert_eq!(got.found, expected.is_some(), "{p:?}");
@@ -201,7 +201,7 @@ async fn every_queryable_answers_like_the_in_process_map() {
 async fn clear_and_reset_empty_the_map() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "control");
-    let session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let server = Running::start(session, server_config("c"), test_mapper());
     let (session, client) = client(&endpoint, "egomap/c").await;
     feed(&session, "egomap/c", &[room_scan(1)]).await;
@@ -251,8 +251,8 @@ async fn clear_and_reset_empty_the_map() {
 async fn liveliness_token_appears_and_disappears() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "alive");
-    let server_session = open(zenoh_config("peer", &[endpoint.clone()], &[])).await;
-    let watcher = open(zenoh_config("peer", &[], &[endpoint.clone()])).await;
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let watcher = open(zenoh_config("peer", &[], &[endpoint.as_str()])).await;
     let tokens = within(
         "liveliness subscriber",
         watcher.liveliness().declare_subscriber("egomap/*/alive"),

@@ -1,0 +1,90 @@
+//! Simulated scans and odometry published to a server running the registration pipeline give
+//! the very poses the offline pipeline computes from the same input (to the bit).
+
+use egomap::pipeline::LocalMapper;
+use egomap::server::{PipelineMapper, pose_to_proto};
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::wire::{self, proto};
+use prost::Message;
+
+use super::*;
+
+/// A pose without its wall-clock timings (the only field that differs between two runs).
+fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
+    pose.timings = None;
+    pose
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", 7).expect("indoor flight"),
+        OdometryModel::default(),
+        7,
+    );
+    let frames: Vec<_> = sim.frames(2.0).collect();
+    assert!(frames.len() >= 3, "{} frames", frames.len());
+    let config = egomap::Config::default();
+
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "pipeline");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let mapper = PipelineMapper::new(&config).expect("default config");
+    let server = Running::start(session, server_config("sim"), mapper);
+    let (session, client) = client(&endpoint, "egomap/sim").await;
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber("egomap/sim/pose"),
+    )
+    .await
+    .unwrap();
+    let odom = within(
+        "odom publisher",
+        session
+            .declare_publisher("egomap/sim/odom")
+            .congestion_control(zenoh::qos::CongestionControl::Block),
+    )
+    .await
+    .unwrap();
+    let scans = scan_publisher(&session, "egomap/sim").await;
+
+    let mut offline = LocalMapper::new(&config);
+    for frame in &frames {
+        for sample in &frame.odom {
+            let msg = proto::OdometrySample::from(sample);
+            within("put odom", odom.put(msg.encode_to_vec()))
+                .await
+                .unwrap();
+        }
+        let msg = wire::scan_to_proto(&frame.scan, "sensor");
+        within("put scan", scans.put(msg.encode_to_vec()))
+            .await
+            .unwrap();
+        let sample = within("pose arrives", poses.recv_async()).await.unwrap();
+        let served = proto::PoseEstimate::decode(&*sample.payload().to_bytes()).unwrap();
+        let expected = offline
+            .process(&frame.scan, &frame.odom)
+            .expect("offline pipeline");
+        // Compared as bytes: bit-exact, and a NaN residual (first scan) equals itself.
+        let (served, expected) = (
+            without_timings(served),
+            without_timings(pose_to_proto(&expected)),
+        );
+        assert_eq!(
+            served.encode_to_vec(),
+            expected.encode_to_vec(),
+            "scan {}: {served:?} vs {expected:?}",
+            frame.scan.seq
+        );
+    }
+    let status = within("status", client.status()).await.unwrap();
+    assert_eq!(status.scans_processed, frames.len() as u64);
+    assert_eq!(
+        status.odom_received,
+        frames.iter().map(|f| f.odom.len() as u64).sum::<u64>()
+    );
+    drop(session);
+    server.stop().await;
+}
