@@ -47,7 +47,9 @@ struct Mapping<M> {
     shared: Arc<Shared>,
     outputs: Outputs,
     id: StateId,
+    /// The occupied cells at `occupied_state`, the base of the next delta.
     occupied: OccupiedIndex,
+    occupied_state: StateId,
 }
 
 /// Runs until the queue is closed.
@@ -63,6 +65,7 @@ pub(crate) fn mapping_loop<M: Mapper>(
         outputs,
         id: StateId::default(),
         occupied: OccupiedIndex::new(),
+        occupied_state: StateId::default(),
     };
     loop {
         while let Ok(job) = jobs.try_recv() {
@@ -112,11 +115,11 @@ impl<M: Mapper> Mapping<M> {
                 return;
             }
         };
-        let before = self.id;
+        let scans_integrated = self.id.scans_integrated;
         self.id = StateId {
             scan_seq: scan.seq,
             stamp_secs: scan.stamp_secs,
-            scans_integrated: before.scans_integrated + 1,
+            scans_integrated: scans_integrated + 1,
         };
         self.publish_state();
         let timings = pose.timings.get_or_insert_with(Default::default);
@@ -125,16 +128,27 @@ impl<M: Mapper> Mapping<M> {
             tracing::warn!("cannot publish pose: {e}");
         }
         if shared.config.publish_deltas {
-            self.publish_delta(before);
+            self.publish_delta();
         }
         // Dequeue to published, and the pipeline alone: their difference is the server's cost.
         shared.scan_time.record(ms(started.elapsed()));
         shared.registration_time.record(registration_ms);
     }
 
-    fn publish_delta(&mut self, before: StateId) {
-        let (delta, now) = handlers::delta(self.mapper.map(), &self.occupied, before, self.id);
+    /// Publishes the change since the last delta. Without a subscriber nothing is computed and
+    /// the base is dropped: the next delta then lists every occupied cell, with the empty state
+    /// as `previous`, which tells a new subscriber it is complete.
+    fn publish_delta(&mut self) {
+        let listened = self.outputs.delta.matching_status().wait();
+        if !listened.is_ok_and(|s| s.matching()) {
+            self.occupied.clear();
+            self.occupied_state = StateId::default();
+            return;
+        }
+        let map = self.mapper.map();
+        let (delta, now) = handlers::delta(map, &self.occupied, self.occupied_state, self.id);
         self.occupied = now;
+        self.occupied_state = self.id;
         if let Err(e) = self.outputs.delta.put(delta.encode_to_vec()).wait() {
             tracing::warn!("cannot publish delta: {e}");
         }
@@ -174,6 +188,7 @@ impl<M: Mapper> Mapping<M> {
         if done.reset {
             self.id = StateId::default();
             self.occupied.clear();
+            self.occupied_state = StateId::default();
         }
         self.publish_state();
         Ok(Encoded::of(&proto::ControlReply {

@@ -270,3 +270,38 @@ async fn liveliness_token_appears_and_disappears() {
     assert_eq!(gone.key_expr().as_str(), "egomap/live/alive");
     assert_eq!(gone.kind(), zenoh::sample::SampleKind::Delete);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn deltas_chain_their_states_and_list_the_changed_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "delta");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let server = Running::start(session, server_config("d"), test_mapper());
+    let (session, _client) = client(&endpoint, "egomap/d").await;
+    let deltas = within("subscribe deltas", session.declare_subscriber("egomap/d/map/delta")).await.unwrap();
+    // The server computes deltas only once it sees a subscriber.
+    within("server sees the delta subscriber", async {
+        let probe = session.declare_publisher("egomap/d/map/delta").await.unwrap();
+        while !probe.matching_status().await.unwrap().matching() {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+    feed(&session, "egomap/d", &[room_scan(1), room_scan(2)]).await;
+    let mut got = Vec::new();
+    for _ in 0..2 {
+        let sample = within("delta arrives", deltas.recv_async()).await.unwrap();
+        got.push(proto::MapDelta::decode(&*sample.payload().to_bytes()).unwrap());
+    }
+    assert_eq!(got[0].previous.unwrap().scans_integrated, 0);
+    assert_eq!(got[0].state.unwrap().scan_seq, 1);
+    assert_eq!(got[1].previous, got[0].state);
+    assert_eq!(got[1].state.unwrap().scan_seq, 2);
+    let mut reference = test_mapper();
+    reference.process(&room_scan(1), &[]).unwrap();
+    let occupied: usize = (0..reference.map().num_levels()).map(|l| reference.map().occupied_cells(l).len()).sum();
+    let listed: usize = got[0].levels.iter().map(|l| l.changed.len()).sum();
+    assert_eq!(listed, occupied, "the first delta lists every occupied cell");
+    drop(session);
+    server.stop().await;
+}
