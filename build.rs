@@ -12,13 +12,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect::<Result<_, _>>()?;
     files.retain(|p| p.extension().is_some_and(|e| e == "proto"));
     files.sort();
-    let mut compiler = protox::Compiler::new(["proto"])?;
-    compiler.include_imports(true).include_source_info(true);
-    compiler.open_files(&files)?;
+    // The embedded schema leaves out source info (comments, spans): it is repeated in every
+    // MCAP schema record. The generated Rust code keeps the comments as docs.
+    let compile = |source_info: bool| -> Result<protox::Compiler, protox::Error> {
+        let mut compiler = protox::Compiler::new(["proto"])?;
+        compiler
+            .include_imports(true)
+            .include_source_info(source_info);
+        compiler.open_files(&files)?;
+        Ok(compiler)
+    };
     std::fs::write(
         out_dir.join("egomap_v1_descriptor.bin"),
-        compiler.encode_file_descriptor_set(),
+        compile(false)?.encode_file_descriptor_set(),
     )?;
+    let compiler = compile(true)?;
     prost_build::Config::new()
         .enable_type_names()
         .compile_fds(compiler.file_descriptor_set())?;

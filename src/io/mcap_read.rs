@@ -206,7 +206,11 @@ impl<R: Read> RecordingReader<R> {
     fn decode(&mut self, message: &mcap::Message<'_>) -> Option<Result<Record, McapReadError>> {
         let topic = &message.channel.topic;
         let kind = kind(&message.channel);
-        let wanted_scan_topic = self.options.scan_topic.as_deref().is_none_or(|t| t == topic);
+        let wanted_scan_topic = self
+            .options
+            .scan_topic
+            .as_deref()
+            .is_none_or(|t| t == topic);
         let is_scan = matches!(kind, Kind::Scan | Kind::PointCloud2);
         if is_scan && !wanted_scan_topic {
             return None;
@@ -366,27 +370,33 @@ pub struct TopicInfo {
 /// Counts every message by streaming through the file (works on truncated files too).
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    let mut read = 0;
-    for message in message_reader(open(path)?) {
+    for (read, message) in message_reader(open(path)?).enumerate() {
         let message = match message {
             Ok(m) => m,
             Err(source) => {
                 let warning = McapReadError::Damaged {
                     path: path.to_owned(),
-                    messages: read,
+                    messages: read as u64,
                     source,
                 };
                 return Ok((topics.into_values().collect(), Some(warning)));
             }
         };
-        read += 1;
         let c = &message.channel;
         topics
             .entry(c.topic.clone())
             .or_insert_with(|| TopicInfo {
                 topic: c.topic.clone(),
-                schema_name: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                schema_encoding: c.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
+                schema_name: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                schema_encoding: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.encoding.clone())
+                    .unwrap_or_default(),
                 message_encoding: c.message_encoding.clone(),
                 messages: 0,
             })

@@ -72,10 +72,16 @@ impl RecorderConfig {
             ));
         }
         if self.chunk_bytes < 1024 {
-            return Err(ConfigError::invalid("recording.chunk_bytes", "must be >= 1024"));
+            return Err(ConfigError::invalid(
+                "recording.chunk_bytes",
+                "must be >= 1024",
+            ));
         }
         if !(1..=19).contains(&self.zstd_level) {
-            return Err(ConfigError::invalid("recording.zstd_level", "must be 1..=19"));
+            return Err(ConfigError::invalid(
+                "recording.zstd_level",
+                "must be 1..=19",
+            ));
         }
         Ok(())
     }
@@ -277,4 +283,3 @@ pub fn nanos(secs: f64) -> u64 {
         0
     }
 }
-

@@ -138,7 +138,9 @@ impl Column {
 }
 
 fn float_column(cloud: &PointCloud2, name: &'static str) -> Result<Column, PointCloud2Error> {
-    let f = cloud.field(name).ok_or(PointCloud2Error::MissingField(name))?;
+    let f = cloud
+        .field(name)
+        .ok_or(PointCloud2Error::MissingField(name))?;
     if f.datatype != FLOAT32 && f.datatype != FLOAT64 {
         return Err(PointCloud2Error::FieldType {
             name: f.name.clone(),
@@ -186,19 +188,21 @@ fn resolve_time(encoding: TimeEncoding, column: &Column, first: f64, stamp: f64)
     }
 }
 
-/// The absolute time (s) of a raw time value.
-fn absolute_secs(encoding: TimeEncoding, value: f64, stamp: f64) -> f64 {
+/// Seconds from the header stamp to a raw time value (kept relative: a UNIX time in f64 only
+/// resolves 0.2 µs).
+fn secs_since_stamp(encoding: TimeEncoding, value: f64, stamp: f64) -> f64 {
     match encoding {
-        TimeEncoding::RelativeSecs | TimeEncoding::Auto => stamp + value,
-        TimeEncoding::RelativeNanos => stamp + value * 1e-9,
-        TimeEncoding::AbsoluteSecs => value,
-        TimeEncoding::AbsoluteNanos => value * 1e-9,
+        TimeEncoding::RelativeSecs | TimeEncoding::Auto => value,
+        TimeEncoding::RelativeNanos => value * 1e-9,
+        TimeEncoding::AbsoluteSecs => value - stamp,
+        TimeEncoding::AbsoluteNanos => value * 1e-9 - stamp,
     }
 }
 
 /// A point before its time becomes an offset.
 struct RawPoint {
     position: Vector3<f32>,
+    /// Seconds since the header stamp.
     time_secs: f64,
     intensity: f32,
     ring: u16,
@@ -237,7 +241,7 @@ pub(super) fn to_scan(
         }
         let time_secs = time
             .as_ref()
-            .map_or(stamp, |(_, c)| absolute_secs(encoding, c.read(p), stamp));
+            .map_or(0.0, |(_, c)| secs_since_stamp(encoding, c.read(p), stamp));
         let ring = match &ring {
             Some((name, c)) => ring_value(name, c.read(p), i)?,
             None => 0,
@@ -250,7 +254,7 @@ pub(super) fn to_scan(
         });
     }
     let name = time.as_ref().map_or("", |(n, _)| n.as_str());
-    let first = earliest(&raw, stamp, name)?;
+    let first = earliest(&raw, name)?;
     let points = raw
         .into_iter()
         .map(|r| ScanPoint {
@@ -262,7 +266,7 @@ pub(super) fn to_scan(
         .collect();
     Ok(Scan {
         seq,
-        stamp_secs: first,
+        stamp_secs: stamp + first,
         points,
         no_returns: Vec::new(),
     })
@@ -278,8 +282,8 @@ fn ring_value(name: &str, value: f64, index: usize) -> Result<u16, PointCloud2Er
     }
 }
 
-/// The earliest point time (the header stamp for no points), after checking the span.
-fn earliest(raw: &[RawPoint], stamp: f64, name: &str) -> Result<f64, PointCloud2Error> {
+/// The earliest point time since the header stamp (0 for no points), after checking the span.
+fn earliest(raw: &[RawPoint], name: &str) -> Result<f64, PointCloud2Error> {
     let bad = |reason: String| PointCloud2Error::BadTime {
         name: name.to_owned(),
         reason,
@@ -287,10 +291,16 @@ fn earliest(raw: &[RawPoint], stamp: f64, name: &str) -> Result<f64, PointCloud2
     if let Some(p) = raw.iter().find(|p| !p.time_secs.is_finite()) {
         return Err(bad(format!("non-finite time {}", p.time_secs)));
     }
-    let first = raw.iter().map(|p| p.time_secs).fold(f64::INFINITY, f64::min);
-    let last = raw.iter().map(|p| p.time_secs).fold(f64::NEG_INFINITY, f64::max);
+    let first = raw
+        .iter()
+        .map(|p| p.time_secs)
+        .fold(f64::INFINITY, f64::min);
+    let last = raw
+        .iter()
+        .map(|p| p.time_secs)
+        .fold(f64::NEG_INFINITY, f64::max);
     if raw.is_empty() {
-        return Ok(stamp);
+        return Ok(0.0);
     }
     if last - first > MAX_SCAN_SPAN_SECS {
         return Err(bad(format!(
