@@ -142,8 +142,9 @@ pub struct RecorderStats {
     pub messages: BTreeMap<String, u64>,
     /// Messages dropped because the queue was full.
     pub dropped: u64,
-    /// Chunks closed by the interval or size limit (and the final one).
-    pub chunks_flushed: u64,
+    /// Times the open chunk was closed and flushed because the interval was over (chunks closed
+    /// by the size limit or at the end are not counted).
+    pub interval_flushes: u64,
     /// Size of the file (bytes).
     pub file_bytes: u64,
 }

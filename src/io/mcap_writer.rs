@@ -20,6 +20,8 @@ pub(crate) struct ChannelWriter {
     /// Topic → (channel id, next sequence number).
     channels: BTreeMap<&'static str, (u16, u32)>,
     stats: RecorderStats,
+    /// A message was written since the last flush.
+    dirty: bool,
 }
 
 impl ChannelWriter {
@@ -47,6 +49,7 @@ impl ChannelWriter {
             path: path.to_owned(),
             channels: BTreeMap::new(),
             stats: RecorderStats::default(),
+            dirty: false,
         })
     }
 
@@ -89,20 +92,23 @@ impl ChannelWriter {
             .write_to_known_channel(&header, &data)
             .map_err(|e| self.mcap_error(e))?;
         *self.stats.messages.entry(topic.to_owned()).or_insert(0) += 1;
+        self.dirty = true;
         Ok(())
     }
 
     /// Closes the open chunk (if any) and hands it to the OS: from now on it survives a crash.
     pub(crate) fn flush_chunk(&mut self) -> Result<(), RecordError> {
-        self.writer.flush().map_err(|e| self.mcap_error(e))?;
-        self.stats.chunks_flushed += 1;
+        if self.dirty {
+            self.writer.flush().map_err(|e| self.mcap_error(e))?;
+            self.stats.interval_flushes += 1;
+            self.dirty = false;
+        }
         Ok(())
     }
 
     /// Writes the summary and footer and closes the file.
     pub(crate) fn finish(mut self) -> Result<RecorderStats, RecordError> {
         self.writer.finish().map_err(|e| self.mcap_error(e))?;
-        self.stats.chunks_flushed += 1;
         drop(self.writer);
         self.stats.file_bytes = std::fs::metadata(&self.path)
             .map_err(|source| RecordError::Io {
