@@ -1,8 +1,11 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+mod io;
+mod map;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod pointcloud2;
-#[allow(dead_code)] // not every helper is used by every feature set
+mod sim;
+#[allow(dead_code)] // not every test module uses every helper
 mod support;
 mod wire;

@@ -5,6 +5,7 @@
 //! report a [`WireError`]; conversions to the wire cannot fail.
 
 mod error;
+mod map;
 mod pose;
 mod scan;
 
