@@ -367,7 +367,8 @@ pub struct TopicInfo {
 }
 
 /// The topics of any MCAP file, sorted by name, and why reading stopped early if it did.
-/// Counts every message by streaming through the file (works on truncated files too).
+/// Counts every message by streaming through the file (works on truncated files too); a
+/// channel without messages is not listed.
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
     for (read, message) in message_reader(open(path)?).enumerate() {

@@ -82,7 +82,18 @@ fn python_mcap_decodes_every_channel_of_our_recording() {
         ))));
         recorder.record(Entry::Pose(Box::new(pose_for(scan))));
         recorder.record(Entry::MapDelta(Box::new(delta(scan.seq))));
+        let odom = egomap::OdomSample {
+            stamp_secs: scan.stamp_secs,
+            odom_from_sensor: nalgebra::Isometry3::translation(scan.seq as f64, 0.0, 0.0),
+        };
+        recorder.record(Entry::Odometry(Box::new((&odom).into())));
     }
+    recorder.record(Entry::Status(Box::new(proto::Status {
+        robot: "r1".into(),
+        scans_received: 5,
+        scan_time: Some(proto::TimingStats::default()),
+        ..Default::default()
+    })));
     recorder.record(Entry::MapSnapshot(Box::new(proto::MapSnapshot {
         levels: vec![proto::MapLevel {
             level: 0,
