@@ -285,3 +285,30 @@ fn descriptor_set_holds_every_message() {
         );
     }
 }
+
+#[test]
+fn surfels_and_cell_indices_convert() {
+    use egomap::surfel::Surfel;
+    use nalgebra::Matrix3;
+    let s = Surfel {
+        mean: Vector3::new(1.0, 2.0, 3.0),
+        covariance: Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 5.0, 3.0, 5.0, 6.0),
+        normal: Vector3::z(),
+        eigenvalues: Vector3::new(0.1, 0.2, 0.3),
+        count: 17,
+    };
+    let m = proto::Surfel::from(&s);
+    assert_eq!(m.covariance_upper, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    assert_eq!(m.eigenvalues, vec![0.1, 0.2, 0.3]);
+    assert_eq!(m.point_count, 17);
+    assert_eq!(m.mean.unwrap().y, 2.0);
+    let key = [-5, 0, i32::MAX];
+    let index = proto::CellIndex::from(key);
+    assert_eq!(<[i32; 3]>::try_from(&index).unwrap(), key);
+    let too_big = proto::CellIndex {
+        x: 0,
+        y: i64::MAX,
+        z: 0,
+    };
+    assert!(<[i32; 3]>::try_from(&too_big).is_err());
+}
