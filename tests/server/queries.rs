@@ -278,10 +278,18 @@ async fn deltas_chain_their_states_and_list_the_changed_cells() {
     let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let server = Running::start(session, server_config("d"), test_mapper());
     let (session, _client) = client(&endpoint, "egomap/d").await;
-    let deltas = within("subscribe deltas", session.declare_subscriber("egomap/d/map/delta")).await.unwrap();
+    let deltas = within(
+        "subscribe deltas",
+        session.declare_subscriber("egomap/d/map/delta"),
+    )
+    .await
+    .unwrap();
     // The server computes deltas only once it sees a subscriber.
     within("server sees the delta subscriber", async {
-        let probe = session.declare_publisher("egomap/d/map/delta").await.unwrap();
+        let probe = session
+            .declare_publisher("egomap/d/map/delta")
+            .await
+            .unwrap();
         while !probe.matching_status().await.unwrap().matching() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
@@ -299,9 +307,14 @@ async fn deltas_chain_their_states_and_list_the_changed_cells() {
     assert_eq!(got[1].state.unwrap().scan_seq, 2);
     let mut reference = test_mapper();
     reference.process(&room_scan(1), &[]).unwrap();
-    let occupied: usize = (0..reference.map().num_levels()).map(|l| reference.map().occupied_cells(l).len()).sum();
+    let occupied: usize = (0..reference.map().num_levels())
+        .map(|l| reference.map().occupied_cells(l).len())
+        .sum();
     let listed: usize = got[0].levels.iter().map(|l| l.changed.len()).sum();
-    assert_eq!(listed, occupied, "the first delta lists every occupied cell");
+    assert_eq!(
+        listed, occupied,
+        "the first delta lists every occupied cell"
+    );
     drop(session);
     server.stop().await;
 }
