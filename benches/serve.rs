@@ -81,6 +81,7 @@ fn in_process(frames: &[SimFrame]) -> Result<()> {
         frames[0].scan.points.len(),
         percentile(&process_ms, 0.5)
     );
+    ingest_parts(frames.last().expect("frames"), &mapper)?;
     let request = Request::message(&proto::MapSnapshotRequest::default());
     let query = handlers::requests::snapshot(&request, &QueryLimits::default())?.query;
     let mut encode_us = Vec::new();
@@ -106,6 +107,46 @@ fn in_process(frames: &[SimFrame]) -> Result<()> {
         "full snapshot: {size} bytes ({:.2} MB), encode median {:.2} ms",
         size as f64 / 1e6,
         p50 / 1e3
+    );
+    Ok(())
+}
+
+/// Median microseconds of `f` over 20 runs.
+fn median_us(mut f: impl FnMut()) -> f64 {
+    let mut us: Vec<f64> = (0..20)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    us.sort_by(f64::total_cmp);
+    percentile(&us, 0.5)
+}
+
+/// What the server adds per scan besides the pipeline, part by part (in process).
+fn ingest_parts(frame: &SimFrame, mapper: &PipelineMapper) -> Result<()> {
+    let bytes = wire::scan_to_proto(&frame.scan, "sensor").encode_to_vec();
+    let limits = wire::ScanLimits {
+        max_points: 300_000,
+    };
+    let decode = median_us(|| {
+        let msg = proto::Scan::decode(bytes.as_slice()).expect("decode");
+        std::hint::black_box(wire::scan_from_proto(&msg, &limits).expect("scan"));
+    });
+    let map = mapper.map();
+    let view = median_us(|| {
+        std::hint::black_box(map.view());
+    });
+    let memory = median_us(|| {
+        std::hint::black_box(map.memory_bytes());
+    });
+    let index = median_us(|| {
+        std::hint::black_box(handlers::occupied_index(map));
+    });
+    println!(
+        "ingest parts (median us): decode {decode:.0} ({} bytes), map view {view:.0}, memory_bytes {memory:.0}, occupied index for a delta {index:.0}",
+        bytes.len()
     );
     Ok(())
 }
