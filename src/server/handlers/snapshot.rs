@@ -120,15 +120,19 @@ pub fn answer_snapshot(
         levels: range.map(|l| level_snapshot(map, l, q)).collect(),
         world_from_sensor: Some(world_from_sensor.into()),
     };
-    let size = snapshot.encoded_len();
-    if size > limits.max_snapshot_bytes {
+    let bytes = snapshot.encode_to_vec();
+    if bytes.len() > limits.max_snapshot_bytes {
         return Err(RequestError::too_large(format!(
-            "the snapshot is {size} bytes, over server.limits.max_snapshot_bytes = {}: ask for one \
+            "the snapshot is {} bytes, over server.limits.max_snapshot_bytes = {}: ask for one \
              level, a box, or less content",
+            bytes.len(),
             limits.max_snapshot_bytes
         )));
     }
-    Ok(Encoded::of(&snapshot))
+    Ok(Encoded {
+        bytes,
+        type_name: <proto::MapSnapshot as prost::Name>::full_name(),
+    })
 }
 
 /// What a delta compares: per (level, key), the log-odds and point count of an occupied cell.
