@@ -55,7 +55,7 @@ const CLEARING_REGULARISATION_M2: f64 = 1e-4;
 /// Evictions after which the statistics are recomputed exactly from the buffer, bounding the
 /// rounding drift of incremental add/remove (amortised O(1) per insert).
 fn recompute_period(capacity: usize) -> u32 {
-    capacity.max(16) as u32
+    (16 * capacity).max(256) as u32
 }
 
 /// A cell with points.
@@ -120,14 +120,18 @@ impl Cell {
             self.stats.add(&rel);
         } else {
             let old = std::mem::replace(&mut self.ring[self.head], record);
-            self.head = (self.head + 1) % capacity;
+            self.head += 1;
+            if self.head == capacity {
+                self.head = 0;
+            }
             self.evictions += 1;
             if self.evictions >= recompute_period(capacity) {
                 self.stats = self.recomputed_stats();
                 self.evictions = 0;
             } else {
-                self.stats.remove(&old.relative_to(&self.centre));
-                self.stats.add(&rel);
+                let old = old.relative_to(&self.centre);
+                self.stats.sum += rel - old;
+                self.stats.sum_sq += rel * rel.transpose() - old * old.transpose();
             }
         }
         !std::mem::replace(&mut self.dirty, true)

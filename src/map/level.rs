@@ -42,10 +42,21 @@ pub struct Level {
 #[inline]
 pub fn key_of(p: &Vector3<f64>, inv_cell: f64) -> CellKey {
     [
-        (p.x * inv_cell).floor() as i32,
-        (p.y * inv_cell).floor() as i32,
-        (p.z * inv_cell).floor() as i32,
+        floor_i32(p.x * inv_cell),
+        floor_i32(p.y * inv_cell),
+        floor_i32(p.z * inv_cell),
     ]
+}
+
+/// `x.floor() as i32` (saturating, NaN → 0) without a libm call on targets lacking SSE4.1.
+#[inline]
+pub fn floor_i32(x: f64) -> i32 {
+    let i = x as i32;
+    if f64::from(i) > x {
+        i.saturating_sub(1)
+    } else {
+        i
+    }
 }
 
 /// Calls `f` for every key of the window at `a_min` that is not in the window at `b_min`
@@ -227,5 +238,41 @@ impl Level {
                 cell.refresh_surfel(min_points, min_eigenvalue);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_floor_equals_floor() {
+        let xs = [
+            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, -1e-300, 2.999_999, -2.000_001, 1e12, -1e12,
+        ];
+        for x in xs {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+        assert_eq!(floor_i32(f64::NAN), 0);
+    }
+
+    #[test]
+    fn slab_enumeration_covers_exactly_the_difference() {
+        let (a, b) = ([0, 0, 0], [3, -2, 1]);
+        let mut got = Vec::new();
+        for_each_key_in_a_not_b(a, b, 8, |k| got.push(k));
+        let inside = |m: CellKey, k: CellKey| (0..3).all(|i| k[i] >= m[i] && k[i] < m[i] + 8);
+        let mut want = Vec::new();
+        for x in 0..8 {
+            for y in 0..8 {
+                for z in 0..8 {
+                    if !inside(b, [x, y, z]) {
+                        want.push([x, y, z]);
+                    }
+                }
+            }
+        }
+        got.sort_unstable();
+        assert_eq!(got, want);
     }
 }

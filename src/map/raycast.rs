@@ -3,6 +3,7 @@
 use nalgebra::Vector3;
 
 use super::CellKey;
+use super::level::floor_i32;
 
 /// Visits, in order, the cells of the window `[min, min + n)³` (cell units) that the segment
 /// `a → b` (cell units) crosses, stopping before the cell `stop` (the cell of the ray's end).
@@ -30,7 +31,7 @@ pub fn walk(
     let mut t_max = [f64::INFINITY; 3];
     let mut t_delta = [f64::INFINITY; 3];
     for ax in 0..3 {
-        cell[ax] = (start[ax].floor() as i32).clamp(min[ax], hi[ax]);
+        cell[ax] = floor_i32(start[ax]).clamp(min[ax], hi[ax]);
         if d[ax] > 0.0 {
             step[ax] = 1;
             t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
@@ -81,7 +82,7 @@ pub fn first_cell(
     let mut t_max = [f64::INFINITY; 3];
     let mut t_delta = [f64::INFINITY; 3];
     for ax in 0..3 {
-        cell[ax] = (start[ax].floor() as i32).clamp(min[ax], hi[ax]);
+        cell[ax] = floor_i32(start[ax]).clamp(min[ax], hi[ax]);
         if d[ax] > 0.0 {
             step[ax] = 1;
             t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
