@@ -13,6 +13,8 @@
 mod cell;
 mod check;
 mod config;
+mod integrate;
+mod keyset;
 mod level;
 mod multires;
 mod occupancy;

@@ -3,9 +3,8 @@
 use nalgebra::Vector3;
 
 use super::cell::{Cell, PointRecord};
-use super::level::{Level, for_each_key_in_a_not_b, key_of};
-use super::occupancy::{CastInput, CastMode, CastScratch, update_level};
-use super::report::{IntegrateReport, ScanRejection};
+use super::level::{Level, for_each_key_in_a_not_b};
+use super::occupancy::{CastScratch, PreparedEnd};
 use super::{CellKey, MapConfig};
 use crate::config::ConfigError;
 use crate::surfel::Surfel;
@@ -34,9 +33,9 @@ pub struct MultiResMap {
     pub(super) config: MapConfig,
     pub(super) levels: Vec<Level>,
     pub(super) last_stamp: Option<f64>,
-    scratch: Vec<CastScratch>,
-    points_f64: Vec<Vector3<f64>>,
-    free_ends: Vec<Vector3<f64>>,
+    pub(super) scratch: CastScratch,
+    pub(super) points: Vec<PreparedEnd>,
+    pub(super) free_ends: Vec<PreparedEnd>,
 }
 
 /// Largest |key| a window centre may have: keeps every key computation far from i32 overflow.
@@ -61,11 +60,11 @@ impl MultiResMap {
             .map(|i| Level::new(n, config.cell_size(i), [-half; 3]))
             .collect();
         Ok(Self {
-            scratch: vec![CastScratch::default(); config.levels],
+            scratch: CastScratch::default(),
             config,
             levels,
             last_stamp: None,
-            points_f64: Vec::new(),
+            points: Vec::new(),
             free_ends: Vec::new(),
         })
     }
@@ -155,6 +154,17 @@ impl MultiResMap {
         }
         let v = l.log_odds[l.slot(key)];
         (!v.is_nan()).then_some(v)
+    }
+
+    /// Refreshes the surfels of all dirty cells.
+    pub(super) fn refresh_surfels(&mut self) {
+        let (min_points, min_eig) = (
+            self.config.surfel_min_points,
+            self.config.surfel_min_eigenvalue_m2,
+        );
+        self.levels
+            .iter_mut()
+            .for_each(|l| l.refresh_dirty(min_points, min_eig));
     }
 
     pub(super) fn cell(&self, level: usize, key: CellKey) -> Option<&Cell> {
@@ -275,151 +285,16 @@ impl MultiResMap {
         });
     }
 
-    /// Inserts a scan: drops bad points (counted), casts rays for occupancy at every level
-    /// (when `update.ray_cast`), inserts the points into every level whose window holds them,
-    /// refreshes the surfels of changed cells and applies the time decay.
-    pub fn integrate(&mut self, update: &ScanUpdate) -> IntegrateReport {
-        self.integrate_with(update, CastMode::PerEndCell)
-    }
-
-    /// [`MultiResMap::integrate`] with an explicit ray selection (for tests and benchmarks).
-    pub fn integrate_with(&mut self, update: &ScanUpdate, mode: CastMode) -> IntegrateReport {
-        if let Some(rejected) = self.check_scan(update) {
-            return IntegrateReport {
-                rejected: Some(rejected),
-                ..IntegrateReport::default()
-            };
-        }
-        let mut report = self.filter(update);
-        self.decay(update.stamp_secs);
-        if update.ray_cast {
-            report.cast_per_level = self.cast(&update.origin, mode);
-        }
-        self.insert_points(update, &mut report);
-        self.refresh_surfels();
-        self.last_stamp = Some(update.stamp_secs);
-        report
-    }
-
-    fn check_scan(&self, u: &ScanUpdate) -> Option<ScanRejection> {
-        if !u.stamp_secs.is_finite() {
-            return Some(ScanRejection::NonFiniteStamp);
-        }
-        if let Some(last) = self.last_stamp.filter(|&l| u.stamp_secs < l) {
-            return Some(ScanRejection::StaleStamp {
-                stamp: u.stamp_secs,
-                last,
-            });
-        }
-        if !u.origin.iter().all(|v| v.is_finite()) {
-            return Some(ScanRejection::NonFiniteOrigin);
-        }
-        (u.points.is_empty() && u.no_return_dirs.is_empty()).then_some(ScanRejection::Empty)
-    }
-
-    /// Fills `points_f64` and `free_ends` with the usable input, counting what is dropped.
-    fn filter(&mut self, u: &ScanUpdate) -> IntegrateReport {
-        let mut report = IntegrateReport::default();
-        let max_sq = self.config.max_range_m * self.config.max_range_m;
-        self.points_f64.clear();
-        for p in u.points {
-            let q = p.cast::<f64>();
-            if !q.iter().all(|v| v.is_finite()) {
-                report.dropped_non_finite += 1;
-            } else if (q - u.origin).norm_squared() > max_sq {
-                report.dropped_beyond_range += 1;
-            } else {
-                self.points_f64.push(q);
-            }
-        }
-        self.free_ends.clear();
-        let reach = self.config.occupancy.no_return_clear_m;
-        for d in u.no_return_dirs {
-            let d = d.cast::<f64>();
-            let norm = d.norm();
-            if norm.is_finite() && norm > 1e-6 && reach > 0.0 {
-                self.free_ends.push(u.origin + d * (reach / norm));
-            } else {
-                report.dropped_no_returns += 1;
-            }
-        }
-        report
-    }
-
-    fn cast(&mut self, origin: &Vector3<f64>, mode: CastMode) -> Vec<super::LevelCastReport> {
-        let input = CastInput {
-            origin: *origin,
-            points: &self.points_f64,
-            free_ends: &self.free_ends,
-        };
-        let occ = &self.config.occupancy;
-        self.levels
-            .iter_mut()
-            .zip(self.scratch.iter_mut())
-            .map(|(l, s)| update_level(l, s, &input, occ, mode))
-            .collect()
-    }
-
-    fn insert_points(&mut self, u: &ScanUpdate, report: &mut IntegrateReport) {
-        let cap = self.config.points_per_cell;
-        let mut per_level = vec![0usize; self.levels.len()];
-        for p in &self.points_f64 {
-            let record = PointRecord {
-                point: [p.x as f32, p.y as f32, p.z as f32],
-                scan_id: u.scan_id,
-                stamp_secs: u.stamp_secs,
-            };
-            let mut inside = false;
-            for (l, count) in self.levels.iter_mut().zip(per_level.iter_mut()) {
-                let k = key_of(p, l.inv_cell);
-                if l.contains(k) {
-                    l.insert(k, record, cap);
-                    *count += 1;
-                    inside = true;
-                }
-            }
-            if inside {
-                report.inserted += 1;
-            } else {
-                report.dropped_outside_map += 1;
-            }
-        }
-        report.inserted_per_level = per_level;
-    }
-
-    fn refresh_surfels(&mut self) {
-        let (min_points, min_eig) = (
-            self.config.surfel_min_points,
-            self.config.surfel_min_eigenvalue_m2,
-        );
-        self.levels
-            .iter_mut()
-            .for_each(|l| l.refresh_dirty(min_points, min_eig));
-    }
-
-    fn decay(&mut self, stamp: f64) {
-        let (Some(half_life), Some(last)) =
-            (self.config.occupancy.decay_half_life_secs, self.last_stamp)
-        else {
-            return;
-        };
-        let factor = 0.5f64.powf((stamp - last) / half_life) as f32;
-        if factor < 1.0 {
-            for l in &mut self.levels {
-                l.log_odds.iter_mut().for_each(|v| *v *= factor);
-            }
-        }
-    }
-
     /// Heap and inline bytes held by the map (cells, point buffers, index and occupancy arrays,
     /// scratch buffers).
     pub fn memory_bytes(&self) -> usize {
         let levels: usize = self.levels.iter().map(level_bytes).sum();
-        let scratch: usize = self.scratch.iter().map(CastScratch::memory_bytes).sum();
+        let scratch = self.scratch.memory_bytes();
         std::mem::size_of::<Self>()
             + levels
             + scratch
-            + (self.points_f64.capacity() + self.free_ends.capacity()) * 24
+            + (self.points.capacity() + self.free_ends.capacity())
+                * std::mem::size_of::<PreparedEnd>()
     }
 }
 

@@ -1,25 +1,28 @@
 //! Occupancy update of one level by ray casting (log-odds, clamped).
 //!
 //! Per scan and level every cell is updated at most once: a *hit* if a return of the scan falls
-//! in it, otherwise a *miss* if a ray crosses it (OctoMap's discrete update). Rays are cast from
-//! the scan origin to the centre of each distinct end cell ([`CastMode::PerEndCell`]); casting one
-//! ray per point to the same centres ([`CastMode::PerPoint`]) gives the same result, only slower.
-//! A cell with a valid surfel is cleared only by a ray that passes within the configured
-//! Mahalanobis distance of the surfel.
+//! in it, otherwise a *miss* if a ray crosses it (OctoMap's discrete update). A ray goes from
+//! the scan origin to the centre of its end's cell at the finest level holding the end (at the
+//! coarsest level for ends beyond the map): inside a level's window that is the level's own
+//! cell; beyond it the coarser quantisation is the price of casting few rays. One ray is cast
+//! per distinct target ([`CastMode::PerEndCell`]); one per point to the same targets
+//! ([`CastMode::PerPoint`]) gives the same result, only slower. A cell with a valid surfel is
+//! cleared only by a ray that passes within the configured Mahalanobis distance of the surfel.
 
 use nalgebra::Vector3;
 
 use super::cell::CachedSurfel;
-use super::level::{EMPTY, Level};
+use super::keyset::KeySet;
+use super::level::{EMPTY, Level, key_of};
 use super::raycast::walk;
 use super::{CellKey, OccupancyConfig};
 
 /// How rays are chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CastMode {
-    /// One ray per distinct end cell per level, to the end cell's centre (the default).
+    /// One ray per distinct target cell per level (the default).
     PerEndCell,
-    /// One ray per point, to its end cell's centre: the naive reference, same result.
+    /// One ray per point, to the same targets: the naive reference, same result.
     PerPoint,
     /// One ray per point, to the point itself: the exact-geometry reference.
     PerPointExact,
@@ -36,33 +39,47 @@ pub struct LevelCastReport {
     pub misses: usize,
 }
 
-/// The rays of one scan, in the world frame.
-pub struct CastInput<'a> {
-    /// The single ray origin.
-    pub origin: Vector3<f64>,
-    /// Returns (hits at their end).
-    pub points: &'a [Vector3<f64>],
-    /// Ends of no-return beams (no hit at their end).
-    pub free_ends: &'a [Vector3<f64>],
+/// A ray end with its keys: the level-0 key (coarser keys are `key0 >> level`) and the finest
+/// level whose window holds it (the number of levels when none does).
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedEnd {
+    /// Position (world frame).
+    pub p: Vector3<f64>,
+    /// Key at level 0.
+    pub key0: CellKey,
+    /// Finest level holding it, or L.
+    pub level: u8,
 }
 
-/// Reusable per-level buffers.
+/// The key of level `j` from the level-0 key (cell edges double per level).
+#[inline]
+pub fn coarser(k: CellKey, j: usize) -> CellKey {
+    [k[0] >> j, k[1] >> j, k[2] >> j]
+}
+
+/// Shared buffers (all levels have N³ slots).
 #[derive(Clone, Debug, Default)]
 pub struct CastScratch {
+    stamp: u32,
     hit_stamp: Vec<u32>,
     clear_stamp: Vec<u32>,
-    stamp: u32,
+    /// Per level: targets already queued by the current cast.
+    target_stamp: Vec<Vec<u32>>,
     hits: Vec<u32>,
     clears: Vec<u32>,
     targets: Vec<(CellKey, Vector3<f64>)>,
-    seen: KeySet,
+    beyond: KeySet,
 }
 
 impl CastScratch {
-    fn begin(&mut self, slots: usize) {
-        if self.hit_stamp.len() != slots || self.stamp == u32::MAX {
+    fn begin(&mut self, levels: usize, slots: usize) {
+        if self.hit_stamp.len() != slots
+            || self.target_stamp.len() != levels
+            || self.stamp == u32::MAX
+        {
             self.hit_stamp = vec![0; slots];
             self.clear_stamp = vec![0; slots];
+            self.target_stamp = vec![vec![0; slots]; levels];
             self.stamp = 0;
         }
         self.stamp += 1;
@@ -73,24 +90,37 @@ impl CastScratch {
 
     /// Heap bytes held.
     pub fn memory_bytes(&self) -> usize {
-        (self.hit_stamp.capacity() + self.clear_stamp.capacity()) * 4
+        let stamps: usize = self.target_stamp.iter().map(Vec::capacity).sum();
+        (self.hit_stamp.capacity() + self.clear_stamp.capacity() + stamps) * 4
             + (self.hits.capacity() + self.clears.capacity()) * 4
             + self.targets.capacity() * std::mem::size_of::<(CellKey, Vector3<f64>)>()
-            + self.seen.slots.capacity() * 8
+            + self.beyond.memory_bytes()
     }
 }
 
-/// Updates the occupancy of `level` with one scan.
+/// The rays of one scan.
+pub struct CastInput<'a> {
+    /// The single ray origin (world frame).
+    pub origin: Vector3<f64>,
+    /// Returns (a hit at their end).
+    pub points: &'a [PreparedEnd],
+    /// Ends of no-return beams (no hit).
+    pub free_ends: &'a [PreparedEnd],
+    /// Cell edge of every level (m).
+    pub cell_sizes: &'a [f64],
+}
+
+/// Updates the occupancy of level `i` with one scan.
 pub fn update_level(
     level: &mut Level,
+    i: usize,
     s: &mut CastScratch,
     input: &CastInput,
     cfg: &OccupancyConfig,
     mode: CastMode,
 ) -> LevelCastReport {
-    s.begin(level.log_odds.len());
-    mark_hits(level, s, input.points);
-    collect_targets(level, s, input, mode);
+    s.begin(input.cell_sizes.len(), level.log_odds.len());
+    collect_targets(level, i, s, input, mode);
     let a = input.origin * level.inv_cell;
     let thr_sq = cfg.surfel_clearing_mahalanobis * cfg.surfel_clearing_mahalanobis;
     let targets = std::mem::take(&mut s.targets);
@@ -110,42 +140,65 @@ pub fn update_level(
     }
 }
 
-fn mark_hits(level: &Level, s: &mut CastScratch, points: &[Vector3<f64>]) {
-    for p in points {
-        let k = level.key(p);
-        if level.contains(k) {
-            let slot = level.slot(k);
-            if s.hit_stamp[slot] != s.stamp {
-                s.hit_stamp[slot] = s.stamp;
+#[inline]
+fn centre(k: CellKey, size: f64) -> Vector3<f64> {
+    Vector3::new(
+        (f64::from(k[0]) + 0.5) * size,
+        (f64::from(k[1]) + 0.5) * size,
+        (f64::from(k[2]) + 0.5) * size,
+    )
+}
+
+fn collect_targets(
+    level: &Level,
+    i: usize,
+    s: &mut CastScratch,
+    input: &CastInput,
+    mode: CastMode,
+) {
+    let dedupe = mode == CastMode::PerEndCell;
+    let coarsest = input.cell_sizes.len() - 1;
+    let ko = coarser(key_of(&input.origin, 1.0 / input.cell_sizes[0]), coarsest);
+    s.beyond.reset(if dedupe {
+        input.points.len() + input.free_ends.len()
+    } else {
+        0
+    });
+    let ends = input.points.iter().map(|e| (e, true));
+    for (e, is_hit) in ends.chain(input.free_ends.iter().map(|e| (e, false))) {
+        let a = e.level as usize;
+        // The target cell: the end's own cell at level i inside the window, else its cell at
+        // the finest level holding it (the coarsest beyond the map).
+        let j = a.max(i).min(coarsest);
+        let kj = coarser(e.key0, j);
+        if is_hit && a <= i {
+            let slot = level.slot(kj);
+            if std::mem::replace(&mut s.hit_stamp[slot], s.stamp) != s.stamp {
                 s.hits.push(slot as u32);
             }
         }
-    }
-}
-
-fn collect_targets(level: &Level, s: &mut CastScratch, input: &CastInput, mode: CastMode) {
-    let ko = level.key(&input.origin);
-    let total = input.points.len() + input.free_ends.len();
-    s.seen.reset(total);
-    let ends = input.points.iter().map(|p| (p, true));
-    let ends = ends.chain(input.free_ends.iter().map(|p| (p, false)));
-    for (p, is_hit) in ends {
-        let k = level.key(p);
-        let target = match mode {
-            CastMode::PerPointExact => *p,
-            _ => level.centre(k),
+        let fresh = if !dedupe {
+            true
+        } else if a > coarsest {
+            s.beyond.insert(pack(kj, ko))
+        } else {
+            let slot = level.slot(kj);
+            std::mem::replace(&mut s.target_stamp[j][slot], s.stamp) != s.stamp
         };
-        if mode == CastMode::PerEndCell && !s.seen.insert(pack(k, ko, is_hit)) {
-            continue;
+        if fresh {
+            let target = match mode {
+                CastMode::PerPointExact => e.p,
+                _ => centre(kj, input.cell_sizes[j]),
+            };
+            s.targets.push((key_of(&target, level.inv_cell), target));
         }
-        s.targets.push((k, target));
     }
 }
 
-/// Packs a key relative to the origin's key (|offset| < 2^20 by validation) and the ray kind.
-fn pack(k: CellKey, ko: CellKey, is_hit: bool) -> u64 {
+/// Packs a key relative to the origin's key (|offset| < 2^20 by validation).
+fn pack(k: CellKey, ko: CellKey) -> u64 {
     let c = |a: usize| (((k[a] - ko[a]) + (1 << 20)) as u64) & 0x1f_ffff;
-    (c(0) << 43) | (c(1) << 22) | (c(2) << 1) | u64::from(is_hit)
+    (c(0) << 42) | (c(1) << 21) | c(2)
 }
 
 #[inline]
@@ -162,13 +215,11 @@ fn consider_clearing(
         return;
     }
     let i = level.index[slot];
-    if i != EMPTY {
-        let cell = &level.cells[i as usize];
-        if let Some(surfel) = &cell.surfel
-            && mahalanobis_sq_of_segment(surfel, origin, end) > thr_sq
-        {
-            return;
-        }
+    if i != EMPTY
+        && let Some(surfel) = &level.cells[i as usize].surfel
+        && mahalanobis_sq_of_segment(surfel, origin, end) > thr_sq
+    {
+        return;
     }
     s.clear_stamp[slot] = s.stamp;
     s.clears.push(slot as u32);
@@ -202,39 +253,5 @@ fn apply(level: &mut Level, s: &CastScratch, cfg: &OccupancyConfig) {
     for &slot in &s.clears {
         let l = &mut level.log_odds[slot as usize];
         *l = upd(*l, cfg.miss);
-    }
-}
-
-/// A small open-addressing set of `u64` (never holding `u64::MAX`).
-#[derive(Clone, Debug, Default)]
-struct KeySet {
-    slots: Vec<u64>,
-}
-
-impl KeySet {
-    fn reset(&mut self, expected: usize) {
-        let cap = (expected * 2).next_power_of_two().max(64);
-        if self.slots.len() != cap {
-            self.slots = vec![u64::MAX; cap];
-        } else {
-            self.slots.fill(u64::MAX);
-        }
-    }
-
-    /// Inserts `v`; `true` if it was not present.
-    #[inline]
-    fn insert(&mut self, v: u64) -> bool {
-        let mask = self.slots.len() - 1;
-        let mut i = (v.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 20) as usize & mask;
-        loop {
-            match self.slots[i] {
-                u64::MAX => {
-                    self.slots[i] = v;
-                    return true;
-                }
-                x if x == v => return false,
-                _ => i = (i + 1) & mask,
-            }
-        }
     }
 }

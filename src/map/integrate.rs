@@ -1,0 +1,158 @@
+//! `integrate`: one scan into every level (points, statistics, occupancy).
+
+use nalgebra::Vector3;
+
+use super::cell::PointRecord;
+use super::level::key_of;
+use super::occupancy::{CastInput, CastMode, PreparedEnd, coarser, update_level};
+use super::report::{IntegrateReport, ScanRejection};
+use super::{LevelCastReport, MultiResMap, ScanUpdate};
+
+impl MultiResMap {
+    /// Inserts a scan: drops bad points (counted), casts rays for occupancy at every level
+    /// (when `update.ray_cast`; with the map as it was before this scan), inserts the points
+    /// into every level whose window holds them, refreshes the surfels of changed cells and
+    /// applies the time decay.
+    pub fn integrate(&mut self, update: &ScanUpdate) -> IntegrateReport {
+        self.integrate_with(update, CastMode::PerEndCell)
+    }
+
+    /// [`MultiResMap::integrate`] with an explicit ray selection (for tests and benchmarks).
+    pub fn integrate_with(&mut self, update: &ScanUpdate, mode: CastMode) -> IntegrateReport {
+        if let Some(rejected) = self.check_scan(update) {
+            return IntegrateReport {
+                rejected: Some(rejected),
+                ..IntegrateReport::default()
+            };
+        }
+        let mut report = self.filter(update);
+        self.decay(update.stamp_secs);
+        if update.ray_cast {
+            report.cast_per_level = self.cast(&update.origin, mode);
+        }
+        self.insert_points(update, &mut report);
+        self.refresh_surfels();
+        self.last_stamp = Some(update.stamp_secs);
+        report
+    }
+
+    fn check_scan(&self, u: &ScanUpdate) -> Option<ScanRejection> {
+        if !u.stamp_secs.is_finite() {
+            return Some(ScanRejection::NonFiniteStamp);
+        }
+        if let Some(last) = self.last_stamp.filter(|&l| u.stamp_secs < l) {
+            return Some(ScanRejection::StaleStamp {
+                stamp: u.stamp_secs,
+                last,
+            });
+        }
+        if !u.origin.iter().all(|v| v.is_finite()) {
+            return Some(ScanRejection::NonFiniteOrigin);
+        }
+        (u.points.is_empty() && u.no_return_dirs.is_empty()).then_some(ScanRejection::Empty)
+    }
+
+    /// The end's level-0 key and the finest level whose window holds it (L when none does).
+    fn prepare(&self, p: Vector3<f64>) -> PreparedEnd {
+        let key0 = key_of(&p, self.levels[0].inv_cell);
+        let level = (0..self.levels.len())
+            .find(|&j| self.levels[j].contains(coarser(key0, j)))
+            .unwrap_or(self.levels.len());
+        PreparedEnd {
+            p,
+            key0,
+            level: level as u8,
+        }
+    }
+
+    /// Fills `points` and `free_ends` with the usable input, counting what is dropped.
+    fn filter(&mut self, u: &ScanUpdate) -> IntegrateReport {
+        let mut report = IntegrateReport::default();
+        let max_sq = self.config.max_range_m * self.config.max_range_m;
+        let mut points = std::mem::take(&mut self.points);
+        points.clear();
+        for p in u.points {
+            let q = p.cast::<f64>();
+            if !q.iter().all(|v| v.is_finite()) {
+                report.dropped_non_finite += 1;
+            } else if (q - u.origin).norm_squared() > max_sq {
+                report.dropped_beyond_range += 1;
+            } else {
+                points.push(self.prepare(q));
+            }
+        }
+        self.points = points;
+        let mut ends = std::mem::take(&mut self.free_ends);
+        ends.clear();
+        let reach = self.config.occupancy.no_return_clear_m;
+        for d in u.no_return_dirs {
+            let d = d.cast::<f64>();
+            let norm = d.norm();
+            if norm.is_finite() && norm > 1e-6 && reach > 0.0 {
+                ends.push(self.prepare(u.origin + d * (reach / norm)));
+            } else {
+                report.dropped_no_returns += 1;
+            }
+        }
+        self.free_ends = ends;
+        report
+    }
+
+    fn cast(&mut self, origin: &Vector3<f64>, mode: CastMode) -> Vec<LevelCastReport> {
+        let sizes: Vec<f64> = self.levels.iter().map(|l| l.cell_size).collect();
+        let input = CastInput {
+            origin: *origin,
+            points: &self.points,
+            free_ends: &self.free_ends,
+            cell_sizes: &sizes,
+        };
+        let occ = &self.config.occupancy;
+        let s = &mut self.scratch;
+        self.levels
+            .iter_mut()
+            .enumerate()
+            .map(|(i, l)| update_level(l, i, s, &input, occ, mode))
+            .collect()
+    }
+
+    fn insert_points(&mut self, u: &ScanUpdate, report: &mut IntegrateReport) {
+        let cap = self.config.points_per_cell;
+        let mut per_level = vec![0usize; self.levels.len()];
+        for e in &self.points {
+            let first = e.level as usize;
+            if first >= self.levels.len() {
+                report.dropped_outside_map += 1;
+                continue;
+            }
+            let record = PointRecord {
+                point: [e.p.x as f32, e.p.y as f32, e.p.z as f32],
+                scan_id: u.scan_id,
+                stamp_secs: u.stamp_secs,
+            };
+            for j in first..self.levels.len() {
+                let k = coarser(e.key0, j);
+                let l = &mut self.levels[j];
+                if l.contains(k) {
+                    l.insert(k, record, cap);
+                    per_level[j] += 1;
+                }
+            }
+            report.inserted += 1;
+        }
+        report.inserted_per_level = per_level;
+    }
+
+    fn decay(&mut self, stamp: f64) {
+        let (Some(half_life), Some(last)) =
+            (self.config.occupancy.decay_half_life_secs, self.last_stamp)
+        else {
+            return;
+        };
+        let factor = 0.5f64.powf((stamp - last) / half_life) as f32;
+        if factor < 1.0 {
+            for l in &mut self.levels {
+                l.log_odds.iter_mut().for_each(|v| *v *= factor);
+            }
+        }
+    }
+}
