@@ -129,12 +129,12 @@ impl MultiResMap {
                 scan_id: u.scan_id,
                 stamp_secs: u.stamp_secs,
             };
-            for j in first..self.levels.len() {
+            let levels = self.levels.iter_mut().zip(per_level.iter_mut());
+            for (j, (l, count)) in levels.enumerate().skip(first) {
                 let k = coarser(e.key0, j);
-                let l = &mut self.levels[j];
                 if l.contains(k) {
                     l.insert(k, record, cap);
-                    per_level[j] += 1;
+                    *count += 1;
                 }
             }
             report.inserted += 1;
