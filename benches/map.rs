@@ -10,7 +10,7 @@ mod data;
 use std::hint::black_box;
 
 use criterion::measurement::Measurement;
-use criterion::{BatchSize, Criterion, Throughput};
+use criterion::{BatchSize, BenchmarkId, Criterion, Throughput};
 use egomap::Config;
 use egomap::map::{CastMode, MapConfig, MultiResMap, ScanUpdate};
 use nalgebra::Vector3;
@@ -49,7 +49,11 @@ fn kitti() -> Vec<Vec<Vector3<f32>>> {
 
 /// A map after `scans` updates: the KITTI pair alternately, moving 0.69 m forward each scan.
 fn car_map(scans: u32, clouds: &[Vec<Vector3<f32>>]) -> MultiResMap {
-    let mut map = MultiResMap::new(profile("car"));
+    car_map_with(profile("car"), scans, clouds)
+}
+
+fn car_map_with(config: MapConfig, scans: u32, clouds: &[Vec<Vector3<f32>>]) -> MultiResMap {
+    let mut map = MultiResMap::new(config);
     for id in 0..scans {
         let shift = Vector3::new(0.69 * id as f32, 0.0, 0.0);
         let pts: Vec<Vector3<f32>> = clouds[id as usize % 2].iter().map(|p| p + shift).collect();
@@ -190,24 +194,46 @@ fn bench_scan_update<M: Measurement>(c: &mut Criterion<M>, clouds: &[Vec<Vector3
     g.finish();
 }
 
+/// Shift by one step against a full clear, for N = 16, 32, 64: the shift touches the border
+/// (∝ N²), the clear every slot (∝ N³).
 fn bench_shift<M: Measurement>(c: &mut Criterion<M>, clouds: &[Vec<Vector3<f32>>]) {
     let mut g = c.benchmark_group("shift_vs_clear");
-    let map = car_map(4, clouds);
-    let here = Vector3::new(0.69 * 3.0, 0.0, 0.0);
-    // Level 0 moves by its step (2 cells, 1 m), coarser levels by theirs when due.
-    g.bench_function("recenter_one_step", |b| {
-        b.iter_batched(
-            || map.clone(),
-            |mut m| m.recenter(&(here + Vector3::new(1.01, 0.0, 0.0))),
-            BatchSize::LargeInput,
-        )
-    });
-    g.bench_function("clone_only_baseline", |b| {
-        b.iter_batched(|| map.clone(), black_box, BatchSize::LargeInput)
-    });
-    g.bench_function("clear_all", |b| {
-        b.iter_batched(|| map.clone(), |mut m| m.clear(), BatchSize::LargeInput)
-    });
+    for n in [16usize, 32, 64] {
+        let config = MapConfig {
+            cells_per_axis: n,
+            ..profile("car")
+        };
+        let map = car_map_with(config, 4, clouds);
+        // Just past level 0's shift step (2 cells = 1 m) from its centre along x.
+        let target = map.center() + Vector3::new(1.01, 0.0, 0.0);
+        let mut moved = map.clone();
+        moved.recenter(&target);
+        let shifted: Vec<usize> = (0..map.num_levels())
+            .filter(|&l| moved.level_min_key(l) != map.level_min_key(l))
+            .collect();
+        println!("shift_vs_clear/recenter_one_step/{n}: shifts levels {shifted:?}");
+        // Outputs are returned so that dropping the map is not timed.
+        g.bench_with_input(BenchmarkId::new("recenter_one_step", n), &map, |b, map| {
+            b.iter_batched(
+                || map.clone(),
+                |mut m| {
+                    m.recenter(&target);
+                    m
+                },
+                BatchSize::LargeInput,
+            )
+        });
+        g.bench_with_input(BenchmarkId::new("clear_all", n), &map, |b, map| {
+            b.iter_batched(
+                || map.clone(),
+                |mut m| {
+                    m.clear();
+                    m
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
     g.finish();
 }
 

@@ -257,6 +257,9 @@ impl MultiResMap {
         })
     }
 
+    /// Refills the cells that entered level `fine` from the next coarser level. Both windows
+    /// are aligned to the coarser grid, so the entering cells form whole coarse cells: each is
+    /// visited once, from its first child (all keys even).
     fn refill(&mut self, fine: usize, old_min: CellKey) {
         let (lower, upper) = self.levels.split_at_mut(fine + 1);
         let (f, c) = (&mut lower[fine], &upper[0]);
@@ -264,23 +267,34 @@ impl MultiResMap {
         let occ = &self.config.occupancy;
         let new_min = f.min_key;
         for_each_key_in_a_not_b(new_min, old_min, f.n, |k| {
+            if (k[0] | k[1] | k[2]) & 1 != 0 {
+                return;
+            }
             let ck = [k[0] >> 1, k[1] >> 1, k[2] >> 1];
             if !c.contains(ck) {
                 return;
             }
-            let mut got_points = false;
+            let mut got_points = 0u8;
             if let Some(cell) = c.cell(ck) {
                 for r in cell.points_oldest_first() {
-                    if f.key(&r.position()) == k {
-                        f.insert(k, *r, cap);
-                        got_points = true;
-                    }
+                    let kf = f.key(&r.position());
+                    f.insert(kf, *r, cap);
+                    got_points |= 1 << (((kf[0] & 1) << 2) | ((kf[1] & 1) << 1) | (kf[2] & 1));
                 }
             }
             let lc = c.log_odds[c.slot(ck)];
-            if lc < occ.free_below || (lc > occ.occupied_above && got_points) {
-                let slot = f.slot(k);
-                f.log_odds[slot] = lc;
+            for child in 0..8u8 {
+                let kf = [
+                    k[0] + i32::from(child >> 2),
+                    k[1] + i32::from((child >> 1) & 1),
+                    k[2] + i32::from(child & 1),
+                ];
+                if lc < occ.free_below
+                    || (lc > occ.occupied_above && got_points & (1 << child) != 0)
+                {
+                    let slot = f.slot(kf);
+                    f.log_odds[slot] = lc;
+                }
             }
         });
     }
