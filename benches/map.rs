@@ -110,15 +110,16 @@ fn balm_map(scans: u32) -> Option<MultiResMap> {
 }
 
 fn print_memory(name: &str, map: &MultiResMap) {
-    let cells: usize = (0..map.num_levels()).map(|l| map.allocated_cells(l)).sum();
-    let occupied: usize = (0..map.num_levels())
-        .map(|l| map.occupied_cells(l).len())
-        .sum();
-    let bytes = map.memory_bytes();
+    let live: usize = (0..map.num_levels()).map(|l| map.allocated_cells(l)).sum();
+    let m = map.memory();
     println!(
-        "memory {name}: {:.1} MB total, {cells} cells with points, {occupied} occupied-or-unknown cells listed, {} bytes per cell with points",
-        bytes as f64 / 1e6,
-        bytes / cells.max(1)
+        "memory {name}: {:.1} MB total = cells {:.1} MB ({} in slabs, {live} live, {} B per cell) + dense {:.1} MB + scratch {:.1} MB",
+        m.total() as f64 / 1e6,
+        m.cells as f64 / 1e6,
+        m.slab_cells,
+        m.bytes_per_cell(),
+        m.dense as f64 / 1e6,
+        m.scratch as f64 / 1e6,
     );
 }
 

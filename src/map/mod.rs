@@ -27,7 +27,7 @@ mod view;
 
 pub use cell::PointRecord;
 pub use config::{MapConfig, OccupancyConfig};
-pub use multires::{MultiResMap, ScanUpdate};
+pub use multires::{MapMemory, MultiResMap, ScanUpdate};
 pub use occupancy::{CastMode, LevelCastReport};
 pub use query::{Nearest, Obstacle};
 pub use ray_query::{PathCheck, RayHit};

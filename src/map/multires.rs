@@ -299,29 +299,55 @@ impl MultiResMap {
         });
     }
 
-    /// Heap and inline bytes held by the map (cells, point buffers, index and occupancy arrays,
-    /// scratch buffers).
+    /// Heap and inline bytes held by the map: [`MapMemory::total`].
     pub fn memory_bytes(&self) -> usize {
-        let levels: usize = self.levels.iter().map(level_bytes).sum();
-        let scratch = self.scratch.memory_bytes();
-        std::mem::size_of::<Self>()
-            + levels
-            + scratch
-            + (self.points.capacity() + self.free_ends.capacity())
-                * std::mem::size_of::<PreparedEnd>()
+        self.memory().total()
+    }
+
+    /// Bytes held by the map, by kind.
+    pub fn memory(&self) -> MapMemory {
+        let cells = self.levels.iter().map(|l| {
+            let rings: usize = l.cells.iter().map(|c| c.ring.capacity()).sum();
+            l.cells.capacity() * std::mem::size_of::<Cell>()
+                + rings * std::mem::size_of::<PointRecord>()
+        });
+        let dense = self.levels.iter().map(|l| {
+            (l.index.capacity() + l.log_odds.capacity() + l.free.capacity() + l.dirty.capacity())
+                * 4
+        });
+        let ends = self.points.capacity() + self.free_ends.capacity();
+        MapMemory {
+            cells: cells.sum(),
+            dense: dense.sum(),
+            scratch: self.scratch.memory_bytes() + ends * std::mem::size_of::<PreparedEnd>(),
+            slab_cells: self.levels.iter().map(|l| l.cells.len()).sum(),
+        }
     }
 }
 
-fn level_bytes(l: &Level) -> usize {
-    let cells = l.cells.capacity() * std::mem::size_of::<Cell>();
-    let rings: usize = l
-        .cells
-        .iter()
-        .map(|c| c.ring.capacity() * std::mem::size_of::<PointRecord>())
-        .sum();
-    cells
-        + rings
-        + l.index.capacity() * 4
-        + l.log_odds.capacity() * 4
-        + (l.free.capacity() + l.dirty.capacity()) * 4
+/// Memory held by a [`MultiResMap`], by kind (bytes). Bounded by configuration: at most
+/// `levels · N³` cells of `points_per_cell` points each, dense arrays of `levels · N³` slots,
+/// and scratch proportional to the largest scan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MapMemory {
+    /// Cells (including recycled ones) and their point buffers.
+    pub cells: usize,
+    /// Dense per-level arrays: cell index, log-odds, free and dirty lists.
+    pub dense: usize,
+    /// Ray-casting and per-scan buffers.
+    pub scratch: usize,
+    /// Cells in the slabs (live and recycled).
+    pub slab_cells: usize,
+}
+
+impl MapMemory {
+    /// All of it.
+    pub fn total(&self) -> usize {
+        self.cells + self.dense + self.scratch + std::mem::size_of::<MultiResMap>()
+    }
+
+    /// Bytes of cell storage per cell in the slabs.
+    pub fn bytes_per_cell(&self) -> usize {
+        self.cells / self.slab_cells.max(1)
+    }
 }

@@ -153,3 +153,55 @@ fn ray_casting_off_leaves_occupancy_unknown() {
     assert!(!map.cell_points(0, key).is_empty());
     assert_eq!(map.log_odds(0, key), None);
 }
+
+#[test]
+fn log_odds_decay_towards_unknown_with_the_half_life() {
+    let mut config = small_config();
+    config.occupancy.decay_half_life_secs = Some(1.0);
+    let mut map = MultiResMap::new(config);
+    let pts = wall(2.1);
+    map.integrate(&scan(Vector3::zeros(), &pts, 0));
+    let key = map.cell_key(0, &Vector3::new(2.1, 0.2, 0.2));
+    let before = map.log_odds(0, key).expect("observed");
+    // Two seconds later, a scan that does not touch the wall.
+    let elsewhere = [Vector3::new(-2.0f32, -2.0, -2.0)];
+    map.integrate(&scan(Vector3::new(-1.0, -1.0, -1.0), &elsewhere, 2));
+    let after = map.log_odds(0, key).expect("still observed");
+    assert!((after - before * 0.25).abs() < 1e-6, "{before} -> {after}");
+}
+
+#[test]
+fn cells_entering_a_fine_level_inherit_points_and_occupancy_from_the_coarser_level() {
+    let mut map = MultiResMap::new(small_config());
+    // A wall at x = 6.1 m: outside level 0 (±4 m), inside level 1 (±8 m). The coarse cells keep
+    // their newest points, which lie at y > 0.5 (the wall is sampled with y outermost).
+    let pts = wall(6.1);
+    for id in 0..3 {
+        map.integrate(&scan(Vector3::zeros(), &pts, id));
+    }
+    let on_wall = Vector3::new(6.1, 0.8, 0.2);
+    let in_front = Vector3::new(5.2, 0.2, 0.2);
+    assert!(!map.contains_key(0, map.cell_key(0, &on_wall)));
+    map.recenter(&Vector3::new(3.0, 0.0, 0.0));
+    map.assert_well_formed();
+    let (k0, k1) = (map.cell_key(0, &on_wall), map.cell_key(1, &on_wall));
+    assert!(map.contains_key(0, k0), "the wall entered level 0");
+    let fine: Vec<_> = map.cell_points(0, k0).iter().map(|r| r.point).collect();
+    let coarse_in_fine: Vec<_> = map
+        .cell_points(1, k1)
+        .iter()
+        .filter(|r| map.cell_key(0, &r.position()) == k0)
+        .map(|r| r.point)
+        .collect();
+    assert!(!fine.is_empty());
+    assert_eq!(fine, coarse_in_fine);
+    assert_eq!(map.log_odds(0, k0), map.log_odds(1, k1));
+    assert!(map.log_odds(0, k0).unwrap() > 0.0);
+    let (f0, f1) = (map.cell_key(0, &in_front), map.cell_key(1, &in_front));
+    assert!(map.log_odds(1, f1).unwrap() < 0.0);
+    assert_eq!(
+        map.log_odds(0, f0),
+        map.log_odds(1, f1),
+        "free space is inherited"
+    );
+}
