@@ -7,8 +7,20 @@
 //! log-odds array updated by 3D DDA ray casting. Queries run on an immutable [`MapView`].
 //!
 //! Keys: a point `p` lies in the cell `floor(p · (1 / cell_size))` of a level (global integer
-//! coordinates, [`CellKey`]). Level `i`'s window is `[min_key, min_key + N)` per axis; every
-//! finer window is aligned to the next coarser grid and nested inside it.
+//! coordinates, [`CellKey`]); the key at level `j` is the level-0 key shifted right by `j`.
+//! Level `i`'s window is `[min_key, min_key + N)` per axis. Every finer window is aligned to
+//! the next coarser grid (its centre moves in steps of two of its cells) and nested inside it,
+//! so a coarse cell is wholly inside or outside the finer window, and at any point the finest
+//! level whose window holds it is authoritative.
+//!
+//! Points per cell (`points_per_cell`, default 64, the original keeps up to 1000): the buffer
+//! feeds the surfel statistics, whose plane normal error falls like 1/√n and is already a
+//! fraction of a degree at 64 points for centimetre noise in a 0.5 m cell; a short buffer lets
+//! moved objects age out within a few scans and bounds memory to about 2 KB a cell
+//! (`levels · N³` cells at most).
+//!
+//! Occupancy: log-odds with clamping, NaN for never observed. Per scan and level each cell is
+//! updated once (hit wins over miss); one ray per distinct end cell (see [`CastMode`]).
 
 mod cell;
 mod check;

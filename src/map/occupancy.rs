@@ -159,11 +159,9 @@ fn collect_targets(
     let dedupe = mode == CastMode::PerEndCell;
     let coarsest = input.cell_sizes.len() - 1;
     let ko = coarser(key_of(&input.origin, 1.0 / input.cell_sizes[0]), coarsest);
-    s.beyond.reset(if dedupe {
-        input.points.len() + input.free_ends.len()
-    } else {
-        0
-    });
+    let ends = input.points.iter().chain(input.free_ends);
+    let beyond = ends.filter(|e| e.level as usize > coarsest).count();
+    s.beyond.reset(if dedupe { beyond } else { 0 });
     let ends = input.points.iter().map(|e| (e, true));
     for (e, is_hit) in ends.chain(input.free_ends.iter().map(|e| (e, false))) {
         let a = e.level as usize;
