@@ -178,3 +178,72 @@ fn neighbourhood_inside_is_the_window_minus_its_border() {
     assert!(!map.neighbourhood_inside(1, [m[0] + 5, m[1] + 15, m[2] + 5]));
     assert!(!map.neighbourhood_inside(7, [0, 0, 0]));
 }
+
+mod garbage {
+    use egomap::map::{MultiResMap, ScanUpdate};
+    use nalgebra::Vector3;
+    use proptest::prelude::*;
+
+    use super::super::small_config;
+
+    fn coord() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            Just(f32::NAN),
+            Just(f32::INFINITY),
+            Just(f32::NEG_INFINITY),
+            Just(1e30f32),
+            Just(-3e9f32),
+            -40.0f32..40.0,
+        ]
+    }
+
+    fn origin() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(f64::NAN),
+            Just(1e12),
+            Just(-2e9),
+            -1e5f64..1e5,
+            -10.0f64..10.0
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 128, rng_seed: proptest::test_runner::RngSeed::Fixed(3), ..ProptestConfig::default() })]
+
+        #[test]
+        fn garbage_input_never_panics_nor_corrupts_the_map(
+            scans in prop::collection::vec(
+                (prop::collection::vec((coord(), coord(), coord()), 0..40), (origin(), origin(), origin()), -5.0f64..5.0),
+                1..6,
+            )
+        ) {
+            let mut map = MultiResMap::new(small_config());
+            for (id, (pts, (ox, oy, oz), stamp)) in scans.iter().enumerate() {
+                let points: Vec<Vector3<f32>> = pts.iter().map(|&(x, y, z)| Vector3::new(x, y, z)).collect();
+                let origin = Vector3::new(*ox, *oy, *oz);
+                map.recenter(&origin);
+                let dirs = points.clone();
+                let report = map.integrate(&ScanUpdate {
+                    origin,
+                    points: &points,
+                    no_return_dirs: &dirs,
+                    scan_id: id as u32,
+                    stamp_secs: *stamp,
+                    ray_cast: true,
+                });
+                if report.rejected.is_none() {
+                    prop_assert_eq!(report.inserted + report.dropped_non_finite + report.dropped_beyond_range + report.dropped_outside_map, points.len());
+                }
+                map.assert_well_formed();
+                let view = map.view();
+                for p in &points {
+                    let q = p.cast::<f64>();
+                    view.occupancy(&q);
+                    view.nearest_obstacle(&q, 3.0);
+                    view.raycast(&origin, &q, 30.0);
+                    view.check_path(&[origin, q], 0.5);
+                }
+            }
+        }
+    }
+}
