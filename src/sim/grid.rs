@@ -3,10 +3,12 @@
 
 use nalgebra::Vector3;
 
-use super::shape::Shape;
+use super::shape::{Ray, Shape, max, min};
 
-/// About this many cells over the bounds of the scene (fewer for small scenes).
-const TARGET_CELLS: f64 = 60_000.0;
+/// About this many cells per primitive (the usual uniform-grid rule `cells ≈ λ·N`).
+const CELLS_PER_PRIMITIVE: f64 = 16.0;
+/// Slots of the per-ray cache of tested primitives.
+const MAILBOX: usize = 64;
 /// No cell edge below this (m): indoor scenes would otherwise get needlessly fine cells.
 const MIN_CELL_M: f64 = 0.5;
 
@@ -41,7 +43,8 @@ impl UniformGrid {
         }
         let size = max - min;
         let volume = size.iter().map(|s| s.max(MIN_CELL_M)).product::<f64>();
-        let cell_m = (volume / TARGET_CELLS).cbrt().max(MIN_CELL_M);
+        let target_cells = CELLS_PER_PRIMITIVE * bounds.len().max(1) as f64;
+        let cell_m = (volume / target_cells).cbrt().max(MIN_CELL_M);
         let dims = [0, 1, 2].map(|k| ((size[k] / cell_m).ceil() as usize).max(1));
         let mut grid = Self {
             min,
@@ -77,10 +80,13 @@ impl UniformGrid {
     }
 
     fn cell_of(&self, p: &Vector3<f64>) -> [usize; 3] {
-        [0, 1, 2].map(|k| {
-            let c = ((p[k] - self.min[k]) / self.cell_m).floor();
-            (c.max(0.0) as usize).min(self.dims[k] - 1)
-        })
+        let mut cell = [0; 3];
+        for k in 0..3 {
+            // `as` saturates: negative (and NaN) coordinates give cell 0.
+            let c = ((p[k] - self.min[k]) / self.cell_m) as usize;
+            cell[k] = c.min(self.dims[k] - 1);
+        }
+        cell
     }
 
     fn index(&self, c: [usize; 3]) -> usize {
@@ -88,69 +94,70 @@ impl UniformGrid {
     }
 
     /// The ray's parameter interval inside the grid bounds, clipped to `[0, t_max]`.
-    fn clip(&self, origin: &Vector3<f64>, dir: &Vector3<f64>, t_max: f64) -> Option<(f64, f64)> {
+    fn clip(&self, ray: &Ray, t_max: f64) -> Option<(f64, f64)> {
         let (mut t0, mut t1) = (0.0f64, t_max);
         for k in 0..3 {
-            let inv = 1.0 / dir[k];
-            let a = (self.min[k] - origin[k]) * inv;
-            let b = (self.max[k] - origin[k]) * inv;
-            t0 = t0.max(a.min(b));
-            t1 = t1.min(a.max(b));
+            let a = (self.min[k] - ray.origin[k]) * ray.inv_dir[k];
+            let b = (self.max[k] - ray.origin[k]) * ray.inv_dir[k];
+            t0 = max(t0, min(a, b));
+            t1 = min(t1, max(a, b));
         }
         (t0 <= t1).then_some((t0, t1))
     }
 
     /// The nearest hit `(t, primitive index)` with `t < t_max` among the grid's primitives.
     /// `dir` must be unit length.
-    pub(crate) fn raycast(
-        &self,
-        shapes: &[Shape],
-        origin: &Vector3<f64>,
-        dir: &Vector3<f64>,
-        t_max: f64,
-    ) -> Option<(f64, usize)> {
-        let (t_enter, t_exit) = self.clip(origin, dir, t_max)?;
-        let mut cell = self.cell_of(&(origin + dir * t_enter));
-        let mut step = [0i64; 3];
+    pub(crate) fn raycast(&self, shapes: &[Shape], ray: &Ray, t_max: f64) -> Option<(f64, usize)> {
+        let (origin, dir) = (&ray.origin, &ray.dir);
+        let (t_enter, t_exit) = self.clip(ray, t_max)?;
+        let cell = self.cell_of(&(origin + dir * t_enter));
+        let stride = [1, self.dims[0], self.dims[0] * self.dims[1]];
+        let mut linear = self.index(cell);
+        // Per axis: cells left before leaving the grid, index step, next boundary, spacing.
+        let mut left = [usize::MAX; 3];
+        let mut step = [0isize; 3];
         let mut t_next = [f64::INFINITY; 3];
         let mut t_delta = [f64::INFINITY; 3];
         for k in 0..3 {
+            let lower = self.min[k] + cell[k] as f64 * self.cell_m;
             if dir[k] > 0.0 {
-                step[k] = 1;
-                let boundary = self.min[k] + (cell[k] + 1) as f64 * self.cell_m;
-                t_next[k] = (boundary - origin[k]) / dir[k];
-                t_delta[k] = self.cell_m / dir[k];
+                (left[k], step[k]) = (self.dims[k] - 1 - cell[k], stride[k] as isize);
+                t_next[k] = (lower + self.cell_m - origin[k]) * ray.inv_dir[k];
+                t_delta[k] = self.cell_m * ray.inv_dir[k];
             } else if dir[k] < 0.0 {
-                step[k] = -1;
-                let boundary = self.min[k] + cell[k] as f64 * self.cell_m;
-                t_next[k] = (boundary - origin[k]) / dir[k];
-                t_delta[k] = -self.cell_m / dir[k];
+                (left[k], step[k]) = (cell[k], -(stride[k] as isize));
+                t_next[k] = (lower - origin[k]) * ray.inv_dir[k];
+                t_delta[k] = -self.cell_m * ray.inv_dir[k];
             }
         }
-        let mut best: Option<(f64, usize)> = None;
+        let (mut best_t, mut best_i) = (t_max, usize::MAX);
+        // Primitives recently tested by this ray (direct-mapped by index): a primitive that
+        // spans many cells is tested once, not once per cell.
+        let mut tested = [u32::MAX; MAILBOX];
         loop {
-            let c = self.index(cell);
-            for &i in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
-                let i = i as usize;
-                if let Some(t) = shapes[i].hit_distance(origin, dir)
-                    && t < t_max
-                    && best.is_none_or(|(b, _)| t < b)
+            let items = &self.items[self.start[linear] as usize..self.start[linear + 1] as usize];
+            for &i in items {
+                let slot = &mut tested[i as usize % MAILBOX];
+                if *slot == i {
+                    continue;
+                }
+                *slot = i;
+                if let Some(t) = shapes[i as usize].hit(ray)
+                    && t < best_t
                 {
-                    best = Some((t, i));
+                    (best_t, best_i) = (t, i as usize);
                 }
             }
             let k = argmin(&t_next);
             let t_cell_exit = t_next[k];
-            if best.is_some_and(|(b, _)| b <= t_cell_exit) || t_cell_exit > t_exit {
-                return best;
+            if best_t <= t_cell_exit || t_cell_exit > t_exit || left[k] == 0 {
+                break;
             }
-            let next = cell[k] as i64 + step[k];
-            if next < 0 || next >= self.dims[k] as i64 {
-                return best;
-            }
-            cell[k] = next as usize;
+            left[k] -= 1;
+            linear = linear.wrapping_add_signed(step[k]);
             t_next[k] += t_delta[k];
         }
+        (best_i != usize::MAX).then_some((best_t, best_i))
     }
 }
 

@@ -21,6 +21,7 @@ mod grid;
 mod odometry;
 mod paths;
 mod pcd;
+mod sampler;
 mod scanner;
 mod shape;
 mod simulation;

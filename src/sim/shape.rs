@@ -8,6 +8,36 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 /// Smallest accepted hit distance (m): hits closer than this are ignored (self-intersection).
 const MIN_HIT: f64 = 1e-9;
 
+/// The larger of two numbers (plain comparison: cheaper than `f64::max`'s NaN handling).
+#[inline]
+pub(crate) fn max(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// The smaller of two numbers (plain comparison).
+#[inline]
+pub(crate) fn min(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// A ray with its direction's reciprocal precomputed (for slab tests).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Ray {
+    pub origin: Vector3<f64>,
+    pub dir: Vector3<f64>,
+    pub inv_dir: Vector3<f64>,
+}
+
+impl Ray {
+    pub(crate) fn new(origin: Vector3<f64>, dir: Vector3<f64>) -> Self {
+        Self {
+            origin,
+            dir,
+            inv_dir: dir.map(|d| 1.0 / d),
+        }
+    }
+}
+
 /// An infinite plane `normal · p = offset`; the solid is the half-space `normal · p < offset`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Plane {
@@ -28,6 +58,8 @@ pub struct OrientedBox {
     pub rotation: UnitQuaternion<f64>,
     /// `box_from_world` rotation matrix (cached from `rotation`).
     box_from_world: Matrix3<f64>,
+    /// `rotation` is the identity (the slab test then needs no rotation).
+    axis_aligned: bool,
 }
 
 /// A capped cylinder from `base` along the unit `axis` for `length` metres.
@@ -75,12 +107,12 @@ impl Plane {
         }
     }
 
-    fn hit_distance(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
-        let denom = self.normal.dot(dir);
+    fn hit_distance(&self, ray: &Ray) -> Option<f64> {
+        let denom = self.normal.dot(&ray.dir);
         if denom == 0.0 {
             return None;
         }
-        let t = (self.offset - self.normal.dot(origin)) / denom;
+        let t = (self.offset - self.normal.dot(&ray.origin)) / denom;
         (t > MIN_HIT).then_some(t)
     }
 }
@@ -97,6 +129,7 @@ impl OrientedBox {
             half_extents,
             rotation,
             box_from_world: rotation.inverse().to_rotation_matrix().into_inner(),
+            axis_aligned: rotation == UnitQuaternion::identity(),
         }
     }
 
@@ -120,34 +153,38 @@ impl OrientedBox {
         )
     }
 
-    fn ray_in_box(
-        &self,
-        origin: &Vector3<f64>,
-        dir: &Vector3<f64>,
-    ) -> (Vector3<f64>, Vector3<f64>) {
-        (
-            self.box_from_world * (origin - self.center),
-            self.box_from_world * dir,
-        )
-    }
-
     /// Slab test: the entry and exit parameters of the ray, if it meets the box.
-    fn slabs(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<(f64, f64)> {
-        let (o, d) = self.ray_in_box(origin, dir);
-        let (mut t_near, mut t_far) = (f64::NEG_INFINITY, f64::INFINITY);
-        for k in 0..3 {
-            let inv = 1.0 / d[k];
-            let t0 = (-self.half_extents[k] - o[k]) * inv;
-            let t1 = (self.half_extents[k] - o[k]) * inv;
-            t_near = t_near.max(t0.min(t1));
-            t_far = t_far.min(t0.max(t1));
-        }
+    fn slabs(&self, ray: &Ray) -> Option<(f64, f64)> {
+        let (o, inv) = if self.axis_aligned {
+            (ray.origin - self.center, ray.inv_dir)
+        } else {
+            let d = self.box_from_world * ray.dir;
+            (
+                self.box_from_world * (ray.origin - self.center),
+                d.map(|d| 1.0 / d),
+            )
+        };
+        let h = &self.half_extents;
+        let slab = |o: f64, inv: f64, h: f64| {
+            let (t0, t1) = ((-h - o) * inv, (h - o) * inv);
+            if t0 < t1 { (t0, t1) } else { (t1, t0) }
+        };
+        let (x0, x1) = slab(o.x, inv.x, h.x);
+        let (y0, y1) = slab(o.y, inv.y, h.y);
+        let (z0, z1) = slab(o.z, inv.z, h.z);
+        let t_near = max(max(x0, y0), z0);
+        let t_far = min(min(x1, y1), z1);
         // NaN (ray parallel to and on a face) compares false and is treated as a miss.
         (t_near <= t_far).then_some((t_near, t_far))
     }
 
     fn normal_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        let local = self.box_from_world * (p - self.center);
+        let rel = p - self.center;
+        let local = if self.axis_aligned {
+            rel
+        } else {
+            self.box_from_world * rel
+        };
         let mut best = 0;
         let mut best_gap = f64::INFINITY;
         for k in 0..3 {
@@ -159,7 +196,11 @@ impl OrientedBox {
         }
         let mut n = Vector3::zeros();
         n[best] = local[best].signum();
-        self.rotation * n
+        if self.axis_aligned {
+            n
+        } else {
+            self.rotation * n
+        }
     }
 
     fn corners(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
@@ -268,11 +309,16 @@ impl Shape {
     /// Ray parameter of the first surface hit (`origin + t·dir`, `t > 0`), if any.
     /// With a unit `dir`, `t` is the distance in metres.
     pub fn hit_distance(&self, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        self.hit(&Ray::new(*origin, *dir))
+    }
+
+    /// [`Shape::hit_distance`] for a prepared ray.
+    pub(crate) fn hit(&self, ray: &Ray) -> Option<f64> {
         match self {
-            Shape::Plane(p) => p.hit_distance(origin, dir),
-            Shape::Box(b) => first_positive(b.slabs(origin, dir)),
-            Shape::Cylinder(c) => first_positive(c.span(origin, dir)),
-            Shape::Sphere(s) => first_positive(s.span(origin, dir)),
+            Shape::Plane(p) => p.hit_distance(ray),
+            Shape::Box(b) => first_positive(b.slabs(ray)),
+            Shape::Cylinder(c) => first_positive(c.span(&ray.origin, &ray.dir)),
+            Shape::Sphere(s) => first_positive(s.span(&ray.origin, &ray.dir)),
         }
     }
 

@@ -1,8 +1,8 @@
 //! The simulation: a scanner on a trajectory through a world, with an odometry prior.
 //!
-//! Every beam is cast from the exact ground-truth pose at its own time, and its point is
-//! reported in the sensor frame of that instant, so a moving platform's scans carry the same
-//! motion skew a real sensor's do.
+//! Every beam is cast from the ground-truth pose at its own time (exact to micrometres, see
+//! `sampler.rs`), and its point is reported in the sensor frame of that instant, so a moving
+//! platform's scans carry the same motion skew a real sensor's do.
 
 use std::sync::Mutex;
 
@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::odometry::{OdometryModel, OdometryTrack};
+use super::sampler::PoseSampler;
 use super::scanner::{Beam, ScannerModel, beam_table, scan_rotation};
 use super::trajectory::Trajectory;
 use super::world::World;
@@ -114,12 +115,13 @@ impl Simulation {
             no_returns: Vec::new(),
         };
         let turn = scan_rotation(&self.scanner, stamp);
+        let poses = PoseSampler::new(&self.trajectory, stamp, self.scan_duration_secs());
         let mut cached: Option<(f64, Pose)> = None;
         for beam in &self.beams {
             let pose = match cached {
                 Some((t, pose)) if t == beam.time_offset_secs => pose,
                 _ => {
-                    let pose = self.trajectory.pose_at(stamp + beam.time_offset_secs);
+                    let pose = poses.at(beam.time_offset_secs);
                     cached = Some((beam.time_offset_secs, pose));
                     pose
                 }
@@ -144,12 +146,18 @@ impl Simulation {
         scan: &mut Scan,
     ) {
         let s = &self.scanner;
-        // Draw every random number for every beam, so a change of geometry does not shift
-        // the noise of later beams.
-        let dropout = rng.random::<f64>() < s.dropout_probability;
+        // Draw the same random numbers for every beam, so a change of geometry does not shift
+        // the noise of later beams (effects that are off draw nothing).
+        let dropout = s.dropout_probability > 0.0 && rng.random::<f64>() < s.dropout_probability;
         let noise = gaussian(rng, s.range_noise_sigma_m);
-        let mixed = rng.random::<f64>() < s.mixed_pixel_probability;
-        let mix = rng.random::<f64>();
+        let (mixed, mix) = if s.mixed_pixel_probability > 0.0 {
+            (
+                rng.random::<f64>() < s.mixed_pixel_probability,
+                rng.random::<f64>(),
+            )
+        } else {
+            (false, 0.0)
+        };
         let in_sensor = turn * beam.direction;
         let origin = world_from_sensor.translation.vector;
         let in_world = world_from_sensor.rotation * in_sensor;

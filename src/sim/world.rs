@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::grid::UniformGrid;
-use super::shape::Shape;
+use super::shape::{Ray, Shape};
 
 /// Reflectivity given to shapes added without one (unitless, 0..1).
 pub const DEFAULT_REFLECTIVITY: f32 = 0.5;
@@ -146,16 +146,16 @@ impl World {
         let unit = dir.try_normalize(0.0)?;
         let (distance, source) = self.nearest(origin, &unit, max_range, time_secs)?;
         let point = origin + unit * distance;
-        let (shape, reflectivity) = match source {
-            Source::Static(i) => (self.shapes[i], self.reflectivity[i]),
-            Source::Moving(i) => (
-                self.moving[i].shape_at(time_secs),
-                self.moving[i].reflectivity,
-            ),
+        let (normal, reflectivity) = match source {
+            Source::Static(i) => (self.shapes[i].normal_at(&point), self.reflectivity[i]),
+            Source::Moving(i) => {
+                let m = &self.moving[i];
+                (m.shape_at(time_secs).normal_at(&point), m.reflectivity)
+            }
         };
         Some(Hit {
             distance,
-            normal: shape.normal_at(&point),
+            normal,
             reflectivity,
         })
     }
@@ -168,6 +168,7 @@ impl World {
         max_range: f64,
         time_secs: f64,
     ) -> Option<(f64, Source)> {
+        let ray = Ray::new(*origin, *dir);
         let mut best: Option<(f64, Source)> = None;
         let mut limit = max_range;
         let mut offer = |t: Option<f64>, source: Source, limit: &mut f64| {
@@ -186,10 +187,10 @@ impl World {
             );
         }
         for (i, m) in self.moving.iter().enumerate() {
-            let t = m.shape_at(time_secs).hit_distance(origin, dir);
+            let t = m.shape_at(time_secs).hit(&ray);
             offer(t, Source::Moving(i), &mut limit);
         }
-        let grid_hit = self.grid.raycast(&self.shapes, origin, dir, limit);
+        let grid_hit = self.grid.raycast(&self.shapes, &ray, limit);
         if let Some((t, i)) = grid_hit {
             offer(Some(t), Source::Static(i), &mut limit);
         }
