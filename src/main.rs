@@ -47,6 +47,9 @@ struct SimArgs {
     /// Output format (pcd; mcap is not implemented yet).
     #[arg(long, default_value = "pcd")]
     format: String,
+    /// Add two people walking through the storey (indoor and mixed worlds).
+    #[arg(long)]
+    walking_people: bool,
 }
 
 fn sim(args: SimArgs) -> anyhow::Result<()> {
@@ -57,6 +60,7 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
         scanner: args.scanner.parse()?,
         platform: args.platform.parse()?,
         format: args.format.parse()?,
+        walking_people: args.walking_people,
     };
     let started = std::time::Instant::now();
     let summary = egomap::sim::write_dataset(&args.out, &options)?;

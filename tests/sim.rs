@@ -428,6 +428,10 @@ fn flights_and_drives_stay_in_free_space() {
     for seed in 0..3 {
         assert_in_free_space(&World::outdoor(), &Trajectory::ground_vehicle(seed), 0.3);
     }
+    for name in ["indoor", "mixed"] {
+        let world = World::by_name(name).unwrap().with_walking_people();
+        assert_in_free_space(&world, &Trajectory::mav_flight(name, 0).unwrap(), 0.3);
+    }
 }
 
 #[test]
@@ -607,6 +611,11 @@ fn dataset_options_are_checked() {
         },
         DatasetOptions {
             platform: Platform::Car,
+            ..DatasetOptions::default()
+        },
+        DatasetOptions {
+            world: "outdoor".into(),
+            walking_people: true,
             ..DatasetOptions::default()
         },
     ];

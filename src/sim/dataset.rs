@@ -84,6 +84,8 @@ pub struct DatasetOptions {
     pub platform: Platform,
     /// The output format.
     pub format: DatasetFormat,
+    /// Add people walking through the storey ([`World::with_walking_people`]; indoor, mixed).
+    pub walking_people: bool,
 }
 
 impl Default for DatasetOptions {
@@ -96,6 +98,7 @@ impl Default for DatasetOptions {
             scanner: ScannerKind::Rotating2d,
             platform: Platform::Mav,
             format: DatasetFormat::Pcd,
+            walking_people: false,
         }
     }
 }
@@ -111,8 +114,18 @@ impl DatasetOptions {
                 reason,
             });
         }
-        let world = World::by_name(&self.world)
+        let mut world = World::by_name(&self.world)
             .ok_or_else(|| SimError::UnknownWorld(self.world.clone()))?;
+        if self.walking_people {
+            if self.world == "outdoor" {
+                let reason = "people walk only in the storey of the indoor and mixed worlds";
+                return Err(SimError::InvalidOption {
+                    option: "walking_people",
+                    reason: reason.to_owned(),
+                });
+            }
+            world = world.with_walking_people();
+        }
         let trajectory = match (self.platform, self.world.as_str()) {
             (Platform::Mav, name) => Trajectory::mav_flight(name, self.seed)?,
             (Platform::Car, "outdoor") => Trajectory::ground_vehicle(self.seed),
@@ -234,6 +247,7 @@ fn describe(
         "scanner": options.scanner.to_string(),
         "platform": options.platform.to_string(),
         "seed": options.seed,
+        "walking_people": options.walking_people,
         "seconds": options.seconds,
         "frames": summary.frames,
         "points": summary.points,

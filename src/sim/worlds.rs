@@ -5,12 +5,13 @@
 //! - `outdoor`: sloped ground (a hill the road crosses), buildings (axis-aligned and rotated),
 //!   trees (trunk cylinders with sphere crowns), street poles, parked cars and a fence, around a
 //!   48 m × 44 m road loop.
-//! - `mixed`: the indoor storey standing in an outdoor yard, doors open at both corridor ends.
+//! - `mixed`: the indoor storey standing in a yard (trees, poles, sheds, a garage, a ramp, a
+//!   garden wall), doors open at both corridor ends.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};
-use super::world::World;
+use super::world::{MovingObstacle, World};
 
 const WALL: f32 = 0.6;
 const FLOOR: f32 = 0.3;
@@ -18,6 +19,7 @@ const WOOD: f32 = 0.45;
 const METAL: f32 = 0.8;
 const BARK: f32 = 0.3;
 const LEAVES: f32 = 0.2;
+const CLOTH: f32 = 0.35;
 
 /// Ceiling height of the indoor storey (m).
 pub(crate) const STOREY_HEIGHT_M: f64 = 3.0;
@@ -265,7 +267,8 @@ impl World {
         outdoor_parts().build("outdoor")
     }
 
-    /// The indoor storey in a yard with trees, poles, a shed, a car and a ramp.
+    /// The indoor storey in a yard with trees, poles, sheds, a garage, a car, a ramp, a garden
+    /// wall and crates.
     pub fn mixed() -> Self {
         let mut p = Parts::default();
         p.flat_ground();
@@ -287,6 +290,27 @@ impl World {
             p.pole(x, y, 5.0);
         }
         p.standing([24.0, -2.0, 0.0], [4.5, 1.8, 1.5], 0.3, METAL);
+        p.aabb([-26.0, 4.0, 0.0], [-17.0, 24.0, 6.0], WALL);
+        p.aabb([0.0, 23.0, 0.0], [7.0, 29.0, 3.5], WALL);
+        p.aabb([-14.0, -11.0, 0.0], [30.0, -10.75, 1.2], WALL);
+        p.standing([-5.0, 2.0, 0.0], [1.0, 1.0, 1.0], 0.2, WOOD);
+        p.standing([22.0, 10.0, 0.0], [2.0, 1.0, 1.2], -0.4, METAL);
         p.build("mixed")
+    }
+
+    /// Adds two people walking to and fro inside the storey (the `indoor` and `mixed` worlds):
+    /// one along the corridor (x 7..12), one across the pillar hall (x 9..12.6), both clear of
+    /// the flight paths. For testing that free-space clearing removes what moved.
+    pub fn with_walking_people(mut self) -> Self {
+        let person = |x: f64, y: f64| Shape::Cylinder(Cylinder::vertical(v(x, y, 0.0), 0.25, 1.8));
+        for (x, y, amplitude, period_secs) in [(9.5, 6.0, 2.5, 8.0), (10.8, 4.3, 1.8, 6.0)] {
+            self.add_moving(MovingObstacle {
+                shape: person(x, y),
+                amplitude: v(amplitude, 0.0, 0.0),
+                period_secs,
+                reflectivity: CLOTH,
+            });
+        }
+        self
     }
 }
