@@ -290,6 +290,7 @@ fn a_moving_scan_deskewed_with_the_truth_matches_the_static_scan_from_its_start_
         fraction_within(&fixed, 3.0 * sigma),
         fraction_within(&smeared, 3.0 * sigma),
     );
+    println!("deskew: {good:.4} of points within 3σ (raw: {bad:.4})");
     assert!(good > 0.95, "deskewed: {good:.3} within 3σ");
     assert!(bad < 0.5, "without deskew: {bad:.3} within 3σ");
     let inliers: Vec<f64> = fixed
@@ -298,6 +299,7 @@ fn a_moving_scan_deskewed_with_the_truth_matches_the_static_scan_from_its_start_
         .filter(|r| r.abs() < 3.0 * sigma)
         .collect();
     let rms = (inliers.iter().map(|r| r * r).sum::<f64>() / inliers.len() as f64).sqrt();
+    println!("deskew: inlier residual RMS {rms:.4} m (σ {sigma} m)");
     assert!(
         (0.8 * sigma..1.1 * sigma).contains(&rms),
         "residual RMS {rms} vs σ {sigma}"
@@ -331,6 +333,7 @@ fn odometry_drifts_by_about_2_percent_of_distance_and_half_a_degree_per_second()
     }
     ratios.sort_by(f64::total_cmp);
     let median = ratios[ratios.len() / 2];
+    println!("odometry: median translation error {median:.4} of distance per 1 s segment");
     assert!(
         (0.018..0.025).contains(&median),
         "median error per metre {median}"
@@ -341,6 +344,7 @@ fn odometry_drifts_by_about_2_percent_of_distance_and_half_a_degree_per_second()
         e.rotation.scaled_axis().z
     };
     let rate = (yaw_error(30.0) - yaw_error(0.0)) / 30.0;
+    println!("odometry: yaw drift {:.3}°/s", rate.to_degrees());
     let expected = model.yaw_drift_rad_per_s;
     assert!(
         (rate - expected).abs() < 0.2 * expected,
@@ -457,6 +461,9 @@ fn flights_move_like_a_multicopter() {
             }
         }
         let yaw_deg = max_yaw_rate.to_degrees();
+        println!(
+            "{name}: max yaw rate {yaw_deg:.1}°/s, max acceleration {max_accel:.2} m/s², hover {hover_time:.1} s"
+        );
         assert!(
             (60.0..=91.0).contains(&yaw_deg),
             "{name}: max yaw rate {yaw_deg}°/s"

@@ -1,6 +1,18 @@
 //! The simulator: analytic worlds, scanners with per-point time, smooth ground-truth
 //! trajectories and a drifting odometry prior, deterministic by seed.
 //!
+//! - [`World`]: planes, boxes (axis-aligned and oriented), cylinders and spheres behind a
+//!   uniform grid, exact ray intersection, optional [`MovingObstacle`]s. Built-in worlds:
+//!   `indoor`, `outdoor`, `mixed` (see `worlds.rs` for their layout).
+//! - [`ScannerModel`]: the rotating Hokuyo-like 2D laser of the MAV papers (20 lines of 1080
+//!   beams per half turn, 2 Hz), VLP-16-like and OS1-64-like spinning lidars (10 Hz).
+//! - [`Trajectory`]: closed-loop MAV flights and a car drive, ground truth at any time.
+//! - [`OdometryModel`]: the true motion with scale drift, yaw drift and noise.
+//! - [`Simulation`]: scans in which every beam is cast from the pose at its own time and its
+//!   point is given in the sensor frame of that instant, so motion skew is real; deskewing a
+//!   point with `gt(stamp)⁻¹ · gt(stamp + t)` undoes it.
+//! - [`write_dataset`]: the `egomap sim` folder (PCD frames, `gt.tum`, `odom.tum`).
+//!
 //! ```no_run
 //! use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 //! let sim = Simulation::new(
