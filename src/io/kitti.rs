@@ -63,7 +63,10 @@ pub fn parse_bin(bytes: &[u8], layout: BinLayout) -> Result<PointCloud, IoError>
 /// `x y z` cloud read that way puts coordinates there, and a sensor-frame cloud always has
 /// negative ones. Pass an explicit layout when the producer is known.
 pub fn detect_layout(bytes: &[u8]) -> Result<BinLayout, FormatError> {
-    match (bytes.len().is_multiple_of(16), bytes.len().is_multiple_of(12)) {
+    match (
+        bytes.len().is_multiple_of(16),
+        bytes.len().is_multiple_of(12),
+    ) {
         (true, false) => Ok(BinLayout::Xyzi),
         (false, true) => Ok(BinLayout::Xyz),
         (true, true) => {
