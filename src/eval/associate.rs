@@ -1,0 +1,86 @@
+//! Pairing an estimate with ground truth: by time (TUM style) or by index (KITTI style).
+
+use crate::io::poses::StampedPose;
+use crate::math::Pose;
+
+/// One estimated pose and the ground truth of the same instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Matched {
+    /// The time of the estimate, when known.
+    pub stamp_secs: Option<f64>,
+    /// The estimated pose.
+    pub est: Pose,
+    /// The ground-truth pose.
+    pub gt: Pose,
+}
+
+/// For each stamped estimate, the ground-truth pose nearest in time if within `max_dt_secs`.
+/// Each ground-truth pose is used at most once (the nearer estimate wins); the result is in
+/// the estimate's order. Poses without a stamp are skipped.
+pub fn associate(est: &[StampedPose], gt: &[StampedPose], max_dt_secs: f64) -> Vec<Matched> {
+    let mut gt_sorted: Vec<(f64, Pose)> = gt
+        .iter()
+        .filter_map(|g| Some((g.stamp_secs?, g.pose)))
+        .collect();
+    gt_sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut best: Vec<Option<(f64, usize)>> = vec![None; gt_sorted.len()];
+    for (i, e) in est.iter().enumerate() {
+        let Some(t) = e.stamp_secs else { continue };
+        let Some(j) = nearest(&gt_sorted, t) else {
+            continue;
+        };
+        let dt = (gt_sorted[j].0 - t).abs();
+        if dt <= max_dt_secs && best[j].is_none_or(|(d, _)| dt < d) {
+            best[j] = Some((dt, i));
+        }
+    }
+    let mut pairs: Vec<(usize, usize)> = best
+        .iter()
+        .enumerate()
+        .filter_map(|(j, b)| b.map(|(_, i)| (i, j)))
+        .collect();
+    pairs.sort_unstable();
+    pairs
+        .into_iter()
+        .map(|(i, j)| Matched {
+            stamp_secs: est[i].stamp_secs,
+            est: est[i].pose,
+            gt: gt_sorted[j].1,
+        })
+        .collect()
+}
+
+/// [`associate`], as pose pairs `(est, gt)`.
+pub fn associate_by_time(
+    est: &[StampedPose],
+    gt: &[StampedPose],
+    max_dt_secs: f64,
+) -> Vec<(Pose, Pose)> {
+    associate(est, gt, max_dt_secs)
+        .into_iter()
+        .map(|m| (m.est, m.gt))
+        .collect()
+}
+
+/// Pairs by index (KITTI: line i is frame i), `None` when the lengths differ.
+pub fn associate_by_index(est: &[StampedPose], gt: &[StampedPose]) -> Option<Vec<Matched>> {
+    (est.len() == gt.len()).then(|| {
+        est.iter()
+            .zip(gt)
+            .map(|(e, g)| Matched {
+                stamp_secs: e.stamp_secs.or(g.stamp_secs),
+                est: e.pose,
+                gt: g.pose,
+            })
+            .collect()
+    })
+}
+
+/// Index of the stamp nearest `t` in a sorted list.
+fn nearest(sorted: &[(f64, Pose)], t: f64) -> Option<usize> {
+    let k = sorted.partition_point(|(s, _)| *s < t);
+    [k.checked_sub(1), (k < sorted.len()).then_some(k)]
+        .into_iter()
+        .flatten()
+        .min_by(|&a, &b| (sorted[a].0 - t).abs().total_cmp(&(sorted[b].0 - t).abs()))
+}
