@@ -1,6 +1,8 @@
 //! The `egomap` command line: parses arguments and calls the library.
 
+use anyhow::Context;
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
 
 #[derive(Parser)]
 #[command(
@@ -20,6 +22,38 @@ enum Command {
         /// The TOML file to check.
         path: std::path::PathBuf,
     },
+    /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
+    Eval(EvalArgs),
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// The estimated trajectory.
+    est: PathBuf,
+    /// The ground truth.
+    gt: PathBuf,
+    /// Format of the estimate: kitti, tum or balm (default: detected from the content).
+    #[arg(long)]
+    est_format: Option<egomap::io::poses::PoseFormat>,
+    /// Format of the ground truth: kitti, tum or balm (default: detected from the content).
+    #[arg(long)]
+    gt_format: Option<egomap::io::poses::PoseFormat>,
+    /// A KITTI `times.txt` giving the ground-truth poses their times.
+    #[arg(long)]
+    gt_times: Option<PathBuf>,
+    /// Turn KITTI cam0 ground truth into velodyne poses (`P_i · Tr`): a `calib.txt`, or `00`
+    /// for sequence 00's calibration.
+    #[arg(long)]
+    kitti_calib: Option<String>,
+    /// Largest time difference (s) for pairing poses by time.
+    #[arg(long, default_value_t = 0.02)]
+    max_dt: f64,
+    /// Write the metrics as JSON (the `metrics.json` ground-truth keys).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Draw `trajectory.png` here.
+    #[arg(long)]
+    png: Option<PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -29,6 +63,77 @@ fn main() -> anyhow::Result<()> {
             let config = egomap::Config::from_path(&path)?;
             print!("{}", toml::to_string_pretty(&config)?);
         }
+        Command::Eval(args) => eval(&args)?,
     }
     Ok(())
+}
+
+fn read_trajectory(
+    path: &std::path::Path,
+    format: Option<egomap::io::poses::PoseFormat>,
+) -> anyhow::Result<Vec<egomap::io::poses::StampedPose>> {
+    use egomap::io::poses::{PoseFormat, read_poses};
+    let format = match format {
+        Some(f) => f,
+        None => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            PoseFormat::detect(&text)
+                .with_context(|| format!("{}: cannot tell the format, pass it", path.display()))?
+        }
+    };
+    Ok(read_poses(path, format)?)
+}
+
+fn eval(args: &EvalArgs) -> anyhow::Result<()> {
+    use egomap::io::poses;
+    let est = read_trajectory(&args.est, args.est_format)?;
+    let mut gt = read_trajectory(&args.gt, args.gt_format)?;
+    if let Some(times) = &args.gt_times {
+        poses::attach_kitti_times(&mut gt, times)?;
+    }
+    if let Some(calib) = &args.kitti_calib {
+        let cam0_from_velo = match calib.as_str() {
+            "00" => poses::kitti00_cam0_from_velo(),
+            file => poses::parse_kitti_calib(&std::fs::read_to_string(file)?)
+                .with_context(|| format!("{file}: bad calibration"))?,
+        };
+        gt = poses::kitti_velodyne_poses(&gt, &cam0_from_velo);
+    }
+    let matched = egomap::eval::match_poses(&est, &gt, args.max_dt)?;
+    let accuracy = egomap::eval::Accuracy::of(&matched);
+    print_accuracy(&accuracy, est.len(), gt.len());
+    if let Some(out) = &args.json {
+        std::fs::write(out, serde_json::to_string_pretty(&accuracy)? + "\n")
+            .with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    if let Some(out) = &args.png {
+        egomap::plot::trajectory_png(out, &est, Some(&gt))?;
+    }
+    Ok(())
+}
+
+fn print_accuracy(a: &egomap::eval::Accuracy, est: usize, gt: usize) {
+    let value =
+        |v: Option<f64>, unit: &str| v.map_or("n/a".to_string(), |v| format!("{v:.4} {unit}"));
+    println!(
+        "matched poses      {} (of {est} estimated, {gt} ground truth)",
+        a.matched_poses
+    );
+    println!("ATE RMSE           {}", value(a.ate_rmse_m, "m"));
+    println!(
+        "RPE per step       trans median {}, rmse {}, max {}",
+        value(a.rpe_trans_median_m, "m"),
+        value(a.rpe_trans_rmse_m, "m"),
+        value(a.rpe_trans_max_m, "m")
+    );
+    println!(
+        "                   rot median {}, rmse {}",
+        value(a.rpe_rot_median_deg, "deg"),
+        value(a.rpe_rot_rmse_deg, "deg")
+    );
+    match (a.drift_percent, a.drift_rot_deg_per_100m) {
+        (Some(t), Some(r)) => println!("KITTI drift        {t:.3} %, {r:.4} deg/100 m"),
+        _ => println!("KITTI drift        n/a (path shorter than 100 m)"),
+    }
 }

@@ -300,3 +300,5 @@ proptest! {
         prop_assert!(log(&(gt_from_est * moved)).norm() < 1e-8);
     }
 }
+
+mod plot;

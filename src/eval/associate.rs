@@ -84,3 +84,58 @@ fn nearest(sorted: &[(f64, Pose)], t: f64) -> Option<usize> {
         .flatten()
         .min_by(|&a, &b| (sorted[a].0 - t).abs().total_cmp(&(sorted[b].0 - t).abs()))
 }
+
+/// Why two trajectories cannot be paired.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum AssociationError {
+    /// Both have times, but none are within the tolerance of each other.
+    #[error(
+        "no estimate within {max_dt_secs} s of a ground-truth time (estimate {est:?} s, ground truth {gt:?} s)"
+    )]
+    NoOverlap {
+        /// The tolerance (s).
+        max_dt_secs: f64,
+        /// First and last estimate time.
+        est: (f64, f64),
+        /// First and last ground-truth time.
+        gt: (f64, f64),
+    },
+    /// At least one side has no times and the lengths differ.
+    #[error(
+        "cannot pair {est} estimated with {gt} ground-truth poses: without times on both sides the counts must be equal (give the ground truth times)"
+    )]
+    LengthMismatch {
+        /// Estimated poses.
+        est: usize,
+        /// Ground-truth poses.
+        gt: usize,
+    },
+}
+
+/// Pairs an estimate with ground truth: by time when every pose of both has a time, else by
+/// index (which needs equal lengths).
+pub fn match_poses(
+    est: &[StampedPose],
+    gt: &[StampedPose],
+    max_dt_secs: f64,
+) -> Result<Vec<Matched>, AssociationError> {
+    let stamps = |p: &[StampedPose]| p.iter().map(|q| q.stamp_secs).collect::<Option<Vec<f64>>>();
+    match (stamps(est), stamps(gt)) {
+        (Some(te), Some(tg)) if !te.is_empty() && !tg.is_empty() => {
+            let matched = associate(est, gt, max_dt_secs);
+            if matched.is_empty() {
+                let span = |t: &[f64]| (t[0], t[t.len() - 1]);
+                return Err(AssociationError::NoOverlap {
+                    max_dt_secs,
+                    est: span(&te),
+                    gt: span(&tg),
+                });
+            }
+            Ok(matched)
+        }
+        _ => associate_by_index(est, gt).ok_or(AssociationError::LengthMismatch {
+            est: est.len(),
+            gt: gt.len(),
+        }),
+    }
+}

@@ -13,8 +13,10 @@ mod rpe;
 mod stats;
 
 pub use align::{align_umeyama, aligned, ate_rmse, position_errors};
-pub use associate::{Matched, associate, associate_by_index, associate_by_time};
+pub use associate::{
+    AssociationError, Matched, associate, associate_by_index, associate_by_time, match_poses,
+};
 pub use drift::{Drift, SEGMENT_LENGTHS_M, kitti_drift};
 pub use metrics::{Accuracy, Metrics, TimeStats};
 pub use rpe::{Rpe, RpeDelta, rpe, rpe_stamped};
-pub use stats::ErrorStats;
+pub use stats::{ErrorStats, percentile};

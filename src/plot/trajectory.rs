@@ -1,0 +1,349 @@
+//! `trajectory.png`: the estimate (aligned to the ground truth, coloured by its position
+//! error) over the ground truth from above, its height over time, and the error over time.
+
+use super::{PlotError, PlotOptions, colour::turbo, draw_error, equal_aspect, padded_range};
+use crate::eval::{self, Matched};
+use crate::io::poses::StampedPose;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// The grey of ground-truth lines.
+const TRUTH: RGBColor = RGBColor(90, 90, 90);
+
+/// Draws `trajectory.png` at 1500 × 750 with labels when a font is available.
+pub fn trajectory_png(
+    path: &Path,
+    est: &[StampedPose],
+    gt: Option<&[StampedPose]>,
+) -> Result<(), PlotError> {
+    trajectory_png_with(path, est, gt, &PlotOptions::sized(1500, 750))
+}
+
+/// One estimated pose ready to draw: time (s from the start, or the index), position in the
+/// ground-truth frame, its ground truth and error when known.
+struct Sample {
+    t: f64,
+    p: [f64; 3],
+    truth: Option<[f64; 3]>,
+    error: Option<f64>,
+}
+
+/// Draws `trajectory.png` with explicit options. With ground truth the estimate is matched to
+/// it (by time when both have stamps, else by index) and aligned with Umeyama; unmatched
+/// estimates are drawn unaligned without errors when nothing matches.
+pub fn trajectory_png_with(
+    path: &Path,
+    est: &[StampedPose],
+    gt: Option<&[StampedPose]>,
+    options: &PlotOptions,
+) -> Result<(), PlotError> {
+    if est.is_empty() {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            what: "no estimated poses",
+        });
+    }
+    let samples = samples(est, gt);
+    let err = draw_error(path);
+    let root = BitMapBackend::new(path, options.size).into_drawing_area();
+    root.fill(&WHITE).map_err(&err)?;
+    let (left, right) = root.split_horizontally(options.size.0 / 2);
+    top_view(&left, &samples, options).map_err(&err)?;
+    if samples.iter().any(|s| s.error.is_some()) {
+        let (upper, lower) = right.split_vertically(options.size.1 / 2);
+        height_plot(&upper, &samples, options).map_err(&err)?;
+        error_plot(&lower, &samples, options).map_err(&err)?;
+    } else {
+        height_plot(&right, &samples, options).map_err(&err)?;
+    }
+    root.present().map_err(&err)
+}
+
+fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> Vec<Sample> {
+    let matched: Vec<Matched> = match gt {
+        Some(gt) if est.iter().chain(gt).all(|p| p.stamp_secs.is_some()) => {
+            eval::associate(est, gt, 0.05)
+        }
+        Some(gt) => eval::associate_by_index(est, gt).unwrap_or_default(),
+        None => Vec::new(),
+    };
+    let t0 = est[0].stamp_secs.unwrap_or(0.0);
+    let time = |k: usize, s: Option<f64>| s.map_or(k as f64, |s| s - t0);
+    let xyz = |p: &crate::math::Pose| p.translation.vector.into();
+    if matched.is_empty() {
+        return est
+            .iter()
+            .enumerate()
+            .map(|(k, e)| Sample {
+                t: time(k, e.stamp_secs),
+                p: xyz(&e.pose),
+                truth: None,
+                error: None,
+            })
+            .collect();
+    }
+    let est_poses: Vec<_> = matched.iter().map(|m| m.est).collect();
+    let gt_poses: Vec<_> = matched.iter().map(|m| m.gt).collect();
+    let aligned = eval::aligned(&est_poses, &gt_poses);
+    matched
+        .iter()
+        .zip(&aligned)
+        .enumerate()
+        .map(|(k, (m, a))| {
+            let error = (a.translation.vector - m.gt.translation.vector).norm();
+            Sample {
+                t: time(k, m.stamp_secs),
+                p: xyz(a),
+                truth: Some(xyz(&m.gt)),
+                error: Some(error),
+            }
+        })
+        .collect()
+}
+
+/// Every sample at least `min_step` (m, in x-y) from the previous one kept, plus the last:
+/// thick lines through sub-pixel steps come out dashed.
+fn thinned(samples: &[Sample], min_step: f64) -> Vec<&Sample> {
+    let mut kept: Vec<&Sample> = Vec::with_capacity(samples.len());
+    for (k, s) in samples.iter().enumerate() {
+        let far = kept.last().is_none_or(|last| {
+            (last.p[0] - s.p[0]).hypot(last.p[1] - s.p[1]) >= min_step
+                || truth_gap(last, s) >= min_step
+        });
+        if far || k + 1 == samples.len() {
+            kept.push(s);
+        }
+    }
+    kept
+}
+
+fn truth_gap(a: &Sample, b: &Sample) -> f64 {
+    match (a.truth, b.truth) {
+        (Some(p), Some(q)) => (p[0] - q[0]).hypot(p[1] - q[1]),
+        _ => 0.0,
+    }
+}
+
+/// A polyline as separate two-point paths (plotters' thick polylines break up where a path
+/// runs over itself).
+pub(super) fn segments(
+    points: &[(f64, f64)],
+    style: ShapeStyle,
+) -> impl Iterator<Item = PathElement<(f64, f64)>> + '_ {
+    points
+        .windows(2)
+        .map(move |w| PathElement::new(vec![w[0], w[1]], style))
+}
+
+fn max_error(samples: &[Sample]) -> f64 {
+    samples.iter().filter_map(|s| s.error).fold(0.0, f64::max)
+}
+
+fn colour_of(s: &Sample, max_error: f64) -> RGBColor {
+    s.error
+        .map_or(RGBColor(30, 90, 200), |e| turbo(e, 0.0, max_error))
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+type DrawResult =
+    Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+
+fn top_view(area: &Area, samples: &[Sample], options: &PlotOptions) -> DrawResult {
+    let all = || {
+        samples
+            .iter()
+            .flat_map(|s| std::iter::once(s.p).chain(s.truth))
+    };
+    let x = padded_range(all().map(|p| p[0]), 0.05, 1.0);
+    let y = padded_range(all().map(|p| p[1]), 0.05, 1.0);
+    let (w, h) = area.dim_in_pixel();
+    let (x, y) = equal_aspect(
+        x,
+        y,
+        w.saturating_sub(80).max(1),
+        h.saturating_sub(80).max(1),
+    );
+    let title = match samples.iter().any(|s| s.error.is_some()) {
+        true => {
+            "Top view: estimate (colour = position error) over ground truth (grey); o start, ▲ end"
+        }
+        false => "Top view: estimate (no ground truth); o start, ▲ end",
+    };
+    let mut chart = chart(area, options, title, x, y)?;
+    mesh(&mut chart, options, "x (m)", "y (m)")?;
+    let all_samples = samples;
+    let samples = thinned(samples, 2.0 * (x.1 - x.0) / w.max(1) as f64);
+    let truth: Vec<(f64, f64)> = samples
+        .iter()
+        .filter_map(|s| s.truth)
+        .map(|p| (p[0], p[1]))
+        .collect();
+    chart.draw_series(segments(&truth, TRUTH.stroke_width(2)))?;
+    let max_e = max_error(all_samples);
+    chart.draw_series(samples.windows(2).map(|w| {
+        let c = colour_of(w[1], max_e);
+        PathElement::new(
+            vec![(w[0].p[0], w[0].p[1]), (w[1].p[0], w[1].p[1])],
+            c.stroke_width(3),
+        )
+    }))?;
+    let start = (samples[0].p[0], samples[0].p[1]);
+    chart.draw_series(std::iter::once(Circle::new(
+        start,
+        6,
+        BLACK.stroke_width(2),
+    )))?;
+    let end = samples.last().map(|s| (s.p[0], s.p[1])).unwrap_or(start);
+    chart.draw_series(std::iter::once(TriangleMarker::new(end, 7, BLACK.filled())))?;
+    Ok(())
+}
+
+fn height_plot(area: &Area, samples: &[Sample], options: &PlotOptions) -> DrawResult {
+    let t = padded_range(samples.iter().map(|s| s.t), 0.0, 1e-3);
+    let z = padded_range(
+        samples
+            .iter()
+            .flat_map(|s| std::iter::once(s.p[2]).chain(s.truth.map(|p| p[2]))),
+        0.1,
+        0.5,
+    );
+    let mut chart = chart(
+        area,
+        options,
+        "Height over time: estimate (colour), ground truth (grey)",
+        t,
+        z,
+    )?;
+    mesh(&mut chart, options, time_label(samples), "z (m)")?;
+    let truth: Vec<(f64, f64)> = samples
+        .iter()
+        .filter_map(|s| s.truth.map(|p| (s.t, p[2])))
+        .collect();
+    chart.draw_series(segments(&truth, TRUTH.stroke_width(2)))?;
+    let max_e = max_error(samples);
+    chart.draw_series(samples.windows(2).map(|w| {
+        PathElement::new(
+            vec![(w[0].t, w[0].p[2]), (w[1].t, w[1].p[2])],
+            colour_of(&w[1], max_e).stroke_width(2),
+        )
+    }))?;
+    Ok(())
+}
+
+fn error_plot(area: &Area, samples: &[Sample], options: &PlotOptions) -> DrawResult {
+    let errors: Vec<f64> = samples.iter().filter_map(|s| s.error).collect();
+    let ate = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    let t = padded_range(samples.iter().map(|s| s.t), 0.0, 1e-3);
+    let max_e = max_error(samples);
+    let title = format!("Position error after alignment (ATE RMSE {ate:.3} m, max {max_e:.3} m)");
+    let mut chart = chart(area, options, &title, t, (0.0, (max_e * 1.1).max(1e-3)))?;
+    mesh(&mut chart, options, time_label(samples), "error (m)")?;
+    chart.draw_series(samples.windows(2).filter_map(|w| {
+        let (a, b) = (w[0].error?, w[1].error?);
+        Some(PathElement::new(
+            vec![(w[0].t, a), (w[1].t, b)],
+            turbo(b, 0.0, max_e).stroke_width(2),
+        ))
+    }))?;
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(t.0, ate), (t.1, ate)],
+        BLACK.stroke_width(1),
+    )))?;
+    Ok(())
+}
+
+fn time_label(samples: &[Sample]) -> &'static str {
+    if samples.len() > 1 && samples.iter().all(|s| s.t.fract() == 0.0) {
+        "pose index"
+    } else {
+        "time (s)"
+    }
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A chart with a title and label areas when text is on, bare axes otherwise.
+pub(super) fn chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    options: &PlotOptions,
+    title: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Result<Chart<'a, 'b>, DrawingAreaErrorKind<<BitMapBackend<'b> as DrawingBackend>::ErrorType>> {
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12);
+    if options.text() {
+        builder
+            .caption(title, (options.family(), 18))
+            .x_label_area_size(40)
+            .y_label_area_size(60);
+    }
+    builder.build_cartesian_2d(x.0..x.1, y.0..y.1)
+}
+
+/// Grid lines, plus tick numbers and axis names when text is on. Without text the grid is
+/// drawn by hand (plotters' mesh draws its grid only with label areas).
+pub(super) fn mesh(
+    chart: &mut Chart,
+    options: &PlotOptions,
+    x_desc: &str,
+    y_desc: &str,
+) -> DrawResult {
+    if options.text() {
+        return chart
+            .configure_mesh()
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .label_style((options.family(), 14))
+            .axis_desc_style((options.family(), 15))
+            .draw();
+    }
+    let (x, y) = (chart.x_range(), chart.y_range());
+    let grid = RGBColor(215, 215, 215);
+    let lines = grid_values(x.start, x.end)
+        .into_iter()
+        .map(|v| vec![(v, y.start), (v, y.end)])
+        .chain(
+            grid_values(y.start, y.end)
+                .into_iter()
+                .map(|v| vec![(x.start, v), (x.end, v)]),
+        );
+    chart.draw_series(lines.map(|l| PathElement::new(l, grid.stroke_width(1))))?;
+    let frame = vec![
+        (x.start, y.start),
+        (x.end, y.start),
+        (x.end, y.end),
+        (x.start, y.end),
+        (x.start, y.start),
+    ];
+    chart.draw_series(std::iter::once(PathElement::new(
+        frame,
+        BLACK.stroke_width(1),
+    )))?;
+    Ok(())
+}
+
+/// Round values (1, 2 or 5 times a power of ten) about 10 apart across `[lo, hi]`.
+fn grid_values(lo: f64, hi: f64) -> Vec<f64> {
+    let span = hi - lo;
+    if !(span.is_finite() && span > 0.0) {
+        return Vec::new();
+    }
+    let raw = span / 10.0;
+    let power = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * power)
+        .find(|&s| s >= raw)
+        .unwrap_or(raw);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
