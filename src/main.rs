@@ -77,7 +77,7 @@ fn read_trajectory(
         Some(f) => f,
         None => {
             let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
+                .with_context(|| format!("cannot read {} as a text trajectory", path.display()))?;
             PoseFormat::detect(&text)
                 .with_context(|| format!("{}: cannot tell the format, pass it", path.display()))?
         }

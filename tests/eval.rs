@@ -302,3 +302,66 @@ proptest! {
 }
 
 mod plot;
+
+#[test]
+fn the_eval_command_prints_and_writes_the_metrics() {
+    let Some(dir) = test_data("balm_realworld") else {
+        return;
+    };
+    let gt_path = dir.join("alidarPose.csv");
+    let gt = poses::read_poses(&gt_path, PoseFormat::Balm).unwrap();
+    // The estimate: the BALM poses, 1 cm off in z from pose 100 on, written as TUM.
+    let est: Vec<StampedPose> = gt
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let dz = if i >= 100 { 0.01 } else { 0.0 };
+            StampedPose {
+                stamp_secs: p.stamp_secs,
+                pose: p.pose * translation(0.0, 0.0, dz),
+            }
+        })
+        .collect();
+    let tmp = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let (est_path, json_path) = (tmp.join("balm_est.tum"), tmp.join("balm_eval.json"));
+    poses::write_tum(&est_path, &est).unwrap();
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_egomap"))
+        .args([
+            "eval".as_ref(),
+            est_path.as_os_str(),
+            gt_path.as_os_str(),
+            "--json".as_ref(),
+            json_path.as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let printed = String::from_utf8(output.stdout).unwrap();
+    assert!(printed.contains("matched poses      177"), "{printed}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
+    assert_eq!(json["matched_poses"], 177);
+    // One step of the 176 jumps by 1 cm: the median step error is 0, the largest 1 cm.
+    assert!(
+        json["rpe_trans_median_m"].as_f64().unwrap() < 1e-6,
+        "{json}"
+    );
+    assert!(
+        (json["rpe_trans_max_m"].as_f64().unwrap() - 0.01).abs() < 1e-6,
+        "{json}"
+    );
+    assert!(json["drift_percent"].is_null(), "{json}");
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_egomap"))
+        .args([
+            "eval".as_ref(),
+            est_path.as_os_str(),
+            dir.join("full24.pcd").as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+}

@@ -58,8 +58,12 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
             if out.len() + len + 2 > expected_len {
                 return Err(LzfError::TooLong(expected_len));
             }
-            for k in 0..len + 2 {
-                out.push(out[start + k]);
+            if back >= len + 2 {
+                out.extend_from_within(start..start + len + 2);
+            } else {
+                for k in 0..len + 2 {
+                    out.push(out[start + k]);
+                }
             }
         }
     }

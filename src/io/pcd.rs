@@ -169,17 +169,22 @@ impl<'a> Body<'a> {
     }
 }
 
-/// One little-endian scalar of `kind` and `bytes.len()` bytes, as `f64`.
+/// One little-endian scalar of `kind` and `bytes.len()` bytes (1, 2, 4 or 8), as `f64`.
 fn scalar(bytes: &[u8], kind: Kind) -> f64 {
-    let mut le = [0u8; 8];
-    le[..bytes.len()].copy_from_slice(bytes);
-    let raw = u64::from_le_bytes(le);
-    let bits = 8 * bytes.len() as u32;
+    fn fixed<const N: usize>(bytes: &[u8]) -> [u8; N] {
+        bytes.try_into().expect("the header checked the size")
+    }
     match (kind, bytes.len()) {
-        (Kind::Float, 4) => f32::from_bits(raw as u32) as f64,
-        (Kind::Float, _) => f64::from_bits(raw),
-        (Kind::Uint, _) => raw as f64,
-        (Kind::Int, _) => (((raw << (64 - bits)) as i64) >> (64 - bits)) as f64,
+        (Kind::Float, 4) => f32::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Float, _) => f64::from_le_bytes(fixed(bytes)),
+        (Kind::Uint, 1) => bytes[0] as f64,
+        (Kind::Uint, 2) => u16::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Uint, 4) => u32::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Uint, _) => u64::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Int, 1) => bytes[0] as i8 as f64,
+        (Kind::Int, 2) => i16::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Int, 4) => i32::from_le_bytes(fixed(bytes)) as f64,
+        (Kind::Int, _) => i64::from_le_bytes(fixed(bytes)) as f64,
     }
 }
 
