@@ -290,3 +290,60 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn float_times_are_seconds_even_when_negative() {
+    // Velodyne drivers write `time` relative to the scan end: negative seconds.
+    let text = header("x y z time", "4 4 4 4", "F F F F", "1 1 1 1", 3, "ascii")
+        + "1 0 0 -0.1\n2 0 0 -0.05\n3 0 0 nan\n";
+    let cloud = parse_pcd(text.as_bytes()).unwrap();
+    let t = cloud.time.clone().unwrap();
+    assert!(
+        t[0] == 0.0 && (t[1] - 0.05).abs() < 1e-7 && t[2].is_nan(),
+        "{t:?}"
+    );
+    let (scan, dropped) = cloud.into_scan_counted(0, 0.0);
+    assert_eq!(
+        (scan.points.len(), dropped),
+        (2, 1),
+        "a NaN time drops the point"
+    );
+}
+
+fn bin(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+#[test]
+fn kitti_bin_layouts_and_their_ambiguity() {
+    use egomap::io::kitti::{BinLayout, detect_layout, parse_bin};
+    // 64 bytes: only 16-byte records fit.
+    let xyzi = bin(&[
+        1.0, 2.0, 3.0, 0.5, -1.0, -2.0, -3.0, 0.25, 4.0, 5.0, 6.0, 0.0, 7.0, 8.0, 9.0, 1.0,
+    ]);
+    let cloud = parse_bin(&xyzi, BinLayout::Auto).unwrap();
+    assert_eq!(cloud.len(), 4);
+    assert_eq!(cloud.intensity.as_deref(), Some(&[0.5, 0.25, 0.0, 1.0][..]));
+    // 48 bytes: 3 × 16 or 4 × 12. Intensities in [0, 65535] decide for x y z i ...
+    assert_eq!(detect_layout(&xyzi[..48]), Ok(BinLayout::Xyzi));
+    // ... and a negative value where an intensity would be decides for x y z.
+    let xyz = bin(&[
+        1.0, 2.0, -1.7, 3.0, -4.0, -1.7, 5.0, 6.0, -1.7, 7.0, 8.0, -1.7,
+    ]);
+    assert_eq!(detect_layout(&xyz), Ok(BinLayout::Xyz));
+    assert_eq!(
+        parse_bin(&xyz, BinLayout::Auto).unwrap().positions[1],
+        Vector3::new(3.0, -4.0, -1.7)
+    );
+    // An explicit layout is obeyed, and a size that fits neither is an error.
+    assert_eq!(parse_bin(&xyz, BinLayout::Xyzi).unwrap().len(), 3);
+    assert!(parse_bin(&xyz[..40], BinLayout::Xyzi).is_err());
+    let err = parse_bin(&xyz[..13], BinLayout::Auto).unwrap_err();
+    assert!(err.to_string().contains("neither"), "{err}");
+    let mut nan = xyz.clone();
+    nan[..4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let (scan, dropped) = parse_bin(&nan, BinLayout::Xyz)
+        .unwrap()
+        .into_scan_counted(1, 0.0);
+    assert_eq!((scan.points.len(), dropped), (3, 1));
+}
