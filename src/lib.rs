@@ -11,7 +11,9 @@ pub mod map;
 pub mod math;
 pub mod plot;
 pub mod scan;
+pub mod sim;
 pub mod surfel;
+pub mod wire;
 
 pub use config::{Config, ConfigError};
 pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};
