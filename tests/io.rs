@@ -196,3 +196,34 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 mod malformed;
+
+#[test]
+fn simulated_pcd_datasets_read_back() {
+    let out = std::env::temp_dir().join(format!("egomap-io-sim-{}", std::process::id()));
+    let options = egomap::sim::DatasetOptions {
+        seconds: 2.0,
+        ..Default::default()
+    };
+    let summary = egomap::sim::write_dataset(&out, &options).unwrap();
+    let frames = list_frames(&out.join("frames")).unwrap();
+    assert_eq!(frames.len(), summary.frames);
+    let mut points = 0;
+    for frame in &frames {
+        let cloud = read_frame(frame).unwrap();
+        cloud.assert_well_formed();
+        let times = cloud.time.as_ref().expect("the simulator writes `t`");
+        assert!(
+            times.iter().all(|t| (0.0..=0.5).contains(t)),
+            "{}",
+            frame.display()
+        );
+        assert!(cloud.ring.is_some() && cloud.intensity.is_some());
+        points += cloud.len();
+    }
+    assert_eq!(points, summary.points);
+    let gt = poses::read_poses(&out.join("gt.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(gt.len(), summary.frames);
+    let odom = poses::read_poses(&out.join("odom.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(odom.len(), summary.odom_samples);
+    std::fs::remove_dir_all(&out).unwrap();
+}
