@@ -1,7 +1,7 @@
 //! `map.png`: the occupied cells seen from above, coloured by height (the highest cell of a
 //! column on top), with the trajectory drawn over them and a height colour bar.
 
-use super::trajectory::{chart, mesh, segments};
+use super::axes::{chart, mesh, segments};
 use super::{PlotError, PlotOptions, colour::turbo, draw_error, equal_aspect, padded_range};
 use crate::eval::percentile;
 use crate::math::Pose;

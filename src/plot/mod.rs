@@ -5,6 +5,7 @@
 //! Noto in the usual system folders; `EGOMAP_FONT=none` for none). Without one the pictures
 //! are drawn without any text.
 
+mod axes;
 mod colour;
 mod font;
 mod map;
