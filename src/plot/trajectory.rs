@@ -45,12 +45,12 @@ pub fn trajectory_png_with(
             what: "no estimated poses",
         });
     }
-    let samples = samples(est, gt);
+    let (samples, est_path) = samples(est, gt);
     let err = draw_error(path);
     let root = BitMapBackend::new(path, options.size).into_drawing_area();
     root.fill(&WHITE).map_err(&err)?;
     let (left, right) = root.split_horizontally(options.size.0 / 2);
-    top_view(&left, &samples, options).map_err(&err)?;
+    top_view(&left, &samples, &est_path, options).map_err(&err)?;
     if samples.iter().any(|s| s.error.is_some()) {
         let (upper, lower) = right.split_vertically(options.size.1 / 2);
         height_plot(&upper, &samples, options).map_err(&err)?;
@@ -61,7 +61,9 @@ pub fn trajectory_png_with(
     root.present().map_err(&err)
 }
 
-fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> Vec<Sample> {
+/// The samples to draw, and every estimated position in x-y (aligned like the samples: the
+/// estimate may be denser than the ground truth).
+fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> (Vec<Sample>, Vec<(f64, f64)>) {
     let matched: Vec<Matched> = match gt {
         Some(gt) if est.iter().chain(gt).all(|p| p.stamp_secs.is_some()) => {
             eval::associate(est, gt, 0.05)
@@ -73,7 +75,7 @@ fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> Vec<Sample> {
     let time = |k: usize, s: Option<f64>| s.map_or(k as f64, |s| s - t0);
     let xyz = |p: &crate::math::Pose| p.translation.vector.into();
     if matched.is_empty() {
-        return est
+        let samples = est
             .iter()
             .enumerate()
             .map(|(k, e)| Sample {
@@ -83,11 +85,20 @@ fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> Vec<Sample> {
                 error: None,
             })
             .collect();
+        return (samples, Vec::new());
     }
     let est_poses: Vec<_> = matched.iter().map(|m| m.est).collect();
     let gt_poses: Vec<_> = matched.iter().map(|m| m.gt).collect();
-    let aligned = eval::aligned(&est_poses, &gt_poses);
-    matched
+    let gt_from_est = eval::align_umeyama(&est_poses, &gt_poses);
+    let aligned: Vec<_> = est_poses.iter().map(|p| gt_from_est * p).collect();
+    let est_path = est
+        .iter()
+        .map(|e| {
+            let p = (gt_from_est * e.pose).translation;
+            (p.x, p.y)
+        })
+        .collect();
+    let samples = matched
         .iter()
         .zip(&aligned)
         .enumerate()
@@ -100,7 +111,8 @@ fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> Vec<Sample> {
                 error: Some(error),
             }
         })
-        .collect()
+        .collect();
+    (samples, est_path)
 }
 
 /// Every sample at least `min_step` (m, in x-y) from the previous one kept, plus the last:
@@ -139,14 +151,21 @@ type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type DrawResult =
     Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
 
-fn top_view(area: &Area, samples: &[Sample], options: &PlotOptions) -> DrawResult {
+fn top_view(
+    area: &Area,
+    samples: &[Sample],
+    est_path: &[(f64, f64)],
+    options: &PlotOptions,
+) -> DrawResult {
     let all = || {
         samples
             .iter()
             .flat_map(|s| std::iter::once(s.p).chain(s.truth))
+            .map(|p| (p[0], p[1]))
+            .chain(est_path.iter().copied())
     };
-    let x = padded_range(all().map(|p| p[0]), 0.05, 1.0);
-    let y = padded_range(all().map(|p| p[1]), 0.05, 1.0);
+    let x = padded_range(all().map(|p| p.0), 0.05, 1.0);
+    let y = padded_range(all().map(|p| p.1), 0.05, 1.0);
     let (w, h) = area.dim_in_pixel();
     let (x, y) = equal_aspect(
         x,
@@ -170,6 +189,7 @@ fn top_view(area: &Area, samples: &[Sample], options: &PlotOptions) -> DrawResul
         .map(|p| (p[0], p[1]))
         .collect();
     chart.draw_series(segments(&truth, TRUTH.stroke_width(2)))?;
+    chart.draw_series(segments(est_path, RGBColor(120, 160, 230).stroke_width(1)))?;
     let max_e = max_error(all_samples);
     chart.draw_series(samples.windows(2).map(|w| {
         let c = colour_of(w[1], max_e);
