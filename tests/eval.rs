@@ -355,6 +355,25 @@ fn the_eval_command_prints_and_writes_the_metrics() {
         "{json}"
     );
     assert!(json["drift_percent"].is_null(), "{json}");
+    // A machine without any font: the picture is drawn without text.
+    let png = tmp.join("balm_no_font.png");
+    let no_font = std::process::Command::new(env!("CARGO_BIN_EXE_egomap"))
+        .env("EGOMAP_FONT", "none")
+        .args([
+            "eval".as_ref(),
+            est_path.as_os_str(),
+            gt_path.as_os_str(),
+            "--png".as_ref(),
+            png.as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        no_font.status.success(),
+        "{}",
+        String::from_utf8_lossy(&no_font.stderr)
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_egomap"))
         .args([
             "eval".as_ref(),
