@@ -571,10 +571,12 @@ fn dataset_folder_has_frames_ground_truth_and_odometry() {
         "scans at 0, 0.5, 1, 1.5 s end before 2 s"
     );
     let gt = std::fs::read_to_string(out.join("gt.tum")).unwrap();
-    assert_eq!(gt.lines().count(), 4);
-    assert!(gt.lines().all(|l| l.split_whitespace().count() == 8));
+    let data = |text: &str| text.lines().filter(|l| !l.starts_with('#')).count();
+    assert_eq!(data(&gt), 4);
+    let rows = gt.lines().filter(|l| !l.starts_with('#'));
+    assert!(rows.clone().all(|l| l.split_whitespace().count() == 8));
     let odom = std::fs::read_to_string(out.join("odom.tum")).unwrap();
-    assert_eq!(odom.lines().count(), summary.odom_samples);
+    assert_eq!(data(&odom), summary.odom_samples);
     let mut total = 0;
     for k in 0..4 {
         let bytes = std::fs::read(out.join(format!("frames/{k:06}.pcd"))).unwrap();
@@ -632,4 +634,42 @@ fn dataset_options_are_checked() {
     for name in ScannerKind::NAMES {
         assert_eq!(name.parse::<ScannerKind>().unwrap().to_string(), name);
     }
+}
+
+#[test]
+fn dataset_files_read_back_with_the_io_readers() {
+    use egomap::io::poses::{PoseFormat, read_poses};
+    let out = std::env::temp_dir().join(format!("egomap-sim-readback-{}", std::process::id()));
+    let options = DatasetOptions {
+        seconds: 1.0,
+        seed: 9,
+        world: "outdoor".into(),
+        scanner: ScannerKind::Vlp16,
+        platform: Platform::Car,
+        ..DatasetOptions::default()
+    };
+    let summary = egomap::sim::write_dataset(&out, &options).unwrap();
+    assert_eq!(summary.frames, 10);
+    let sim = options.simulation().unwrap();
+    for k in [0u64, 7] {
+        let expected = sim.scan_at(k as f64 * 0.1, k).scan;
+        let cloud = egomap::io::pcd::read_pcd(&out.join(format!("frames/{k:06}.pcd"))).unwrap();
+        let positions: Vec<_> = expected.points.iter().map(|p| p.position).collect();
+        assert_eq!(cloud.positions, positions);
+        let times: Vec<f32> = expected.points.iter().map(|p| p.time_offset_secs).collect();
+        assert_eq!(cloud.time.as_deref(), Some(&times[..]));
+        let rings: Vec<u16> = expected.points.iter().map(|p| p.ring).collect();
+        assert_eq!(cloud.ring.as_deref(), Some(&rings[..]));
+    }
+    let gt = read_poses(&out.join("gt.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(gt.len(), 10);
+    for (k, p) in gt.iter().enumerate() {
+        let stamp = p.stamp_secs.unwrap();
+        assert!((stamp - 0.1 * k as f64).abs() < 1e-9);
+        let error = sim.trajectory().pose_at(stamp).inverse() * p.pose;
+        assert!(error.translation.vector.norm() < 1e-8 && error.rotation.angle() < 1e-8);
+    }
+    let odom = read_poses(&out.join("odom.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(odom.len(), summary.odom_samples);
+    std::fs::remove_dir_all(&out).unwrap();
 }

@@ -18,7 +18,7 @@ use serde_json::json;
 
 use super::pcd::write_pcd;
 use super::{OdometryModel, ScannerKind, ScannerModel, SimError, Simulation, Trajectory, World};
-use crate::math::Pose;
+use crate::io::poses::{StampedPose, format_tum};
 
 /// File formats `egomap sim` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -177,25 +177,35 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
         no_returns: 0,
         odom_samples: 0,
     };
-    let mut gt = Vec::new();
+    let mut gt: Vec<StampedPose> = Vec::new();
     let mut last_end = 0.0f64;
     for frame in sim.frames(options.seconds) {
         let path = frames_dir.join(format!("{:06}.pcd", frame.scan.seq));
         write_file(&path, |w| write_pcd(w, &frame.scan))?;
-        gt.push((frame.scan.stamp_secs, frame.gt_world_from_sensor));
+        gt.push(StampedPose {
+            stamp_secs: Some(frame.scan.stamp_secs),
+            pose: frame.gt_world_from_sensor,
+        });
         summary.frames += 1;
         summary.points += frame.scan.points.len();
         summary.no_returns += frame.scan.no_returns.len();
         last_end = frame.scan.stamp_secs + sim.scan_duration_secs();
     }
-    let odom: Vec<(f64, Pose)> = sim
+    let odom: Vec<StampedPose> = sim
         .odom_samples(0.0, last_end)
         .into_iter()
-        .map(|s| (s.stamp_secs, s.odom_from_sensor))
+        .map(|s| StampedPose {
+            stamp_secs: Some(s.stamp_secs),
+            pose: s.odom_from_sensor,
+        })
         .collect();
     summary.odom_samples = odom.len();
-    write_file(&out.join("gt.tum"), |w| write_tum(w, &gt))?;
-    write_file(&out.join("odom.tum"), |w| write_tum(w, &odom))?;
+    write_file(&out.join("gt.tum"), |w| {
+        w.write_all(format_tum(&gt).as_bytes())
+    })?;
+    write_file(&out.join("odom.tum"), |w| {
+        w.write_all(format_tum(&odom).as_bytes())
+    })?;
     let description = describe(options, &sim, &summary);
     write_file(&out.join("dataset.json"), |w| {
         writeln!(
@@ -206,20 +216,6 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
     })?;
     write_file(&out.join("README"), |w| write_readme(w, options, &summary))?;
     Ok(summary)
-}
-
-/// Writes poses as TUM lines `t tx ty tz qx qy qz qw`.
-pub fn write_tum(out: &mut impl Write, poses: &[(f64, Pose)]) -> std::io::Result<()> {
-    for (t, pose) in poses {
-        let p = pose.translation.vector;
-        let q = pose.rotation.quaternion();
-        writeln!(
-            out,
-            "{t:.6} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
-            p.x, p.y, p.z, q.i, q.j, q.k, q.w
-        )?;
-    }
-    Ok(())
 }
 
 fn write_file(

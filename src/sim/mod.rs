@@ -44,9 +44,7 @@ mod worlds;
 
 use std::path::{Path, PathBuf};
 
-pub use dataset::{
-    DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset, write_tum,
-};
+pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
 pub use odometry::OdometryModel;
 pub use pcd::{PCD_POINT_BYTES, pcd_header, write_pcd};
 pub use scanner::{BeamPattern, Rotating2dPattern, ScannerKind, ScannerModel, SpinningPattern};
