@@ -8,7 +8,7 @@ use super::shape::{Ray, Shape, max, min};
 /// About this many cells per primitive (the usual uniform-grid rule `cells ≈ λ·N`).
 const CELLS_PER_PRIMITIVE: f64 = 16.0;
 /// Slots of the per-ray cache of tested primitives.
-const MAILBOX: usize = 64;
+const MAILBOX: usize = 32;
 /// No cell edge below this (m): indoor scenes would otherwise get needlessly fine cells.
 const MIN_CELL_M: f64 = 0.5;
 
@@ -109,7 +109,12 @@ impl UniformGrid {
     /// `dir` must be unit length.
     pub(crate) fn raycast(&self, shapes: &[Shape], ray: &Ray, t_max: f64) -> Option<(f64, usize)> {
         let (origin, dir) = (&ray.origin, &ray.dir);
-        let (t_enter, t_exit) = self.clip(ray, t_max)?;
+        let inside = (0..3).all(|k| self.min[k] <= origin[k] && origin[k] <= self.max[k]);
+        let (t_enter, t_exit) = if inside {
+            (0.0, t_max)
+        } else {
+            self.clip(ray, t_max)?
+        };
         let cell = self.cell_of(&(origin + dir * t_enter));
         let stride = [1, self.dims[0], self.dims[0] * self.dims[1]];
         let mut linear = self.index(cell);
