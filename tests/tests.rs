@@ -1,9 +1,12 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
 mod eval;
-#[allow(dead_code)] // not every test module uses every helper
 mod io;
 mod map;
+#[cfg(feature = "mcap")]
+mod mcap;
+mod pointcloud2;
 mod sim;
+#[allow(dead_code)] // not every test module uses every helper
 mod support;
 mod wire;
