@@ -4,6 +4,11 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+#[cfg(feature = "zenoh")]
+mod server_cli;
+#[cfg(feature = "zenoh")]
+mod server_output;
+
 #[derive(Parser)]
 #[command(
     name = "egomap",
@@ -24,6 +29,12 @@ enum Command {
     },
     /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
     Eval(EvalArgs),
+    /// Runs the Zenoh map server: scans in, poses, map and obstacle queries out.
+    #[cfg(feature = "zenoh")]
+    Serve(server_cli::ServeArgs),
+    /// Asks a running server (nearest, occupancy, box, ray, path, snapshot, status).
+    #[cfg(feature = "zenoh")]
+    Query(server_cli::QueryArgs),
     /// Writes a simulated dataset: PCD frames with per-point time, gt.tum and odom.tum.
     Sim(SimArgs),
 }
@@ -117,6 +128,10 @@ fn main() -> anyhow::Result<()> {
             print!("{}", toml::to_string_pretty(&config)?);
         }
         Command::Eval(args) => eval(&args)?,
+        #[cfg(feature = "zenoh")]
+        Command::Serve(args) => server_cli::serve(args)?,
+        #[cfg(feature = "zenoh")]
+        Command::Query(args) => server_cli::query(args)?,
         Command::Sim(args) => sim(args)?,
     }
     Ok(())

@@ -1,0 +1,84 @@
+//! The motion model: prediction of the next pose and of the motion over a scan, from the
+//! odometry prior when it is given, otherwise from constant velocity of the last two estimates.
+
+use std::collections::VecDeque;
+
+use crate::math::{Pose, se3};
+use crate::registration::deskew::{ScanMotion, body_velocity, odometry_at};
+use crate::scan::OdomSample;
+
+/// Odometry older than this before the last accepted scan is forgotten (s).
+const ODOM_KEEP_SECS: f64 = 2.0;
+
+/// The last accepted estimates and the recent odometry.
+#[derive(Clone, Debug, Default)]
+pub struct MotionHistory {
+    /// `(stamp, world_from_sensor)` of the last two accepted scans, oldest first.
+    poses: VecDeque<(f64, Pose)>,
+    odom: Vec<OdomSample>,
+}
+
+impl MotionHistory {
+    /// The last accepted `(stamp, world_from_sensor)`.
+    pub fn last(&self) -> Option<&(f64, Pose)> {
+        self.poses.back()
+    }
+
+    /// Appends odometry samples that are newer than the ones held.
+    pub fn add_odometry(&mut self, samples: &[OdomSample]) {
+        for s in samples {
+            if self.odom.last().is_none_or(|l| s.stamp_secs > l.stamp_secs) {
+                self.odom.push(*s);
+            }
+        }
+    }
+
+    /// Records an accepted estimate and forgets old odometry.
+    pub fn accept(&mut self, stamp_secs: f64, world_from_sensor: Pose) {
+        self.poses.push_back((stamp_secs, world_from_sensor));
+        while self.poses.len() > 2 {
+            self.poses.pop_front();
+        }
+        let keep_from = stamp_secs - ODOM_KEEP_SECS;
+        let first_kept = self
+            .odom
+            .partition_point(|s| s.stamp_secs < keep_from)
+            .saturating_sub(1);
+        self.odom.drain(..first_kept);
+    }
+
+    /// The predicted `world_from_sensor` at `stamp_secs`: odometry increment, else constant
+    /// velocity, else the last pose, else the identity (the first scan defines the world).
+    pub fn predict(&self, stamp_secs: f64) -> Pose {
+        let Some(&(last_stamp, last_pose)) = self.last() else {
+            return Pose::identity();
+        };
+        if let (Some(a), Some(b)) = (
+            odometry_at(&self.odom, last_stamp),
+            odometry_at(&self.odom, stamp_secs),
+        ) {
+            return last_pose * (a.inverse() * b);
+        }
+        match self.velocity() {
+            Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
+            None => last_pose,
+        }
+    }
+
+    /// The motion over a scan of `duration_secs` starting at `stamp_secs`.
+    pub fn scan_motion(&self, stamp_secs: f64, duration_secs: f64) -> ScanMotion {
+        if let Some(m) = ScanMotion::from_odometry(&self.odom, stamp_secs, duration_secs) {
+            return m;
+        }
+        match self.velocity() {
+            Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
+            None => ScanMotion::identity(),
+        }
+    }
+
+    /// Body velocity between the last two accepted estimates.
+    fn velocity(&self) -> Option<crate::math::Twist> {
+        let (a, b) = (self.poses.front()?, self.poses.back()?);
+        body_velocity(&a.1, &b.1, b.0 - a.0)
+    }
+}
