@@ -5,6 +5,7 @@ mod io;
 mod map;
 #[cfg(feature = "mcap")]
 mod mcap;
+mod pipeline;
 mod pointcloud2;
 mod registration;
 #[cfg(feature = "zenoh")]
