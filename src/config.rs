@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::map::MapConfig;
+use crate::pipeline::PipelineConfig;
+use crate::registration::RegistrationConfig;
+use crate::server::ServerConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -15,6 +18,12 @@ use crate::map::MapConfig;
 pub struct Config {
     /// The multi-resolution map.
     pub map: MapConfig,
+    /// The Zenoh map server.
+    pub server: ServerConfig,
+    /// Scan registration.
+    pub registration: RegistrationConfig,
+    /// The odometry pipeline around registration.
+    pub pipeline: PipelineConfig,
 }
 
 /// Why a configuration was rejected.
@@ -70,6 +79,9 @@ impl Config {
 
     /// Checks every section.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.map.validate()
+        self.map.validate()?;
+        self.registration.validate()?;
+        self.pipeline.validate()?;
+        self.server.validate()
     }
 }
