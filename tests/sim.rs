@@ -290,6 +290,7 @@ fn a_moving_scan_deskewed_with_the_truth_matches_the_static_scan_from_its_start_
         fraction_within(&fixed, 3.0 * sigma),
         fraction_within(&smeared, 3.0 * sigma),
     );
+    println!("deskew: {good:.4} of points within 3σ (raw: {bad:.4})");
     assert!(good > 0.95, "deskewed: {good:.3} within 3σ");
     assert!(bad < 0.5, "without deskew: {bad:.3} within 3σ");
     let inliers: Vec<f64> = fixed
@@ -298,6 +299,7 @@ fn a_moving_scan_deskewed_with_the_truth_matches_the_static_scan_from_its_start_
         .filter(|r| r.abs() < 3.0 * sigma)
         .collect();
     let rms = (inliers.iter().map(|r| r * r).sum::<f64>() / inliers.len() as f64).sqrt();
+    println!("deskew: inlier residual RMS {rms:.4} m (σ {sigma} m)");
     assert!(
         (0.8 * sigma..1.1 * sigma).contains(&rms),
         "residual RMS {rms} vs σ {sigma}"
@@ -331,6 +333,7 @@ fn odometry_drifts_by_about_2_percent_of_distance_and_half_a_degree_per_second()
     }
     ratios.sort_by(f64::total_cmp);
     let median = ratios[ratios.len() / 2];
+    println!("odometry: median translation error {median:.4} of distance per 1 s segment");
     assert!(
         (0.018..0.025).contains(&median),
         "median error per metre {median}"
@@ -341,6 +344,7 @@ fn odometry_drifts_by_about_2_percent_of_distance_and_half_a_degree_per_second()
         e.rotation.scaled_axis().z
     };
     let rate = (yaw_error(30.0) - yaw_error(0.0)) / 30.0;
+    println!("odometry: yaw drift {:.3}°/s", rate.to_degrees());
     let expected = model.yaw_drift_rad_per_s;
     assert!(
         (rate - expected).abs() < 0.2 * expected,
@@ -428,6 +432,10 @@ fn flights_and_drives_stay_in_free_space() {
     for seed in 0..3 {
         assert_in_free_space(&World::outdoor(), &Trajectory::ground_vehicle(seed), 0.3);
     }
+    for name in ["indoor", "mixed"] {
+        let world = World::by_name(name).unwrap().with_walking_people();
+        assert_in_free_space(&world, &Trajectory::mav_flight(name, 0).unwrap(), 0.3);
+    }
 }
 
 #[test]
@@ -453,6 +461,9 @@ fn flights_move_like_a_multicopter() {
             }
         }
         let yaw_deg = max_yaw_rate.to_degrees();
+        println!(
+            "{name}: max yaw rate {yaw_deg:.1}°/s, max acceleration {max_accel:.2} m/s², hover {hover_time:.1} s"
+        );
         assert!(
             (60.0..=91.0).contains(&yaw_deg),
             "{name}: max yaw rate {yaw_deg}°/s"
@@ -560,10 +571,12 @@ fn dataset_folder_has_frames_ground_truth_and_odometry() {
         "scans at 0, 0.5, 1, 1.5 s end before 2 s"
     );
     let gt = std::fs::read_to_string(out.join("gt.tum")).unwrap();
-    assert_eq!(gt.lines().count(), 4);
-    assert!(gt.lines().all(|l| l.split_whitespace().count() == 8));
+    let data = |text: &str| text.lines().filter(|l| !l.starts_with('#')).count();
+    assert_eq!(data(&gt), 4);
+    let rows = gt.lines().filter(|l| !l.starts_with('#'));
+    assert!(rows.clone().all(|l| l.split_whitespace().count() == 8));
     let odom = std::fs::read_to_string(out.join("odom.tum")).unwrap();
-    assert_eq!(odom.lines().count(), summary.odom_samples);
+    assert_eq!(data(&odom), summary.odom_samples);
     let mut total = 0;
     for k in 0..4 {
         let bytes = std::fs::read(out.join(format!("frames/{k:06}.pcd"))).unwrap();
@@ -609,6 +622,11 @@ fn dataset_options_are_checked() {
             platform: Platform::Car,
             ..DatasetOptions::default()
         },
+        DatasetOptions {
+            world: "outdoor".into(),
+            walking_people: true,
+            ..DatasetOptions::default()
+        },
     ];
     for options in bad {
         assert!(options.simulation().is_err(), "{options:?}");
@@ -616,4 +634,42 @@ fn dataset_options_are_checked() {
     for name in ScannerKind::NAMES {
         assert_eq!(name.parse::<ScannerKind>().unwrap().to_string(), name);
     }
+}
+
+#[test]
+fn dataset_files_read_back_with_the_io_readers() {
+    use egomap::io::poses::{PoseFormat, read_poses};
+    let out = std::env::temp_dir().join(format!("egomap-sim-readback-{}", std::process::id()));
+    let options = DatasetOptions {
+        seconds: 1.0,
+        seed: 9,
+        world: "outdoor".into(),
+        scanner: ScannerKind::Vlp16,
+        platform: Platform::Car,
+        ..DatasetOptions::default()
+    };
+    let summary = egomap::sim::write_dataset(&out, &options).unwrap();
+    assert_eq!(summary.frames, 10);
+    let sim = options.simulation().unwrap();
+    for k in [0u64, 7] {
+        let expected = sim.scan_at(k as f64 * 0.1, k).scan;
+        let cloud = egomap::io::pcd::read_pcd(&out.join(format!("frames/{k:06}.pcd"))).unwrap();
+        let positions: Vec<_> = expected.points.iter().map(|p| p.position).collect();
+        assert_eq!(cloud.positions, positions);
+        let times: Vec<f32> = expected.points.iter().map(|p| p.time_offset_secs).collect();
+        assert_eq!(cloud.time.as_deref(), Some(&times[..]));
+        let rings: Vec<u16> = expected.points.iter().map(|p| p.ring).collect();
+        assert_eq!(cloud.ring.as_deref(), Some(&rings[..]));
+    }
+    let gt = read_poses(&out.join("gt.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(gt.len(), 10);
+    for (k, p) in gt.iter().enumerate() {
+        let stamp = p.stamp_secs.unwrap();
+        assert!((stamp - 0.1 * k as f64).abs() < 1e-9);
+        let error = sim.trajectory().pose_at(stamp).inverse() * p.pose;
+        assert!(error.translation.vector.norm() < 1e-8 && error.rotation.angle() < 1e-8);
+    }
+    let odom = read_poses(&out.join("odom.tum"), PoseFormat::Tum).unwrap();
+    assert_eq!(odom.len(), summary.odom_samples);
+    std::fs::remove_dir_all(&out).unwrap();
 }

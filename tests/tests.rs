@@ -1,9 +1,11 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+mod eval;
 mod io;
 mod map;
 #[cfg(feature = "mcap")]
 mod mcap;
+mod pipeline;
 mod pointcloud2;
 mod registration;
 #[cfg(feature = "zenoh")]
