@@ -9,6 +9,8 @@ mod server_cli;
 #[cfg(feature = "zenoh")]
 mod server_output;
 
+mod run_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "egomap",
@@ -37,6 +39,10 @@ enum Command {
     Query(server_cli::QueryArgs),
     /// Writes a simulated dataset: PCD frames with per-point time, gt.tum and odom.tum.
     Sim(SimArgs),
+    /// Offline odometry over a folder of frames (PCD/KITTI, or an `egomap sim` dataset).
+    Run(run_cmd::RunArgs),
+    /// Pairwise registration: prints T_target_source (p_target = T · p_source).
+    Align(run_cmd::AlignArgs),
 }
 
 #[derive(clap::Args)]
@@ -133,6 +139,8 @@ fn main() -> anyhow::Result<()> {
         #[cfg(feature = "zenoh")]
         Command::Query(args) => server_cli::query(args)?,
         Command::Sim(args) => sim(args)?,
+        Command::Run(args) => run_cmd::run(args)?,
+        Command::Align(args) => run_cmd::align(args)?,
     }
     Ok(())
 }
