@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::map::MapConfig;
 use crate::pipeline::PipelineConfig;
 use crate::registration::RegistrationConfig;
+use crate::server::ServerConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -17,6 +18,8 @@ use crate::registration::RegistrationConfig;
 pub struct Config {
     /// The multi-resolution map.
     pub map: MapConfig,
+    /// The Zenoh map server.
+    pub server: ServerConfig,
     /// Scan registration.
     pub registration: RegistrationConfig,
     /// The odometry pipeline around registration.
@@ -78,6 +81,7 @@ impl Config {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.map.validate()?;
         self.registration.validate()?;
-        self.pipeline.validate()
+        self.pipeline.validate()?;
+        self.server.validate()
     }
 }

@@ -13,8 +13,10 @@ pub mod pipeline;
 pub mod plot;
 pub mod registration;
 pub mod scan;
+pub mod server;
 pub mod sim;
 pub mod surfel;
+pub mod wire;
 
 pub use config::{Config, ConfigError};
 pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};

@@ -1,14 +1,21 @@
-//! Readers for lidar datasets on disk: PCD and KITTI `.bin` frames, folders of frames, and
-//! ground-truth pose files (KITTI, TUM, BALM). Every reader returns a clear [`IoError`] for a
+//! Input at the edge: readers for lidar datasets on disk: PCD and KITTI `.bin` frames, folders of frames, and
+//! ground-truth pose files (KITTI, TUM, BALM), MCAP recordings and ROS 2 PointCloud2 messages. Every reader returns a clear [`IoError`] for a
 //! malformed file and never panics on one.
 
 pub mod cloud;
 pub mod frames;
 pub mod kitti;
 pub mod lzf;
+#[cfg(feature = "mcap")]
+pub mod mcap_read;
+#[cfg(feature = "mcap")]
+pub mod mcap_record;
+#[cfg(feature = "mcap")]
+mod mcap_writer;
 pub mod pcd;
 mod pcd_header;
 mod pcd_write;
+pub mod pointcloud2;
 pub mod poses;
 
 pub use cloud::PointCloud;
