@@ -112,7 +112,7 @@ fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
         m.scans, m.failed_scans, m.points_per_scan_median
     );
     let t = &m.time_per_scan_ms;
-    let r = &m.register_and_update_ms;
+    let r = m.register_and_update_ms.unwrap_or_default();
     println!(
         "  time/scan ms: median {:.1}  p95 {:.1}  max {:.1}   (register + map update: median {:.1})",
         t.median, t.p95, t.max, r.median

@@ -91,6 +91,21 @@ pub struct Metrics {
     pub drift_rot_deg_per_100m: Option<f64>,
     /// See [`Accuracy::matched_poses`] (`None` without ground truth).
     pub gt_matched_poses: Option<usize>,
+    /// Registration plus map update per scan (ms), when the run measured it separately.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub register_and_update_ms: Option<TimeStats>,
+}
+
+impl TimeStats {
+    /// Median, 95th percentile and maximum of `values_ms` (all 0 for none).
+    pub fn of(values_ms: &[f64]) -> Self {
+        let p = |q| percentile(values_ms, q).unwrap_or(0.0);
+        Self {
+            median: p(50.0),
+            p95: p(95.0),
+            max: p(100.0),
+        }
+    }
 }
 
 impl Metrics {
@@ -103,16 +118,11 @@ impl Metrics {
         time_per_scan_ms: &[f64],
     ) -> Self {
         let points: Vec<f64> = points_per_scan.iter().map(|&n| n as f64).collect();
-        let p = |q| percentile(time_per_scan_ms, q).unwrap_or(0.0);
         Self {
             scans,
             failed_scans,
             points_per_scan_median: percentile(&points, 50.0).unwrap_or(0.0),
-            time_per_scan_ms: TimeStats {
-                median: p(50.0),
-                p95: p(95.0),
-                max: p(100.0),
-            },
+            time_per_scan_ms: TimeStats::of(time_per_scan_ms),
             ..Self::default()
         }
     }

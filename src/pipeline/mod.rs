@@ -5,10 +5,8 @@ mod align;
 mod config;
 mod estimate;
 mod mapper;
-pub mod metrics;
 mod motion;
 pub mod offline;
-pub mod plots;
 pub mod preprocess;
 
 pub use align::{Alignment, align, target_surfels};

@@ -3,14 +3,14 @@
 
 use std::path::{Path, PathBuf};
 
-use super::metrics::{RunMetrics, align_points, quantile, time_stats, with_ground_truth};
-use super::plots::{PlotError, map_png, trajectory_png};
 use super::{LocalMapper, PoseEstimate, ProcessError};
 use crate::config::Config;
+use crate::eval::{Matched, Metrics, TimeStats};
 use crate::io::IoError;
 use crate::io::frames::{frame_index, list_frames, read_frame};
 use crate::io::poses::{PoseFormat, StampedPose, read_poses, write_tum};
 use crate::math::Pose;
+use crate::plot::{MapCell, PlotError, map_png, trajectory_png};
 use crate::scan::OdomSample;
 
 /// Frame spacing assumed when neither the folder nor the ground truth gives times (s).
@@ -58,9 +58,11 @@ pub struct OfflineRun {
     /// Frames that could not be read.
     pub unreadable: Vec<(PathBuf, IoError)>,
     /// The metrics written to `metrics.json`.
-    pub metrics: RunMetrics,
-    /// Ground truth and estimate of the frames that have both (for the pictures).
-    pub matched: (Vec<Pose>, Vec<Pose>),
+    pub metrics: Metrics,
+    /// Estimate and ground truth of the frames that have both.
+    pub matched: Vec<Matched>,
+    /// Ground truth of every frame that has one (for the pictures).
+    pub truth: Vec<StampedPose>,
     /// The final map.
     pub map: Option<crate::map::MultiResMap>,
 }
@@ -161,7 +163,6 @@ pub fn run_sequence(
     let mut mapper = LocalMapper::new(config);
     let mut run = OfflineRun::default();
     let (mut points, mut totals, mut reg_map) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut truth, mut est) = (Vec::new(), Vec::new());
     let mut odom_from = 0;
     for (i, path) in sequence.frames.iter().enumerate() {
         let until = sequence.stamps.get(i + 1).copied().unwrap_or(f64::INFINITY);
@@ -178,14 +179,18 @@ pub fn run_sequence(
             }
         };
         let scan = cloud.into_scan(i as u64, sequence.stamps[i]);
-        points.push(scan.points.len() as f64);
+        points.push(scan.points.len());
         match mapper.process(&scan, odom) {
             Ok(e) => {
                 totals.push(e.timings.total_secs * 1e3);
                 reg_map.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
                 if let Some(gt) = sequence.truth[i] {
-                    truth.push(gt);
-                    est.push(e.world_from_sensor);
+                    let stamp_secs = Some(sequence.stamps[i]);
+                    run.matched.push(Matched {
+                        stamp_secs,
+                        est: e.world_from_sensor,
+                        gt,
+                    });
                 }
                 run.estimates.push(e);
             }
@@ -193,16 +198,20 @@ pub fn run_sequence(
         }
         on_scan(i);
     }
-    let metrics = RunMetrics {
-        scans: sequence.frames.len(),
-        failed_scans: run.failures.len() + run.unreadable.len(),
-        points_per_scan_median: quantile(&points, 0.5),
-        time_per_scan_ms: time_stats(&totals),
-        register_and_update_ms: time_stats(&reg_map),
-        ..RunMetrics::default()
+    let failed = run.failures.len() + run.unreadable.len();
+    let metrics = Metrics {
+        register_and_update_ms: Some(TimeStats::of(&reg_map)),
+        ..Metrics::from_run(sequence.frames.len(), failed, &points, &totals)
     };
-    run.metrics = with_ground_truth(metrics, &truth, &est);
-    run.matched = (truth, est);
+    run.metrics = metrics.with_ground_truth(&run.matched);
+    run.truth = (sequence.stamps.iter().zip(&sequence.truth))
+        .filter_map(|(&t, gt)| {
+            gt.map(|pose| StampedPose {
+                stamp_secs: Some(t),
+                pose,
+            })
+        })
+        .collect();
     run.map = Some(mapper.map().clone());
     run
 }
@@ -224,19 +233,32 @@ pub fn write_outputs(out: &Path, run: &OfflineRun) -> Result<(), OfflineError> {
     let json = out.join("metrics.json");
     let text = serde_json::to_string_pretty(&run.metrics).unwrap_or_default();
     std::fs::write(&json, text + "\n").map_err(write_err(json.clone()))?;
-    let estimate: Vec<Pose> = run.estimates.iter().map(|e| e.world_from_sensor).collect();
-    let (truth, est) = &run.matched;
-    let aligned: Option<Vec<Pose>> = (truth.len() >= 2).then(|| {
-        let a: Vec<_> = est.iter().map(|p| p.translation.vector).collect();
-        let b: Vec<_> = truth.iter().map(|p| p.translation.vector).collect();
-        let est_from_truth = align_points(&a, &b);
-        truth.iter().map(|p| est_from_truth * p).collect()
-    });
     let picture_err = |e: PlotError| OfflineError::Plot(e.to_string());
-    trajectory_png(&out.join("trajectory.png"), &estimate, aligned.as_deref())
-        .map_err(picture_err)?;
+    let truth = (!run.truth.is_empty()).then_some(run.truth.as_slice());
+    trajectory_png(&out.join("trajectory.png"), &poses, truth).map_err(picture_err)?;
     if let Some(map) = &run.map {
-        map_png(&out.join("map.png"), map, &estimate).map_err(picture_err)?;
+        let estimate: Vec<Pose> = poses.iter().map(|p| p.pose).collect();
+        map_png(&out.join("map.png"), &occupied_cells(map), &estimate).map_err(picture_err)?;
     }
     Ok(())
+}
+
+/// The occupied cells of every level for `map.png`, a coarse cell only where no finer level
+/// covers its centre (the finest level holding a place answers for it, as queries do).
+pub fn occupied_cells(map: &crate::map::MultiResMap) -> Vec<MapCell> {
+    let finer_covers = |level: usize, p: &nalgebra::Vector3<f64>| {
+        (0..level).any(|finer| map.contains_key(finer, map.cell_key(finer, p)))
+    };
+    (0..map.num_levels())
+        .flat_map(|level| {
+            map.occupied_cells(level)
+                .into_iter()
+                .map(move |c| (level, c))
+        })
+        .filter(|(level, c)| !finer_covers(*level, &c.center))
+        .map(|(_, c)| MapCell {
+            center: c.center,
+            size: c.size,
+        })
+        .collect()
 }
