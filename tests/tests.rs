@@ -1,5 +1,6 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+mod eval;
 #[allow(dead_code)] // not every test module uses every helper
 mod io;
 mod map;
