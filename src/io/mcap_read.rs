@@ -367,23 +367,22 @@ pub struct TopicInfo {
 }
 
 /// The topics of any MCAP file, sorted by name, and why reading stopped early if it did.
-/// Counts every message by streaming through the file (works on truncated files too).
+/// Counts every message by streaming through the file (works on truncated files too); a
+/// channel without messages is not listed.
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    let mut read = 0;
-    for message in message_reader(open(path)?) {
+    for (read, message) in message_reader(open(path)?).enumerate() {
         let message = match message {
             Ok(m) => m,
             Err(source) => {
                 let warning = McapReadError::Damaged {
                     path: path.to_owned(),
-                    messages: read,
+                    messages: read as u64,
                     source,
                 };
                 return Ok((topics.into_values().collect(), Some(warning)));
             }
         };
-        read += 1;
         let c = &message.channel;
         topics
             .entry(c.topic.clone())
