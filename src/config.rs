@@ -24,6 +24,10 @@ pub struct Config {
     pub registration: RegistrationConfig,
     /// The odometry pipeline around registration.
     pub pipeline: PipelineConfig,
+    /// The server's own MCAP recording.
+    pub recording: crate::record::RecordingConfig,
+    /// ROS 2 point clouds as input (over rmw_zenoh).
+    pub ros2: crate::ros2_bridge::Ros2Config,
 }
 
 /// Why a configuration was rejected.
@@ -82,6 +86,8 @@ impl Config {
         self.map.validate()?;
         self.registration.validate()?;
         self.pipeline.validate()?;
+        self.recording.validate()?;
+        self.ros2.validate()?;
         self.server.validate()
     }
 }

@@ -5,13 +5,17 @@
 //! behind the `zenoh` and `mcap` features and convert wire types at the edge.
 
 pub mod config;
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
+pub mod demo;
 pub mod eval;
 pub mod io;
 pub mod map;
 pub mod math;
 pub mod pipeline;
 pub mod plot;
+pub mod record;
 pub mod registration;
+pub mod ros2_bridge;
 pub mod scan;
 pub mod server;
 pub mod sim;

@@ -4,6 +4,10 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+#[cfg(feature = "mcap")]
+mod record_cli;
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
+mod record_zenoh_cli;
 #[cfg(feature = "zenoh")]
 mod server_cli;
 #[cfg(feature = "zenoh")]
@@ -35,6 +39,18 @@ enum Command {
     Query(server_cli::QueryArgs),
     /// Writes a simulated dataset: PCD frames with per-point time, gt.tum and odom.tum.
     Sim(SimArgs),
+    /// A simulated MAV flight mapped live by the server on loopback: progress, summary, pictures.
+    #[cfg(all(feature = "zenoh", feature = "mcap"))]
+    Demo(record_zenoh_cli::DemoArgs),
+    /// Records a server's key space (scans, poses, deltas, status, snapshots) into MCAP.
+    #[cfg(all(feature = "zenoh", feature = "mcap"))]
+    Record(record_zenoh_cli::RecordArgs),
+    /// Runs the pipeline offline over an MCAP file: trajectory, metrics, pictures, recording.
+    #[cfg(feature = "mcap")]
+    Run(record_cli::RunArgs),
+    /// Replays a recording through the pipeline (offline, optionally paced) or over Zenoh.
+    #[cfg(feature = "mcap")]
+    Replay(record_cli::ReplayArgs),
     /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
     Eval(EvalArgs),
 }
@@ -59,20 +75,33 @@ struct SimArgs {
     /// Platform: mav (any world) or car (outdoor).
     #[arg(long, default_value = "mav")]
     platform: String,
-    /// Output format (pcd; mcap is not implemented yet).
+    /// Output format: pcd (a folder) or mcap (`--out` is then the file).
     #[arg(long, default_value = "pcd")]
     format: String,
 }
 
 fn sim(args: SimArgs) -> anyhow::Result<()> {
+    let mcap = args.format == "mcap";
     let options = egomap::sim::DatasetOptions {
         seconds: args.seconds,
         seed: args.seed,
         world: args.world,
         scanner: args.scanner.parse()?,
         platform: args.platform.parse()?,
-        format: args.format.parse()?,
+        format: if mcap {
+            egomap::sim::DatasetFormat::Pcd
+        } else {
+            args.format.parse()?
+        },
     };
+    #[cfg(feature = "mcap")]
+    if mcap {
+        return record_cli::sim_mcap(&args.out, &options);
+    }
+    #[cfg(not(feature = "mcap"))]
+    if mcap {
+        anyhow::bail!("--format mcap needs the mcap feature");
+    }
     let started = std::time::Instant::now();
     let summary = egomap::sim::write_dataset(&args.out, &options)?;
     println!(
@@ -129,6 +158,14 @@ fn main() -> anyhow::Result<()> {
         Command::Query(args) => server_cli::query(args)?,
         Command::Sim(args) => sim(args)?,
         Command::Eval(args) => eval(&args)?,
+        #[cfg(all(feature = "zenoh", feature = "mcap"))]
+        Command::Demo(args) => record_zenoh_cli::demo(args)?,
+        #[cfg(all(feature = "zenoh", feature = "mcap"))]
+        Command::Record(args) => record_zenoh_cli::record(args)?,
+        #[cfg(feature = "mcap")]
+        Command::Run(args) => record_cli::run(args)?,
+        #[cfg(feature = "mcap")]
+        Command::Replay(args) => record_cli::replay(args)?,
     }
     Ok(())
 }

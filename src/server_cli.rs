@@ -155,6 +155,11 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         .build()?;
     runtime.block_on(async {
         let session = open_session(&args.zenoh, &args.listen, &args.connect).await?;
+        let bridge = egomap::ros2_bridge::start(&session, &config.ros2, &config.server.key_prefix())
+            .await
+            .map_err(|e| anyhow::anyhow!("ROS 2 input: {e}"))?;
+        #[cfg(feature = "mcap")]
+        let recording = crate::record_zenoh_cli::start_recording(&session, &config)?;
         eprintln!("egomap serve: {} (Ctrl-C to stop)", config.server.key_prefix());
         let shutdown = async {
             let _ = tokio::signal::ctrl_c().await;
@@ -167,6 +172,11 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             let mapper = egomap::server::PipelineMapper::new(&config)?;
             egomap::server::run(session.clone(), server, mapper, shutdown).await?
         };
+        if let Some(b) = bridge {
+            eprintln!("egomap serve: ROS 2 clouds forwarded {}, rejected {}", b.forwarded.load(std::sync::atomic::Ordering::Relaxed), b.malformed.load(std::sync::atomic::Ordering::Relaxed));
+        }
+        #[cfg(feature = "mcap")]
+        crate::record_zenoh_cli::stop_recording(recording).await?;
         let s = report.status;
         eprintln!(
             "egomap serve: stopped; scans received {} processed {} dropped {} malformed {}, queries {}",

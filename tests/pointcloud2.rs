@@ -46,7 +46,7 @@ impl Cdr {
 }
 
 /// Encodes the message field by field, in the order of `sensor_msgs/msg/PointCloud2`.
-fn encode(m: &PointCloud2, little: bool, sec: i32, nanosec: u32) -> Vec<u8> {
+pub fn encode(m: &PointCloud2, little: bool, sec: i32, nanosec: u32) -> Vec<u8> {
     let mut w = Cdr::new(little);
     w.u32(sec as u32); // std_msgs/Header.stamp.sec (int32)
     w.u32(nanosec);
@@ -79,7 +79,7 @@ fn field(name: &str, offset: u32, datatype: u8) -> PointField {
 }
 
 /// An Ouster-style cloud: x y z f32, intensity f32 at 16, t u32 ns at 20, ring u16 at 24.
-fn ouster(points: &[[f32; 3]], t_ns: &[u32], big: bool) -> PointCloud2 {
+pub fn ouster(points: &[[f32; 3]], t_ns: &[u32], big: bool) -> PointCloud2 {
     let step = 32;
     let mut data = vec![0u8; step * points.len()];
     for (i, (p, t)) in points.iter().zip(t_ns).enumerate() {

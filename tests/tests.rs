@@ -1,12 +1,18 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
+mod demo;
 mod eval;
 mod io;
 mod map;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod pointcloud2;
+#[cfg(feature = "mcap")]
+mod record;
 mod registration;
+#[cfg(feature = "zenoh")]
+mod ros2;
 #[cfg(feature = "zenoh")]
 mod server;
 mod sim;

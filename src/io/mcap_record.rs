@@ -109,6 +109,27 @@ pub enum Entry {
     Odometry(Box<proto::OdometrySample>),
     /// A status message.
     Status(Box<proto::Status>),
+    /// A message already encoded in its own schema (Foxglove's, for viewers).
+    Encoded(Box<EncodedMessage>),
+}
+
+/// One encoded message with its channel's topic and schema: what the writer thread writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EncodedMessage {
+    /// The topic (one channel per topic).
+    pub topic: String,
+    /// Schema name (`egomap.v1.Scan`, `foxglove.PointCloud`, ...).
+    pub schema_name: String,
+    /// Schema encoding (`protobuf`).
+    pub schema_encoding: String,
+    /// The schema (a FileDescriptorSet for protobuf).
+    pub schema_data: std::borrow::Cow<'static, [u8]>,
+    /// Message encoding (`protobuf`).
+    pub message_encoding: String,
+    /// MCAP log time (ns).
+    pub log_time_ns: u64,
+    /// The message bytes.
+    pub data: Vec<u8>,
 }
 
 /// Why a recording failed.
@@ -192,6 +213,16 @@ impl Recorder {
         }
     }
 
+    /// Queues a message, waiting while the queue is full (for offline writers, which must not
+    /// drop); `false` (and counted as dropped) only when the writer thread has stopped.
+    pub fn record_blocking(&self, entry: Entry) -> bool {
+        let sent = self.sender.as_ref().is_some_and(|s| s.send(entry).is_ok());
+        if !sent {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        sent
+    }
+
     /// Queues a domain scan (converted to `egomap.v1.Scan` on the writer thread).
     pub fn record_scan(&self, scan: Arc<Scan>, frame_id: &str) -> bool {
         self.record(Entry::Scan {
@@ -255,12 +286,19 @@ fn run_writer(
     writer.finish()
 }
 
-/// The encoded bytes and the log time (ns) of an entry, with its topic and schema name.
-pub(super) fn encode(entry: Entry) -> (&'static str, String, u64, Vec<u8>) {
-    fn pack<M: Message + Name>(topic: &'static str, stamp_secs: f64, m: &M) -> Packed {
-        (topic, M::full_name(), nanos(stamp_secs), m.encode_to_vec())
+/// An entry encoded for its channel (the `egomap.v1` FileDescriptorSet as schema).
+pub(super) fn encode(entry: Entry) -> EncodedMessage {
+    fn pack<M: Message + Name>(topic: &str, stamp_secs: f64, m: &M) -> EncodedMessage {
+        EncodedMessage {
+            topic: topic.to_owned(),
+            schema_name: M::full_name(),
+            schema_encoding: "protobuf".into(),
+            schema_data: std::borrow::Cow::Borrowed(wire::FILE_DESCRIPTOR_SET),
+            message_encoding: "protobuf".into(),
+            log_time_ns: nanos(stamp_secs),
+            data: m.encode_to_vec(),
+        }
     }
-    type Packed = (&'static str, String, u64, Vec<u8>);
     let state_stamp = |s: &Option<proto::MapState>| s.as_ref().map_or(0.0, |s| s.stamp_secs);
     match entry {
         Entry::Scan { scan, frame_id } => {
@@ -273,6 +311,7 @@ pub(super) fn encode(entry: Entry) -> (&'static str, String, u64, Vec<u8>) {
         Entry::MapSnapshot(m) => pack(TOPIC_MAP_SNAPSHOT, state_stamp(&m.state), m.as_ref()),
         Entry::Odometry(m) => pack(TOPIC_ODOM, m.stamp_secs, m.as_ref()),
         Entry::Status(m) => pack(TOPIC_STATUS, state_stamp(&m.state), m.as_ref()),
+        Entry::Encoded(m) => *m,
     }
 }
 

@@ -7,18 +7,16 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
 
-use super::mcap_record::{Entry, RecordError, RecorderConfig, RecorderStats, encode};
-use crate::wire::FILE_DESCRIPTOR_SET;
-
-/// Schema and message encoding of our channels.
-pub(crate) const PROTOBUF: &str = "protobuf";
+use super::mcap_record::{
+    EncodedMessage, Entry, RecordError, RecorderConfig, RecorderStats, encode,
+};
 
 /// An open MCAP file with one protobuf channel per topic, added on first use.
 pub(crate) struct ChannelWriter {
     writer: mcap::Writer<BufWriter<File>>,
     path: PathBuf,
     /// Topic → (channel id, next sequence number).
-    channels: BTreeMap<&'static str, (u16, u32)>,
+    channels: BTreeMap<String, (u16, u32)>,
     stats: RecorderStats,
     /// A message was written since the last flush.
     dirty: bool,
@@ -60,38 +58,38 @@ impl ChannelWriter {
         }
     }
 
-    /// The channel of `topic` and its next sequence number, adding schema and channel if new.
-    fn channel(&mut self, topic: &'static str, schema: &str) -> Result<(u16, u32), RecordError> {
-        if let Some(entry) = self.channels.get_mut(topic) {
+    /// The channel of `m.topic` and its next sequence number, adding schema and channel if new.
+    fn channel(&mut self, m: &EncodedMessage) -> Result<(u16, u32), RecordError> {
+        if let Some(entry) = self.channels.get_mut(&m.topic) {
             entry.1 = entry.1.wrapping_add(1);
             return Ok((entry.0, entry.1 - 1));
         }
         let added = self
             .writer
-            .add_schema(schema, PROTOBUF, FILE_DESCRIPTOR_SET)
+            .add_schema(&m.schema_name, &m.schema_encoding, &m.schema_data)
             .and_then(|schema_id| {
                 self.writer
-                    .add_channel(schema_id, topic, PROTOBUF, &BTreeMap::new())
+                    .add_channel(schema_id, &m.topic, &m.message_encoding, &BTreeMap::new())
             });
         let id = added.map_err(|e| self.mcap_error(e))?;
-        self.channels.insert(topic, (id, 1));
+        self.channels.insert(m.topic.clone(), (id, 1));
         Ok((id, 0))
     }
 
     /// Encodes and writes one message.
     pub(crate) fn write(&mut self, entry: Entry) -> Result<(), RecordError> {
-        let (topic, schema, log_time, data) = encode(entry);
-        let (channel_id, sequence) = self.channel(topic, &schema)?;
+        let m = encode(entry);
+        let (channel_id, sequence) = self.channel(&m)?;
         let header = MessageHeader {
             channel_id,
             sequence,
-            log_time,
-            publish_time: log_time,
+            log_time: m.log_time_ns,
+            publish_time: m.log_time_ns,
         };
         self.writer
-            .write_to_known_channel(&header, &data)
+            .write_to_known_channel(&header, &m.data)
             .map_err(|e| self.mcap_error(e))?;
-        *self.stats.messages.entry(topic.to_owned()).or_insert(0) += 1;
+        *self.stats.messages.entry(m.topic).or_insert(0) += 1;
         self.dirty = true;
         Ok(())
     }

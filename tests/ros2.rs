@@ -1,0 +1,92 @@
+//! ROS 2 over Zenoh: a PointCloud2 in CDR on the key rmw_zenoh uses reaches the server through
+//! the `[ros2]` bridge, and the server publishes a pose for it.
+
+use std::time::Duration;
+
+use egomap::ros2_bridge::Ros2Config;
+use egomap::wire::proto;
+use prost::Message;
+
+use crate::server::{
+    Running, client, open, server_config, socket, test_mapper, within, zenoh_config,
+};
+
+/// A 200-point Ouster-style cloud in CDR (the independent encoder of the PointCloud2 tests).
+fn cloud_cdr() -> Vec<u8> {
+    let points: Vec<[f32; 3]> = (0..200)
+        .map(|i| {
+            let a = i as f32 * 0.0314;
+            [4.0 * a.cos(), 4.0 * a.sin(), 0.1 * (i % 7) as f32]
+        })
+        .collect();
+    let times: Vec<u32> = (0..200).map(|i| i * 100_000).collect();
+    crate::pointcloud2::encode(
+        &crate::pointcloud2::ouster(&points, &times, false),
+        true,
+        12,
+        5,
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "server");
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let config = server_config("ros");
+    let prefix = config.key_prefix();
+    let running = Running::start(server_session.clone(), config, test_mapper());
+    let ros2 = Ros2Config {
+        pointcloud_topic: Some("/ouster/points".into()),
+        ..Ros2Config::default()
+    };
+    ros2.validate().unwrap();
+    let bridge = within(
+        "bridge",
+        egomap::ros2_bridge::start(&server_session, &ros2, &prefix),
+    )
+    .await
+    .unwrap()
+    .expect("a topic is configured");
+    let (session, _client) = client(&endpoint, &prefix).await;
+    let (tx, mut poses) = tokio::sync::mpsc::unbounded_channel();
+    let _poses = session
+        .declare_subscriber(format!("{prefix}/pose"))
+        .callback(move |s| {
+            let _ = tx.send(proto::PoseEstimate::decode(&*s.payload().to_bytes()));
+        })
+        .await
+        .unwrap();
+    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
+    let publisher = session.declare_publisher(key).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    // A pose subscriber may still be routing: publish until a pose arrives.
+    let pose = within("a pose for the ROS 2 cloud", async {
+        loop {
+            publisher.put(cloud_cdr()).await.unwrap();
+            if let Ok(Some(pose)) =
+                tokio::time::timeout(Duration::from_millis(300), poses.recv()).await
+            {
+                return pose;
+            }
+        }
+    })
+    .await
+    .expect("a valid PoseEstimate");
+    assert!(
+        (pose.stamp_secs - 12.000_000_005).abs() < 1e-6,
+        "stamp {}",
+        pose.stamp_secs
+    );
+    publisher.put(vec![0u8, 1, 0, 0, 7]).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert!(bridge.forwarded.load(std::sync::atomic::Ordering::Relaxed) >= 1);
+    assert_eq!(
+        bridge.malformed.load(std::sync::atomic::Ordering::Relaxed),
+        1
+    );
+    drop(bridge);
+    running.stop().await;
+}
