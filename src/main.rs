@@ -4,6 +4,10 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+#[cfg(feature = "mcap")]
+mod record_cli;
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
+mod record_zenoh_cli;
 #[cfg(feature = "zenoh")]
 mod server_cli;
 #[cfg(feature = "zenoh")]
@@ -29,8 +33,6 @@ enum Command {
         /// The TOML file to check.
         path: std::path::PathBuf,
     },
-    /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
-    Eval(EvalArgs),
     /// Runs the Zenoh map server: scans in, poses, map and obstacle queries out.
     #[cfg(feature = "zenoh")]
     Serve(server_cli::ServeArgs),
@@ -43,6 +45,81 @@ enum Command {
     Run(run_cmd::RunArgs),
     /// Pairwise registration: prints T_target_source (p_target = T · p_source).
     Align(run_cmd::AlignArgs),
+    /// A simulated MAV flight mapped live by the server on loopback: progress, summary, pictures.
+    #[cfg(all(feature = "zenoh", feature = "mcap"))]
+    Demo(record_zenoh_cli::DemoArgs),
+    /// Records a server's key space (scans, poses, deltas, status, snapshots) into MCAP.
+    #[cfg(all(feature = "zenoh", feature = "mcap"))]
+    Record(record_zenoh_cli::RecordArgs),
+    /// Replays a recording through the pipeline (offline, optionally paced) or over Zenoh.
+    #[cfg(feature = "mcap")]
+    Replay(record_cli::ReplayArgs),
+    /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
+    Eval(EvalArgs),
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: std::path::PathBuf,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
+    /// Seed of path variation, noise and odometry drift.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// World: indoor, outdoor or mixed.
+    #[arg(long, default_value = "indoor")]
+    world: String,
+    /// Scanner: rotating2d, vlp16 or os1-64.
+    #[arg(long, default_value = "rotating2d")]
+    scanner: String,
+    /// Platform: mav (any world) or car (outdoor).
+    #[arg(long, default_value = "mav")]
+    platform: String,
+    /// Output format: pcd (a folder) or mcap (`--out` is then the file).
+    #[arg(long, default_value = "pcd")]
+    format: String,
+    /// Add two people walking through the storey (indoor and mixed worlds).
+    #[arg(long)]
+    walking_people: bool,
+}
+
+fn sim(args: SimArgs) -> anyhow::Result<()> {
+    let mcap = args.format == "mcap";
+    let options = egomap::sim::DatasetOptions {
+        seconds: args.seconds,
+        seed: args.seed,
+        world: args.world,
+        scanner: args.scanner.parse()?,
+        platform: args.platform.parse()?,
+        format: if mcap {
+            egomap::sim::DatasetFormat::Pcd
+        } else {
+            args.format.parse()?
+        },
+        walking_people: args.walking_people,
+    };
+    #[cfg(feature = "mcap")]
+    if mcap {
+        return record_cli::sim_mcap(&args.out, &options);
+    }
+    #[cfg(not(feature = "mcap"))]
+    if mcap {
+        anyhow::bail!("--format mcap needs the mcap feature");
+    }
+    let started = std::time::Instant::now();
+    let summary = egomap::sim::write_dataset(&args.out, &options)?;
+    println!(
+        "wrote {} scans ({} points, {} odometry samples) to {} in {:.1} s",
+        summary.frames,
+        summary.points,
+        summary.odom_samples,
+        summary.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -75,57 +152,6 @@ struct EvalArgs {
     png: Option<PathBuf>,
 }
 
-#[derive(clap::Args)]
-struct SimArgs {
-    /// Output folder (created if missing).
-    #[arg(long)]
-    out: std::path::PathBuf,
-    /// Simulated seconds.
-    #[arg(long, default_value_t = 30.0)]
-    seconds: f64,
-    /// Seed of path variation, noise and odometry drift.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// World: indoor, outdoor or mixed.
-    #[arg(long, default_value = "indoor")]
-    world: String,
-    /// Scanner: rotating2d, vlp16 or os1-64.
-    #[arg(long, default_value = "rotating2d")]
-    scanner: String,
-    /// Platform: mav (any world) or car (outdoor).
-    #[arg(long, default_value = "mav")]
-    platform: String,
-    /// Output format (pcd; mcap is not implemented yet).
-    #[arg(long, default_value = "pcd")]
-    format: String,
-    /// Add two people walking through the storey (indoor and mixed worlds).
-    #[arg(long)]
-    walking_people: bool,
-}
-
-fn sim(args: SimArgs) -> anyhow::Result<()> {
-    let options = egomap::sim::DatasetOptions {
-        seconds: args.seconds,
-        seed: args.seed,
-        world: args.world,
-        scanner: args.scanner.parse()?,
-        platform: args.platform.parse()?,
-        format: args.format.parse()?,
-        walking_people: args.walking_people,
-    };
-    let started = std::time::Instant::now();
-    let summary = egomap::sim::write_dataset(&args.out, &options)?;
-    println!(
-        "wrote {} scans ({} points, {} odometry samples) to {} in {:.1} s",
-        summary.frames,
-        summary.points,
-        summary.odom_samples,
-        summary.out.display(),
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -133,7 +159,6 @@ fn main() -> anyhow::Result<()> {
             let config = egomap::Config::from_path(&path)?;
             print!("{}", toml::to_string_pretty(&config)?);
         }
-        Command::Eval(args) => eval(&args)?,
         #[cfg(feature = "zenoh")]
         Command::Serve(args) => server_cli::serve(args)?,
         #[cfg(feature = "zenoh")]
@@ -141,6 +166,13 @@ fn main() -> anyhow::Result<()> {
         Command::Sim(args) => sim(args)?,
         Command::Run(args) => run_cmd::run(args)?,
         Command::Align(args) => run_cmd::align(args)?,
+        Command::Eval(args) => eval(&args)?,
+        #[cfg(all(feature = "zenoh", feature = "mcap"))]
+        Command::Demo(args) => record_zenoh_cli::demo(args)?,
+        #[cfg(all(feature = "zenoh", feature = "mcap"))]
+        Command::Record(args) => record_zenoh_cli::record(args)?,
+        #[cfg(feature = "mcap")]
+        Command::Replay(args) => record_cli::replay(args)?,
     }
     Ok(())
 }

@@ -15,7 +15,8 @@ use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
 /// Arguments of `egomap run`.
 #[derive(clap::Args)]
 pub struct RunArgs {
-    /// A folder of frames (.pcd / .bin, file-name order) or an `egomap sim` dataset folder.
+    /// A folder of frames (.pcd / .bin, file-name order), an `egomap sim` dataset folder, or an
+    /// MCAP file (our `egomap.v1.Scan` channels or ROS 2 `sensor_msgs/msg/PointCloud2`).
     input: PathBuf,
     /// Output folder: trajectory.tum, metrics.json, trajectory.png, map.png.
     #[arg(long)]
@@ -29,6 +30,12 @@ pub struct RunArgs {
     /// Configuration file (default: built-in defaults = config/egomap.toml).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// MCAP input: read scans only from this topic (default: every scan channel).
+    #[arg(long)]
+    topic: Option<String>,
+    /// MCAP input: do not write `recording.mcap` into the output folder.
+    #[arg(long)]
+    no_recording: bool,
 }
 
 /// Arguments of `egomap align`.
@@ -71,6 +78,9 @@ fn gt_format(args: &RunArgs, gt: &Path) -> anyhow::Result<PoseFormat> {
 
 /// `egomap run`.
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    if is_mcap(&args.input) {
+        return run_mcap(args);
+    }
     let config = load_config(args.config.as_deref())?;
     let gt = match &args.gt {
         Some(p) => Some((p.as_path(), gt_format(&args, p)?)),
@@ -85,6 +95,38 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     write_outputs(&args.out, &result)?;
     print_summary(&args, &result, started.elapsed().as_secs_f64());
     Ok(())
+}
+
+fn is_mcap(path: &Path) -> bool {
+    path.is_file()
+        && path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+#[cfg(feature = "mcap")]
+fn run_mcap(args: RunArgs) -> anyhow::Result<()> {
+    let gt_format = match (&args.gt, &args.gt_format) {
+        (Some(p), Some(_)) => Some(gt_format(&args, p)?),
+        _ => None,
+    };
+    crate::record_cli::run(crate::record_cli::RunArgs {
+        input: args.input,
+        out: args.out,
+        config: args.config,
+        gt: args.gt,
+        gt_format,
+        topic: args.topic,
+        no_recording: args.no_recording,
+    })
+}
+
+#[cfg(not(feature = "mcap"))]
+fn run_mcap(args: RunArgs) -> anyhow::Result<()> {
+    bail!(
+        "{}: MCAP input needs the `mcap` feature",
+        args.input.display()
+    )
 }
 
 fn progress_bar(len: u64) -> indicatif::ProgressBar {

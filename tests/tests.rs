@@ -1,5 +1,7 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
 
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
+mod demo;
 mod eval;
 mod io;
 mod map;
@@ -7,7 +9,11 @@ mod map;
 mod mcap;
 mod pipeline;
 mod pointcloud2;
+#[cfg(feature = "mcap")]
+mod record;
 mod registration;
+#[cfg(feature = "zenoh")]
+mod ros2;
 #[cfg(feature = "zenoh")]
 mod server;
 mod sim;
