@@ -4,6 +4,9 @@ mod eval;
 #[allow(dead_code)] // not every test module uses every helper
 mod io;
 mod map;
+mod registration;
+#[cfg(feature = "zenoh")]
+mod server;
 mod sim;
 mod support;
 mod wire;
