@@ -15,6 +15,8 @@ pub mod registration;
 pub mod scan;
 pub mod server;
 pub mod sim;
+#[cfg(feature = "zenoh")]
+pub mod soak;
 pub mod surfel;
 pub mod wire;
 

@@ -23,6 +23,20 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 pub const POINTCLOUD2_SCHEMA: &str = "sensor_msgs/msg/PointCloud2";
 /// No record or chunk may exceed this (bytes): a corrupt length is an error, not an allocation.
 const RECORD_LENGTH_LIMIT: usize = 1 << 30;
+/// A chunk may decompress to at most this many times the size of the whole source (zstd on point
+/// clouds reaches 3-10x): a lying `uncompressed_size` in a small file must not allocate a GiB.
+const MAX_EXPANSION: usize = 64;
+
+/// The record (and decompressed chunk) length limit for a source of `len` bytes, if known.
+fn record_limit(len: Option<u64>) -> usize {
+    match len {
+        Some(len) => usize::try_from(len)
+            .unwrap_or(usize::MAX)
+            .saturating_mul(MAX_EXPANSION)
+            .clamp(1 << 20, RECORD_LENGTH_LIMIT),
+        None => RECORD_LENGTH_LIMIT,
+    }
+}
 
 /// Why a file or a message could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -145,7 +159,8 @@ fn kind(channel: &mcap::Channel<'_>) -> Kind {
 }
 
 /// Opens `path` after checking the magic.
-fn open(path: &Path) -> Result<BufReader<File>, McapReadError> {
+/// The file, checked for the MCAP magic, and its length.
+fn open(path: &Path) -> Result<(BufReader<File>, u64), McapReadError> {
     let io = |source| McapReadError::Io {
         path: path.to_owned(),
         source,
@@ -156,13 +171,14 @@ fn open(path: &Path) -> Result<BufReader<File>, McapReadError> {
         return Err(McapReadError::NotMcap(path.to_owned()));
     }
     file.rewind().map_err(io)?;
-    Ok(BufReader::with_capacity(1 << 20, file))
+    let len = file.metadata().map_err(io)?.len();
+    Ok((BufReader::with_capacity(1 << 20, file), len))
 }
 
-fn message_reader<R: Read>(source: R) -> mcap::io::MessageReader<R> {
+fn message_reader<R: Read>(source: R, limit: usize) -> mcap::io::MessageReader<R> {
     let options = LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(true)
-        .with_record_length_limit(RECORD_LENGTH_LIMIT);
+        .with_record_length_limit(limit);
     mcap::io::MessageReader::new_with_options(source, options)
 }
 
@@ -179,15 +195,26 @@ pub struct RecordingReader<R: Read> {
 impl RecordingReader<BufReader<File>> {
     /// Opens a file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapReadError> {
-        Ok(Self::new(open(path)?, path, options))
+        let (file, len) = open(path)?;
+        Ok(Self::with_source_len(file, path, options, len))
     }
 }
 
 impl<R: Read> RecordingReader<R> {
     /// Reads from any source; `name` names it in errors.
     pub fn new(source: R, name: &Path, options: ReadOptions) -> Self {
+        Self::with_limit(source, name, options, record_limit(None))
+    }
+
+    /// Reads from a source of `len` bytes: no chunk may decompress to more than 64 times that
+    /// (a small corrupt input cannot make the reader allocate gigabytes).
+    pub fn with_source_len(source: R, name: &Path, options: ReadOptions, len: u64) -> Self {
+        Self::with_limit(source, name, options, record_limit(Some(len)))
+    }
+
+    fn with_limit(source: R, name: &Path, options: ReadOptions, limit: usize) -> Self {
         Self {
-            messages: message_reader(source),
+            messages: message_reader(source, limit),
             options,
             path: name.to_owned(),
             read: 0,
@@ -370,20 +397,19 @@ pub struct TopicInfo {
 /// Counts every message by streaming through the file (works on truncated files too).
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    let mut read = 0;
-    for message in message_reader(open(path)?) {
+    let (file, len) = open(path)?;
+    for (read, message) in message_reader(file, record_limit(Some(len))).enumerate() {
         let message = match message {
             Ok(m) => m,
             Err(source) => {
                 let warning = McapReadError::Damaged {
                     path: path.to_owned(),
-                    messages: read,
+                    messages: read as u64,
                     source,
                 };
                 return Ok((topics.into_values().collect(), Some(warning)));
             }
         };
-        read += 1;
         let c = &message.channel;
         topics
             .entry(c.topic.clone())

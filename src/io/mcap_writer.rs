@@ -50,7 +50,15 @@ impl ChannelWriter {
         })
     }
 
+    /// An I/O failure keeps its cause (e.g. "No space left on device"), which the MCAP error's
+    /// message leaves out.
     fn mcap_error(&self, source: mcap::McapError) -> RecordError {
+        if let mcap::McapError::Io(source) = source {
+            return RecordError::Io {
+                path: self.path.clone(),
+                source,
+            };
+        }
         RecordError::Mcap {
             path: self.path.clone(),
             source,
