@@ -19,6 +19,8 @@ pub mod ros2_bridge;
 pub mod scan;
 pub mod server;
 pub mod sim;
+#[cfg(feature = "zenoh")]
+pub mod soak;
 pub mod surfel;
 pub mod wire;
 

@@ -3,6 +3,9 @@
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod demo;
 mod eval;
+#[cfg(feature = "zenoh")]
+mod faults;
+mod fuzz;
 mod io;
 mod map;
 #[cfg(feature = "mcap")]
@@ -14,6 +17,8 @@ mod record;
 mod registration;
 #[cfg(feature = "zenoh")]
 mod ros2;
+#[cfg(feature = "zenoh")]
+mod security;
 #[cfg(feature = "zenoh")]
 mod server;
 mod sim;
