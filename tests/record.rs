@@ -142,7 +142,14 @@ fn egomap(args: &[&std::ffi::OsStr]) -> std::process::Output {
 #[test]
 fn run_on_a_truncated_recording_processes_the_scans_before_the_damage() {
     let dir = scratch("truncated");
-    let input = sim_file(&dir, 4.0);
+    // Small chunks, so that the cut leaves complete chunks before it however fast the writer
+    // runs (with the default 1 s interval a fast release build writes a single chunk).
+    let input = dir.join("sim.mcap");
+    let small_chunks = egomap::io::mcap_record::RecorderConfig {
+        chunk_bytes: 256 * 1024,
+        ..Default::default()
+    };
+    write_sim_mcap(&input, &flight(4.0), &small_chunks).unwrap();
     let bytes = std::fs::read(&input).unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
