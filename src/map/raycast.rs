@@ -20,28 +20,13 @@ pub fn walk(
     let Some((t0, t1)) = clip(min, n as f64, a, &d) else {
         return;
     };
-    let start = a + d * t0;
-    let hi = [
-        min[0] + n as i32 - 1,
-        min[1] + n as i32 - 1,
-        min[2] + n as i32 - 1,
-    ];
-    let mut cell = [0i32; 3];
-    let mut step = [0i32; 3];
-    let mut t_max = [f64::INFINITY; 3];
-    let mut t_delta = [f64::INFINITY; 3];
-    for ax in 0..3 {
-        cell[ax] = floor_i32(start[ax]).clamp(min[ax], hi[ax]);
-        if d[ax] > 0.0 {
-            step[ax] = 1;
-            t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
-            t_delta[ax] = 1.0 / d[ax];
-        } else if d[ax] < 0.0 {
-            step[ax] = -1;
-            t_max[ax] = (f64::from(cell[ax]) - a[ax]) / d[ax];
-            t_delta[ax] = -1.0 / d[ax];
-        }
-    }
+    let Walk {
+        hi,
+        mut cell,
+        step,
+        mut t_max,
+        t_delta,
+    } = Walk::start(min, n, a, &d, t0);
     for _ in 0..3 * n + 3 {
         if cell == stop {
             return;
@@ -71,28 +56,13 @@ pub fn first_cell(
 ) -> Option<(CellKey, f64)> {
     let d = b - a;
     let (t0, t1) = clip(min, n as f64, a, &d)?;
-    let start = a + d * t0;
-    let hi = [
-        min[0] + n as i32 - 1,
-        min[1] + n as i32 - 1,
-        min[2] + n as i32 - 1,
-    ];
-    let mut cell = [0i32; 3];
-    let mut step = [0i32; 3];
-    let mut t_max = [f64::INFINITY; 3];
-    let mut t_delta = [f64::INFINITY; 3];
-    for ax in 0..3 {
-        cell[ax] = floor_i32(start[ax]).clamp(min[ax], hi[ax]);
-        if d[ax] > 0.0 {
-            step[ax] = 1;
-            t_max[ax] = (f64::from(cell[ax] + 1) - a[ax]) / d[ax];
-            t_delta[ax] = 1.0 / d[ax];
-        } else if d[ax] < 0.0 {
-            step[ax] = -1;
-            t_max[ax] = (f64::from(cell[ax]) - a[ax]) / d[ax];
-            t_delta[ax] = -1.0 / d[ax];
-        }
-    }
+    let Walk {
+        hi,
+        mut cell,
+        step,
+        mut t_max,
+        t_delta,
+    } = Walk::start(min, n, a, &d, t0);
     let mut entry = t0;
     for _ in 0..3 * n + 3 {
         if pred(cell) {
@@ -140,6 +110,50 @@ fn clip(min: CellKey, n: f64, a: &Vector3<f64>, d: &Vector3<f64>) -> Option<(f64
         t1 = t1.min(ta.max(tb));
     }
     (t0 < t1).then_some((t0, t1))
+}
+
+/// The 3D DDA state of a segment `a + t·d` clipped to a window (cell units): the last cell of
+/// the window per axis, the current cell, the step direction, the parameter `t` of the next
+/// cell boundary per axis and its increment.
+struct Walk {
+    hi: CellKey,
+    cell: CellKey,
+    step: [i32; 3],
+    t_max: [f64; 3],
+    t_delta: [f64; 3],
+}
+
+impl Walk {
+    /// The walk from the segment's entry `t0` into the window `[min, min + n)³`.
+    #[inline]
+    fn start(min: CellKey, n: usize, a: &Vector3<f64>, d: &Vector3<f64>, t0: f64) -> Self {
+        let start = a + d * t0;
+        let hi = [
+            min[0] + n as i32 - 1,
+            min[1] + n as i32 - 1,
+            min[2] + n as i32 - 1,
+        ];
+        let mut walk = Walk {
+            hi,
+            cell: [0; 3],
+            step: [0; 3],
+            t_max: [f64::INFINITY; 3],
+            t_delta: [f64::INFINITY; 3],
+        };
+        for ax in 0..3 {
+            walk.cell[ax] = floor_i32(start[ax]).clamp(min[ax], hi[ax]);
+            if d[ax] > 0.0 {
+                walk.step[ax] = 1;
+                walk.t_max[ax] = (f64::from(walk.cell[ax] + 1) - a[ax]) / d[ax];
+                walk.t_delta[ax] = 1.0 / d[ax];
+            } else if d[ax] < 0.0 {
+                walk.step[ax] = -1;
+                walk.t_max[ax] = (f64::from(walk.cell[ax]) - a[ax]) / d[ax];
+                walk.t_delta[ax] = -1.0 / d[ax];
+            }
+        }
+        walk
+    }
 }
 
 #[cfg(test)]
