@@ -12,7 +12,7 @@ use prost::{Message, Name};
 
 pub use answers::{answer_box, answer_nearest, answer_occupancy, answer_path, answer_ray};
 pub use control::{ControlDone, control, decode_odom};
-pub use snapshot::{OccupiedIndex, answer_snapshot, delta, occupied_index, surfel_to_proto};
+pub use snapshot::{OccupiedIndex, answer_snapshot, delta, occupied_index};
 
 use super::config::QueryLimits;
 use super::keys::Endpoint;

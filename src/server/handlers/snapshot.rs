@@ -12,7 +12,6 @@ use crate::math::Pose;
 use crate::server::config::QueryLimits;
 use crate::server::params::RequestError;
 use crate::server::state::StateId;
-use crate::surfel::Surfel;
 use crate::wire::proto;
 
 const POINTS: u32 = proto::SnapshotContent::Points as u32;
@@ -23,36 +22,9 @@ fn inside(aabb: Option<&Aabb>, p: &nalgebra::Vector3<f64>) -> bool {
     aabb.is_none_or(|b| (0..3).all(|i| b.min[i] <= p[i] && p[i] <= b.max[i]))
 }
 
-fn index(key: CellKey) -> proto::CellIndex {
-    proto::CellIndex {
-        x: key[0].into(),
-        y: key[1].into(),
-        z: key[2].into(),
-    }
-}
-
-/// The wire form of a surfel.
-pub fn surfel_to_proto(s: &Surfel) -> proto::Surfel {
-    let c = &s.covariance;
-    proto::Surfel {
-        mean: Some((&s.mean).into()),
-        covariance_upper: vec![
-            c[(0, 0)],
-            c[(0, 1)],
-            c[(0, 2)],
-            c[(1, 1)],
-            c[(1, 2)],
-            c[(2, 2)],
-        ],
-        normal: Some((&s.normal).into()),
-        eigenvalues: s.eigenvalues.iter().copied().collect(),
-        point_count: s.count,
-    }
-}
-
 fn occupied_to_proto(c: &OccupiedCell) -> proto::OccupiedCell {
     proto::OccupiedCell {
-        index: Some(index(c.key)),
+        index: Some(c.key.into()),
         center: Some((&c.center).into()),
         log_odds: c.log_odds.unwrap_or(0.0),
     }
@@ -83,7 +55,7 @@ fn level_snapshot(map: &MultiResMap, level: usize, q: &SnapshotQuery) -> proto::
             if q.content & SURFELS != 0
                 && let Some(s) = &cell.surfel
             {
-                out.surfels.push(surfel_to_proto(s));
+                out.surfels.push(s.into());
             }
             if q.content & OCCUPIED != 0 && cell.state == OccupancyState::Occupied {
                 out.occupied.push(occupied_to_proto(cell));
@@ -176,11 +148,11 @@ pub fn delta(
                 _ => proto::CellState::Unknown,
             };
             levels[*level].changed.push(proto::CellChange {
-                index: Some(index(cell.key)),
+                index: Some(cell.key.into()),
                 state: state as i32,
                 log_odds: cell.log_odds.unwrap_or(0.0),
                 point_count: cell.points as u32,
-                surfel: cell.surfel.as_ref().map(surfel_to_proto),
+                surfel: cell.surfel.as_ref().map(proto::Surfel::from),
             });
         }
     }
@@ -191,7 +163,7 @@ pub fn delta(
         .collect();
     removed.sort_unstable();
     for (level, key) in removed {
-        levels[level].removed.push(index(key));
+        levels[level].removed.push(key.into());
     }
     levels.retain(|l| !l.changed.is_empty() || !l.removed.is_empty());
     let delta = proto::MapDelta {
