@@ -5,6 +5,11 @@
 //! throughput of 4 concurrent client sessions; a full snapshot's encode time (in process) and
 //! size, and its round trip; the server's ingest overhead over the pipeline's own time per scan.
 //! Prints one line per figure; `EGOMAP_BENCH_SECS` scales the durations (default 1).
+//!
+//! The baseline, run first in the same command: a bare Zenoh queryable in a child process (this
+//! binary again, a fixed reply, no map), measured with the same client settings; the last line
+//! gives the server's figures as ratios of it. `EGOMAP_BENCH_UNIX=/tmp/x.sock` runs the baseline
+//! over a unix socket instead of TCP.
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -21,8 +26,13 @@ use egomap::sim::{
 use egomap::wire::{self, proto};
 use prost::Message;
 use rand::{Rng, SeedableRng};
+use zenoh::qos::CongestionControl;
 
 const SCAN_PERIOD: Duration = Duration::from_millis(100);
+
+/// Set in the child process that serves the bare Zenoh echo (the baseline).
+const ECHO_ENV: &str = "EGOMAP_BENCH_ECHO_LISTEN";
+const ECHO_KEY: &str = "egomap/echo/query/nearest";
 
 struct Reaper(Child);
 
@@ -166,10 +176,28 @@ async fn session(endpoint: &str) -> Result<zenoh::Session> {
     zenoh::open(config).await.map_err(anyhow::Error::msg)
 }
 
-/// Publishes the frames (scan and odometry) at 10 Hz until `stop`.
+/// One frame as a sensor driver sends it: its odometry samples and its scan, encoded.
+struct Encoded {
+    odom: Vec<Vec<u8>>,
+    scan: Vec<u8>,
+}
+
+impl Encoded {
+    fn of(frame: &SimFrame) -> Self {
+        Self {
+            odom: (frame.odom.iter())
+                .map(|s| proto::OdometrySample::from(s).encode_to_vec())
+                .collect(),
+            scan: wire::scan_to_proto(&frame.scan, "sensor").encode_to_vec(),
+        }
+    }
+}
+
+/// Publishes the frames (odometry, then the scan) at 10 Hz until `stop`. Encoded beforehand: the
+/// encoding is the driver's work, not the server's, and would compete here with the clients.
 async fn ingest(
     session: zenoh::Session,
-    frames: Arc<Vec<SimFrame>>,
+    frames: Arc<Vec<Encoded>>,
     stop: Arc<AtomicBool>,
     sent: Arc<AtomicU64>,
 ) -> Result<()> {
@@ -191,12 +219,10 @@ async fn ingest(
             break;
         }
         for sample in &frame.odom {
-            odom.put(proto::OdometrySample::from(sample).encode_to_vec())
-                .await
-                .map_err(anyhow::Error::msg)?;
+            odom.put(sample.clone()).await.map_err(anyhow::Error::msg)?;
         }
         scans
-            .put(wire::scan_to_proto(&frame.scan, "sensor").encode_to_vec())
+            .put(frame.scan.clone())
             .await
             .map_err(anyhow::Error::msg)?;
         sent.fetch_add(1, Ordering::Relaxed);
@@ -224,34 +250,164 @@ async fn latency(client: &Client, count: usize) -> Result<Vec<f64>> {
     Ok(us)
 }
 
-async fn throughput(endpoint: &str, clients: usize, duration: Duration) -> Result<f64> {
+/// Queries per second from `clients` sessions, each with `in_flight` queries outstanding (one
+/// task per outstanding query, sequential within a task), for `duration`. `open` makes a client
+/// on a session; `ask` sends one query.
+async fn throughput<C, Open, OpenFut, Ask, AskFut>(
+    endpoint: &str,
+    clients: usize,
+    in_flight: usize,
+    duration: Duration,
+    open: Open,
+    ask: Ask,
+) -> Result<f64>
+where
+    C: Send + Sync + 'static,
+    Open: Fn(zenoh::Session) -> OpenFut,
+    OpenFut: std::future::Future<Output = Result<C>>,
+    Ask: Fn(Arc<C>, [f64; 3]) -> AskFut + Send + Sync + Copy + 'static,
+    AskFut: std::future::Future<Output = Result<()>> + Send,
+{
+    let mut sessions = Vec::new();
     let mut tasks = Vec::new();
-    let started = Instant::now();
-    for seed in 0..clients {
+    for c in 0..clients {
         let session = session(endpoint).await?;
-        let client = Client::new(&session, "egomap/bench", Duration::from_secs(5)).await?;
-        client.wait_for_server(Duration::from_secs(10)).await?;
-        tasks.push(tokio::spawn(async move {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed as u64 + 10);
-            let mut done = 0_u64;
-            let end = Instant::now() + duration;
-            while Instant::now() < end {
-                client.nearest(query_point(&mut rng), Some(2.0)).await?;
-                done += 1;
-            }
-            drop(session);
-            anyhow::Ok(done)
-        }));
+        let client = Arc::new(open(session.clone()).await?);
+        sessions.push(session);
+        for t in 0..in_flight {
+            let client = client.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((c * 64 + t) as u64 + 10);
+                let mut done = 0_u64;
+                let end = Instant::now() + duration;
+                while Instant::now() < end {
+                    ask(client.clone(), query_point(&mut rng)).await?;
+                    done += 1;
+                }
+                anyhow::Ok(done)
+            }));
+        }
     }
     let mut total = 0;
     for task in tasks {
         total += task.await??;
     }
-    let _ = started;
+    for session in sessions {
+        session.close().await.map_err(anyhow::Error::msg)?;
+    }
     Ok(total as f64 / duration.as_secs_f64())
 }
 
-async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<()> {
+/// [`throughput`] against the egomap server under `egomap/bench`.
+async fn server_throughput(endpoint: &str, in_flight: usize, duration: Duration) -> Result<f64> {
+    let open = |session: zenoh::Session| async move {
+        let client = Client::new(&session, "egomap/bench", Duration::from_secs(5)).await?;
+        client.wait_for_server(Duration::from_secs(10)).await?;
+        anyhow::Ok(client)
+    };
+    let ask = |client: Arc<Client>, p: [f64; 3]| async move {
+        client.nearest(p, Some(2.0)).await?;
+        anyhow::Ok(())
+    };
+    throughput(endpoint, 4, in_flight, duration, open, ask).await
+}
+
+/// The baseline: a bare Zenoh queryable (same session settings, a fixed 40-byte reply, no map),
+/// in this binary started again as a child process. Runs until killed.
+fn echo_server(endpoint: &str) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let json = serde_json::json!({
+            "mode": "peer", "listen": {"endpoints": [endpoint]}, "connect": {"endpoints": []},
+            "scouting": {"multicast": {"enabled": false}},
+        });
+        let config = zenoh::Config::from_json5(&json.to_string()).map_err(anyhow::Error::msg)?;
+        let session = zenoh::open(config).await.map_err(anyhow::Error::msg)?;
+        let reply = vec![7_u8; 40];
+        let _queryable = session
+            .declare_queryable(ECHO_KEY)
+            .callback(move |query| {
+                use zenoh::Wait;
+                let _ = query.reply(ECHO_KEY, reply.clone()).wait();
+            })
+            .await
+            .map_err(anyhow::Error::msg)?;
+        std::future::pending::<()>().await;
+        Ok(())
+    })
+}
+
+/// A querier on the echo with the options the egomap client uses.
+async fn echo_querier(session: &zenoh::Session) -> Result<zenoh::query::Querier<'static>> {
+    let querier = session
+        .declare_querier(ECHO_KEY)
+        .target(zenoh::query::QueryTarget::BestMatching)
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .timeout(Duration::from_secs(5))
+        .await
+        .map_err(anyhow::Error::msg)?;
+    while !querier
+        .matching_status()
+        .await
+        .map_err(anyhow::Error::msg)?
+        .matching()
+    {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    Ok(querier)
+}
+
+async fn echo_once(querier: &zenoh::query::Querier<'static>) -> Result<()> {
+    let replies = querier
+        .get()
+        .parameters("x=1;y=2;z=0.5;max=2")
+        .await
+        .map_err(anyhow::Error::msg)?;
+    let reply = replies.recv_async().await.map_err(anyhow::Error::msg)?;
+    std::hint::black_box(reply.result().map_err(|_| anyhow::anyhow!("echo error"))?);
+    Ok(())
+}
+
+/// Round trips and 4-session throughput against the bare Zenoh echo.
+async fn echo_baseline(
+    endpoint: &str,
+    count: usize,
+    duration: Duration,
+) -> Result<(f64, f64, f64)> {
+    let session = session(endpoint).await?;
+    let querier = echo_querier(&session).await?;
+    for _ in 0..200 {
+        echo_once(&querier).await?;
+    }
+    let mut us = Vec::with_capacity(count);
+    for _ in 0..count {
+        let t = Instant::now();
+        echo_once(&querier).await?;
+        us.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    let p50 = summary("baseline: bare Zenoh query round trip (echo process)", us);
+    let open = |session: zenoh::Session| async move { echo_querier(&session).await };
+    let ask = |querier: Arc<zenoh::query::Querier<'static>>, _p: [f64; 3]| async move {
+        echo_once(&querier).await
+    };
+    let qps = throughput(endpoint, 4, 1, duration, open, ask).await?;
+    println!(
+        "baseline: bare Zenoh throughput, 4 client sessions, 1 query in flight each: {qps:.0} queries/s"
+    );
+    let qps4 = throughput(endpoint, 4, 4, duration, open, ask).await?;
+    println!(
+        "baseline: bare Zenoh throughput, 4 client sessions, 4 queries in flight each: {qps4:.0} queries/s"
+    );
+    session.close().await.map_err(anyhow::Error::msg)?;
+    Ok((p50, qps, qps4))
+}
+
+/// The server's figures over the wire; returns the nearest round trip p50 (µs) and the two
+/// throughputs.
+async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<(f64, f64, f64)> {
     let s = scale();
     let session = session(&endpoint).await?;
     let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
@@ -259,13 +415,16 @@ async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<()> {
         .wait_for_server(Duration::from_secs(20))
         .await
         .context("server did not appear")?;
-    let frames = Arc::new(frames);
+    let frames = Arc::new(frames.iter().map(Encoded::of).collect::<Vec<_>>());
     let (stop, sent) = (
         Arc::new(AtomicBool::new(false)),
         Arc::new(AtomicU64::new(0)),
     );
+    // The sensor driver's own session (a separate program on a robot), as the planner's queries
+    // come from the client's session.
+    let driver = self::session(&endpoint).await?;
     let ingest = tokio::spawn(ingest(
-        session.clone(),
+        driver.clone(),
         frames.clone(),
         stop.clone(),
         sent.clone(),
@@ -276,9 +435,16 @@ async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<()> {
     let idle_free = latency(&client, 200).await?; // warm-up
     drop(idle_free);
     let us = latency(&client, (3000.0 * s) as usize).await?;
-    summary("query/nearest round trip during 10 Hz ingest", us);
-    let qps = throughput(&endpoint, 4, Duration::from_secs_f64(3.0 * s)).await?;
-    println!("query/nearest throughput, 4 concurrent client sessions: {qps:.0} queries/s");
+    let p50 = summary("query/nearest round trip during 10 Hz ingest", us);
+    let duration = Duration::from_secs_f64(3.0 * s);
+    let qps = server_throughput(&endpoint, 1, duration).await?;
+    println!(
+        "query/nearest throughput, 4 client sessions, 1 query in flight each: {qps:.0} queries/s"
+    );
+    let qps4 = server_throughput(&endpoint, 4, duration).await?;
+    println!(
+        "query/nearest throughput, 4 client sessions, 4 queries in flight each: {qps4:.0} queries/s"
+    );
     let mut snap_us = Vec::new();
     let mut size = 0;
     for _ in 0..5 {
@@ -292,6 +458,9 @@ async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<()> {
     summary(&format!("full snapshot round trip ({size} bytes)"), snap_us);
     stop.store(true, Ordering::Relaxed);
     ingest.await??;
+    driver.close().await.map_err(anyhow::Error::msg)?;
+    let idle = latency(&client, (3000.0 * s) as usize).await?;
+    summary("query/nearest round trip, no ingest (same map)", idle);
     tokio::time::sleep(Duration::from_millis(500)).await;
     let status = client.status().await?;
     let (scan, reg) = (
@@ -314,15 +483,42 @@ async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<()> {
     );
     drop(client);
     session.close().await.map_err(anyhow::Error::msg)?;
-    Ok(())
+    Ok((p50, qps, qps4))
 }
 
 fn main() -> Result<()> {
     if std::env::args().any(|a| a == "--list") {
         return Ok(()); // `cargo bench -- --list` (and cargo test on benches) probes for tests
     }
+    if let Ok(endpoint) = std::env::var(ECHO_ENV) {
+        return echo_server(&endpoint);
+    }
     let frames = frames();
     in_process(&frames)?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let echo_endpoint = match std::env::var("EGOMAP_BENCH_UNIX") {
+        Ok(path) => format!("unixsock-stream/{path}"),
+        Err(_) => format!("tcp/127.0.0.1:{}", free_port()?),
+    };
+    let echo = Reaper(
+        Command::new(std::env::current_exe()?)
+            .env(ECHO_ENV, &echo_endpoint)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("start the echo process")?,
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let s = scale();
+    let (echo_p50, echo_qps, echo_qps4) = runtime.block_on(echo_baseline(
+        &echo_endpoint,
+        (3000.0 * s) as usize,
+        Duration::from_secs_f64(3.0 * s),
+    ))?;
+    drop(echo);
     let port = free_port()?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let child = Command::new(env!("CARGO_BIN_EXE_egomap"))
@@ -334,10 +530,13 @@ fn main() -> Result<()> {
         .spawn()
         .context("start egomap serve")?;
     let server = Reaper(child);
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(over_the_wire(endpoint, frames))?;
+    let (p50, qps, qps4) = runtime.block_on(over_the_wire(endpoint, frames))?;
     drop(server);
+    println!(
+        "against the bare Zenoh echo: nearest p50 {:.2}x its round trip; throughput {:.2}x its rate (1 in flight), {:.2}x (4 in flight)",
+        p50 / echo_p50,
+        qps / echo_qps,
+        qps4 / echo_qps4
+    );
     Ok(())
 }

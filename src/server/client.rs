@@ -75,11 +75,13 @@ impl Client {
         let mut queriers = HashMap::new();
         for endpoint in Endpoint::ALL {
             // Block, not Drop: a large request (a long path, a batch) or a snapshot reply must
-            // not vanish under congestion.
+            // not vanish under congestion. Express: a query is sent at once, not held for a
+            // batch (the reply inherits the query's QoS).
             let querier = session
                 .declare_querier(keys.endpoint(endpoint))
                 .target(QueryTarget::BestMatching)
                 .congestion_control(CongestionControl::Block)
+                .express(true)
                 .timeout(timeout)
                 .await
                 .map_err(zenoh)?;

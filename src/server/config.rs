@@ -23,6 +23,9 @@ pub struct ServerConfig {
     pub status_period_secs: f64,
     /// Whether a `map/delta` is published after each scan.
     pub publish_deltas: bool,
+    /// Nice value of the mapping thread (0 to 19; Linux, elsewhere ignored): above the network
+    /// threads' 0, so that when the cores are busy, query answers go before registration work.
+    pub mapping_nice: i32,
     /// Limits that keep one request from stalling the server.
     pub limits: QueryLimits,
 }
@@ -57,6 +60,7 @@ impl Default for ServerConfig {
             max_points_per_scan: 300_000,
             status_period_secs: 1.0,
             publish_deltas: true,
+            mapping_nice: 5,
             limits: QueryLimits::default(),
         }
     }
@@ -107,6 +111,12 @@ impl ServerConfig {
         positive("server.queue_capacity", self.queue_capacity)?;
         positive("server.odom_capacity", self.odom_capacity)?;
         positive("server.max_points_per_scan", self.max_points_per_scan)?;
+        if !(0..=19).contains(&self.mapping_nice) {
+            return Err(ConfigError::invalid(
+                "server.mapping_nice",
+                "must be 0 (same priority as the network threads) to 19 (lowest)",
+            ));
+        }
         if !(self.status_period_secs.is_finite() && self.status_period_secs > 0.0) {
             return Err(ConfigError::invalid(
                 "server.status_period_secs",

@@ -59,6 +59,7 @@ pub(crate) fn mapping_loop<M: Mapper>(
     jobs: Receiver<MapJob>,
     outputs: Outputs,
 ) {
+    lower_priority(shared.config.mapping_nice);
     let mut m = Mapping {
         mapper,
         shared,
@@ -204,4 +205,25 @@ fn requests_snapshot(
     limits: &super::QueryLimits,
 ) -> Result<handlers::parse::SnapshotQuery, super::RequestError> {
     handlers::requests::snapshot(request, limits).map(|parsed| parsed.query)
+}
+
+/// Gives the calling thread the nice value `nice` (Linux: nice is per thread); a failure only
+/// costs query latency under load, so it is logged, not fatal.
+fn lower_priority(nice: i32) {
+    #[cfg(target_os = "linux")]
+    if nice != 0 {
+        // SAFETY: plain system calls on the calling thread, no memory is passed.
+        let result = unsafe {
+            let tid = libc::gettid() as libc::id_t;
+            libc::setpriority(libc::PRIO_PROCESS, tid, nice)
+        };
+        if result != 0 {
+            tracing::warn!(
+                "cannot set the mapping thread's nice value to {nice}: {}",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
 }
