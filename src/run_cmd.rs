@@ -159,6 +159,18 @@ fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
         "  time/scan ms: median {:.1}  p95 {:.1}  max {:.1}   (register + map update: median {:.1})",
         t.median, t.p95, t.max, r.median
     );
+    let stage = |f: fn(&egomap::pipeline::StageTimings) -> f64| {
+        let ms: Vec<f64> = run.estimates.iter().map(|e| f(&e.timings) * 1e3).collect();
+        egomap::eval::TimeStats::of(&ms).median
+    };
+    println!(
+        "  stage medians ms: preprocess {:.1}  deskew {:.1}  register {:.1}  map update {:.1}  recentre {:.1}",
+        stage(|t| t.preprocess_secs),
+        stage(|t| t.deskew_secs),
+        stage(|t| t.register_secs),
+        stage(|t| t.update_map_secs),
+        stage(|t| t.recenter_secs),
+    );
     if let (Some(ate), Some(rt), Some(rr)) =
         (m.ate_rmse_m, m.rpe_trans_median_m, m.rpe_rot_median_deg)
     {

@@ -5,55 +5,19 @@
 //! `wᵢⱼ ∝ Nⱼ · exp(−½ dᵀ Σ⁻¹ d) / sqrt(|Σ|)` normalised with an outlier term, then scaled by the
 //! scan surfel's point count. The error `Σ wᵢⱼ dᵀ Ωᵢⱼ d` is minimised with the weights and Ω
 //! frozen per linearisation (EM), where `Ω = n nᵀ / (nᵀ Σ n)` keeps only the information along
-//! the map surfel's normal (see [`plane_information`]).
+//! the map surfel's normal (see [`plane_variance`]). With that rank-one `Ω` a pair is a plane
+//! factor: `w dᵀ Ω d = (w / nᵀ Σ n) (nᵀ d)²`, so both methods share [`PointPlaneFactor`] and its
+//! batch evaluation.
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::point_to_plane::{error_all, linearize_all};
 use super::{
-    LinearSystem, Objective, ScanSurfel, SurfelMap, association_level, for_each_neighbour,
+    LinearSystem, Objective, PointPlaneFactor, ScanSurfel, SurfelMap, association_level,
+    for_each_neighbour,
 };
-use crate::math::{Pose, se3};
+use crate::math::Pose;
 use crate::surfel::Surfel;
-
-/// One frozen surfel pair: the map mean, the information `Ω` and the weight.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SurfelPairFactor {
-    /// Scan surfel mean in the sensor frame.
-    pub scan_mean: Vector3<f64>,
-    /// Map surfel mean in the world frame.
-    pub map_mean: Vector3<f64>,
-    /// `Ω` of the pair (see [`plane_information`]).
-    pub information: Matrix3<f64>,
-    /// Assignment weight times the scan surfel's point count.
-    pub weight: f64,
-}
-
-impl SurfelPairFactor {
-    /// The residual `d = μⱼ − T μᵢ`.
-    pub fn residual(&self, pose: &Pose) -> Vector3<f64> {
-        self.map_mean - pose.transform_vector(&self.scan_mean) - pose.translation.vector
-    }
-
-    /// Weighted error `w dᵀ Ω d` at `pose`.
-    pub fn error(&self, pose: &Pose) -> f64 {
-        let d = self.residual(pose);
-        self.weight * d.dot(&(self.information * d))
-    }
-
-    /// The normal equations of this pair: `J = ∂d/∂δ = −[I, −[q]×]` (left update).
-    pub fn linearize(&self, pose: &Pose) -> LinearSystem {
-        let q = pose.transform_vector(&self.scan_mean) + pose.translation.vector;
-        let d = self.map_mean - q;
-        let j = -se3::point_jacobian(&q);
-        let jt_omega = j.transpose() * self.information;
-        LinearSystem {
-            h: self.weight * jt_omega * j,
-            b: self.weight * jt_omega * d,
-            error: self.weight * d.dot(&(self.information * d)),
-            inliers: 1,
-        }
-    }
-}
 
 /// Candidate map surfels of one scan surfel, cached while its cell does not change.
 #[derive(Clone, Debug, Default)]
@@ -69,7 +33,9 @@ pub struct GmmObjective<'a, M: SurfelMap + ?Sized> {
     sigma_cell_fraction: f64,
     outlier_prior: f64,
     candidates: Vec<Candidates>,
-    pairs: Vec<SurfelPairFactor>,
+    pairs: Vec<PointPlaneFactor>,
+    /// Assignment densities of the pairs being built (one scan surfel's).
+    densities: Vec<f64>,
     /// Scan surfels whose total assignment weight is ≥ ½ at the last linearisation.
     pub matched: usize,
 }
@@ -92,12 +58,13 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
             outlier_prior,
             candidates: vec![Candidates::default(); scan.len()],
             pairs: Vec::new(),
+            densities: Vec::new(),
             matched: 0,
         }
     }
 
     /// The frozen pairs of the last linearisation.
-    pub fn pairs(&self) -> &[SurfelPairFactor] {
+    pub fn pairs(&self) -> &[PointPlaneFactor] {
         &self.pairs
     }
 
@@ -123,53 +90,44 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         let volume = (3.0 * size).powi(3);
         let outlier = self.outlier_prior / (1.0 - self.outlier_prior) / volume
             * (2.0 * std::f64::consts::PI).powf(1.5);
-        let start = self.pairs.len();
         let mut normaliser = outlier;
+        self.densities.clear();
+        let mut candidates = Vec::with_capacity(cache.surfels.len());
         for m in &cache.surfels {
             let cov = m.covariance + scan_cov + Matrix3::from_diagonal_element(sigma_sq);
             let Some(chol) = cov.cholesky() else { continue };
             let d = m.mean - q.coords;
             let mahalanobis = d.dot(&chol.solve(&d));
-            let density = f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp()
-                / cov.determinant().sqrt();
+            // |Σ| from the factor's diagonal: det L².
+            let det_sqrt = chol.l_dirty().diagonal().product();
+            let density = f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp() / det_sqrt;
             normaliser += density;
-            self.pairs.push(SurfelPairFactor {
-                scan_mean: s.surfel.mean,
-                map_mean: m.mean,
-                information: plane_information(&m.normal, &cov),
-                weight: density,
-            });
+            self.densities.push(density);
+            candidates.push((m.mean, m.normal, plane_variance(&m.normal, &cov)));
         }
         let count = f64::from(s.surfel.count);
         let mut assigned = 0.0;
-        for pair in &mut self.pairs[start..] {
-            pair.weight /= normaliser;
-            assigned += pair.weight;
-            pair.weight *= count;
+        for (&density, (mean, normal, variance)) in self.densities.iter().zip(candidates) {
+            let weight = density / normaliser;
+            assigned += weight;
+            if weight >= MIN_WEIGHT {
+                self.pairs.push(PointPlaneFactor {
+                    point: s.surfel.mean,
+                    plane_point: mean,
+                    normal,
+                    weight: weight * count / variance,
+                });
+            }
         }
-        let kept = start + retain_heavy(&mut self.pairs[start..], count * MIN_WEIGHT);
-        self.pairs.truncate(kept);
         assigned
     }
 }
 
-/// The residual's information along the map normal only, `n nᵀ / (nᵀ Σ n)`: the full
-/// `Σ⁻¹` also penalises the in-plane offset of the two means, which is an artefact of where the
-/// cells cut the surface (it biased the synthetic room by 0.2–0.5°), not information.
-pub fn plane_information(normal: &Vector3<f64>, cov: &Matrix3<f64>) -> Matrix3<f64> {
-    normal * normal.transpose() / normal.dot(&(cov * normal))
-}
-
-/// Moves the pairs with weight ≥ `min` to the front; returns how many there are.
-fn retain_heavy(pairs: &mut [SurfelPairFactor], min: f64) -> usize {
-    let mut kept = 0;
-    for k in 0..pairs.len() {
-        if pairs[k].weight >= min {
-            pairs.swap(kept, k);
-            kept += 1;
-        }
-    }
-    kept
+/// The pair's variance along the map normal, `nᵀ Σ n`: its information is `n nᵀ / (nᵀ Σ n)`.
+/// The full `Σ⁻¹` also penalises the in-plane offset of the two means, which is an artefact of
+/// where the cells cut the surface (it biased the synthetic room by 0.2–0.5°), not information.
+pub fn plane_variance(normal: &Vector3<f64>, cov: &Matrix3<f64>) -> f64 {
+    normal.dot(&(cov * normal))
 }
 
 impl<M: SurfelMap + ?Sized> Objective for GmmObjective<'_, M> {
@@ -181,82 +139,47 @@ impl<M: SurfelMap + ?Sized> Objective for GmmObjective<'_, M> {
                 self.matched += 1;
             }
         }
-        self.pairs
-            .iter()
-            .fold(LinearSystem::default(), |acc, p| acc + p.linearize(pose))
+        linearize_all(&self.pairs, pose)
     }
 
     fn error(&self, pose: &Pose) -> f64 {
-        self.pairs.iter().map(|p| p.error(pose)).sum()
+        error_all(&self.pairs, pose)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::Twist;
-    use nalgebra::Matrix3;
+    use crate::math::{Twist, se3};
 
-    fn factor() -> SurfelPairFactor {
+    /// The plane factor of weight `w / nᵀΣn` has the normal equations of the pair's full form,
+    /// `J = −[I, −[q]×]`, `H = w Jᵀ Ω J`, `b = w Jᵀ Ω d`, `Ω = n nᵀ / nᵀΣn`.
+    #[test]
+    fn plane_factor_equals_the_rank_one_information_form() {
         let a = Matrix3::new(2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8);
-        SurfelPairFactor {
-            scan_mean: Vector3::new(1.2, -0.4, 2.5),
-            map_mean: Vector3::new(0.7, 0.9, -1.1),
-            information: a * a.transpose(),
-            weight: 3.5,
-        }
-    }
-
-    #[test]
-    fn jacobian_matches_finite_differences() {
-        let f = factor();
+        let cov = a * a.transpose();
+        let normal = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let (scan_mean, map_mean, w) = (
+            Vector3::new(1.2, -0.4, 2.5),
+            Vector3::new(0.7, 0.9, -1.1),
+            3.5,
+        );
         let pose = se3::exp(&Twist::new(0.3, -0.2, 0.5, 0.2, -0.4, 0.7));
-        let h = 1e-6;
-        let q = pose * nalgebra::Point3::from(f.scan_mean);
+        let omega = normal * normal.transpose() / plane_variance(&normal, &cov);
+        let q = pose * nalgebra::Point3::from(scan_mean);
+        let d = map_mean - q.coords;
         let j = -se3::point_jacobian(&q.coords);
-        for k in 0..6 {
-            let mut d = Twist::zeros();
-            d[k] = h;
-            let plus = f.residual(&se3::left_update(&d, &pose));
-            let minus = f.residual(&se3::left_update(&(-d), &pose));
-            let numeric = (plus - minus) / (2.0 * h);
-            assert!((numeric - j.column(k)).norm() < 1e-7, "column {k}");
-        }
-    }
-
-    #[test]
-    fn gradient_matches_finite_differences_of_the_error() {
-        let f = factor();
-        let pose = se3::exp(&Twist::new(0.3, -0.2, 0.5, 0.2, -0.4, 0.7));
-        let sys = f.linearize(&pose);
-        assert!((sys.error - f.error(&pose)).abs() < 1e-12);
-        let h = 1e-6;
-        for k in 0..6 {
-            let mut d = Twist::zeros();
-            d[k] = h;
-            let numeric = (f.error(&se3::left_update(&d, &pose))
-                - f.error(&se3::left_update(&(-d), &pose)))
-                / (2.0 * h);
-            // error = w dᵀΩd → ∂/∂δ = 2 Jᵀ Ω d w = 2 b.
-            assert!(
-                (numeric - 2.0 * sys.b[k]).abs() < 1e-5 * (1.0 + numeric.abs()),
-                "k {k}"
-            );
-        }
-    }
-
-    #[test]
-    fn gauss_newton_step_of_one_pair_zeroes_its_translation_residual() {
-        let mut f = factor();
-        f.information = Matrix3::identity();
-        let pose = Pose::identity();
-        let mut sys = f.linearize(&pose);
-        // Regularise the rotation so only translation moves.
-        for k in 3..6 {
-            sys.h[(k, k)] += 1e9;
-        }
-        let step = sys.solve_damped(0.0).unwrap();
-        let after = f.residual(&se3::left_update(&step, &pose));
-        assert!(after.norm() < 1e-6, "{after}");
+        let h = w * j.transpose() * omega * j;
+        let b = w * j.transpose() * omega * d;
+        let factor = PointPlaneFactor {
+            point: scan_mean,
+            plane_point: map_mean,
+            normal,
+            weight: w / plane_variance(&normal, &cov),
+        };
+        let sys = factor.linearize(&pose);
+        assert!((sys.h - h).norm() < 1e-9 * h.norm());
+        assert!((sys.b - b).norm() < 1e-9 * (1.0 + b.norm()));
+        assert!((sys.error - w * d.dot(&(omega * d))).abs() < 1e-9);
     }
 }

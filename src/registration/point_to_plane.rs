@@ -50,6 +50,52 @@ impl PointPlaneFactor {
     }
 }
 
+/// The normal equations of all `factors` at `pose`: the sum of [`PointPlaneFactor::linearize`],
+/// with the rotation formed once and `H` accumulated on its upper triangle (the hot loop of both
+/// methods: a GMM pair with `Ω = n nᵀ / s` is a plane factor of weight `w / s`).
+pub fn linearize_all(factors: &[PointPlaneFactor], pose: &Pose) -> LinearSystem {
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let t = pose.translation.vector;
+    let mut upper = [[0.0f64; 6]; 6];
+    let mut b = [0.0f64; 6];
+    let mut error = 0.0;
+    for f in factors {
+        let q = r * f.point + t;
+        let residual = f.normal.dot(&(q - f.plane_point));
+        let rot = q.cross(&f.normal);
+        let j = [f.normal.x, f.normal.y, f.normal.z, rot.x, rot.y, rot.z];
+        let wr = f.weight * residual;
+        error += wr * residual;
+        for a in 0..6 {
+            let wa = f.weight * j[a];
+            b[a] += wr * j[a];
+            for c in a..6 {
+                upper[a][c] += wa * j[c];
+            }
+        }
+    }
+    let h = nalgebra::Matrix6::from_fn(|a, c| upper[a.min(c)][a.max(c)]);
+    LinearSystem {
+        h,
+        b: nalgebra::Vector6::from_column_slice(&b),
+        error,
+        inliers: factors.len(),
+    }
+}
+
+/// The sum of [`PointPlaneFactor::error`] over `factors` at `pose` (the rotation formed once).
+pub fn error_all(factors: &[PointPlaneFactor], pose: &Pose) -> f64 {
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let t = pose.translation.vector;
+    factors
+        .iter()
+        .map(|f| {
+            let residual = f.normal.dot(&(r * f.point + t - f.plane_point));
+            f.weight * residual * residual
+        })
+        .sum()
+}
+
 /// The point-to-plane objective of scan points against one map.
 pub struct PointToPlaneObjective<'a, M: SurfelMap + ?Sized> {
     map: &'a M,
@@ -141,18 +187,16 @@ struct CachedPlane {
 impl<M: SurfelMap + ?Sized> Objective for PointToPlaneObjective<'_, M> {
     fn linearize(&mut self, pose: &Pose) -> LinearSystem {
         self.pairs.clear();
-        let mut sum = LinearSystem::default();
         for i in 0..self.points.len() {
             if let Some(f) = self.associate(i, pose) {
-                sum += f.linearize(pose);
                 self.pairs.push(f);
             }
         }
-        sum
+        linearize_all(&self.pairs, pose)
     }
 
     fn error(&self, pose: &Pose) -> f64 {
-        self.pairs.iter().map(|f| f.error(pose)).sum()
+        error_all(&self.pairs, pose)
     }
 }
 
@@ -186,5 +230,31 @@ mod tests {
             assert!((numeric - j[k]).abs() < 1e-7, "column {k}");
         }
         assert!((sys.h - f.weight * j * j.transpose()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn batch_equals_the_sum_of_the_factors() {
+        let pose = se3::exp(&Twist::new(0.1, 0.4, -0.3, -0.3, 0.2, 0.5));
+        let factors: Vec<PointPlaneFactor> = (0..50)
+            .map(|i| {
+                let x = f64::from(i);
+                PointPlaneFactor {
+                    point: Vector3::new(x.sin() * 3.0, x.cos() * 2.0, 0.1 * x),
+                    plane_point: Vector3::new(0.2 * x, -0.1, x.cos()),
+                    normal: Vector3::new(x.cos(), 0.5, x.sin()).normalize(),
+                    weight: 0.5 + 0.01 * x,
+                }
+            })
+            .collect();
+        let each = factors
+            .iter()
+            .fold(LinearSystem::default(), |acc, f| acc + f.linearize(&pose));
+        let batch = linearize_all(&factors, &pose);
+        assert!((batch.h - each.h).norm() < 1e-9 * each.h.norm());
+        assert!((batch.b - each.b).norm() < 1e-9 * (1.0 + each.b.norm()));
+        assert!((batch.error - each.error).abs() < 1e-9 * (1.0 + each.error));
+        assert_eq!(batch.inliers, factors.len());
+        let summed: f64 = factors.iter().map(|f| f.error(&pose)).sum();
+        assert!((error_all(&factors, &pose) - summed).abs() < 1e-9 * (1.0 + summed));
     }
 }

@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::surfel_grid::voxel_subsample;
 use super::{
     GmmObjective, Information, Method, Objective, PointToPlaneObjective, RegistrationConfig,
-    ScanSurfel, SurfelGrid, SurfelMap, information_of, optimize,
+    ScanSurfel, SurfelGrid, SurfelMap, information_of, linearize_all, optimize,
 };
 use crate::map::MapConfig;
 use crate::math::Pose;
@@ -107,7 +107,18 @@ impl ScanGeometry {
 
     /// The multi-resolution surfels of `points` (sensor frame).
     pub fn surfels(&self, points: &[Vector3<f64>], min_points: u32) -> SurfelGrid {
-        let mut grid = SurfelGrid::new(self.cell_sizes.clone(), self.radii.clone());
+        let grid = SurfelGrid::new(self.cell_sizes.clone(), self.radii.clone());
+        Self::fill(grid, points, min_points)
+    }
+
+    /// Only the surfels flagged [`ScanSurfel::finest`] of `points` (see
+    /// [`SurfelGrid::finest_only`]).
+    pub fn finest_surfels(&self, points: &[Vector3<f64>], min_points: u32) -> SurfelGrid {
+        let grid = SurfelGrid::new(self.cell_sizes.clone(), self.radii.clone()).finest_only();
+        Self::fill(grid, points, min_points)
+    }
+
+    fn fill(mut grid: SurfelGrid, points: &[Vector3<f64>], min_points: u32) -> SurfelGrid {
         points.iter().for_each(|p| grid.insert(p));
         grid.finish(min_points);
         grid
@@ -146,9 +157,12 @@ impl Registration {
     ) -> RegistrationResult {
         match self.config.method {
             Method::SurfelGmm => {
-                let grid = self
-                    .geometry
-                    .surfels(points_in_sensor, self.config.min_surfel_points);
+                let (geometry, min_points) = (&self.geometry, self.config.min_surfel_points);
+                let grid = if self.config.coarse_to_fine {
+                    geometry.surfels(points_in_sensor, min_points)
+                } else {
+                    geometry.finest_surfels(points_in_sensor, min_points)
+                };
                 let coarse = self.register_surfels(map, &grid.scan_surfels(), guess);
                 if !self.config.refine_with_points || !coarse.termination.is_usable() {
                     return coarse;
@@ -220,7 +234,7 @@ impl Registration {
                 c.converged_rotation_rad,
             );
             (pose, used) = (out.pose, used + out.iterations);
-            let info: Matrix6<f64> = objective.pairs().iter().map(|p| p.linearize(&pose).h).sum();
+            let info: Matrix6<f64> = linearize_all(objective.pairs(), &pose).h;
             let lever = rms_norm(subset.iter().map(|s| s.surfel.mean));
             result = Some((
                 out,

@@ -86,6 +86,9 @@ pub struct SurfelGrid {
     radii: Vec<f64>,
     stats: Vec<CellMap<SurfelStats>>,
     surfels: Vec<CellMap<Surfel>>,
+    /// Per level, the range from which a point can fall into a finest cell (see
+    /// [`SurfelGrid::finest_only`]); all zero when every level takes every point in its radius.
+    from_range: Vec<f64>,
 }
 
 impl SurfelGrid {
@@ -99,14 +102,28 @@ impl SurfelGrid {
             radii,
             stats: vec![CellMap::default(); levels],
             surfels: vec![CellMap::default(); levels],
+            from_range: vec![0.0; levels],
         }
+    }
+
+    /// The grid keeps only what [`ScanSurfel::finest`] surfels need: a level takes a point only
+    /// when it may lie in a cell whose centre is beyond the finer level's radius (the point's
+    /// range at least that radius minus half the cell's diagonal). Those cells get all their
+    /// points, so their surfels are the same; the rest are never formed (registration without
+    /// the coarse-to-fine stage uses only the finest surfels).
+    pub fn finest_only(mut self) -> Self {
+        for level in 1..self.cell_sizes.len() {
+            let half_diagonal = 0.5 * 3f64.sqrt() * self.cell_sizes[level];
+            self.from_range[level] = (self.radii[level - 1] - half_diagonal).max(0.0);
+        }
+        self
     }
 
     /// Adds a point (in the grid's frame) to every level that covers it.
     pub fn insert(&mut self, p: &Vector3<f64>) {
         let range = p.norm();
         for level in 0..self.cell_sizes.len() {
-            if range >= self.radii[level] {
+            if range >= self.radii[level] || range < self.from_range[level] {
                 continue;
             }
             let size = self.cell_sizes[level];
@@ -224,6 +241,42 @@ mod tests {
             .map(|s| s.surfel.count)
             .sum();
         assert_eq!(total, 10_000);
+    }
+
+    #[test]
+    fn finest_only_keeps_the_finest_surfels_unchanged() {
+        let (sizes, radii) = (vec![0.25, 0.5, 1.0], vec![2.0, 4.0, f64::INFINITY]);
+        let mut all = SurfelGrid::new(sizes.clone(), radii.clone());
+        let mut finest = SurfelGrid::new(sizes, radii).finest_only();
+        // Two walls and a floor, 0.5 to 9 m from the origin.
+        for i in 0..300 {
+            for j in 0..60 {
+                let (u, v) = (0.5 + f64::from(i) * 0.03, -1.5 + f64::from(j) * 0.05);
+                for p in [
+                    Vector3::new(u, 1.3, v),
+                    Vector3::new(-u, v, -0.9),
+                    Vector3::new(v, -u, 2.1),
+                ] {
+                    all.insert(&p);
+                    finest.insert(&p);
+                }
+            }
+        }
+        all.finish(10);
+        finest.finish(10);
+        let wanted: Vec<ScanSurfel> = all
+            .scan_surfels()
+            .into_iter()
+            .filter(|s| s.finest)
+            .collect();
+        let got: Vec<ScanSurfel> = finest
+            .scan_surfels()
+            .into_iter()
+            .filter(|s| s.finest)
+            .collect();
+        assert!(wanted.len() > 100, "{}", wanted.len());
+        assert_eq!(got, wanted);
+        assert!(finest.len() < all.len());
     }
 
     #[test]
