@@ -115,12 +115,29 @@ impl MultiResMap {
             .collect()
     }
 
+    /// Inserts the points into every level whose window holds them. A cell keeps only its
+    /// newest `points_per_cell` points, so of a scan's points in one cell only the last that
+    /// many are inserted (a first pass counts the arrivals per cell): the ring and its
+    /// statistics end as if all had been inserted in order, without the evictions.
     fn insert_points(&mut self, u: &ScanUpdate, report: &mut IntegrateReport) {
         let cap = self.config.points_per_cell;
-        let mut per_level = vec![0usize; self.levels.len()];
+        let levels = self.levels.len();
+        self.arrivals.resize_with(levels, Vec::new);
+        for (l, arrivals) in self.levels.iter().zip(&mut self.arrivals) {
+            arrivals.resize(l.index.len(), 0);
+        }
+        for e in &self.points {
+            for j in (e.level as usize)..levels {
+                let (l, k) = (&self.levels[j], coarser(e.key0, j));
+                if l.contains(k) {
+                    self.arrivals[j][l.slot(k)] += 1;
+                }
+            }
+        }
+        let mut per_level = vec![0usize; levels];
         for e in &self.points {
             let first = e.level as usize;
-            if first >= self.levels.len() {
+            if first >= levels {
                 report.dropped_outside_map += 1;
                 continue;
             }
@@ -129,12 +146,15 @@ impl MultiResMap {
                 scan_id: u.scan_id,
                 stamp_secs: u.stamp_secs,
             };
-            let levels = self.levels.iter_mut().zip(per_level.iter_mut());
-            for (j, (l, count)) in levels.enumerate().skip(first) {
-                let k = coarser(e.key0, j);
+            for j in first..levels {
+                let (l, k) = (&mut self.levels[j], coarser(e.key0, j));
                 if l.contains(k) {
-                    l.insert(k, record, cap);
-                    *count += 1;
+                    let still_to_come = &mut self.arrivals[j][l.slot(k)];
+                    *still_to_come -= 1;
+                    if (*still_to_come as usize) < cap {
+                        l.insert(k, record, cap);
+                    }
+                    per_level[j] += 1;
                 }
             }
             report.inserted += 1;
@@ -154,5 +174,55 @@ impl MultiResMap {
                 l.log_odds.iter_mut().for_each(|v| *v *= factor);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::MapConfig;
+
+    /// A scan of more points in one cell than the ring holds leaves the ring and statistics of
+    /// inserting them all one by one: the newest `points_per_cell`, oldest first.
+    #[test]
+    fn a_crowded_cell_keeps_the_scans_newest_points() {
+        let config = MapConfig::default();
+        let cap = config.points_per_cell;
+        let size = config.finest_cell_m as f32;
+        let mut map = MultiResMap::new(config);
+        let points: Vec<Vector3<f32>> = (0..3 * cap)
+            .map(|i| {
+                let t = i as f32 / (3 * cap) as f32;
+                Vector3::new(
+                    2.1 * size + 0.6 * size * t,
+                    0.3 * size,
+                    0.4 * size * (1.0 - t),
+                )
+            })
+            .collect();
+        let scan = |points, scan_id| ScanUpdate {
+            origin: Vector3::zeros(),
+            points,
+            no_return_dirs: &[],
+            scan_id,
+            stamp_secs: f64::from(scan_id),
+            ray_cast: false,
+        };
+        map.integrate(&scan(&points[..cap / 2], 1));
+        let report = map.integrate(&scan(&points, 2));
+        assert_eq!(report.inserted, points.len());
+        let key = key_of(&points[0].cast::<f64>(), map.levels[0].inv_cell);
+        let cell = map.cell(0, key).expect("the cell");
+        let kept: Vec<[f32; 3]> = cell.points_oldest_first().map(|r| r.point).collect();
+        let newest: Vec<[f32; 3]> = points[points.len() - cap..]
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        assert_eq!(kept, newest);
+        let exact = cell.recomputed_stats();
+        assert_eq!(exact.count, cell.stats.count);
+        assert!((exact.sum - cell.stats.sum).norm() < 1e-9);
+        assert!((exact.sum_sq - cell.stats.sum_sq).norm() < 1e-9);
+        assert!(map.arrivals.iter().all(|a| a.iter().all(|&c| c == 0)));
     }
 }

@@ -36,6 +36,9 @@ pub struct MultiResMap {
     pub(super) scratch: CastScratch,
     pub(super) points: Vec<PreparedEnd>,
     pub(super) free_ends: Vec<PreparedEnd>,
+    /// Per level and slot, the points of the scan being inserted still to come into that cell
+    /// (zero between scans; see `insert_points`).
+    pub(super) arrivals: Vec<Vec<u32>>,
 }
 
 /// Largest |key| a window centre may have: keeps every key computation far from i32 overflow.
@@ -66,6 +69,7 @@ impl MultiResMap {
             last_stamp: None,
             points: Vec::new(),
             free_ends: Vec::new(),
+            arrivals: Vec::new(),
         })
     }
 
@@ -316,10 +320,13 @@ impl MultiResMap {
                 * 4
         });
         let ends = self.points.capacity() + self.free_ends.capacity();
+        let arrivals: usize = self.arrivals.iter().map(|a| a.capacity() * 4).sum();
         MapMemory {
             cells: cells.sum(),
             dense: dense.sum(),
-            scratch: self.scratch.memory_bytes() + ends * std::mem::size_of::<PreparedEnd>(),
+            scratch: self.scratch.memory_bytes()
+                + ends * std::mem::size_of::<PreparedEnd>()
+                + arrivals,
             slab_cells: self.levels.iter().map(|l| l.cells.len()).sum(),
         }
     }

@@ -34,14 +34,18 @@ pub struct GmmObjective<'a, M: SurfelMap + ?Sized> {
     outlier_prior: f64,
     candidates: Vec<Candidates>,
     pairs: Vec<PointPlaneFactor>,
-    /// Assignment densities of the pairs being built (one scan surfel's).
-    densities: Vec<f64>,
+    /// One scan surfel's candidates being weighed: density, map mean, normal, `nᵀΣn`.
+    weighed: Vec<(f64, Vector3<f64>, Vector3<f64>, f64)>,
     /// Scan surfels whose total assignment weight is ≥ ½ at the last linearisation.
     pub matched: usize,
 }
 
 /// Assignment weights below this are dropped (they change nothing but the cost).
 const MIN_WEIGHT: f64 = 1e-3;
+
+/// Candidates whose squared distance exceeds this many times the trace of the pair's covariance
+/// are not weighed: `exp(−18)` times at most `σ⁻³` is below 1e-4 of the outlier density.
+const MAX_MAHALANOBIS: f64 = 36.0;
 
 impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
     /// The objective of `scan` (surfels in the sensor frame) against `map`.
@@ -58,7 +62,7 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
             outlier_prior,
             candidates: vec![Candidates::default(); scan.len()],
             pairs: Vec::new(),
-            densities: Vec::new(),
+            weighed: Vec::new(),
             matched: 0,
         }
     }
@@ -68,8 +72,9 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         &self.pairs
     }
 
-    /// Appends the pairs of scan surfel `i` at `pose`; returns its total assignment weight.
-    fn associate(&mut self, i: usize, pose: &Pose) -> f64 {
+    /// Appends the pairs of scan surfel `i` at `pose` (`rotation` its matrix); returns its total
+    /// assignment weight.
+    fn associate(&mut self, i: usize, pose: &Pose, rotation: &Matrix3<f64>) -> f64 {
         let s = &self.scan[i];
         let q = pose * nalgebra::Point3::from(s.surfel.mean);
         let Some((level, key)) = association_level(self.map, s.level, &q.coords) else {
@@ -83,31 +88,36 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         }
         let size = self.map.cell_size(level);
         let sigma_sq = (self.sigma_cell_fraction * size).powi(2);
-        let rotation = pose.rotation.to_rotation_matrix();
-        let scan_cov = rotation.matrix() * s.surfel.covariance * rotation.matrix().transpose();
+        let scan_cov = rotation * s.surfel.covariance * rotation.transpose();
         let total_count: f64 = cache.surfels.iter().map(|m| f64::from(m.count)).sum();
         // Outlier density: uniform over the neighbourhood volume, (2π)^{3/2} folded in.
         let volume = (3.0 * size).powi(3);
         let outlier = self.outlier_prior / (1.0 - self.outlier_prior) / volume
             * (2.0 * std::f64::consts::PI).powf(1.5);
         let mut normaliser = outlier;
-        self.densities.clear();
-        let mut candidates = Vec::with_capacity(cache.surfels.len());
+        self.weighed.clear();
+        let scan_trace = s.surfel.covariance.trace() + 3.0 * sigma_sq;
         for m in &cache.surfels {
+            let d = m.mean - q.coords;
+            // dᵀΣ⁻¹d ≥ |d|² / trace Σ: beyond the bound the density is below 1e-4 of the
+            // outlier term at the default σ of 0.1 cell (|Σ| ≥ σ⁶), so the pair would be
+            // dropped; skip its factorisation.
+            if d.norm_squared() > MAX_MAHALANOBIS * (m.covariance.trace() + scan_trace) {
+                continue;
+            }
             let cov = m.covariance + scan_cov + Matrix3::from_diagonal_element(sigma_sq);
             let Some(chol) = cov.cholesky() else { continue };
-            let d = m.mean - q.coords;
             let mahalanobis = d.dot(&chol.solve(&d));
             // |Σ| from the factor's diagonal: det L².
             let det_sqrt = chol.l_dirty().diagonal().product();
             let density = f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp() / det_sqrt;
             normaliser += density;
-            self.densities.push(density);
-            candidates.push((m.mean, m.normal, plane_variance(&m.normal, &cov)));
+            let variance = plane_variance(&m.normal, &cov);
+            self.weighed.push((density, m.mean, m.normal, variance));
         }
         let count = f64::from(s.surfel.count);
         let mut assigned = 0.0;
-        for (&density, (mean, normal, variance)) in self.densities.iter().zip(candidates) {
+        for &(density, mean, normal, variance) in &self.weighed {
             let weight = density / normaliser;
             assigned += weight;
             if weight >= MIN_WEIGHT {
@@ -134,8 +144,9 @@ impl<M: SurfelMap + ?Sized> Objective for GmmObjective<'_, M> {
     fn linearize(&mut self, pose: &Pose) -> LinearSystem {
         self.pairs.clear();
         self.matched = 0;
+        let rotation = pose.rotation.to_rotation_matrix().into_inner();
         for i in 0..self.scan.len() {
-            if self.associate(i, pose) >= 0.5 {
+            if self.associate(i, pose, &rotation) >= 0.5 {
                 self.matched += 1;
             }
         }
