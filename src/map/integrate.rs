@@ -146,7 +146,7 @@ impl MultiResMap {
                 scan_id: u.scan_id,
                 stamp_secs: u.stamp_secs,
             };
-            for j in first..levels {
+            for (j, count) in per_level.iter_mut().enumerate().skip(first) {
                 let (l, k) = (&mut self.levels[j], coarser(e.key0, j));
                 if l.contains(k) {
                     let still_to_come = &mut self.arrivals[j][l.slot(k)];
@@ -154,7 +154,7 @@ impl MultiResMap {
                     if (*still_to_come as usize) < cap {
                         l.insert(k, record, cap);
                     }
-                    per_level[j] += 1;
+                    *count += 1;
                 }
             }
             report.inserted += 1;
