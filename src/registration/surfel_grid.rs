@@ -18,8 +18,18 @@ pub type CellKey = [i32; 3];
 pub struct FxHasher(u64);
 
 impl Hasher for FxHasher {
+    /// Eight bytes a round (a `[i32; 3]` key arrives here as one 12-byte slice).
     fn write(&mut self, bytes: &[u8]) {
-        bytes.iter().for_each(|&b| self.write_u64(u64::from(b)));
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            let word = c.iter().rev().fold(0u64, |w, &b| w << 8 | u64::from(b));
+            self.write_u64(word);
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let word = rest.iter().rev().fold(0u64, |w, &b| w << 8 | u64::from(b));
+            self.write_u64(word);
+        }
     }
     fn write_i32(&mut self, v: i32) {
         self.write_u64(u64::from(v as u32));
