@@ -44,6 +44,9 @@ pub struct RegistrationConfig {
     pub refine_with_points: bool,
     /// Voxel edge for subsampling the points point-to-plane sees (m); absent: all points.
     pub point_voxel_m: Option<f64>,
+    /// Most points point-to-plane sees: beyond, the voxel subset is thinned to an even stride
+    /// (a dense 85k-point frame keeps ~25k voxels; the plane fit gains little past ~15k).
+    pub max_refine_points: usize,
     /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
     /// information is below this.
     pub degeneracy_ratio: f64,
@@ -64,6 +67,7 @@ impl Default for RegistrationConfig {
             coarse_to_fine: false,
             refine_with_points: true,
             point_voxel_m: Some(0.1),
+            max_refine_points: 15_000,
             degeneracy_ratio: 5e-3,
         }
     }
@@ -114,6 +118,12 @@ impl RegistrationConfig {
             return Err(ConfigError::invalid(
                 "registration.min_surfel_points",
                 "must be ≥ 3",
+            ));
+        }
+        if self.max_refine_points < self.min_scan_features {
+            return Err(ConfigError::invalid(
+                "registration.max_refine_points",
+                "must be ≥ registration.min_scan_features",
             ));
         }
         if self.min_scan_features == 0 {

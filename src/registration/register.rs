@@ -181,12 +181,22 @@ impl Registration {
         }
     }
 
-    /// The points point-to-plane sees: one per `point_voxel_m` voxel, or all.
+    /// The points point-to-plane sees: one per `point_voxel_m` voxel (or all), thinned to an
+    /// even stride when more than `max_refine_points` remain.
     fn point_subset<'p>(&self, points: &'p [Vector3<f64>]) -> std::borrow::Cow<'p, [Vector3<f64>]> {
-        match self.config.point_voxel_m {
+        let subset = match self.config.point_voxel_m {
             Some(voxel) => std::borrow::Cow::Owned(voxel_subsample(points, voxel)),
             None => std::borrow::Cow::Borrowed(points),
+        };
+        let budget = self.config.max_refine_points;
+        if subset.len() <= budget {
+            return subset;
         }
+        let stride = subset.len() as f64 / budget as f64;
+        let thinned = (0..budget)
+            .map(|k| subset[((k as f64 * stride) as usize).min(subset.len() - 1)])
+            .collect();
+        std::borrow::Cow::Owned(thinned)
     }
 
     /// The GMM on precomputed scan surfels (sensor frame), coarse to fine.

@@ -109,14 +109,14 @@ fn five_seeds(
 
 #[test]
 fn mav_indoor_five_seeds() {
-    // Reached: ATE 1.1–3.1 cm (seed 4 misses 3 cm by 1.3 mm), RPE 4.6–5.3 mm, 0.10–0.11°.
+    // The bounds. Reached (session 2): ATE 1.3–2.4 cm, RPE 4.5–5.3 mm, 0.10–0.12°.
     let config = Config::default();
     five_seeds(
         "indoor",
         |s| mav("indoor", s),
         60.0,
         &config,
-        (0.035, 0.01, 0.2),
+        (0.03, 0.01, 0.2),
     );
 }
 
@@ -125,7 +125,8 @@ fn mav_outdoor_five_seeds() {
     // Reached (after merging main's map changes, 2026-12-14 18:57): ATE 3.1–6.7 cm on seeds 1–4
     // but 38.5 cm on seed 0 (10.8 cm before that merge; not yet investigated), RPE 1.02–1.14 cm,
     // 0.07–0.09°: outdoors the translation follows the 2 % prior (1 cm a step) more than the
-    // sparse far structure. Misses ATE up to 13× (seed 0), RPE by up to 14 %.
+    // sparse far structure. Misses ATE up to 13× (seed 0), RPE by up to 14 %. Unchanged by the
+    // session-2 speed work (seed 0 38.5 cm, seeds 1–4 3.1–6.7 cm, RPE 1.02–1.14 cm).
     let config = Config::default();
     five_seeds(
         "outdoor",
