@@ -7,6 +7,8 @@
 
 use nalgebra::Vector3;
 
+use crate::math::floor_i32;
+
 use super::CellKey;
 use super::cell::{Cell, PointRecord};
 
@@ -46,17 +48,6 @@ pub fn key_of(p: &Vector3<f64>, inv_cell: f64) -> CellKey {
         floor_i32(p.y * inv_cell),
         floor_i32(p.z * inv_cell),
     ]
-}
-
-/// `x.floor() as i32` (saturating, NaN → 0) without a libm call on targets lacking SSE4.1.
-#[inline]
-pub fn floor_i32(x: f64) -> i32 {
-    let i = x as i32;
-    if f64::from(i) > x {
-        i.saturating_sub(1)
-    } else {
-        i
-    }
 }
 
 /// Calls `f` for every key of the window at `a_min` that is not in the window at `b_min`
@@ -244,17 +235,6 @@ impl Level {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_floor_equals_floor() {
-        let xs = [
-            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, -1e-300, 2.999_999, -2.000_001, 1e12, -1e12,
-        ];
-        for x in xs {
-            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
-        }
-        assert_eq!(floor_i32(f64::NAN), 0);
-    }
 
     #[test]
     fn slab_enumeration_covers_exactly_the_difference() {

@@ -3,7 +3,7 @@
 use nalgebra::Vector3;
 
 use super::CellKey;
-use super::level::floor_i32;
+use crate::math::floor_i32;
 
 /// Visits, in order, the cells of the window `[min, min + n)³` (cell units) that the segment
 /// `a → b` (cell units) crosses, stopping before the cell `stop` (the cell of the ray's end).
@@ -162,7 +162,7 @@ mod tests {
 
     fn cells(a: [f64; 3], b: [f64; 3]) -> Vec<CellKey> {
         let (a, b) = (Vector3::from(a), Vector3::from(b));
-        let stop = [b.x.floor() as i32, b.y.floor() as i32, b.z.floor() as i32];
+        let stop = [floor_i32(b.x), floor_i32(b.y), floor_i32(b.z)];
         let mut out = Vec::new();
         walk([-8, -8, -8], 16, &a, &b, stop, |k| out.push(k));
         out

@@ -106,11 +106,11 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
                 continue;
             }
             let cov = m.covariance + scan_cov + Matrix3::from_diagonal_element(sigma_sq);
-            let Some(chol) = cov.cholesky() else { continue };
-            let mahalanobis = d.dot(&chol.solve(&d));
-            // |Σ| from the factor's diagonal: det L².
-            let det_sqrt = chol.l_dirty().diagonal().product();
-            let density = f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp() / det_sqrt;
+            let Some((mahalanobis, det)) = mahalanobis_and_det(&cov, &d) else {
+                continue;
+            };
+            let density =
+                f64::from(m.count) / total_count * (-0.5 * mahalanobis).exp() / det.sqrt();
             normaliser += density;
             let variance = plane_variance(&m.normal, &cov);
             self.weighed.push((density, m.mean, m.normal, variance));
@@ -131,6 +131,30 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         }
         assigned
     }
+}
+
+/// `dᵀ Σ⁻¹ d` and `|Σ|` of a symmetric 3×3 `Σ` by its `L D Lᵀ` factorisation (no square
+/// roots, no loops: this is the innermost step of the mixture); `None` unless positive definite.
+#[inline]
+pub fn mahalanobis_and_det(cov: &Matrix3<f64>, d: &Vector3<f64>) -> Option<(f64, f64)> {
+    let d0 = cov[(0, 0)];
+    if d0 <= 0.0 {
+        return None;
+    }
+    let (l10, l20) = (cov[(1, 0)] / d0, cov[(2, 0)] / d0);
+    let d1 = cov[(1, 1)] - l10 * l10 * d0;
+    if d1 <= 0.0 {
+        return None;
+    }
+    let l21 = (cov[(2, 1)] - l20 * l10 * d0) / d1;
+    let d2 = cov[(2, 2)] - l20 * l20 * d0 - l21 * l21 * d1;
+    if d2 <= 0.0 {
+        return None;
+    }
+    let y0 = d.x;
+    let y1 = d.y - l10 * y0;
+    let y2 = d.z - l20 * y0 - l21 * y1;
+    Some((y0 * y0 / d0 + y1 * y1 / d1 + y2 * y2 / d2, d0 * d1 * d2))
 }
 
 /// The pair's variance along the map normal, `nᵀ Σ n`: its information is `n nᵀ / (nᵀ Σ n)`.
@@ -162,6 +186,19 @@ impl<M: SurfelMap + ?Sized> Objective for GmmObjective<'_, M> {
 mod tests {
     use super::*;
     use crate::math::{Twist, se3};
+
+    #[test]
+    fn ldlt_terms_match_the_cholesky() {
+        let a = Matrix3::new(2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 0.8);
+        let cov = a * a.transpose() + Matrix3::identity() * 1e-3;
+        let d = Vector3::new(0.4, -1.1, 0.7);
+        let (m, det) = mahalanobis_and_det(&cov, &d).expect("positive definite");
+        let chol = cov.cholesky().expect("positive definite");
+        assert!((m - d.dot(&chol.solve(&d))).abs() < 1e-10 * m);
+        assert!((det - cov.determinant()).abs() < 1e-10 * det);
+        let singular = Matrix3::new(1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(mahalanobis_and_det(&singular, &d).is_none());
+    }
 
     /// The plane factor of weight `w / nᵀΣn` has the normal equations of the pair's full form,
     /// `J = −[I, −[q]×]`, `H = w Jᵀ Ω J`, `b = w Jᵀ Ω d`, `Ω = n nᵀ / nᵀΣn`.

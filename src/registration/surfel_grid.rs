@@ -8,6 +8,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 use nalgebra::Vector3;
 
 use super::SurfelMap;
+use crate::math::floor_i32;
 use crate::surfel::{Surfel, SurfelStats};
 
 /// A cell key `floor(p / cell_size)` per axis.
@@ -48,9 +49,9 @@ pub type CellMap<V> = HashMap<CellKey, V, BuildHasherDefault<FxHasher>>;
 /// The key of the cell of edge `size` containing `p`.
 pub fn cell_key(p: &Vector3<f64>, size: f64) -> CellKey {
     [
-        (p.x / size).floor() as i32,
-        (p.y / size).floor() as i32,
-        (p.z / size).floor() as i32,
+        floor_i32(p.x / size),
+        floor_i32(p.y / size),
+        floor_i32(p.z / size),
     ]
 }
 
