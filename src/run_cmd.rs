@@ -171,6 +171,19 @@ fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
         stage(|t| t.update_map_secs),
         stage(|t| t.recenter_secs),
     );
+    let mut terminations: Vec<(&str, usize)> = Vec::new();
+    for e in &run.estimates {
+        let name = e.registration.termination.name();
+        match terminations.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, count)) => *count += 1,
+            None => terminations.push((name, 1)),
+        }
+    }
+    let listed: Vec<String> = terminations
+        .iter()
+        .map(|(n, c)| format!("{n} {c}"))
+        .collect();
+    println!("  registration: {}", listed.join("  "));
     if let (Some(ate), Some(rt), Some(rr)) =
         (m.ate_rmse_m, m.rpe_trans_median_m, m.rpe_rot_median_deg)
     {

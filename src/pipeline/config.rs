@@ -16,6 +16,13 @@ pub struct PipelineConfig {
     pub ray_cast: bool,
     /// Points a scan needs after preprocessing.
     pub min_points: usize,
+    /// When the prediction comes from odometry and registration moves the pose further from it
+    /// than this (m), the scan takes the odometry pose (termination `odometry-gate`): one step of
+    /// a 2 % odometry is centimetres, a jump of decimetres is a wrong registration minimum
+    /// (sparse outdoor scans on a young map). 0 turns the gate off.
+    pub odometry_gate_m: f64,
+    /// The same gate on rotation (degrees); 0 turns it off.
+    pub odometry_gate_deg: f64,
 }
 
 impl Default for PipelineConfig {
@@ -25,6 +32,8 @@ impl Default for PipelineConfig {
             deskew: true,
             ray_cast: true,
             min_points: 100,
+            odometry_gate_m: 0.3,
+            odometry_gate_deg: 3.0,
         }
     }
 }
@@ -32,6 +41,14 @@ impl Default for PipelineConfig {
 impl PipelineConfig {
     /// Rejects values the pipeline cannot work with.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        for (key, v) in [
+            ("pipeline.odometry_gate_m", self.odometry_gate_m),
+            ("pipeline.odometry_gate_deg", self.odometry_gate_deg),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::invalid(key, "must be finite and ≥ 0 (0: off)"));
+            }
+        }
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(ConfigError::invalid(
                 "pipeline.min_range_m",

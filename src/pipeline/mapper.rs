@@ -10,7 +10,7 @@ use crate::config::Config;
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::Pose;
 use crate::registration::deskew::ScanMotion;
-use crate::registration::{Registration, RegistrationResult, ScanGeometry};
+use crate::registration::{Registration, RegistrationResult, ScanGeometry, Termination};
 use crate::scan::{OdomSample, Scan};
 
 /// Egocentric odometry and mapping: registers each scan to the map and inserts it.
@@ -29,6 +29,8 @@ struct Prepared {
     points: Vec<Vector3<f64>>,
     motion: ScanMotion,
     guess: Pose,
+    /// `guess` comes from the odometry prior.
+    from_odometry: bool,
     dropped_non_finite: usize,
     dropped_range: usize,
 }
@@ -70,8 +72,11 @@ impl LocalMapper {
         self.history.add_odometry(odom);
         let prepared = self.prepare(scan, &mut timings)?;
         let t = Instant::now();
-        let (result, registration_points) = self.register(&prepared);
+        let (mut result, registration_points) = self.register(&prepared);
         timings.register_secs = t.elapsed().as_secs_f64();
+        if prepared.from_odometry {
+            self.gate(&mut result, &prepared.guess);
+        }
         let first = self.map.is_empty();
         if !first && !result.termination.is_usable() {
             return Err(ProcessError::Registration {
@@ -144,6 +149,10 @@ impl LocalMapper {
         timings.preprocess_secs = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let guess = self.history.predict(scan.stamp_secs);
+        let from_odometry = self
+            .history
+            .predict_from_odometry(scan.stamp_secs)
+            .is_some();
         let duration = cropped
             .points
             .iter()
@@ -169,9 +178,32 @@ impl LocalMapper {
             points,
             motion,
             guess,
+            from_odometry,
             dropped_non_finite: cropped.dropped_non_finite,
             dropped_range: cropped.dropped_range,
         })
+    }
+
+    /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): a usable result that left
+    /// the odometry prediction by more than the gate becomes the prediction, its covariance the
+    /// gate's size.
+    fn gate(&self, result: &mut RegistrationResult, predicted: &Pose) {
+        let (gate_m, gate_rad) = (
+            self.config.odometry_gate_m,
+            self.config.odometry_gate_deg.to_radians(),
+        );
+        if !result.termination.is_usable() {
+            return;
+        }
+        let (dt, dr) =
+            crate::math::se3::magnitude(&(predicted.inverse() * result.world_from_sensor));
+        if (gate_m > 0.0 && dt > gate_m) || (gate_rad > 0.0 && dr > gate_rad) {
+            result.world_from_sensor = *predicted;
+            result.termination = Termination::OdometryGate;
+            let diagonal =
+                nalgebra::Vector6::new(gate_m, gate_m, gate_m, gate_rad, gate_rad, gate_rad);
+            result.covariance = Matrix6::from_diagonal(&diagonal.component_mul(&diagonal));
+        }
     }
 
     /// Registration against the map (the first scan keeps the prediction: `EmptyMap`).

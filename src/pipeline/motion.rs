@@ -57,18 +57,24 @@ impl MotionHistory {
         let Some(&(last_stamp, last_pose)) = self.last() else {
             return Pose::identity();
         };
-        if self.odometry_covers(last_stamp, stamp_secs)
-            && let (Some(a), Some(b)) = (
-                odometry_at(&self.odom, last_stamp),
-                odometry_at(&self.odom, stamp_secs),
-            )
-        {
-            return last_pose * (a.inverse() * b);
+        if let Some(pose) = self.predict_from_odometry(stamp_secs) {
+            return pose;
         }
         match self.velocity() {
             Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
             None => last_pose,
         }
+    }
+
+    /// The prediction of [`MotionHistory::predict`] when it comes from the odometry prior.
+    pub fn predict_from_odometry(&self, stamp_secs: f64) -> Option<Pose> {
+        let &(last_stamp, last_pose) = self.last()?;
+        if !self.odometry_covers(last_stamp, stamp_secs) {
+            return None;
+        }
+        let a = odometry_at(&self.odom, last_stamp)?;
+        let b = odometry_at(&self.odom, stamp_secs)?;
+        Some(last_pose * (a.inverse() * b))
     }
 
     /// The motion over a scan of `duration_secs` starting at `stamp_secs`.

@@ -47,6 +47,10 @@ pub struct RegistrationConfig {
     /// Most points point-to-plane sees: beyond, the voxel subset is thinned to an even stride
     /// (a dense 85k-point frame keeps ~25k voxels; the plane fit gains little past ~15k).
     pub max_refine_points: usize,
+    /// Hold directions the scan does not constrain (eigenvalue ratio below `degeneracy_ratio`)
+    /// at the prediction: each step is projected onto the constrained directions (solution
+    /// remapping). Off: the optimiser may slide along a corridor's axis or a wide open plane.
+    pub hold_unconstrained: bool,
     /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
     /// information is below this.
     pub degeneracy_ratio: f64,
@@ -68,6 +72,7 @@ impl Default for RegistrationConfig {
             refine_with_points: true,
             point_voxel_m: Some(0.1),
             max_refine_points: 15_000,
+            hold_unconstrained: false,
             degeneracy_ratio: 5e-3,
         }
     }

@@ -21,7 +21,7 @@ pub use config::{Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
 pub use gmm::{GmmObjective, plane_variance};
 pub use linear_system::LinearSystem;
-pub use lm::{LmOutcome, Objective, optimize};
+pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{CellKey, CellMap, FxHasher, ScanSurfel, SurfelGrid, cell_centre, cell_key};

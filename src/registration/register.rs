@@ -5,8 +5,9 @@ use serde::Serialize;
 
 use super::surfel_grid::voxel_subsample;
 use super::{
-    GmmObjective, Information, Method, Objective, PointToPlaneObjective, RegistrationConfig,
-    ScanSurfel, SurfelGrid, SurfelMap, information_of, linearize_all, optimize,
+    GmmObjective, Information, LmSettings, Method, Objective, PointToPlaneObjective,
+    RegistrationConfig, Remap, ScanSurfel, SurfelGrid, SurfelMap, information_of, linearize_all,
+    optimize,
 };
 use crate::map::MapConfig;
 use crate::math::Pose;
@@ -27,15 +28,19 @@ pub enum Termination {
     TooFewPoints,
     /// Too few scan features found a counterpart in the map (far from the map, or diverged).
     NoOverlap,
+    /// Registration left the odometry prediction by more than the pipeline's gate: the pose is
+    /// the prediction (set by the pipeline, not by registration).
+    OdometryGate,
 }
 
 impl Termination {
-    /// `true` for outcomes whose pose may be used and inserted (converged, out of iterations, or
-    /// degenerate: the unconstrained direction stays at the prediction).
+    /// `true` for outcomes whose pose may be used and inserted (converged, out of iterations,
+    /// degenerate: the unconstrained direction stays at the prediction, or the odometry gate:
+    /// the pose is the prediction).
     pub fn is_usable(self) -> bool {
         matches!(
             self,
-            Self::Converged | Self::MaxIterations | Self::Degenerate
+            Self::Converged | Self::MaxIterations | Self::Degenerate | Self::OdometryGate
         )
     }
 
@@ -48,6 +53,7 @@ impl Termination {
             Self::EmptyMap => "empty-map",
             Self::TooFewPoints => "too-few-points",
             Self::NoOverlap => "no-overlap",
+            Self::OdometryGate => "odometry-gate",
         }
     }
 }
@@ -236,16 +242,10 @@ impl Registration {
             let mut objective =
                 GmmObjective::new(map, &subset, c.sigma_cell_fraction, c.outlier_prior);
             let budget = (c.max_iterations - used).max(1);
-            let out = optimize(
-                &mut objective,
-                &pose,
-                budget,
-                c.converged_translation_m,
-                c.converged_rotation_rad,
-            );
+            let lever = rms_norm(subset.iter().map(|s| s.surfel.mean));
+            let out = optimize(&mut objective, &pose, &self.settings(budget, lever));
             (pose, used) = (out.pose, used + out.iterations);
             let info: Matrix6<f64> = linearize_all(objective.pairs(), &pose).h;
-            let lever = rms_norm(subset.iter().map(|s| s.surfel.mean));
             result = Some((
                 out,
                 objective.matched,
@@ -280,15 +280,14 @@ impl Registration {
         }
         let c = &self.config;
         let mut objective = PointToPlaneObjective::new(map, points, c.sigma_cell_fraction);
+        let lever = rms_norm(points.iter().copied());
         let out = optimize(
             &mut objective,
             guess,
-            c.max_iterations,
-            c.converged_translation_m,
-            c.converged_rotation_rad,
+            &self.settings(c.max_iterations, lever),
         );
         let sys = objective.linearize(&out.pose);
-        let info = information_of(&sys.h, rms_norm(points.iter().copied()));
+        let info = information_of(&sys.h, lever);
         let matched = objective.matched();
         self.finish(
             out.pose,
@@ -300,6 +299,20 @@ impl Registration {
             points.len(),
             &info,
         )
+    }
+
+    /// The optimiser's settings for `max_iterations` on features of RMS range `lever_m`.
+    fn settings(&self, max_iterations: usize, lever_m: f64) -> LmSettings {
+        let c = &self.config;
+        LmSettings {
+            max_iterations,
+            converged_translation_m: c.converged_translation_m,
+            converged_rotation_rad: c.converged_rotation_rad,
+            remap: c.hold_unconstrained.then_some(Remap {
+                ratio: c.degeneracy_ratio,
+                lever_m,
+            }),
+        }
     }
 
     fn precheck<M: SurfelMap + ?Sized>(

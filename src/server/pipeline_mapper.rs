@@ -39,6 +39,7 @@ fn termination(t: Termination) -> proto::Termination {
         Termination::Degenerate | Termination::TooFewPoints => proto::Termination::Degenerate,
         Termination::EmptyMap => proto::Termination::EmptyMap,
         Termination::NoOverlap => proto::Termination::Failed,
+        Termination::OdometryGate => proto::Termination::OdometryGate,
     }
 }
 

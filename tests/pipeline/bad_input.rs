@@ -100,3 +100,44 @@ fn a_scan_far_from_the_map_is_not_inserted() {
     let ok = mapper.process(&frames[2].scan, &[]).expect("recovers");
     assert!(ok.registration.termination.is_usable());
 }
+
+/// An odometry prior that claims a 0.6 m jump the scans do not show: registration finds the
+/// true pose (about 0.5 m from the prediction); with the gate (0.3 m) the scan takes the odometry pose
+/// and says so, without it the registered pose is kept.
+#[test]
+fn the_odometry_gate_keeps_the_prediction_when_registration_jumps() {
+    let sim = mav("indoor", 3);
+    let frames: Vec<_> = sim.frames(1.0).collect();
+    let (t0, t1) = (frames[0].scan.stamp_secs, frames[1].scan.stamp_secs);
+    let truth = frames[0].gt_world_from_sensor.inverse() * frames[1].gt_world_from_sensor;
+    let claimed = Pose::translation(0.0, 0.6, 0.0) * truth;
+    let odom = [
+        OdomSample {
+            stamp_secs: t0,
+            odom_from_sensor: Pose::identity(),
+        },
+        OdomSample {
+            stamp_secs: t1,
+            odom_from_sensor: claimed,
+        },
+    ];
+    let run = |gate_m: f64| {
+        let mut config = Config::default();
+        config.pipeline.odometry_gate_m = gate_m;
+        config.pipeline.odometry_gate_deg = 0.0;
+        config.pipeline.deskew = false;
+        let mut mapper = LocalMapper::new(&config);
+        mapper.process(&frames[0].scan, &odom).expect("first scan");
+        mapper.process(&frames[1].scan, &[]).expect("second scan")
+    };
+    let gated = run(0.3);
+    assert_eq!(gated.registration.termination, Termination::OdometryGate);
+    assert_eq!(gated.world_from_sensor, gated.predicted);
+    let free = run(0.0);
+    assert!(free.registration.termination.is_usable());
+    assert_ne!(free.registration.termination, Termination::OdometryGate);
+    let (dt, _) = egomap::math::se3::magnitude(&(truth.inverse() * free.world_from_sensor));
+    // From 0.6 m off on a one-scan map (skewed scans: deskew off, the prior is the lie) it gets
+    // within 0.15 m of the truth: it moved more than the gate allows.
+    assert!(dt < 0.15, "registered {dt} m from the truth");
+}

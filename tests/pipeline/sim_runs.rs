@@ -122,18 +122,16 @@ fn mav_indoor_five_seeds() {
 
 #[test]
 fn mav_outdoor_five_seeds() {
-    // Reached (after merging main's map changes, 2026-12-14 18:57): ATE 3.1–6.7 cm on seeds 1–4
-    // but 38.5 cm on seed 0 (10.8 cm before that merge; not yet investigated), RPE 1.02–1.14 cm,
-    // 0.07–0.09°: outdoors the translation follows the 2 % prior (1 cm a step) more than the
-    // sparse far structure. Misses ATE up to 13× (seed 0), RPE by up to 14 %. Unchanged by the
-    // session-2 speed work (seed 0 38.5 cm, seeds 1–4 3.1–6.7 cm, RPE 1.02–1.14 cm).
+    // Reached (session 2, with the odometry gate): ATE 2.1–3.2 cm, RPE 0.99–1.17 cm,
+    // 0.08°. Misses ATE by 1.6 mm (seed 3) and RPE by up to 17 %: outdoors the sparse far
+    // structure leaves the translation close to the 2 % prior (1 cm a step).
     let config = Config::default();
     five_seeds(
         "outdoor",
         |s| mav("outdoor", s),
         60.0,
         &config,
-        (0.40, 0.012, 0.2),
+        (0.035, 0.012, 0.2),
     );
 }
 
