@@ -106,14 +106,17 @@ impl Cell {
         self.surfel = None;
     }
 
-    /// Inserts a point, evicting the oldest when `capacity` is reached. Returns `true` when the
-    /// cell just became dirty (so the caller can queue it once).
+    /// Inserts a point, evicting the oldest when `capacity` is reached; `coming` is how many more
+    /// points the caller will insert now (the ring then grows once, not by doubling). Returns
+    /// `true` when the cell just became dirty (so the caller can queue it once).
     #[inline]
-    pub fn insert(&mut self, record: PointRecord, capacity: usize) -> bool {
+    pub fn insert(&mut self, record: PointRecord, capacity: usize, coming: usize) -> bool {
         let rel = record.relative_to(&self.centre);
         if self.ring.len() < capacity {
             if self.ring.capacity() == self.ring.len() {
-                let want = (self.ring.len() * 2).clamp(4, capacity);
+                let want = (self.ring.len() * 2)
+                    .max(self.ring.len() + coming)
+                    .clamp(4, capacity);
                 self.ring.reserve_exact(want - self.ring.len());
             }
             self.ring.push(record);
@@ -191,7 +194,7 @@ mod tests {
     fn ring_keeps_the_newest_points_in_order() {
         let mut c = Cell::new([0, 0, 0], Vector3::new(0.25, 0.25, 0.25));
         for i in 0..10 {
-            c.insert(rec(0.01 * i as f32, 0.1, 0.2, i), 4);
+            c.insert(rec(0.01 * i as f32, 0.1, 0.2, i), 4, 0);
         }
         let ids: Vec<u32> = c.points_oldest_first().map(|r| r.scan_id).collect();
         assert_eq!(ids, vec![6, 7, 8, 9]);
@@ -211,6 +214,7 @@ mod tests {
                     i,
                 ),
                 30,
+                0,
             );
             let exact = c.recomputed_stats();
             assert_eq!(exact.count, c.stats.count);

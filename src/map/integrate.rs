@@ -151,8 +151,9 @@ impl MultiResMap {
                 if l.contains(k) {
                     let still_to_come = &mut self.arrivals[j][l.slot(k)];
                     *still_to_come -= 1;
-                    if (*still_to_come as usize) < cap {
-                        l.insert(k, record, cap);
+                    let coming = *still_to_come as usize;
+                    if coming < cap {
+                        l.insert(k, record, cap, coming);
                     }
                     *count += 1;
                 }

@@ -147,16 +147,17 @@ impl Level {
         }
     }
 
-    /// Inserts a point into the cell `key` (inside the window), allocating it if needed.
+    /// Inserts a point into the cell `key` (inside the window), allocating it if needed; `coming`
+    /// as in [`Cell::insert`].
     #[inline]
-    pub fn insert(&mut self, key: CellKey, record: PointRecord, capacity: usize) {
+    pub fn insert(&mut self, key: CellKey, record: PointRecord, capacity: usize, coming: usize) {
         let slot = self.slot(key);
         let mut i = self.index[slot];
         if i == EMPTY {
             i = self.allocate(key);
             self.index[slot] = i;
         }
-        if self.cells[i as usize].insert(record, capacity) {
+        if self.cells[i as usize].insert(record, capacity, coming) {
             self.dirty.push(i);
         }
     }

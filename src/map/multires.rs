@@ -282,7 +282,7 @@ impl MultiResMap {
             if let Some(cell) = c.cell(ck) {
                 for r in cell.points_oldest_first() {
                     let kf = f.key(&r.position());
-                    f.insert(kf, *r, cap);
+                    f.insert(kf, *r, cap, 0);
                     got_points |= 1 << (((kf[0] & 1) << 2) | ((kf[1] & 1) << 1) | (kf[2] & 1));
                 }
             }
