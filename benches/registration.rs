@@ -2,7 +2,9 @@
 //! - `sim_rotating2d`: one 21,600-point rotating-2D scan of the simulated indoor MAV flight,
 //!   `LocalMapper::process` (deskew, register, insert with ray casting, recentre) on a map of
 //!   the 20 scans before it;
-//! - `balm`: one 76–90k-point BALM keyframe on a map of the 7 before it;
+//! - `balm`: one 76–90k-point BALM keyframe (frame 31) on a map of the 7 before it;
+//! - `balm_sequence_per_frame`: the 17 frames after the first, in order, from the map of the
+//!   first; criterion's time is per sequence, this bench prints it per frame;
 //! - `fast_gicp_pair`: `egomap align` of the pair (target surfels included), from identity.
 //!
 //! The mapper is cloned outside the timed part, so every sample processes the same scan on the
@@ -73,6 +75,31 @@ fn balm(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
+    let mut first = LocalMapper::new(&Config::default());
+    first.process(&scan(24), &[]).expect("first frame");
+    let rest: Vec<_> = (25..=41).map(scan).collect();
+    let mut per_frame_ms = Vec::new();
+    c.bench_function("balm_sequence", |b| {
+        b.iter_batched(
+            || first.clone(),
+            |mut m| {
+                let t = std::time::Instant::now();
+                for frame in &rest {
+                    m.process(frame, &[]).expect("frame");
+                }
+                per_frame_ms.push(t.elapsed().as_secs_f64() * 1e3 / rest.len() as f64);
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    per_frame_ms.sort_by(f64::total_cmp);
+    if let Some(median) = per_frame_ms.get(per_frame_ms.len() / 2) {
+        println!(
+            "balm_sequence: {} frames, {median:.1} ms per frame (median of {} runs)",
+            rest.len(),
+            per_frame_ms.len()
+        );
+    }
 }
 
 fn fast_gicp_pair(c: &mut Criterion) {
