@@ -220,3 +220,38 @@ fn regression_mcap_record_length_claim_allocates_no_gib() {
         panic!("{finding:?}");
     }
 }
+
+#[cfg(feature = "mcap")]
+#[test]
+fn regression_mcap_schema_string_length_is_checked_before_allocating() {
+    // Found by the campaign: a Header or Schema record whose string length is near 2^32 made the
+    // `mcap` crate reserve up to 3.4 GB before finding the record short (an abort on a small
+    // robot). Our reader now checks every length prefix against the record's bytes first.
+    use egomap::io::mcap_read::{McapReadError, ReadOptions, RecordingReader};
+    let findings = [
+        "finding-4115a4444836ff34",
+        "finding-a3e147ff321b9454",
+        "finding-a63f60656d0c0ba0",
+        "finding-f6d3f13bc310567c",
+    ];
+    for name in findings {
+        let input = std::fs::read(corpus_dir("mcap").join(name)).unwrap();
+        alloc::reset();
+        let mut reader = RecordingReader::with_source_len(
+            std::io::Cursor::new(&input),
+            std::path::Path::new(name),
+            ReadOptions::default(),
+            input.len() as u64,
+        );
+        let records = reader.by_ref().count();
+        let largest = alloc::largest();
+        let warning = reader.warning();
+        println!("{name}: {records} records, largest allocation {largest} B, {warning:?}");
+        assert!(
+            matches!(warning, Some(McapReadError::BadLength { source, .. })
+                if source.length > input.len() as u64),
+            "{name}: expected a length warning, got {warning:?}"
+        );
+        assert!(largest < 4 << 20, "{name}: allocated {largest} bytes");
+    }
+}

@@ -13,6 +13,9 @@ use std::path::{Path, PathBuf};
 use mcap::sans_io::LinearReaderOptions;
 use prost::{Message, Name};
 
+pub use super::mcap_stream::RecordLengthError;
+use super::mcap_stream::{Messages, RawMessage, StreamError};
+
 use crate::io::pointcloud2::{self, PointCloud2Error, ScanConversion};
 use crate::wire::{self, ScanLimits, WireError, proto};
 use crate::{OdomSample, Scan};
@@ -61,6 +64,17 @@ pub enum McapReadError {
         messages: u64,
         /// What the MCAP reader found.
         source: mcap::McapError,
+    },
+    /// A record of the file claims a string or byte length past its own end: the file is corrupt
+    /// after the messages read so far (checked before parsing, so nothing is allocated for it).
+    #[error("{path}: stopped after {messages} messages: {source}")]
+    BadLength {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the damage.
+        messages: u64,
+        /// The record and field.
+        source: RecordLengthError,
     },
     /// An `egomap.v1` message failed to decode or validate.
     #[error("{topic} message {index}: {source}")]
@@ -175,21 +189,43 @@ fn open(path: &Path) -> Result<(BufReader<File>, u64), McapReadError> {
     Ok((BufReader::with_capacity(1 << 20, file), len))
 }
 
-fn message_reader<R: Read>(source: R, limit: usize) -> mcap::io::MessageReader<R> {
+fn message_reader<R: Read>(source: R, limit: usize) -> Messages<R> {
     let options = LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(limit);
-    mcap::io::MessageReader::new_with_options(source, options)
+    Messages::new(source, options)
+}
+
+/// The warning for a stream that stopped after `messages` messages.
+fn stopped(path: &Path, messages: u64, error: StreamError) -> McapReadError {
+    let path = path.to_owned();
+    match error {
+        StreamError::Mcap(source) => McapReadError::Damaged {
+            path,
+            messages,
+            source,
+        },
+        StreamError::Length(source) => McapReadError::BadLength {
+            path,
+            messages,
+            source,
+        },
+    }
 }
 
 /// Scans, poses and odometry of an MCAP file, in file order.
 pub struct RecordingReader<R: Read> {
-    messages: mcap::io::MessageReader<R>,
-    options: ReadOptions,
+    messages: Messages<R>,
+    decoder: Decoder,
     path: PathBuf,
     read: u64,
-    per_topic: BTreeMap<String, u64>,
     warning: Option<McapReadError>,
+}
+
+/// What decodes messages: the options and a message counter per topic.
+struct Decoder {
+    options: ReadOptions,
+    per_topic: BTreeMap<String, u64>,
 }
 
 impl RecordingReader<BufReader<File>> {
@@ -215,22 +251,27 @@ impl<R: Read> RecordingReader<R> {
     fn with_limit(source: R, name: &Path, options: ReadOptions, limit: usize) -> Self {
         Self {
             messages: message_reader(source, limit),
-            options,
+            decoder: Decoder {
+                options,
+                per_topic: BTreeMap::new(),
+            },
             path: name.to_owned(),
             read: 0,
-            per_topic: BTreeMap::new(),
             warning: None,
         }
     }
 
     /// Why reading stopped before the end of a complete file, once the iteration is over:
-    /// truncation or corruption ([`McapReadError::Damaged`]). `None` for an intact file.
+    /// truncation or corruption ([`McapReadError::Damaged`], [`McapReadError::BadLength`]).
+    /// `None` for an intact file.
     pub fn warning(&self) -> Option<&McapReadError> {
         self.warning.as_ref()
     }
+}
 
+impl Decoder {
     /// Decodes one message, `None` for channels it does not read.
-    fn decode(&mut self, message: &mcap::Message<'_>) -> Option<Result<Record, McapReadError>> {
+    fn decode(&mut self, message: &RawMessage<'_>) -> Option<Result<Record, McapReadError>> {
         let topic = &message.channel.topic;
         let kind = kind(&message.channel);
         let wanted_scan_topic = self
@@ -254,7 +295,7 @@ impl<R: Read> RecordingReader<R> {
             index,
             source,
         };
-        let data: &[u8] = &message.data;
+        let data = message.data;
         Some(match kind {
             Kind::Scan => proto::Scan::decode(data)
                 .map_err(WireError::from)
@@ -295,7 +336,7 @@ impl<R: Read> RecordingReader<R> {
     }
 
     /// An error for a message on the requested scan topic that is no scan; `None` otherwise.
-    fn unsupported(&self, message: &mcap::Message<'_>) -> Option<Result<Record, McapReadError>> {
+    fn unsupported(&self, message: &RawMessage<'_>) -> Option<Result<Record, McapReadError>> {
         let topic = &message.channel.topic;
         if self.options.scan_topic.as_deref() != Some(topic.as_str()) {
             return None;
@@ -317,19 +358,15 @@ impl<R: Read> Iterator for RecordingReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            match self.messages.next()? {
+            match self.messages.next_message()? {
                 Ok(message) => {
                     self.read += 1;
-                    if let Some(item) = self.decode(&message) {
+                    if let Some(item) = self.decoder.decode(&message) {
                         return Some(item);
                     }
                 }
-                Err(source) => {
-                    self.warning = Some(McapReadError::Damaged {
-                        path: self.path.clone(),
-                        messages: self.read,
-                        source,
-                    });
+                Err(error) => {
+                    self.warning = Some(stopped(&self.path, self.read, error));
                     return None;
                 }
             }
@@ -399,18 +436,17 @@ pub struct TopicInfo {
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
     let (file, len) = open(path)?;
-    for (read, message) in message_reader(file, record_limit(Some(len))).enumerate() {
+    let mut messages = message_reader(file, record_limit(Some(len)));
+    let mut read = 0;
+    while let Some(message) = messages.next_message() {
         let message = match message {
             Ok(m) => m,
-            Err(source) => {
-                let warning = McapReadError::Damaged {
-                    path: path.to_owned(),
-                    messages: read as u64,
-                    source,
-                };
+            Err(error) => {
+                let warning = stopped(path, read, error);
                 return Ok((topics.into_values().collect(), Some(warning)));
             }
         };
+        read += 1;
         let c = &message.channel;
         topics
             .entry(c.topic.clone())

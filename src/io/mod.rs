@@ -11,6 +11,8 @@ pub mod mcap_read;
 #[cfg(feature = "mcap")]
 pub mod mcap_record;
 #[cfg(feature = "mcap")]
+mod mcap_stream;
+#[cfg(feature = "mcap")]
 mod mcap_writer;
 pub mod pcd;
 mod pcd_header;
