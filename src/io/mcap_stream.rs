@@ -403,4 +403,85 @@ mod tests {
         body.extend([0u8; 4]);
         assert_eq!(check_record(op::ATTACHMENT, &body), Ok(()));
     }
+
+    /// Two channels, six messages, in uncompressed chunks of about 64 bytes.
+    fn small_file() -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut writer = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(64))
+            .create(std::io::Cursor::new(&mut out))
+            .unwrap();
+        let schema = writer.add_schema("S", "jsonschema", b"{}").unwrap();
+        let a = writer
+            .add_channel(schema, "/a", "json", &Default::default())
+            .unwrap();
+        let b = writer
+            .add_channel(0, "/b", "raw", &Default::default())
+            .unwrap();
+        for sequence in 0..6u32 {
+            let header = mcap::records::MessageHeader {
+                channel_id: if sequence % 2 == 0 { a } else { b },
+                sequence,
+                log_time: u64::from(sequence) * 10,
+                publish_time: 0,
+            };
+            writer
+                .write_to_known_channel(&header, &[sequence as u8; 20])
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        drop(writer);
+        out
+    }
+
+    /// Topic, log time and payload of a message.
+    type Received = (String, u64, Vec<u8>);
+
+    fn read_all(bytes: &[u8]) -> (Vec<Received>, Option<StreamError>) {
+        let mut messages = Messages::new(bytes, LinearReaderOptions::default());
+        let mut out = Vec::new();
+        while let Some(m) = messages.next_message() {
+            match m {
+                Ok(m) => out.push((m.channel.topic.clone(), m.log_time, m.data.to_vec())),
+                Err(e) => return (out, Some(e)),
+            }
+        }
+        (out, None)
+    }
+
+    #[test]
+    fn reads_what_the_crate_reads() {
+        let file = small_file();
+        let (ours, error) = read_all(&file);
+        assert!(error.is_none(), "{error:?}");
+        let theirs: Vec<_> = mcap::io::MessageReader::new(&file[..])
+            .map(|m| m.map(|m| (m.channel.topic.clone(), m.log_time, m.data.to_vec())))
+            .collect::<Result<_, _>>()
+            .unwrap();
+        assert_eq!(ours.len(), 6);
+        assert_eq!(ours, theirs);
+    }
+
+    #[test]
+    fn a_stray_data_end_in_a_chunk_loses_no_message() {
+        let file = small_file();
+        let chunk = 8 + 1 + 8 + u64::from_le_bytes(file[9..17].try_into().unwrap()) as usize;
+        assert_eq!(file[chunk], op::CHUNK, "the header is followed by a chunk");
+        let body = chunk + 9;
+        // Fixed fields (28 bytes), the compression string (length 0), then the records length.
+        let records_len_at = body + 28 + 4;
+        let data_end = [op::DATA_END, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+        let mut spliced = file.clone();
+        for at in [chunk + 1, body + 16, records_len_at] {
+            let old = u64::from_le_bytes(spliced[at..at + 8].try_into().unwrap());
+            spliced[at..at + 8].copy_from_slice(&(old + data_end.len() as u64).to_le_bytes());
+        }
+        spliced[body + 24..body + 28].fill(0);
+        let records_at = records_len_at + 8;
+        spliced.splice(records_at..records_at, data_end);
+        let (ours, error) = read_all(&spliced);
+        assert!(error.is_none(), "{error:?}");
+        assert_eq!(ours, read_all(&file).0);
+    }
 }
