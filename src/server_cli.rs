@@ -104,6 +104,9 @@ enum QueryKind {
         /// Robot radius (m).
         #[arg(long, default_value_t = 0.5)]
         radius: f64,
+        /// Treat unknown cells and the outside of the map as obstacles.
+        #[arg(long)]
+        unknown_occupied: bool,
     },
     /// A map snapshot (summary; --json for the counts).
     Snapshot {
@@ -234,14 +237,22 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
                 .await?;
             out::ray(&reply, json)
         }
-        QueryKind::Path { waypoints, radius } => {
+        QueryKind::Path {
+            waypoints,
+            radius,
+            unknown_occupied,
+        } => {
             if waypoints.len() % 3 != 0 {
                 bail!("waypoints need 3 numbers each, got {}", waypoints.len());
             }
             let request = proto::PathRequest {
                 waypoints_xyz: waypoints.clone(),
                 radius_m: *radius,
-                unknown: 0,
+                unknown: if *unknown_occupied {
+                    proto::UnknownPolicy::Occupied as i32
+                } else {
+                    proto::UnknownPolicy::Free as i32
+                },
             };
             out::path(&client.path(&request).await?, json)
         }

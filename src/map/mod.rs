@@ -45,7 +45,7 @@ pub use query::{Nearest, Obstacle};
 pub use ray_query::{PathCheck, RayHit};
 pub use report::{IntegrateReport, ScanRejection};
 pub use snapshot::OccupiedCell;
-pub use view::{MapView, Occupancy, OccupancyState};
+pub use view::{MapView, Occupancy, OccupancyState, Unknown};
 
 /// Global integer cell coordinates at a level: `floor(p_world / cell_size)` per axis.
 pub type CellKey = [i32; 3];

@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 
 use super::CellKey;
-use super::view::{LevelView, MapView};
+use super::view::{LevelView, MapView, Unknown};
 
 /// The nearest obstacle to a query point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,14 +40,25 @@ pub struct Obstacle {
 #[inline]
 pub(super) fn for_each_occupied(
     l: &LevelView,
+    range: (CellKey, CellKey),
+    skip: impl FnMut(i32, i32) -> bool,
+    f: impl FnMut(CellKey),
+) {
+    for_each_blocking(l, range, Unknown::Free, skip, f);
+}
+
+/// [`for_each_occupied`] over the cells that block under `unknown` (occupied, or also unknown).
+pub(super) fn for_each_blocking(
+    l: &LevelView,
     (lo, hi): (CellKey, CellKey),
+    unknown: Unknown,
     mut skip: impl FnMut(i32, i32) -> bool,
     mut f: impl FnMut(CellKey),
 ) {
     let zmask = l.z_mask(lo[2], hi[2]);
     for x in lo[0]..=hi[0] {
         for y in lo[1]..=hi[1] {
-            let mut bits = l.occupied[l.column(x, y)] & zmask;
+            let mut bits = l.blocking_word(l.column(x, y), unknown) & zmask;
             if bits == 0 || skip(x, y) {
                 continue;
             }

@@ -1,11 +1,12 @@
 //! Ray and path queries on a [`MapView`] (obstacles as in [`super::query`]: effectively
-//! occupied cells; unknown space is not an obstacle).
+//! occupied cells; unknown space, and space outside the map, is an obstacle only under
+//! [`Unknown::Occupied`]).
 
 use nalgebra::Vector3;
 
-use super::query::{closest_on_cube, for_each_occupied};
+use super::query::{closest_on_cube, for_each_blocking};
 use super::raycast::first_cell;
-use super::view::{LevelView, MapView};
+use super::view::{LevelView, MapView, OccupancyState, Unknown};
 
 /// The first obstacle along a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,6 +17,9 @@ pub struct RayHit {
     pub point: Vector3<f64>,
     /// The level of the obstacle's cell.
     pub level: usize,
+    /// What stopped the ray: an occupied cell, or under [`Unknown::Occupied`] an unknown cell
+    /// or the edge of the map (`Outside`).
+    pub state: OccupancyState,
 }
 
 /// The answer of [`MapView::check_path`].
@@ -42,12 +46,26 @@ impl MapView {
     /// The first obstacle along the ray `origin + t·dir`, `0 ≤ t ≤ max_range` (`dir` need not be
     /// unit; distances are in metres along it). At each point the finest level whose window
     /// holds it answers; the ray ends where it leaves the map. `None`: no obstacle, or
-    /// non-finite or zero input.
+    /// non-finite or zero input. Unknown space is free ([`MapView::raycast_with`] for the
+    /// conservative policy).
     pub fn raycast(
         &self,
         origin: &Vector3<f64>,
         dir: &Vector3<f64>,
         max_range: f64,
+    ) -> Option<RayHit> {
+        self.raycast_with(origin, dir, max_range, Unknown::Free)
+    }
+
+    /// [`MapView::raycast`] with a policy for unknown space. Under [`Unknown::Occupied`] an
+    /// unknown cell stops the ray like an occupied one, and so does leaving the map (the hit is
+    /// where the ray leaves it, reported on the coarsest level).
+    pub fn raycast_with(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+        unknown: Unknown,
     ) -> Option<RayHit> {
         let norm = dir.norm();
         let finite = origin.iter().chain(dir.iter()).all(|v| v.is_finite());
@@ -67,9 +85,18 @@ impl MapView {
         for w in cuts.windows(2) {
             let (t0, t1) = (w[0], w[1]);
             let Some(level) = self.level_at(&(origin + d * (0.5 * (t0 + t1)))) else {
+                if unknown == Unknown::Occupied && t1 > t0 {
+                    return Some(RayHit {
+                        distance: t0,
+                        point: origin + d * t0,
+                        level: self.levels.len().saturating_sub(1),
+                        state: OccupancyState::Outside,
+                    });
+                }
                 continue;
             };
-            if let Some(hit) = hit_in_piece(&self.levels[level], level, origin, &d, t0, t1) {
+            let l = &self.levels[level];
+            if let Some(hit) = hit_in_piece(l, level, origin, &d, (t0, t1), unknown) {
                 return Some(hit);
             }
         }
@@ -82,14 +109,37 @@ impl MapView {
         rays: &[(Vector3<f64>, Vector3<f64>)],
         max_range: f64,
     ) -> Vec<Option<RayHit>> {
+        self.raycast_batch_with(rays, max_range, Unknown::Free)
+    }
+
+    /// [`MapView::raycast_with`] for many rays `(origin, dir)`.
+    pub fn raycast_batch_with(
+        &self,
+        rays: &[(Vector3<f64>, Vector3<f64>)],
+        max_range: f64,
+        unknown: Unknown,
+    ) -> Vec<Option<RayHit>> {
         rays.iter()
-            .map(|(o, d)| self.raycast(o, d, max_range))
+            .map(|(o, d)| self.raycast_with(o, d, max_range, unknown))
             .collect()
     }
 
     /// The first point of the polyline `waypoints` that comes within `radius` of an obstacle
-    /// (a swept sphere). Empty or non-finite input is [`PathCheck::Clear`].
+    /// (a swept sphere). Empty or non-finite input is [`PathCheck::Clear`]. Unknown space is free
+    /// ([`MapView::check_path_with`] for the conservative policy).
     pub fn check_path(&self, waypoints: &[Vector3<f64>], radius: f64) -> PathCheck {
+        self.check_path_with(waypoints, radius, Unknown::Free)
+    }
+
+    /// [`MapView::check_path`] with a policy for unknown space. Under [`Unknown::Occupied`] the
+    /// sphere also collides with unknown cells and with the outside of the map (it must stay
+    /// `radius` inside the coarsest window).
+    pub fn check_path_with(
+        &self,
+        waypoints: &[Vector3<f64>],
+        radius: f64,
+        unknown: Unknown,
+    ) -> PathCheck {
         let finite = waypoints.iter().all(|w| w.iter().all(|v| v.is_finite()));
         if !(finite && radius.is_finite() && radius >= 0.0) || waypoints.is_empty() {
             return PathCheck::Clear;
@@ -102,7 +152,7 @@ impl MapView {
         };
         let mut travelled = 0.0;
         for (segment, w) in pairs.windows(2).enumerate() {
-            if let Some(t) = self.first_contact_on_segment(&w[0], &w[1], radius) {
+            if let Some(t) = self.first_contact_on_segment(&w[0], &w[1], radius, unknown) {
                 let point = w[0] + (w[1] - w[0]) * t;
                 let distance = travelled + (point - w[0]).norm();
                 return PathCheck::Collision {
@@ -118,7 +168,20 @@ impl MapView {
 
     /// [`MapView::check_path`] for many paths with one radius.
     pub fn check_path_batch(&self, paths: &[Vec<Vector3<f64>>], radius: f64) -> Vec<PathCheck> {
-        paths.iter().map(|p| self.check_path(p, radius)).collect()
+        self.check_path_batch_with(paths, radius, Unknown::Free)
+    }
+
+    /// [`MapView::check_path_with`] for many paths with one radius.
+    pub fn check_path_batch_with(
+        &self,
+        paths: &[Vec<Vector3<f64>>],
+        radius: f64,
+        unknown: Unknown,
+    ) -> Vec<PathCheck> {
+        paths
+            .iter()
+            .map(|p| self.check_path_with(p, radius, unknown))
+            .collect()
     }
 
     /// Smallest `t ∈ [0, 1]` with `a + t(b − a)` within `radius` of an obstacle.
@@ -127,18 +190,23 @@ impl MapView {
         a: &Vector3<f64>,
         b: &Vector3<f64>,
         radius: f64,
+        unknown: Unknown,
     ) -> Option<f64> {
         let r = Vector3::repeat(radius);
         let (min, max) = (a.inf(b) - r, a.sup(b) + r);
-        let mut best: Option<f64> = None;
+        let mut best: Option<f64> = match unknown {
+            Unknown::Free => None,
+            Unknown::Occupied => self.leaves_map(a, b, radius),
+        };
         for l in &self.levels {
             let Some(range) = l.key_range(&min, &max) else {
                 continue;
             };
             let half_diag = 0.5 * 3f64.sqrt() * l.cell_size;
-            for_each_occupied(
+            for_each_blocking(
                 l,
                 range,
+                unknown,
                 |_, _| false,
                 |key| {
                     let cube = l.cube(key);
@@ -154,6 +222,31 @@ impl MapView {
             );
         }
         best
+    }
+
+    /// Smallest `t ∈ [0, 1]` where the sphere of `radius` at `a + t(b − a)` reaches outside the
+    /// coarsest window (the whole map), if it does.
+    fn leaves_map(&self, a: &Vector3<f64>, b: &Vector3<f64>, radius: f64) -> Option<f64> {
+        let (lo, hi) = self.levels.last()?.bounds();
+        let r = Vector3::repeat(radius);
+        let (lo, hi) = (lo + r, hi - r);
+        let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+        if !inside(a) {
+            return Some(0.0);
+        }
+        if inside(b) {
+            return None; // a box is convex: the whole segment is inside
+        }
+        // Exit parameter of the segment from the box.
+        let d = b - a;
+        let t = (0..3)
+            .filter(|&k| d[k] != 0.0)
+            .map(|k| {
+                let bound = if d[k] > 0.0 { hi[k] } else { lo[k] };
+                (bound - a[k]) / d[k]
+            })
+            .fold(1.0f64, f64::min);
+        Some(t.clamp(0.0, 1.0))
     }
 }
 
@@ -180,23 +273,28 @@ fn slab(
     (t0 < t1).then_some((t0, t1))
 }
 
-/// The first obstacle of `l` on the piece `t0..t1` of the ray.
+/// The first blocking cell of `l` on the piece `t0..t1` of the ray.
 fn hit_in_piece(
     l: &LevelView,
     level: usize,
     o: &Vector3<f64>,
     d: &Vector3<f64>,
-    t0: f64,
-    t1: f64,
+    (t0, t1): (f64, f64),
+    unknown: Unknown,
 ) -> Option<RayHit> {
     let a = (o + d * t0) * l.inv_cell;
     let b = (o + d * t1) * l.inv_cell;
-    let (_, u) = first_cell(l.min_key, l.n, &a, &b, |k| l.is_occupied(k))?;
+    let (key, u) = first_cell(l.min_key, l.n, &a, &b, |k| l.is_blocking(k, unknown))?;
     let distance = t0 + u * (t1 - t0);
     Some(RayHit {
         distance,
         point: o + d * distance,
         level,
+        state: if l.is_blocking(key, Unknown::Free) {
+            OccupancyState::Occupied
+        } else {
+            OccupancyState::Unknown
+        },
     })
 }
 

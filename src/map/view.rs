@@ -45,6 +45,18 @@ pub(super) struct LevelView {
     pub log_odds: Vec<f32>,
     /// Per column (x slot, y slot): bit z slot set when the cell is effectively occupied.
     pub occupied: Vec<u64>,
+    /// The same for effectively unknown cells (never observed, or between the thresholds).
+    pub unknown: Vec<u64>,
+}
+
+/// How a ray or path query counts space that is unknown (or outside the map).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Unknown {
+    /// Unknown space is free (optimistic, the default).
+    #[default]
+    Free,
+    /// Unknown space, and space outside the map, is an obstacle (conservative).
+    Occupied,
 }
 
 /// An immutable, `Send + Sync` snapshot of the map's occupancy; every query is in the world
@@ -59,7 +71,7 @@ pub struct MapView {
 }
 
 impl LevelView {
-    fn new(l: &Level, finer: Option<&Level>, occupied_above: f32) -> Self {
+    fn new(l: &Level, finer: Option<&Level>, occupied_above: f32, free_below: f32) -> Self {
         let inner = finer.map(|f| f.min_key.map(|k| k >> 1));
         let n = l.n;
         let mut v = Self {
@@ -70,13 +82,17 @@ impl LevelView {
             min_key: l.min_key,
             log_odds: l.log_odds.clone(),
             occupied: vec![0; n * n],
+            unknown: vec![0; n * n],
         };
         for (col, chunk) in v.log_odds.chunks_exact(n).enumerate() {
-            let mut word = 0u64;
+            let (mut occupied, mut unknown) = (0u64, 0u64);
             for (z, &lo) in chunk.iter().enumerate() {
-                word |= u64::from(lo > occupied_above) << z;
+                occupied |= u64::from(lo > occupied_above) << z;
+                // NaN (never observed) compares false on both sides.
+                unknown |= u64::from(!(lo > occupied_above || lo < free_below)) << z;
             }
-            v.occupied[col] = word;
+            v.occupied[col] = occupied;
+            v.unknown[col] = unknown;
         }
         // The finer level's window in this level's keys: `[lo, lo + N/2)` per axis.
         if let Some(inner) = inner {
@@ -85,7 +101,7 @@ impl LevelView {
         v
     }
 
-    /// Clears the bits of cells covered by the finer level.
+    /// Clears the bits of cells covered by the finer level (it answers for them).
     fn mask_inner(&mut self, lo: CellKey) {
         let half = (self.n / 2) as i32;
         let zmask = self.z_mask(lo[2], lo[2] + half - 1);
@@ -93,6 +109,7 @@ impl LevelView {
             for y in lo[1]..lo[1] + half {
                 let col = self.column(x, y);
                 self.occupied[col] &= !zmask;
+                self.unknown[col] &= !zmask;
             }
         }
     }
@@ -170,11 +187,21 @@ impl LevelView {
         (lo, lo + Vector3::repeat(self.cell_size))
     }
 
-    /// Whether the cell `key` (inside the window) is effectively occupied.
+    /// The column word of cells that block under `unknown`: occupied, and unknown ones too.
     #[inline]
-    pub fn is_occupied(&self, key: CellKey) -> bool {
+    pub fn blocking_word(&self, col: usize, unknown: Unknown) -> u64 {
+        match unknown {
+            Unknown::Free => self.occupied[col],
+            Unknown::Occupied => self.occupied[col] | self.unknown[col],
+        }
+    }
+
+    /// Whether the cell `key` (inside the window) blocks under `unknown`. Cells that a finer
+    /// level answers for never block here.
+    #[inline]
+    pub fn is_blocking(&self, key: CellKey, unknown: Unknown) -> bool {
         let m = self.n as i32 - 1;
-        (self.occupied[self.column(key[0], key[1])] >> (key[2] & m)) & 1 == 1
+        (self.blocking_word(self.column(key[0], key[1]), unknown) >> (key[2] & m)) & 1 == 1
     }
 
     /// World bounds of the window.
@@ -195,7 +222,7 @@ impl MultiResMap {
         let levels = (0..self.levels.len())
             .map(|i| {
                 let finer = i.checked_sub(1).map(|f| &self.levels[f]);
-                LevelView::new(&self.levels[i], finer, occ.occupied_above)
+                LevelView::new(&self.levels[i], finer, occ.occupied_above, occ.free_below)
             })
             .collect();
         MapView {

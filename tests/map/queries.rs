@@ -1,6 +1,6 @@
 //! Queries on a view equal brute force over all cells of random maps.
 
-use egomap::map::{MapView, MultiResMap, OccupancyState, PathCheck};
+use egomap::map::{MapView, MultiResMap, OccupancyState, PathCheck, Unknown};
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -312,4 +312,106 @@ fn a_view_is_send_sync_and_does_not_change_when_the_map_does() {
             .iter()
             .all(|o| o.log_odds.is_none())
     );
+}
+
+/// The first sampled `t` along the ray whose point blocks under `unknown=occupied`: occupied,
+/// unknown, or outside the map (as `occupancy` answers it, the finest level holding the point).
+fn sampled_first_blocking(
+    view: &MapView,
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    t_max: f64,
+    step: f64,
+) -> Option<f64> {
+    let n = (t_max / step).ceil() as usize;
+    (0..=n).map(|i| (i as f64 * step).min(t_max)).find(|&t| {
+        let state = view.occupancy(&(o + d * t)).state;
+        state != OccupancyState::Free
+    })
+}
+
+#[test]
+fn raycast_with_unknown_occupied_equals_dense_sampling() {
+    let (map, mut r) = random_map(26);
+    let view = map.view();
+    let step = 1e-3;
+    let (mut unknown_hits, mut outside_hits, mut occupied_hits) = (0, 0, 0);
+    for p in query_points(&mut r, 400) {
+        let d = Vector3::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        )
+        .normalize();
+        let brute = sampled_first_blocking(&view, &p, &d, 40.0, step);
+        let got = view.raycast_with(&p, &d, 40.0, Unknown::Occupied);
+        match (got, brute) {
+            (None, None) => {}
+            (Some(g), Some(b)) => {
+                assert!(
+                    g.distance <= b + 1e-9 && g.distance >= b - step - 1e-9,
+                    "{p:?} {d:?}: {} vs sampled {b}",
+                    g.distance
+                );
+                match g.state {
+                    OccupancyState::Unknown => unknown_hits += 1,
+                    OccupancyState::Outside => outside_hits += 1,
+                    OccupancyState::Occupied => occupied_hits += 1,
+                    OccupancyState::Free => panic!("a free cell stopped the ray"),
+                }
+                // Never further than the optimistic answer.
+                if let Some(free) = view.raycast(&p, &d, 40.0) {
+                    assert!(g.distance <= free.distance + 1e-9);
+                }
+            }
+            other => panic!("{p:?} {d:?}: {other:?}"),
+        }
+    }
+    assert!(
+        unknown_hits > 20 && outside_hits > 5 && occupied_hits > 20,
+        "unknown {unknown_hits} outside {outside_hits} occupied {occupied_hits}"
+    );
+}
+
+#[test]
+fn check_path_with_unknown_occupied_stops_at_unknown_space_and_the_map_edge() {
+    let (map, mut r) = random_map(27);
+    let view = map.view();
+    let mut blocked_earlier = 0;
+    for i in 0..60 {
+        let a = query_points(&mut r, 1)[0] * 0.15;
+        let b = a + random_points(&mut r, Vector3::zeros(), 1.0, 1)[0].cast::<f64>() * 8.0;
+        let w = [a, b];
+        let radius = [0.0, 0.1, 0.3][i % 3];
+        let optimistic = view.check_path(&w, radius);
+        let conservative = view.check_path_with(&w, radius, Unknown::Occupied);
+        let along = |c: &PathCheck| match c {
+            PathCheck::Clear => f64::INFINITY,
+            PathCheck::Collision { distance, .. } => *distance,
+        };
+        assert!(along(&conservative) <= along(&optimistic) + 1e-9, "{w:?}");
+        // Radius 0: the first sampled point of the segment that is not free bounds the contact.
+        if radius == 0.0 {
+            let len = (b - a).norm();
+            let d = (b - a) / len;
+            if let Some(t) = sampled_first_blocking(&view, &a, &d, len, 1e-3) {
+                assert!(
+                    along(&conservative) <= t + 1e-9,
+                    "{w:?}: {conservative:?} vs {t}"
+                );
+            }
+        }
+        if along(&conservative) < along(&optimistic) {
+            blocked_earlier += 1;
+        }
+    }
+    assert!(blocked_earlier >= 3, "{blocked_earlier}");
+    // A path that leaves the map collides where its sphere reaches the edge.
+    let (lo, hi) = map.level_bounds(map.num_levels() - 1);
+    let centre = (lo + hi) * 0.5;
+    let out = Vector3::new(hi.x + 5.0, centre.y, centre.z);
+    match view.check_path_with(&[centre, out], 0.5, Unknown::Occupied) {
+        PathCheck::Collision { point, .. } => assert!(point.x <= hi.x - 0.5 + 1e-6, "{point:?}"),
+        PathCheck::Clear => panic!("a path out of the map is clear under unknown=occupied"),
+    }
 }

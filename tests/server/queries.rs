@@ -1,7 +1,7 @@
 //! Every queryable answers exactly what the in-process map answers; snapshots round-trip;
 //! reset and clear work; the liveliness token follows the server's life.
 
-use egomap::map::PathCheck;
+use egomap::map::{PathCheck, Unknown};
 use egomap::server::handlers::{self, Request};
 use egomap::server::{Endpoint, Mapper, QueryLimits, StateId};
 use egomap::wire::{self, proto};
@@ -164,6 +164,36 @@ async fn every_queryable_answers_like_the_in_process_map() {
             );
         }
         PathCheck::Clear => panic!("the path through the wall must collide"),
+    }
+
+    // The conservative policy: unknown space (here: upwards, out of the scanned room, and the
+    // map's edge) stops rays and paths, and the replies say which policy they applied.
+    for dir in [[0.0, 0.0, 1.0], [0.3, -0.8, 0.5], [1.0, 0.0, 0.0]] {
+        let ray = within("ray", client.ray([0.0, 0.0, 0.0], dir, 60.0, true))
+            .await
+            .unwrap();
+        assert_eq!(ray.unknown, proto::UnknownPolicy::Occupied as i32);
+        let expected = view
+            .raycast_with(&v([0.0; 3]), &v(dir), 60.0, Unknown::Occupied)
+            .expect("unknown space or the map's edge within 60 m");
+        let got = ray.result.unwrap();
+        assert!(got.hit);
+        assert_eq!(got.distance_m, expected.distance);
+    }
+    let path = proto::PathRequest {
+        waypoints_xyz: vec![0.0, 0.0, 0.0, 0.0, 0.0, 30.0],
+        radius_m: 0.3,
+        unknown: proto::UnknownPolicy::Occupied as i32,
+    };
+    let reply = within("path", client.path(&path)).await.unwrap();
+    assert_eq!(reply.unknown, proto::UnknownPolicy::Occupied as i32);
+    let waypoints = [v([0.0; 3]), v([0.0, 0.0, 30.0])];
+    match view.check_path_with(&waypoints, 0.3, Unknown::Occupied) {
+        PathCheck::Collision { distance, .. } => {
+            assert!(!reply.free);
+            assert_eq!(reply.distance_along_m, distance);
+        }
+        PathCheck::Clear => panic!("a path out of the map must collide under unknown=occupied"),
     }
 
     // Snapshot: the server's bytes decode to what the in-process map gives.

@@ -21,13 +21,10 @@ fn state(s: &Published) -> Option<proto::MapState> {
     Some(s.id.into())
 }
 
-fn only_free(unknown: Unknown) -> Result<(), RequestError> {
+fn policy(unknown: Unknown) -> i32 {
     match unknown {
-        Unknown::Free => Ok(()),
-        Unknown::Occupied => Err(RequestError::invalid(
-            "unknown=occupied is not supported yet: rays and paths treat unknown space as free; \
-             check query/occupancy along the path for unknown cells",
-        )),
+        Unknown::Free => proto::UnknownPolicy::Free as i32,
+        Unknown::Occupied => proto::UnknownPolicy::Occupied as i32,
     }
 }
 
@@ -175,7 +172,11 @@ fn ray_result(hit: Option<RayHit>) -> proto::RayResult {
             distance_m: h.distance,
             point: vec3(&h.point),
             level: h.level as u32,
-            state: proto::CellState::Occupied as i32,
+            state: match h.state {
+                OccupancyState::Occupied => proto::CellState::Occupied,
+                OccupancyState::Free => proto::CellState::Free,
+                OccupancyState::Unknown | OccupancyState::Outside => proto::CellState::Unknown,
+            } as i32,
         },
         None => proto::RayResult::default(),
     }
@@ -183,10 +184,9 @@ fn ray_result(hit: Option<RayHit>) -> proto::RayResult {
 
 /// `query/ray`.
 pub fn answer_ray(s: &Published, q: &Parsed<RayQuery>) -> Result<Encoded, RequestError> {
-    only_free(q.query.unknown)?;
-    let hits = s.view.raycast_batch(&q.query.rays, q.query.max_range_m);
+    let hits = (s.view).raycast_batch_with(&q.query.rays, q.query.max_range_m, q.query.unknown);
     let mut results = hits.into_iter().map(ray_result);
-    let unknown = proto::UnknownPolicy::Free as i32;
+    let unknown = policy(q.query.unknown);
     Ok(if q.batch {
         Encoded::of(&proto::RayBatchReply {
             state: state(s),
@@ -205,10 +205,9 @@ pub fn answer_ray(s: &Published, q: &Parsed<RayQuery>) -> Result<Encoded, Reques
 /// `query/path`: the first point of the path within the radius of an obstacle, and that
 /// obstacle (the nearest one to the point).
 pub fn answer_path(s: &Published, q: &PathQuery) -> Result<Encoded, RequestError> {
-    only_free(q.unknown)?;
     let mut reply = proto::PathReply {
         state: state(s),
-        unknown: proto::UnknownPolicy::Free as i32,
+        unknown: policy(q.unknown),
         free: true,
         ..Default::default()
     };
@@ -216,7 +215,7 @@ pub fn answer_path(s: &Published, q: &PathQuery) -> Result<Encoded, RequestError
         segment,
         point,
         distance,
-    } = s.view.check_path(&q.waypoints, q.radius_m)
+    } = s.view.check_path_with(&q.waypoints, q.radius_m, q.unknown)
     {
         reply.free = false;
         reply.segment = segment as u32;

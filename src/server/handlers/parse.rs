@@ -9,14 +9,8 @@ use crate::server::config::QueryLimits;
 use crate::server::params::{Params, RequestError};
 use crate::wire::proto;
 
-/// How unknown cells count in a ray or path query.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Unknown {
-    /// Unknown space is free (optimistic, the default).
-    Free,
-    /// Unknown space is an obstacle (conservative).
-    Occupied,
-}
+/// How unknown cells count in a ray or path query (the map's policy type).
+pub use crate::map::Unknown;
 
 /// An axis-aligned box in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
