@@ -213,6 +213,7 @@ pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
 pub type ServeRecording = Option<(
     tokio::task::JoinHandle<Result<egomap::record::LiveReport, egomap::record::RunError>>,
     tokio::sync::oneshot::Sender<()>,
+    std::sync::Arc<std::sync::atomic::AtomicU64>,
 )>;
 
 /// Starts recording the server's key space on `session` when `[recording]` names a file.
@@ -224,6 +225,7 @@ pub fn start_recording(
         return Ok(None);
     };
     let recorder = Recorder::create(std::path::Path::new(path), &config.recording.recorder())?;
+    let dropped = recorder.dropped_counter();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let (session, prefix) = (session.clone(), config.server.key_prefix());
     let period = config.recording.snapshot_period_secs;
@@ -234,12 +236,12 @@ pub fn start_recording(
         };
         record_server(&session, &prefix, recorder, period, shutdown).await
     });
-    Ok(Some((task, stop)))
+    Ok(Some((task, stop, dropped)))
 }
 
 /// Stops the server's recording and reports it.
 pub async fn stop_recording(recording: ServeRecording) -> Result<()> {
-    let Some((task, stop)) = recording else {
+    let Some((task, stop, _)) = recording else {
         return Ok(());
     };
     let _ = stop.send(());

@@ -168,12 +168,18 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             let _ = tokio::signal::ctrl_c().await;
         };
         let server = config.server.clone();
+        #[allow(unused_mut)]
+        let mut hooks = egomap::server::ServerHooks::default();
+        #[cfg(feature = "mcap")]
+        {
+            hooks.recorder_dropped = recording.as_ref().map(|r| r.2.clone());
+        }
         let report = if args.no_registration {
             let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
-            egomap::server::run(session.clone(), server, mapper, shutdown).await?
+            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
         } else {
             let mapper = egomap::server::PipelineMapper::new(&config)?;
-            egomap::server::run(session.clone(), server, mapper, shutdown).await?
+            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
         };
         if let Some(b) = bridge {
             eprintln!("egomap serve: ROS 2 clouds forwarded {}, rejected {}", b.forwarded.load(std::sync::atomic::Ordering::Relaxed), b.malformed.load(std::sync::atomic::Ordering::Relaxed));

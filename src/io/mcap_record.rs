@@ -231,6 +231,11 @@ impl Recorder {
         })
     }
 
+    /// The live drop counter (for a status report elsewhere).
+    pub fn dropped_counter(&self) -> Arc<AtomicU64> {
+        self.dropped.clone()
+    }
+
     /// Messages dropped so far because the queue was full (or the writer had failed).
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)

@@ -46,4 +46,4 @@ pub use stats::{Counters, TimingSummary, TimingWindow, percentile};
 #[cfg(feature = "zenoh")]
 pub use reply::encoding_of;
 #[cfg(feature = "zenoh")]
-pub use run::{ServerError, ServerReport, run};
+pub use run::{ServerError, ServerHooks, ServerReport, run, run_with};

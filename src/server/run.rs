@@ -39,6 +39,14 @@ pub(crate) struct Shared {
     odom: Mutex<VecDeque<OdomSample>>,
     map_bytes: AtomicU64,
     started: Instant,
+    recorder_dropped: Option<Arc<AtomicU64>>,
+}
+
+/// What the process around the server shares with it.
+#[derive(Clone, Debug, Default)]
+pub struct ServerHooks {
+    /// The drop counter of a recorder of this server's key space (`status.recorder_dropped`).
+    pub recorder_dropped: Option<Arc<AtomicU64>>,
 }
 
 impl Shared {
@@ -81,7 +89,8 @@ impl Shared {
             rss_bytes: rss_bytes().unwrap_or(0),
             uptime_secs: self.started.elapsed().as_secs_f64(),
             odom_received: Counters::read(&c.odom_received),
-            recorder_dropped: 0,
+            recorder_dropped: (self.recorder_dropped.as_ref())
+                .map_or(0, |d| d.load(Ordering::Relaxed)),
         }
     }
 }
@@ -150,6 +159,17 @@ pub async fn run<M: Mapper>(
     mapper: M,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServerReport, ServerError> {
+    run_with(session, config, mapper, shutdown, ServerHooks::default()).await
+}
+
+/// [`run`] with what the surrounding process shares (a recorder's drop counter).
+pub async fn run_with<M: Mapper>(
+    session: Session,
+    config: ServerConfig,
+    mapper: M,
+    shutdown: impl Future<Output = ()>,
+    hooks: ServerHooks,
+) -> Result<ServerReport, ServerError> {
     config.validate()?;
     let keys = Keys::new(config.key_prefix());
     let map = mapper.map();
@@ -169,6 +189,7 @@ pub async fn run<M: Mapper>(
         odom: Mutex::new(VecDeque::with_capacity(config.odom_capacity)),
         map_bytes: AtomicU64::new(map_bytes),
         started: Instant::now(),
+        recorder_dropped: hooks.recorder_dropped,
         keys,
         config,
     });

@@ -62,11 +62,28 @@ pub struct Running {
 impl Running {
     /// Starts `mapper` under `config` on `session`.
     pub fn start<M: Mapper>(session: zenoh::Session, config: ServerConfig, mapper: M) -> Self {
+        Self::start_with(
+            session,
+            config,
+            mapper,
+            egomap::server::ServerHooks::default(),
+        )
+    }
+
+    /// [`Running::start`] with hooks.
+    pub fn start_with<M: Mapper>(
+        session: zenoh::Session,
+        config: ServerConfig,
+        mapper: M,
+        hooks: egomap::server::ServerHooks,
+    ) -> Self {
         let (stop, stopped) = oneshot::channel::<()>();
         let shutdown = async move {
             let _ = stopped.await;
         };
-        let task = tokio::spawn(egomap::server::run(session, config, mapper, shutdown));
+        let task = tokio::spawn(egomap::server::run_with(
+            session, config, mapper, shutdown, hooks,
+        ));
         Self {
             stop: Some(stop),
             task,

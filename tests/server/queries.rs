@@ -278,6 +278,26 @@ async fn clear_and_reset_empty_the_map() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn status_reports_the_recorders_drops() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "recdrops");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let dropped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(7));
+    let hooks = egomap::server::ServerHooks {
+        recorder_dropped: Some(dropped.clone()),
+    };
+    let server = Running::start_with(session, server_config("r"), test_mapper(), hooks);
+    let (session, client) = client(&endpoint, "egomap/r").await;
+    let status = within("status", client.status()).await.unwrap();
+    assert_eq!(status.recorder_dropped, 7);
+    dropped.fetch_add(5, std::sync::atomic::Ordering::Relaxed);
+    let status = within("status", client.status()).await.unwrap();
+    assert_eq!(status.recorder_dropped, 12);
+    drop(session);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn liveliness_token_appears_and_disappears() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "alive");
