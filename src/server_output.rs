@@ -109,9 +109,14 @@ pub fn boxed(reply: &proto::BoxReply, as_json: bool) -> String {
 /// `query ray`.
 pub fn ray(reply: &proto::RayReply, as_json: bool) -> String {
     let r = reply.result.unwrap_or_default();
+    let stopped_by = if r.state == proto::CellState::Occupied as i32 {
+        "occupied cell"
+    } else {
+        "unknown space"
+    };
     let text = if r.hit {
         format!(
-            "hit at {:.3} m, point {} (level {})",
+            "hit at {:.3} m, point {} (level {}, {stopped_by})",
             r.distance_m,
             fmt3(&r.point),
             r.level
@@ -120,7 +125,7 @@ pub fn ray(reply: &proto::RayReply, as_json: bool) -> String {
         "no obstacle within the range".to_owned()
     };
     let value = json!({"state": state(&reply.state), "hit": r.hit, "distance_m": r.distance_m,
-        "point": v3(&r.point), "level": r.level});
+        "point": v3(&r.point), "level": r.level, "stopped_by": r.hit.then_some(stopped_by)});
     render(
         value,
         format!("{text}\n{}", state_line(&reply.state)),
@@ -133,12 +138,15 @@ pub fn path(reply: &proto::PathReply, as_json: bool) -> String {
     let text = if reply.free {
         "path is free".to_owned()
     } else {
+        let obstacle = match &reply.obstacle {
+            Some(_) => format!("obstacle {}", fmt3(&reply.obstacle)),
+            None => "unknown space or the map's edge".to_owned(),
+        };
         format!(
-            "collision on segment {} after {:.3} m at {} (obstacle {})",
+            "collision on segment {} after {:.3} m at {} ({obstacle})",
             reply.segment,
             reply.distance_along_m,
             fmt3(&reply.path_point),
-            fmt3(&reply.obstacle)
         )
     };
     let value = json!({"state": state(&reply.state), "free": reply.free, "segment": reply.segment,
