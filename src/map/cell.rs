@@ -75,6 +75,10 @@ pub struct Cell {
     pub evictions: u32,
     /// Whether `surfel` is stale.
     pub dirty: bool,
+    /// Whether `stats` lag the ring: set while a scan replaces much of a full ring (summing
+    /// the ring once at the refresh is cheaper than two outer products per eviction); the
+    /// refresh recomputes them.
+    pub stats_stale: bool,
     /// The surfel of `stats` if valid (only meaningful when not dirty).
     pub surfel: Option<CachedSurfel>,
 }
@@ -90,6 +94,7 @@ impl Cell {
             stats: SurfelStats::default(),
             evictions: 0,
             dirty: false,
+            stats_stale: false,
             surfel: None,
         }
     }
@@ -103,6 +108,7 @@ impl Cell {
         self.stats = SurfelStats::default();
         self.evictions = 0;
         self.dirty = false;
+        self.stats_stale = false;
         self.surfel = None;
     }
 
@@ -120,7 +126,9 @@ impl Cell {
                 self.ring.reserve_exact(want - self.ring.len());
             }
             self.ring.push(record);
-            self.stats.add(&rel);
+            if !self.stats_stale {
+                self.stats.add(&rel);
+            }
         } else {
             let old = std::mem::replace(&mut self.ring[self.head], record);
             self.head += 1;
@@ -128,7 +136,10 @@ impl Cell {
                 self.head = 0;
             }
             self.evictions += 1;
-            if self.evictions >= recompute_period(capacity) {
+            if self.stats_stale || coming >= capacity / 4 {
+                // Many more evictions follow in this scan: the refresh sums the ring once.
+                self.stats_stale = true;
+            } else if self.evictions >= recompute_period(capacity) {
                 self.stats = self.recomputed_stats();
                 self.evictions = 0;
             } else {
@@ -151,6 +162,11 @@ impl Cell {
 
     /// Recomputes the cached surfel from the statistics and clears the dirty flag.
     pub fn refresh_surfel(&mut self, min_points: u32, min_eigenvalue: f64) {
+        if self.stats_stale {
+            self.stats = self.recomputed_stats();
+            self.stats_stale = false;
+            self.evictions = 0;
+        }
         self.surfel = compute_surfel(&self.stats, &self.centre, min_points, min_eigenvalue);
         self.dirty = false;
     }
