@@ -230,23 +230,14 @@ impl MapView {
         let (lo, hi) = self.levels.last()?.bounds();
         let r = Vector3::repeat(radius);
         let (lo, hi) = (lo + r, hi - r);
-        let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
-        if !inside(a) {
-            return Some(0.0);
+        if (0..3).any(|k| lo[k] > hi[k]) {
+            return Some(0.0); // the sphere is wider than the map
         }
-        if inside(b) {
-            return None; // a box is convex: the whole segment is inside
+        // The part of the segment inside the shrunk box; a box is convex, so once out, out.
+        match slab(a, &(b - a), &lo, &hi, 1.0) {
+            Some((t0, t1)) if t0 <= 0.0 => (t1 < 1.0).then_some(t1),
+            _ => Some(0.0),
         }
-        // Exit parameter of the segment from the box.
-        let d = b - a;
-        let t = (0..3)
-            .filter(|&k| d[k] != 0.0)
-            .map(|k| {
-                let bound = if d[k] > 0.0 { hi[k] } else { lo[k] };
-                (bound - a[k]) / d[k]
-            })
-            .fold(1.0f64, f64::min);
-        Some(t.clamp(0.0, 1.0))
     }
 }
 

@@ -148,11 +148,7 @@ impl LocalMapper {
         let cropped = crop(scan, self.config.min_range_m, self.max_range_m);
         timings.preprocess_secs = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let guess = self.history.predict(scan.stamp_secs);
-        let from_odometry = self
-            .history
-            .predict_from_odometry(scan.stamp_secs)
-            .is_some();
+        let prediction = self.history.predict(scan.stamp_secs);
         let duration = cropped
             .points
             .iter()
@@ -177,8 +173,8 @@ impl LocalMapper {
         Ok(Prepared {
             points,
             motion,
-            guess,
-            from_odometry,
+            guess: prediction.pose,
+            from_odometry: prediction.from_odometry,
             dropped_non_finite: cropped.dropped_non_finite,
             dropped_range: cropped.dropped_range,
         })

@@ -13,4 +13,4 @@ pub use align::{Alignment, align, target_surfels};
 pub use config::PipelineConfig;
 pub use estimate::{PoseEstimate, ProcessError, StageTimings};
 pub use mapper::LocalMapper;
-pub use motion::MotionHistory;
+pub use motion::{MotionHistory, Prediction};

@@ -14,6 +14,25 @@ const ODOM_EXTRAPOLATE_SECS: f64 = 0.1;
 /// Odometry older than this before the last accepted scan is forgotten (s).
 const ODOM_KEEP_SECS: f64 = 2.0;
 
+/// A predicted `world_from_sensor` and where it came from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction {
+    /// The pose.
+    pub pose: Pose,
+    /// `true` when the odometry prior gave it (else constant velocity, the last pose or the
+    /// identity).
+    pub from_odometry: bool,
+}
+
+impl Prediction {
+    fn other(pose: Pose) -> Self {
+        Self {
+            pose,
+            from_odometry: false,
+        }
+    }
+}
+
 /// The last accepted estimates and the recent odometry.
 #[derive(Clone, Debug, Default)]
 pub struct MotionHistory {
@@ -53,22 +72,29 @@ impl MotionHistory {
 
     /// The predicted `world_from_sensor` at `stamp_secs`: odometry increment, else constant
     /// velocity, else the last pose, else the identity (the first scan defines the world).
-    pub fn predict(&self, stamp_secs: f64) -> Pose {
+    pub fn predict(&self, stamp_secs: f64) -> Prediction {
         let Some(&(last_stamp, last_pose)) = self.last() else {
-            return Pose::identity();
+            return Prediction::other(Pose::identity());
         };
-        if let Some(pose) = self.predict_from_odometry(stamp_secs) {
-            return pose;
+        if let Some(pose) = self.odometry_increment(last_stamp, last_pose, stamp_secs) {
+            return Prediction {
+                pose,
+                from_odometry: true,
+            };
         }
-        match self.velocity() {
+        Prediction::other(match self.velocity() {
             Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
             None => last_pose,
-        }
+        })
     }
 
-    /// The prediction of [`MotionHistory::predict`] when it comes from the odometry prior.
-    pub fn predict_from_odometry(&self, stamp_secs: f64) -> Option<Pose> {
-        let &(last_stamp, last_pose) = self.last()?;
+    /// `last_pose` moved by the odometry from `last_stamp` to `stamp_secs`, when it covers both.
+    fn odometry_increment(
+        &self,
+        last_stamp: f64,
+        last_pose: Pose,
+        stamp_secs: f64,
+    ) -> Option<Pose> {
         if !self.odometry_covers(last_stamp, stamp_secs) {
             return None;
         }

@@ -24,8 +24,13 @@ pub struct Information {
 /// `1 / (floor · λ_max)`, which is how the covariance shows an unobservable direction.
 const EIGEN_FLOOR: f64 = 1e-12;
 
-/// Analyses `h` with rotations scaled by `lever_m`.
-pub fn information_of(h: &Matrix6<f64>, lever_m: f64) -> Information {
+/// The lever scaling `S = diag(1, 1, 1, 1/l, 1/l, 1/l)` (`l = lever_m`, 1 when not a positive
+/// number) and the eigen-decomposition of `S h S`, the information over the scaled twist
+/// `y = S⁻¹ δ`.
+pub(super) fn scaled_eigen(
+    h: &Matrix6<f64>,
+    lever_m: f64,
+) -> (Vector6<f64>, SymmetricEigen<f64, nalgebra::U6>) {
     let lever = if lever_m.is_finite() && lever_m > 0.0 {
         lever_m
     } else {
@@ -34,7 +39,16 @@ pub fn information_of(h: &Matrix6<f64>, lever_m: f64) -> Information {
     let scale = Vector6::new(1.0, 1.0, 1.0, 1.0 / lever, 1.0 / lever, 1.0 / lever);
     let s = Matrix6::from_diagonal(&scale);
     let scaled = s * h * s;
-    let eig = SymmetricEigen::new(0.5 * (scaled + scaled.transpose()));
+    (
+        scale,
+        SymmetricEigen::new(0.5 * (scaled + scaled.transpose())),
+    )
+}
+
+/// Analyses `h` with rotations scaled by `lever_m`.
+pub fn information_of(h: &Matrix6<f64>, lever_m: f64) -> Information {
+    let (scale, eig) = scaled_eigen(h, lever_m);
+    let s = Matrix6::from_diagonal(&scale);
     let (mut min_k, mut max_v) = (0, 0.0f64);
     for k in 0..6 {
         max_v = max_v.max(eig.eigenvalues[k]);

@@ -3,9 +3,10 @@
 //! Each iteration re-associates and linearises at the current pose (EM-style for the mixture),
 //! then tries damped steps against the *frozen* associations until the error decreases.
 
-use nalgebra::{Matrix6, SymmetricEigen, Vector6};
+use nalgebra::Matrix6;
 
 use super::LinearSystem;
+use super::degeneracy::scaled_eigen;
 use crate::math::{Pose, se3};
 
 /// A least-squares problem over a pose.
@@ -106,14 +107,7 @@ fn outcome(pose: Pose, iterations: usize, converged: bool, last: LinearSystem) -
 /// The projector onto the constrained directions of `h` (over the unscaled twist), or `None`
 /// when every direction is constrained.
 fn constrained_projector(h: &Matrix6<f64>, remap: &Remap) -> Option<Matrix6<f64>> {
-    let lever = if remap.lever_m.is_finite() && remap.lever_m > 0.0 {
-        remap.lever_m
-    } else {
-        1.0
-    };
-    let s = Vector6::new(1.0, 1.0, 1.0, 1.0 / lever, 1.0 / lever, 1.0 / lever);
-    let scaled = Matrix6::from_diagonal(&s) * h * Matrix6::from_diagonal(&s);
-    let eig = SymmetricEigen::new(0.5 * (scaled + scaled.transpose()));
+    let (s, eig) = scaled_eigen(h, remap.lever_m);
     let max = eig.eigenvalues.max();
     if !(max.is_finite() && max > 0.0) {
         return None;
@@ -158,6 +152,7 @@ fn damped_step<O: Objective>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector6;
 
     /// A quadratic bowl around a known pose: error = |log(T·target⁻¹)|².
     struct Bowl {

@@ -131,21 +131,25 @@ fn balm_sequence() {
     );
 }
 
-/// Robustness sweep on the real pair: 100 seeded initial offsets up to 1 m and 15° (uniform in
-/// magnitude, random direction); success is ≤ 5 cm and ≤ 0.5° from `relative.txt`.
-#[test]
-fn fast_gicp_pair_robustness_sweep() {
+/// The robustness sweep: registers `source` against `target`'s surfels from 100 seeded initial
+/// offsets up to 1 m and 15° around `reference` (uniform in magnitude, random direction),
+/// prints the success rate (≤ 5 cm and ≤ 0.5°) per quarter of the offset range and returns how
+/// many of the 100 succeeded.
+fn robustness_sweep(
+    name: &str,
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    reference: &Pose,
+    seed: u64,
+) -> usize {
     use rand::{Rng, SeedableRng};
-    let Some((source, target, reference)) = fast_gicp_pair() else {
-        return;
-    };
     let config = pair_config(Method::SurfelGmm);
-    let grid = egomap::pipeline::target_surfels(&target, &config);
+    let grid = egomap::pipeline::target_surfels(target, &config);
     let registration = egomap::registration::Registration::new(
         config.registration.clone(),
         egomap::registration::ScanGeometry::of_map(&config.map).unbounded(),
     );
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut bins = [(0usize, 0usize); 4];
     for _ in 0..100 {
         let s: f64 = rng.random();
@@ -160,7 +164,7 @@ fn fast_gicp_pair_robustness_sweep() {
         let (t, r) = (dir(&mut rng) * s, dir(&mut rng) * s * 15f64.to_radians());
         let offset = se3::exp(&egomap::math::Twist::new(t.x, t.y, t.z, r.x, r.y, r.z));
         let init = offset * reference;
-        let result = registration.register(&grid, &source, &init);
+        let result = registration.register(&grid, source, &init);
         let (dt, dr) = se3::magnitude(&(reference.inverse() * result.world_from_sensor));
         let bin = ((s * 4.0) as usize).min(3);
         bins[bin].1 += 1;
@@ -171,14 +175,24 @@ fn fast_gicp_pair_robustness_sweep() {
     let total: usize = bins.iter().map(|b| b.0).sum();
     for (k, (ok, n)) in bins.iter().enumerate() {
         println!(
-            "offset {:.2}–{:.2} m / {:.1}–{:.1}°: {ok}/{n}",
+            "{name} offset {:.2}–{:.2} m / {:.1}–{:.1}°: {ok}/{n}",
             k as f64 * 0.25,
             (k + 1) as f64 * 0.25,
             k as f64 * 3.75,
             (k + 1) as f64 * 3.75
         );
     }
-    println!("success {total}/100");
+    println!("{name} success {total}/100");
+    total
+}
+
+/// Robustness sweep on the real pair: success against `relative.txt` in ≥ 95 of 100 trials.
+#[test]
+fn fast_gicp_pair_robustness_sweep() {
+    let Some((source, target, reference)) = fast_gicp_pair() else {
+        return;
+    };
+    let total = robustness_sweep("pair", &source, &target, &reference, 2026);
     assert!(total >= 95, "success {total}/100");
 }
 
@@ -186,7 +200,6 @@ fn fast_gicp_pair_robustness_sweep() {
 #[test]
 fn simulated_pair_robustness_sweep() {
     use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
-    use rand::{Rng, SeedableRng};
     let scan_from = |pose: Pose| {
         let sim = Simulation::new(
             World::outdoor(),
@@ -214,44 +227,6 @@ fn simulated_pair_robustness_sweep() {
     ));
     let (target, source) = (scan_from(a), scan_from(b));
     let reference = a.inverse() * b;
-    let config = pair_config(Method::SurfelGmm);
-    let grid = egomap::pipeline::target_surfels(&target, &config);
-    let registration = egomap::registration::Registration::new(
-        config.registration.clone(),
-        egomap::registration::ScanGeometry::of_map(&config.map).unbounded(),
-    );
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let mut bins = [(0usize, 0usize); 4];
-    for _ in 0..100 {
-        let s: f64 = rng.random();
-        let dir = |rng: &mut rand_chacha::ChaCha8Rng| {
-            Vector3::new(
-                rng.random::<f64>() - 0.5,
-                rng.random::<f64>() - 0.5,
-                rng.random::<f64>() - 0.5,
-            )
-            .normalize()
-        };
-        let (t, r) = (dir(&mut rng) * s, dir(&mut rng) * s * 15f64.to_radians());
-        let init = se3::exp(&egomap::math::Twist::new(t.x, t.y, t.z, r.x, r.y, r.z)) * reference;
-        let result = registration.register(&grid, &source, &init);
-        let (dt, dr) = se3::magnitude(&(reference.inverse() * result.world_from_sensor));
-        let bin = ((s * 4.0) as usize).min(3);
-        bins[bin].1 += 1;
-        if dt <= 0.05 && dr.to_degrees() <= 0.5 {
-            bins[bin].0 += 1;
-        }
-    }
-    let total: usize = bins.iter().map(|b| b.0).sum();
-    for (k, (ok, n)) in bins.iter().enumerate() {
-        println!(
-            "sim offset {:.2}–{:.2} m / {:.1}–{:.1}°: {ok}/{n}",
-            k as f64 * 0.25,
-            (k + 1) as f64 * 0.25,
-            k as f64 * 3.75,
-            (k + 1) as f64 * 3.75
-        );
-    }
-    println!("sim success {total}/100");
+    let total = robustness_sweep("sim", &source, &target, &reference, 7);
     assert!(total >= 95, "success {total}/100");
 }
