@@ -51,8 +51,8 @@ fn metrics(c: &mut Criterion) {
         .iter()
         .map(|p| Matched {
             stamp_secs: None,
-            est: p.pose,
-            gt: p.pose,
+            est: p.world_from_sensor,
+            gt: p.world_from_sensor,
         })
         .collect();
     c.bench_function("Accuracy::of KITTI 00 (4541 poses)", |b| {

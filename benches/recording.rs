@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group};
-use egomap::io::mcap_record::{Recorder, RecorderConfig};
+use egomap::io::mcap::record::{Recorder, RecorderConfig};
 use egomap::{Scan, ScanPoint};
 use nalgebra::Vector3;
 use prost::Message;

@@ -19,7 +19,8 @@ use egomap::Config;
 use egomap::io::frames::read_frame;
 use egomap::io::poses::{PoseFormat, read_poses};
 use egomap::math::Pose;
-use egomap::pipeline::{LocalMapper, align};
+use egomap::pipeline::LocalMapper;
+use egomap::registration::align;
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use nalgebra::Vector3;
 
@@ -118,7 +119,15 @@ fn fast_gicp_pair(c: &mut Criterion) {
     let mut config = Config::default();
     config.registration.point_voxel_m = None;
     c.bench_function("fast_gicp_pair", |b| {
-        b.iter(|| align(&source, &target, &Pose::identity(), &config))
+        b.iter(|| {
+            align(
+                &source,
+                &target,
+                &Pose::identity(),
+                &config.map,
+                &config.registration,
+            )
+        })
     });
 }
 

@@ -5,8 +5,8 @@
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use egomap::io::mcap_read::ReadOptions;
-use egomap::record::{McapScans, RunOptions, run_offline, write_sim_mcap};
+use egomap::app::{McapScans, RunOptions, run_offline, write_sim_mcap};
+use egomap::io::mcap::read::ReadOptions;
 use egomap::sim::DatasetOptions;
 
 const FLIGHT_SECS: f64 = 60.0;

@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use egomap::soak::{SoakOptions, run};
+use egomap::app::soak::{SoakOptions, run};
 
 fn parse(args: &[String]) -> Result<SoakOptions, String> {
     let mut o = SoakOptions::default();

@@ -1,34 +1,8 @@
-//! The configuration file: one TOML document with a section per component.
-//!
-//! Every component owns its section's type and its validation; this module only assembles them,
-//! reads files and reports errors. Nonsense is rejected with a [`ConfigError`], never repaired.
+//! Configuration errors: every component owns its section's type and validation and reports
+//! nonsense as a [`ConfigError`], never repairing it. The whole file is
+//! [`Config`](crate::app::config::Config).
 
-use std::path::{Path, PathBuf};
-
-use serde::{Deserialize, Serialize};
-
-use crate::map::MapConfig;
-use crate::pipeline::PipelineConfig;
-use crate::registration::RegistrationConfig;
-use crate::server::ServerConfig;
-
-/// The whole configuration of egomap.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Config {
-    /// The multi-resolution map.
-    pub map: MapConfig,
-    /// The Zenoh map server.
-    pub server: ServerConfig,
-    /// Scan registration.
-    pub registration: RegistrationConfig,
-    /// The odometry pipeline around registration.
-    pub pipeline: PipelineConfig,
-    /// The server's own MCAP recording.
-    pub recording: crate::record::RecordingConfig,
-    /// ROS 2 point clouds as input (over rmw_zenoh).
-    pub ros2: crate::ros2_bridge::Ros2Config,
-}
+use std::path::PathBuf;
 
 /// Why a configuration was rejected.
 #[derive(Debug, thiserror::Error)]
@@ -61,33 +35,5 @@ impl ConfigError {
             key: key.into(),
             reason: reason.into(),
         }
-    }
-}
-
-impl Config {
-    /// Parses and validates a TOML document.
-    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text)?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    /// Reads, parses and validates a TOML file.
-    pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::from_toml_str(&text)
-    }
-
-    /// Checks every section.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        self.map.validate()?;
-        self.registration.validate()?;
-        self.pipeline.validate()?;
-        self.recording.validate()?;
-        self.ros2.validate()?;
-        self.server.validate()
     }
 }

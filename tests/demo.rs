@@ -1,9 +1,9 @@
 //! `egomap demo` as a library call: a short live flight over loopback Zenoh, its outputs, and
 //! the offline replay of its recording reproducing the live trajectory.
 
-use egomap::demo::{DemoOptions, run_demo};
-use egomap::io::mcap_read::ReadOptions;
-use egomap::record::{McapScans, RunOptions, run_offline};
+use egomap::app::demo::{DemoOptions, run_demo};
+use egomap::app::{McapScans, RunOptions, run_offline};
+use egomap::io::mcap::read::ReadOptions;
 
 #[test]
 fn short_demo_flight_writes_its_outputs_tracks_well_and_replays_identically() {

@@ -185,7 +185,7 @@ fn stamped(poses: &[Pose], t0: f64, dt: f64) -> Vec<StampedPose> {
         .enumerate()
         .map(|(i, &pose)| StampedPose {
             stamp_secs: Some(t0 + dt * i as f64),
-            pose,
+            world_from_sensor: pose,
         })
         .collect()
 }
@@ -199,12 +199,12 @@ fn association_takes_the_nearest_time_within_tolerance() {
         .step_by(3)
         .map(|i| StampedPose {
             stamp_secs: Some(10.004 + 0.1 * i as f64),
-            pose: truth[i],
+            world_from_sensor: truth[i],
         })
         .collect();
     est.push(StampedPose {
         stamp_secs: Some(99.0),
-        pose: Pose::identity(),
+        world_from_sensor: Pose::identity(),
     });
     let matched = eval::associate(&est, &gt, 0.01);
     assert_eq!(matched.len(), 34);
@@ -264,7 +264,7 @@ fn kitti_ground_truth_against_itself_and_a_perturbed_copy() {
     };
     let cam = poses::read_poses(&dir.join("KITTI_00_gt.txt"), PoseFormat::Kitti).unwrap();
     let velo = poses::kitti_velodyne_poses(&cam, &poses::kitti00_cam0_from_velo());
-    let gt: Vec<Pose> = velo.iter().map(|p| p.pose).collect();
+    let gt: Vec<Pose> = velo.iter().map(|p| p.world_from_sensor).collect();
     let drift = eval::kitti_drift(&gt, &gt).unwrap();
     assert!(drift.trans_percent < 1e-9 && drift.rot_deg_per_100m < 1e-9);
     // A world-frame offset of the whole run changes nothing relative.
@@ -318,7 +318,7 @@ fn the_eval_command_prints_and_writes_the_metrics() {
             let dz = if i >= 100 { 0.01 } else { 0.0 };
             StampedPose {
                 stamp_secs: p.stamp_secs,
-                pose: p.pose * translation(0.0, 0.0, dz),
+                world_from_sensor: p.world_from_sensor * translation(0.0, 0.0, dz),
             }
         })
         .collect();

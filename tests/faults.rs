@@ -356,8 +356,8 @@ impl Drop for TinyDisk {
 #[cfg(feature = "mcap")]
 #[test]
 fn a_recording_disk_that_fills_stops_the_recording_and_mapping_goes_on() {
-    use egomap::io::mcap_read::{ReadOptions, RecordingReader};
-    use egomap::io::mcap_record::{Recorder, RecorderConfig};
+    use egomap::io::mcap::read::{ReadOptions, RecordingReader};
+    use egomap::io::mcap::record::{Recorder, RecorderConfig};
     use egomap::server::Mapper;
 
     let dir = tempfile::tempdir().unwrap();
@@ -417,7 +417,7 @@ fn a_recording_disk_that_fills_stops_the_recording_and_mapping_goes_on() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn soak_smoke_holds_every_guarantee() {
-    let options = egomap::soak::SoakOptions {
+    let options = egomap::app::soak::SoakOptions {
         duration: Duration::from_secs(4),
         interval: Duration::from_secs(1),
         points: 5_000,
@@ -427,11 +427,11 @@ async fn soak_smoke_holds_every_guarantee() {
         monitor_period: Duration::from_millis(250),
         registration: false,
     };
-    let report = tokio::time::timeout(TIMEOUT * 3, egomap::soak::run(&options))
+    let report = tokio::time::timeout(TIMEOUT * 3, egomap::app::soak::run(&options))
         .await
         .expect("soak within a minute")
         .expect("soak runs");
-    print!("{}", egomap::soak::table(&report.rows));
+    print!("{}", egomap::app::soak::table(&report.rows));
     assert!(report.violations().is_empty(), "{:?}", report.violations());
     assert!(report.rows.len() >= 3, "a row a second");
     assert!(

@@ -227,7 +227,7 @@ fn regression_mcap_schema_string_length_is_checked_before_allocating() {
     // Found by the campaign: a Header or Schema record whose string length is near 2^32 made the
     // `mcap` crate reserve up to 3.4 GB before finding the record short (an abort on a small
     // robot). Our reader now checks every length prefix against the record's bytes first.
-    use egomap::io::mcap_read::{McapReadError, ReadOptions, RecordingReader};
+    use egomap::io::mcap::read::{McapReadError, ReadOptions, RecordingReader};
     let findings = [
         "finding-4115a4444836ff34",
         "finding-a3e147ff321b9454",

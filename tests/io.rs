@@ -96,7 +96,9 @@ fn balm_poses_carry_the_time_bottom_right() {
     assert_eq!(poses.len(), 177);
     assert_eq!(poses[0].stamp_secs, Some(1_630_577_758.569_49));
     assert!(
-        (poses[0].pose.translation.vector - Vector3::new(-0.005801, -0.005146, -0.003052)).norm()
+        (poses[0].world_from_sensor.translation.vector
+            - Vector3::new(-0.005801, -0.005146, -0.003052))
+        .norm()
             < 1e-9
     );
     let stamps: Vec<f64> = poses.iter().map(|p| p.stamp_secs.unwrap()).collect();
@@ -114,12 +116,12 @@ fn kitti_ground_truth_has_4541_poses_from_identity() {
     let mut cam = poses::read_poses(&path, PoseFormat::Kitti).unwrap();
     assert_eq!(cam.len(), 4541);
     assert!(cam[0].stamp_secs.is_none());
-    assert!(egomap::math::se3::log(&cam[0].pose).norm() < 1e-9);
+    assert!(egomap::math::se3::log(&cam[0].world_from_sensor).norm() < 1e-9);
     poses::attach_kitti_times(&mut cam, &dir.join("KITTI_00_gt_times.txt")).unwrap();
     assert_eq!(cam[1].stamp_secs, Some(0.1037359));
     // The data README: forward motion 0.859 m from frame 0 to 1 in the velodyne frame.
     let velo = poses::kitti_velodyne_poses_in_velo0(&cam, &poses::kitti00_cam0_from_velo());
-    let step = velo[0].pose.inverse() * velo[1].pose;
+    let step = velo[0].world_from_sensor.inverse() * velo[1].world_from_sensor;
     assert!((step.translation.x - 0.859).abs() < 0.01, "{step}");
     let text = std::fs::read_to_string(dir.join("KITTI_00_gt_times.txt")).unwrap();
     let err = poses::parse_poses(&text, PoseFormat::Kitti).unwrap_err();
@@ -131,7 +133,7 @@ fn tum_round_trips() {
     let poses: Vec<poses::StampedPose> = (0..5)
         .map(|i| poses::StampedPose {
             stamp_secs: Some(100.0 + 0.1 * i as f64),
-            pose: egomap::math::se3::exp(&egomap::math::Twist::new(
+            world_from_sensor: egomap::math::se3::exp(&egomap::math::Twist::new(
                 i as f64,
                 0.5,
                 -0.2,
@@ -146,7 +148,10 @@ fn tum_round_trips() {
     let back = poses::parse_poses(&text, PoseFormat::Tum).unwrap();
     for (a, b) in poses.iter().zip(&back) {
         assert!((a.stamp_secs.unwrap() - b.stamp_secs.unwrap()).abs() < 1e-9);
-        assert!(egomap::math::se3::log(&(a.pose.inverse() * b.pose)).norm() < 1e-8);
+        assert!(
+            egomap::math::se3::log(&(a.world_from_sensor.inverse() * b.world_from_sensor)).norm()
+                < 1e-8
+        );
     }
 }
 

@@ -7,8 +7,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use egomap::Scan;
-use egomap::io::mcap_read::{self, McapReadError, ReadOptions, Record, RecordingReader};
-use egomap::io::mcap_record::{self, Entry, Recorder, RecorderConfig};
+use egomap::io::mcap::read::{
+    self as mcap_read, McapReadError, ReadOptions, Record, RecordingReader,
+};
+use egomap::io::mcap::record::{self as mcap_record, Entry, Recorder, RecorderConfig};
 use egomap::wire::proto;
 
 use crate::wire::random_scan;

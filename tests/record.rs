@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use egomap::io::mcap_read::{ReadOptions, list_topics, read_recording};
-use egomap::record::{
+use egomap::app::{
     McapScans, RunOptions, TOPIC_GT_POSE, read_ground_truth, run_offline, write_sim_mcap,
 };
+use egomap::io::mcap::read::{ReadOptions, list_topics, read_recording};
 use egomap::sim::DatasetOptions;
 
 fn scratch(name: &str) -> PathBuf {
@@ -32,7 +32,7 @@ fn sim_file(dir: &Path, seconds: f64) -> PathBuf {
     path
 }
 
-fn offline(input: &Path, out: &Path) -> egomap::record::RunSummary {
+fn offline(input: &Path, out: &Path) -> egomap::app::RunSummary {
     let (gt, _) = read_ground_truth(input).unwrap();
     let mut scans = McapScans::open(input, ReadOptions::default()).unwrap();
     let summary = run_offline(
@@ -66,7 +66,7 @@ fn simulated_recording_reads_back_identical_scans_odometry_and_ground_truth() {
     assert_eq!((gt.len(), bad), (frames.len(), 0));
     for (g, f) in gt.iter().zip(&frames) {
         assert!((g.stamp_secs.unwrap() - f.scan.stamp_secs).abs() < 1e-9);
-        let d = g.pose.inverse() * f.gt_world_from_sensor;
+        let d = g.world_from_sensor.inverse() * f.gt_world_from_sensor;
         assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-12);
     }
 }
@@ -95,7 +95,13 @@ fn offline_run_tracks_the_simulated_flight_and_its_replay_gives_the_same_traject
     assert_eq!(second.trajectory.len(), first.trajectory.len());
     for (a, b) in first.trajectory.iter().zip(&second.trajectory) {
         assert_eq!(a.stamp_secs, b.stamp_secs);
-        assert!((a.pose.inverse() * b.pose).translation.vector.norm() < 1e-9);
+        assert!(
+            (a.world_from_sensor.inverse() * b.world_from_sensor)
+                .translation
+                .vector
+                .norm()
+                < 1e-9
+        );
     }
 }
 
@@ -145,7 +151,7 @@ fn run_on_a_truncated_recording_processes_the_scans_before_the_damage() {
     // Small chunks, so that the cut leaves complete chunks before it however fast the writer
     // runs (with the default 1 s interval a fast release build writes a single chunk).
     let input = dir.join("sim.mcap");
-    let small_chunks = egomap::io::mcap_record::RecorderConfig {
+    let small_chunks = egomap::io::mcap::record::RecorderConfig {
         chunk_bytes: 256 * 1024,
         ..Default::default()
     };

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use egomap::ros2_bridge::Ros2Config;
+use egomap::server::ros2::Ros2Config;
 use egomap::wire::proto;
 use prost::Message;
 
@@ -43,7 +43,7 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
     ros2.validate().unwrap();
     let bridge = within(
         "bridge",
-        egomap::ros2_bridge::start(&server_session, &ros2, &prefix),
+        egomap::server::ros2::start(&server_session, &ros2, &prefix),
     )
     .await
     .unwrap()

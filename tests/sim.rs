@@ -666,7 +666,7 @@ fn dataset_files_read_back_with_the_io_readers() {
     for (k, p) in gt.iter().enumerate() {
         let stamp = p.stamp_secs.unwrap();
         assert!((stamp - 0.1 * k as f64).abs() < 1e-9);
-        let error = sim.trajectory().pose_at(stamp).inverse() * p.pose;
+        let error = sim.trajectory().pose_at(stamp).inverse() * p.world_from_sensor;
         assert!(error.translation.vector.norm() < 1e-8 && error.rotation.angle() < 1e-8);
     }
     let odom = read_poses(&out.join("odom.tum"), PoseFormat::Tum).unwrap();

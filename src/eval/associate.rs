@@ -1,7 +1,7 @@
 //! Pairing an estimate with ground truth: by time (TUM style) or by index (KITTI style).
 
-use crate::io::poses::StampedPose;
 use crate::math::Pose;
+use crate::trajectory::StampedPose;
 
 /// One estimated pose and the ground truth of the same instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -20,7 +20,7 @@ pub struct Matched {
 pub fn associate(est: &[StampedPose], gt: &[StampedPose], max_dt_secs: f64) -> Vec<Matched> {
     let mut gt_sorted: Vec<(f64, Pose)> = gt
         .iter()
-        .filter_map(|g| Some((g.stamp_secs?, g.pose)))
+        .filter_map(|g| Some((g.stamp_secs?, g.world_from_sensor)))
         .collect();
     gt_sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut best: Vec<Option<(f64, usize)>> = vec![None; gt_sorted.len()];
@@ -44,7 +44,7 @@ pub fn associate(est: &[StampedPose], gt: &[StampedPose], max_dt_secs: f64) -> V
         .into_iter()
         .map(|(i, j)| Matched {
             stamp_secs: est[i].stamp_secs,
-            est: est[i].pose,
+            est: est[i].world_from_sensor,
             gt: gt_sorted[j].1,
         })
         .collect()
@@ -69,8 +69,8 @@ pub fn associate_by_index(est: &[StampedPose], gt: &[StampedPose]) -> Option<Vec
             .zip(gt)
             .map(|(e, g)| Matched {
                 stamp_secs: e.stamp_secs.or(g.stamp_secs),
-                est: e.pose,
-                gt: g.pose,
+                est: e.world_from_sensor,
+                gt: g.world_from_sensor,
             })
             .collect()
     })

@@ -5,18 +5,9 @@
 pub mod cloud;
 pub mod frames;
 pub mod kitti;
-pub mod lzf;
 #[cfg(feature = "mcap")]
-pub mod mcap_read;
-#[cfg(feature = "mcap")]
-pub mod mcap_record;
-#[cfg(feature = "mcap")]
-mod mcap_stream;
-#[cfg(feature = "mcap")]
-mod mcap_writer;
+pub mod mcap;
 pub mod pcd;
-mod pcd_header;
-mod pcd_write;
 pub mod pointcloud2;
 pub mod poses;
 

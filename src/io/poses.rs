@@ -4,6 +4,7 @@
 
 use super::{FormatError, IoError, read_file};
 use crate::math::Pose;
+pub use crate::trajectory::StampedPose;
 use nalgebra::{Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -46,15 +47,6 @@ impl PoseFormat {
             _ => None,
         }
     }
-}
-
-/// A pose with its time when the file has one (KITTI files have none).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StampedPose {
-    /// Seconds (the file's epoch), or `None`.
-    pub stamp_secs: Option<f64>,
-    /// `world_from_sensor`.
-    pub pose: Pose,
 }
 
 /// Reads a trajectory file.
@@ -143,7 +135,7 @@ fn kitti_line(line_no: usize, line: &str) -> Result<StampedPose, FormatError> {
     })?;
     Ok(StampedPose {
         stamp_secs: None,
-        pose,
+        world_from_sensor: pose,
     })
 }
 
@@ -163,7 +155,7 @@ fn tum_line(line_no: usize, line: &str) -> Result<StampedPose, FormatError> {
     );
     Ok(StampedPose {
         stamp_secs: Some(v[0]),
-        pose,
+        world_from_sensor: pose,
     })
 }
 
@@ -204,7 +196,7 @@ fn balm_pose(rows: &[(usize, Vec<f64>)]) -> Result<StampedPose, FormatError> {
     })?;
     Ok(StampedPose {
         stamp_secs: Some(last.1[3]),
-        pose,
+        world_from_sensor: pose,
     })
 }
 
@@ -212,8 +204,8 @@ fn balm_pose(rows: &[(usize, Vec<f64>)]) -> Result<StampedPose, FormatError> {
 pub fn format_tum(poses: &[StampedPose]) -> String {
     let mut out = String::from("# timestamp tx ty tz qx qy qz qw\n");
     for (i, p) in poses.iter().enumerate() {
-        let t: Vector3<f64> = p.pose.translation.vector;
-        let q = p.pose.rotation.quaternion();
+        let t: Vector3<f64> = p.world_from_sensor.translation.vector;
+        let q = p.world_from_sensor.rotation.quaternion();
         let stamp = p.stamp_secs.unwrap_or(i as f64);
         let _ = writeln!(
             out,
@@ -272,7 +264,7 @@ pub fn kitti_velodyne_poses(cam0: &[StampedPose], cam0_from_velo: &Pose) -> Vec<
     cam0.iter()
         .map(|p| StampedPose {
             stamp_secs: p.stamp_secs,
-            pose: p.pose * cam0_from_velo,
+            world_from_sensor: p.world_from_sensor * cam0_from_velo,
         })
         .collect()
 }
@@ -287,7 +279,7 @@ pub fn kitti_velodyne_poses_in_velo0(
         .into_iter()
         .map(|p| StampedPose {
             stamp_secs: p.stamp_secs,
-            pose: velo_from_cam0 * p.pose,
+            world_from_sensor: velo_from_cam0 * p.world_from_sensor,
         })
         .collect()
 }

@@ -3,6 +3,29 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::map::MapConfig;
+use crate::registration::RegistrationConfig;
+
+/// What a [`LocalMapper`](super::LocalMapper) is built from: the map, registration and pipeline
+/// sections (the whole file's `Config` converts into it).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MapperConfig {
+    /// The multi-resolution map.
+    pub map: MapConfig,
+    /// Scan registration.
+    pub registration: RegistrationConfig,
+    /// The steps around registration.
+    pub pipeline: PipelineConfig,
+}
+
+impl MapperConfig {
+    /// Checks every section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.map.validate()?;
+        self.registration.validate()?;
+        self.pipeline.validate()
+    }
+}
 
 /// Pipeline settings: what happens around registration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -5,11 +5,12 @@ use std::time::Instant;
 use nalgebra::{Matrix6, Vector3};
 
 use super::preprocess::{crop, is_collapsed};
-use super::{MotionHistory, PipelineConfig, PoseEstimate, ProcessError, StageTimings};
-use crate::config::Config;
+use super::{
+    MapperConfig, MotionHistory, PipelineConfig, PoseEstimate, ProcessError, StageTimings,
+};
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::Pose;
-use crate::registration::deskew::ScanMotion;
+use crate::pipeline::deskew::ScanMotion;
 use crate::registration::{Registration, RegistrationResult, ScanGeometry, Termination};
 use crate::scan::{OdomSample, Scan};
 
@@ -37,7 +38,8 @@ struct Prepared {
 
 impl LocalMapper {
     /// A mapper with an empty map; the first accepted scan defines the world frame.
-    pub fn new(config: &Config) -> Self {
+    pub fn new(config: impl Into<MapperConfig>) -> Self {
+        let config: MapperConfig = config.into();
         let geometry = ScanGeometry::of_map(&config.map);
         Self {
             map: MultiResMap::new(config.map.clone()),

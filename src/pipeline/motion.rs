@@ -4,7 +4,7 @@
 use std::collections::VecDeque;
 
 use crate::math::{Pose, se3};
-use crate::registration::deskew::{ScanMotion, body_velocity, odometry_at};
+use crate::pipeline::deskew::{ScanMotion, body_velocity, odometry_at};
 use crate::scan::OdomSample;
 
 /// Odometry is used only for times at most this far beyond its samples (s); past that a

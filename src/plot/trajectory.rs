@@ -4,7 +4,7 @@
 use super::axes::{chart, mesh, segments};
 use super::{PlotError, PlotOptions, colour::turbo, draw_error, equal_aspect, padded_range};
 use crate::eval::{self, Matched};
-use crate::io::poses::StampedPose;
+use crate::trajectory::StampedPose;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -80,7 +80,7 @@ fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> (Vec<Sample>, Vec
             .enumerate()
             .map(|(k, e)| Sample {
                 t: time(k, e.stamp_secs),
-                p: xyz(&e.pose),
+                p: xyz(&e.world_from_sensor),
                 truth: None,
                 error: None,
             })
@@ -94,7 +94,7 @@ fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> (Vec<Sample>, Vec
     let est_path = est
         .iter()
         .map(|e| {
-            let p = (gt_from_est * e.pose).translation;
+            let p = (gt_from_est * e.world_from_sensor).translation;
             (p.x, p.y)
         })
         .collect();

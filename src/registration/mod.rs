@@ -7,9 +7,9 @@
 //! point-to-plane ICP of (subsampled) scan points against the same map surfels, shares the
 //! association, the optimiser and the result.
 
+pub mod align;
 mod config;
 mod degeneracy;
-pub mod deskew;
 mod gmm;
 mod linear_system;
 mod lm;
@@ -17,6 +17,7 @@ mod point_to_plane;
 mod register;
 mod surfel_grid;
 
+pub use align::{Alignment, align, target_surfels};
 pub use config::{Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
 pub use gmm::{GmmObjective, plane_variance};

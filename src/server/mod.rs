@@ -21,6 +21,7 @@ mod odometry_mapper;
 mod params;
 mod pipeline_mapper;
 mod queue;
+pub mod ros2;
 mod state;
 mod stats;
 

@@ -4,10 +4,9 @@
 use nalgebra::Vector3;
 
 use super::mapper::Mapper;
-use crate::config::Config;
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{LocalMapper, PoseEstimate};
+use crate::pipeline::{LocalMapper, MapperConfig, PoseEstimate};
 use crate::registration::Termination;
 use crate::scan::{OdomSample, Scan};
 use crate::wire::{self, proto};
@@ -16,17 +15,18 @@ use crate::wire::{self, proto};
 #[derive(Debug)]
 pub struct PipelineMapper {
     mapper: LocalMapper,
-    config: Config,
+    config: MapperConfig,
     world_from_sensor: Pose,
 }
 
 impl PipelineMapper {
     /// A pipeline with an empty map (`config` validated).
-    pub fn new(config: &Config) -> Result<Self, crate::ConfigError> {
+    pub fn new(config: impl Into<MapperConfig>) -> Result<Self, crate::ConfigError> {
+        let config: MapperConfig = config.into();
         config.validate()?;
         Ok(Self {
-            mapper: LocalMapper::new(config),
-            config: config.clone(),
+            mapper: LocalMapper::new(config.clone()),
+            config,
             world_from_sensor: Pose::identity(),
         })
     }
@@ -96,7 +96,7 @@ impl Mapper for PipelineMapper {
     }
 
     fn reset(&mut self) {
-        self.mapper = LocalMapper::new(&self.config);
+        self.mapper = LocalMapper::new(self.config.clone());
         self.world_from_sensor = Pose::identity();
     }
 

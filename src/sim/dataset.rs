@@ -184,7 +184,7 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
         write_file(&path, |w| write_pcd(w, &frame.scan))?;
         gt.push(StampedPose {
             stamp_secs: Some(frame.scan.stamp_secs),
-            pose: frame.gt_world_from_sensor,
+            world_from_sensor: frame.gt_world_from_sensor,
         });
         summary.frames += 1;
         summary.points += frame.scan.points.len();
@@ -196,7 +196,7 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
         .into_iter()
         .map(|s| StampedPose {
             stamp_secs: Some(s.stamp_secs),
-            pose: s.odom_from_sensor,
+            world_from_sensor: s.odom_from_sensor,
         })
         .collect();
     summary.odom_samples = odom.len();

@@ -5,6 +5,8 @@
 //! report a [`WireError`]; conversions to the wire cannot fail.
 
 mod error;
+#[cfg(feature = "mcap")]
+pub mod foxglove;
 mod map;
 mod pose;
 mod scan;

@@ -33,12 +33,12 @@ fn drifted(gt: &[StampedPose]) -> Vec<StampedPose> {
     );
     let mut est = vec![gt[0]];
     for w in gt.windows(2) {
-        let mut step = w[0].pose.inverse() * w[1].pose;
+        let mut step = w[0].world_from_sensor.inverse() * w[1].world_from_sensor;
         step.translation.vector *= 1.005;
-        let pose = est.last().unwrap().pose * step * bias;
+        let pose = est.last().unwrap().world_from_sensor * step * bias;
         est.push(StampedPose {
             stamp_secs: w[1].stamp_secs,
-            pose,
+            world_from_sensor: pose,
         });
     }
     est
@@ -55,7 +55,7 @@ fn spiral(n: usize) -> Vec<StampedPose> {
             );
             StampedPose {
                 stamp_secs: Some(100.0 + 0.5 * i as f64),
-                pose,
+                world_from_sensor: pose,
             }
         })
         .collect()
@@ -129,7 +129,7 @@ fn yard() -> Vec<MapCell> {
 
 #[test]
 fn map_pictures_with_and_without_text() {
-    let path: Vec<Pose> = spiral(150).iter().map(|p| p.pose).collect();
+    let path: Vec<Pose> = spiral(150).iter().map(|p| p.world_from_sensor).collect();
     for labels in [true, false] {
         let file = out(&format!("map_yard_labels_{labels}.png"));
         let options = PlotOptions {

@@ -1,7 +1,7 @@
 //! Valid inputs of every format, the fuzzer's starting points.
 
 use egomap::io::PointCloud;
-use egomap::io::{lzf, pcd};
+use egomap::io::pcd::{self, lzf};
 use egomap::math::Pose;
 use egomap::server::handlers::Request;
 use egomap::wire::{self, proto};
@@ -312,7 +312,7 @@ pub fn kitti() -> Vec<Vec<u8>> {
 
 #[cfg(feature = "mcap")]
 pub fn mcap() -> Vec<Vec<u8>> {
-    use egomap::io::mcap_record::{Entry, Recorder, RecorderConfig};
+    use egomap::io::mcap::record::{Entry, Recorder, RecorderConfig};
     use std::sync::Arc;
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("seed.mcap");

@@ -4,8 +4,9 @@
 
 use std::sync::OnceLock;
 
+use egomap::io::kitti;
+use egomap::io::pcd::{self, lzf};
 use egomap::io::pointcloud2::{self, ScanConversion};
-use egomap::io::{kitti, lzf, pcd};
 use egomap::map::MultiResMap;
 use egomap::server::handlers::{self, Request, requests};
 use egomap::server::{Endpoint, Mapper, OdometryMapper, Published, QueryLimits, StateId};
@@ -267,7 +268,7 @@ fn kitti_bin(input: &[u8]) -> String {
 
 #[cfg(feature = "mcap")]
 fn mcap_file(input: &[u8]) -> String {
-    use egomap::io::mcap_read::{ReadOptions, RecordingReader};
+    use egomap::io::mcap::read::{ReadOptions, RecordingReader};
     // As `RecordingReader::open` reads a file: knowing its length.
     let mut reader = RecordingReader::with_source_len(
         std::io::Cursor::new(input),

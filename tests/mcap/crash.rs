@@ -8,8 +8,8 @@ use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use egomap::io::mcap_read::{self, McapReadError, ReadOptions};
-use egomap::io::mcap_record::{Recorder, RecorderConfig};
+use egomap::io::mcap::read::{self as mcap_read, McapReadError, ReadOptions};
+use egomap::io::mcap::record::{Recorder, RecorderConfig};
 
 use super::scratch;
 use crate::wire::random_scan;

@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use egomap::io::mcap_read::{self, ReadOptions, Record};
-use egomap::io::mcap_record::{Entry, Recorder};
+use egomap::io::mcap::read::{self as mcap_read, ReadOptions, Record};
+use egomap::io::mcap::record::{Entry, Recorder};
 use egomap::wire::proto;
 
 use super::{pose_for, roomy, scans, scratch};

@@ -4,8 +4,9 @@ use egomap::Config;
 use egomap::io::frames::read_frame;
 use egomap::io::poses::{PoseFormat, read_poses};
 use egomap::math::{Pose, se3};
-use egomap::pipeline::{LocalMapper, align};
+use egomap::pipeline::LocalMapper;
 use egomap::registration::Method;
+use egomap::registration::align;
 use nalgebra::{Matrix4, Vector3};
 
 use super::metrics::{median, rpe};
@@ -60,7 +61,13 @@ fn fast_gicp_pair_from_identity() {
     // Every point in the refinement: with 10 cm voxels the result is 3.1 cm / 0.29° off.
     let mut config = pair_config(Method::SurfelGmm);
     config.registration.point_voxel_m = None;
-    let a = align(&source, &target, &Pose::identity(), &config);
+    let a = align(
+        &source,
+        &target,
+        &Pose::identity(),
+        &config.map,
+        &config.registration,
+    );
     let (dt, dr) = se3::magnitude(&(reference.inverse() * a.target_from_source));
     println!(
         "pair: {dt:.4} m {:.3}° {:?} it {} target {:.1} ms register {:.1} ms",
@@ -99,7 +106,7 @@ fn balm_sequence() {
             let scan = cloud.into_scan(i, stamp);
             match mapper.process(&scan, &[]) {
                 Ok(e) => {
-                    truth.push(poses[i as usize].pose);
+                    truth.push(poses[i as usize].world_from_sensor);
                     est.push(e.world_from_sensor);
                     times.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
                 }
@@ -144,7 +151,7 @@ fn robustness_sweep(
 ) -> usize {
     use rand::{Rng, SeedableRng};
     let config = pair_config(Method::SurfelGmm);
-    let grid = egomap::pipeline::target_surfels(target, &config);
+    let grid = egomap::registration::target_surfels(target, &config.map);
     let registration = egomap::registration::Registration::new(
         config.registration.clone(),
         egomap::registration::ScanGeometry::of_map(&config.map).unbounded(),

@@ -1,0 +1,377 @@
+//! The demo's flight: loopback server, publisher, pose subscriber, query client, recording.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use prost::Message;
+use tokio::sync::mpsc::{UnboundedReceiver, unbounded_channel};
+use zenoh::Session;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
+
+use super::queries::ask_while_flying;
+use super::{DemoError, DemoOptions, DemoSummary, MapTap, TappedMapper};
+use crate::app::{RunError, RunLog, gt_entry, write_outputs};
+use crate::io::mcap::record::{Entry, Recorder, RecorderConfig};
+use crate::math::Pose;
+use crate::server::client::Client;
+use crate::server::{Keys, PipelineMapper, encoding_of};
+use crate::sim::{DatasetOptions, SimFrame};
+use crate::trajectory::StampedPose;
+use crate::wire::foxglove;
+use crate::wire::{self, proto};
+
+/// Longest wait for one scan's pose when the server gives no news at all.
+const POSE_TIMEOUT: Duration = Duration::from_secs(60);
+/// Time for a subscriber declaration to reach the server.
+const ROUTE_SETTLE: Duration = Duration::from_millis(500);
+/// Longest wait for the server to come up.
+const START_TIMEOUT: Duration = Duration::from_secs(10);
+/// Name of the sensor frame.
+const SENSOR: &str = "sensor";
+
+fn transport(what: &str) -> impl FnOnce(zenoh::Error) -> DemoError + '_ {
+    move |e| DemoError::Transport(format!("{what}: {e}"))
+}
+
+/// A peer session on `listen` / `connect` endpoints, multicast scouting off.
+async fn open(listen: &[String], connect: &[String]) -> Result<Session, DemoError> {
+    let json = serde_json::json!({
+        "mode": "peer",
+        "listen": {"endpoints": listen},
+        "connect": {"endpoints": connect},
+        "scouting": {"multicast": {"enabled": false}},
+    });
+    let config = zenoh::Config::from_json5(&json.to_string()).map_err(transport("zenoh config"))?;
+    zenoh::open(config)
+        .await
+        .map_err(transport("zenoh session"))
+}
+
+async fn publisher<M: prost::Name>(
+    session: &Session,
+    key: String,
+) -> Result<Publisher<'static>, DemoError> {
+    session
+        .declare_publisher(key)
+        .encoding(encoding_of::<M>())
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(transport("publisher"))
+}
+
+/// Waits until the server's subscriber matches `publisher`.
+async fn wait_matching(publisher: &Publisher<'_>) -> Result<(), DemoError> {
+    let deadline = Instant::now() + START_TIMEOUT;
+    while !publisher
+        .matching_status()
+        .await
+        .map_err(transport("matching"))?
+        .matching()
+    {
+        if Instant::now() > deadline {
+            return Err(DemoError::Transport(
+                "the server's scan subscriber never appeared".into(),
+            ));
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    Ok(())
+}
+
+/// Everything the flight loop talks to.
+struct Link {
+    scan: Publisher<'static>,
+    odom: Publisher<'static>,
+    poses: UnboundedReceiver<proto::PoseEstimate>,
+    /// Scans the server has finished with (processed, failed, dropped), from its status.
+    handled: tokio::sync::watch::Receiver<u64>,
+    _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
+}
+
+async fn link(session: &Session, keys: &Keys) -> Result<Link, DemoError> {
+    let (tx, poses) = unbounded_channel();
+    let pose_subscriber = session
+        .declare_subscriber(keys.pose())
+        .callback(move |sample| {
+            if let Ok(pose) = proto::PoseEstimate::decode(&*sample.payload().to_bytes()) {
+                let _ = tx.send(pose);
+            }
+        })
+        .await
+        .map_err(transport("pose subscriber"))?;
+    let (handled_tx, handled) = tokio::sync::watch::channel(0u64);
+    let status_subscriber = session
+        .declare_subscriber(keys.status())
+        .callback(move |sample| {
+            if let Ok(s) = proto::Status::decode(&*sample.payload().to_bytes()) {
+                let _ = handled_tx.send(s.scans_processed + s.scans_failed + s.scans_dropped);
+            }
+        })
+        .await
+        .map_err(transport("status subscriber"))?;
+    let scan = publisher::<proto::Scan>(session, keys.scan()).await?;
+    let odom = publisher::<proto::OdometrySample>(session, keys.odom()).await?;
+    wait_matching(&scan).await?;
+    // The server's pose publisher learns of this subscriber asynchronously (no matching status
+    // on that side): give the declaration time to reach it before the first scan.
+    tokio::time::sleep(ROUTE_SETTLE).await;
+    Ok(Link {
+        scan,
+        odom,
+        poses,
+        handled,
+        _subscribers: [pose_subscriber, status_subscriber],
+    })
+}
+
+/// The pose of the `count`-th scan `seq`, skipping older ones; `None` once the server's status
+/// says it finished that scan without a pose (or after [`POSE_TIMEOUT`] without news).
+async fn pose_of(link: &mut Link, seq: u64, count: u64) -> Option<proto::PoseEstimate> {
+    let deadline = tokio::time::Instant::now() + POSE_TIMEOUT;
+    loop {
+        let wait = tokio::time::timeout(Duration::from_millis(50), link.poses.recv());
+        match wait.await {
+            Ok(Some(p)) if p.scan_seq == seq => return Some(p),
+            Ok(Some(_)) => {}
+            Ok(None) => return None,
+            Err(_) if *link.handled.borrow() >= count => {
+                // Finished without a pose: give a pose in flight one last chance.
+                let last = tokio::time::timeout(Duration::from_millis(200), link.poses.recv());
+                return last.await.ok().flatten().filter(|p| p.scan_seq == seq);
+            }
+            Err(_) if tokio::time::Instant::now() > deadline => return None,
+            Err(_) => {}
+        }
+    }
+}
+
+/// The flight's running state.
+struct Flight {
+    recorder: Arc<Recorder>,
+    log: RunLog,
+    gt: Vec<StampedPose>,
+    first: Option<(Pose, Pose)>,
+    last_error_m: f64,
+    last_odom: f64,
+    without_pose: usize,
+    published: u64,
+    current: Arc<Mutex<Option<Pose>>>,
+}
+
+impl Flight {
+    /// Publishes the new odometry and the scan, records them, and waits for the pose.
+    async fn step(&mut self, link: &mut Link, frame: SimFrame) -> Result<(), DemoError> {
+        let last = self.last_odom;
+        for sample in frame.odom.iter().filter(|s| s.stamp_secs > last) {
+            let wire = proto::OdometrySample::from(sample);
+            link.odom
+                .put(wire.encode_to_vec())
+                .await
+                .map_err(transport("odometry"))?;
+            self.recorder
+                .record_blocking(Entry::Odometry(Box::new(wire)));
+            self.last_odom = sample.stamp_secs;
+        }
+        let (seq, stamp, points) = (
+            frame.scan.seq,
+            frame.scan.stamp_secs,
+            frame.scan.points.len(),
+        );
+        self.gt.push(StampedPose {
+            stamp_secs: Some(stamp),
+            world_from_sensor: frame.gt_world_from_sensor,
+        });
+        self.recorder
+            .record_blocking(gt_entry(stamp, &frame.gt_world_from_sensor));
+        let wire_scan = wire::scan_to_proto(&frame.scan, SENSOR);
+        link.scan
+            .put(wire_scan.encode_to_vec())
+            .await
+            .map_err(transport("scan"))?;
+        self.recorder
+            .record_blocking(Entry::WireScan(Box::new(wire_scan)));
+        self.published += 1;
+        match pose_of(link, seq, self.published).await {
+            Some(estimate) => self.accept(estimate, points, &frame.gt_world_from_sensor),
+            None => {
+                self.log.failed(points);
+                self.without_pose += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn accept(&mut self, estimate: proto::PoseEstimate, points: usize, gt: &Pose) {
+        let Some(pose) = estimate
+            .world_from_sensor
+            .as_ref()
+            .and_then(|p| Pose::try_from(p).ok())
+        else {
+            self.log.failed(points);
+            return;
+        };
+        let total_ms = estimate.timings.as_ref().map_or(0.0, |t| t.total_ms);
+        self.log
+            .accepted(points, estimate.stamp_secs, pose, total_ms);
+        let (gt0, est0) = *self.first.get_or_insert((*gt, pose));
+        let truth = (gt0.inverse() * gt).translation.vector;
+        let est = (est0.inverse() * pose).translation.vector;
+        self.last_error_m = (truth - est).norm();
+        *self.current.lock().unwrap_or_else(|p| p.into_inner()) = Some(pose);
+        for entry in foxglove::pose_entries(estimate.stamp_secs, &pose, SENSOR) {
+            self.recorder.record_blocking(entry);
+        }
+        self.recorder
+            .record_blocking(Entry::Pose(Box::new(estimate)));
+    }
+}
+
+fn progress_bar(options: &DemoOptions, scans: u64) -> indicatif::ProgressBar {
+    if !options.progress {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(scans);
+    let style = indicatif::ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:30}] {pos}/{len} scans  {msg}",
+    )
+    .map(|s| s.progress_chars("=> "));
+    if let Ok(style) = style {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// A fresh folder for the loopback socket.
+fn socket_dir() -> Result<PathBuf, DemoError> {
+    let dir = std::env::temp_dir().join(format!(
+        "egomap-demo-{}-{:?}",
+        std::process::id(),
+        Instant::now()
+    ));
+    let dir = PathBuf::from(dir.to_string_lossy().replace([' ', '{', '}', ':', ','], ""));
+    std::fs::create_dir_all(&dir).map_err(|e| RunError::Io {
+        path: dir.clone(),
+        source: e,
+    })?;
+    Ok(dir)
+}
+
+fn sim_options(options: &DemoOptions) -> DatasetOptions {
+    DatasetOptions {
+        seconds: options.seconds,
+        seed: options.seed,
+        world: options.world.clone(),
+        ..DatasetOptions::default()
+    }
+}
+
+/// Flies the demo.
+pub(super) async fn fly(options: &DemoOptions) -> Result<DemoSummary, DemoError> {
+    let sim = sim_options(options).simulation()?;
+    let out = &options.out_dir;
+    std::fs::create_dir_all(out).map_err(|e| RunError::Io {
+        path: out.clone(),
+        source: e,
+    })?;
+    let recording = out.join("recording.mcap");
+    let recorder =
+        Arc::new(Recorder::create(&recording, &RecorderConfig::default()).map_err(RunError::from)?);
+    let tap = MapTap::new(Some(recorder.clone()), 1.0);
+    let cells = tap.cells.clone();
+    let mapper = TappedMapper::new(PipelineMapper::new(&options.config)?, tap);
+    let dir = socket_dir()?;
+    let endpoint = format!("unixsock-stream/{}", dir.join("server.sock").display());
+    let server_session = open(std::slice::from_ref(&endpoint), &[]).await?;
+    let client_session = open(&[], std::slice::from_ref(&endpoint)).await?;
+    let mut server_config = options.config.server.clone();
+    server_config.robot = "demo".into();
+    server_config.prefix = None;
+    let keys = Keys::new(server_config.key_prefix());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(crate::server::run(
+        server_session.clone(),
+        server_config,
+        mapper,
+        async move {
+            let _ = stopped.await;
+        },
+    ));
+    let client = Client::new(&client_session, &keys.prefix, POSE_TIMEOUT).await?;
+    client.wait_for_server(START_TIMEOUT).await?;
+    let mut link = link(&client_session, &keys).await?;
+    let current = Arc::new(Mutex::new(None));
+    let stop_queries = Arc::new(AtomicBool::new(false));
+    let queries = tokio::spawn(ask_while_flying(
+        client,
+        current.clone(),
+        stop_queries.clone(),
+    ));
+    let mut flight = Flight {
+        recorder,
+        log: RunLog::default(),
+        gt: Vec::new(),
+        first: None,
+        last_error_m: 0.0,
+        last_odom: f64::NEG_INFINITY,
+        without_pose: 0,
+        published: 0,
+        current,
+    };
+    let total = ((options.seconds - sim.scan_duration_secs()) / sim.scanner().scan_period_secs()
+        + 1.0)
+        .max(0.0) as u64;
+    let bar = progress_bar(options, total);
+    let started = Instant::now();
+    let mut published = 0;
+    for frame in sim.frames(options.seconds) {
+        flight.step(&mut link, frame).await?;
+        published += 1;
+        let ms = flight.log.times_ms.last().copied().unwrap_or(0.0);
+        bar.set_message(format!(
+            "pose error {:.3} m  {:.1} ms/scan",
+            flight.last_error_m, ms
+        ));
+        bar.inc(1);
+    }
+    let wall_secs = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    stop_queries.store(true, Ordering::Relaxed);
+    let queries = queries
+        .await
+        .map_err(|e| DemoError::Transport(format!("query client: {e}")))?;
+    let _ = stop.send(());
+    let report = server
+        .await
+        .map_err(|e| DemoError::Transport(format!("server task: {e}")))??;
+    drop(link);
+    let _ = client_session.close().await;
+    let _ = server_session.close().await;
+    let _ = std::fs::remove_dir_all(&dir);
+    let Flight {
+        recorder,
+        log,
+        gt,
+        without_pose,
+        ..
+    } = flight;
+    let recorder = Arc::try_unwrap(recorder)
+        .map_err(|_| DemoError::Transport("the recorder is still in use".into()))?
+        .finish()
+        .map_err(RunError::from)?;
+    let cells = std::mem::take(&mut *cells.lock().unwrap_or_else(|p| p.into_inner()));
+    let outputs = write_outputs(out, &log, Some(&gt), &cells)?;
+    Ok(DemoSummary {
+        outputs,
+        recording,
+        recorder,
+        queries,
+        scans_published: published,
+        scans_without_pose: without_pose,
+        flight_secs: log.sensor_secs(),
+        wall_secs,
+        server: report.status,
+    })
+}

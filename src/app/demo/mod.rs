@@ -1,0 +1,111 @@
+//! `egomap demo`: a simulated MAV flight with the rotating 2D scanner through the mixed world,
+//! mapped live by the Zenoh server running in this process on a loopback (unix socket) link.
+//!
+//! The flight publishes each scan (and the odometry before it) on the server's key space and
+//! waits for its pose, so it runs as fast as the pipeline and nothing is dropped; a second
+//! client asks obstacle queries meanwhile. Everything is recorded into `recording.mcap`
+//! (scans, odometry, ground truth, poses, Foxglove map clouds and transforms), and the run ends
+//! with `trajectory.tum`, `metrics.json`, `trajectory.png` and `map.png`.
+
+mod flight;
+mod mapper;
+mod queries;
+mod report;
+
+pub use mapper::{MapTap, TappedMapper};
+pub use queries::QueryStats;
+
+use std::path::PathBuf;
+
+use crate::Config;
+use crate::app::{Outputs, RunError};
+use crate::io::mcap::record::RecorderStats;
+use crate::wire::proto;
+
+/// What the demo flies and where it writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DemoOptions {
+    /// Output folder (created if missing).
+    pub out_dir: PathBuf,
+    /// Seconds of flight.
+    pub seconds: f64,
+    /// Seed of the simulation.
+    pub seed: u64,
+    /// The simulated world (`mixed` by default).
+    pub world: String,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// The pipeline and server configuration.
+    pub config: Config,
+}
+
+impl Default for DemoOptions {
+    /// 40 s through the mixed world into `out/demo`, with a progress bar.
+    fn default() -> Self {
+        Self {
+            out_dir: PathBuf::from("out/demo"),
+            seconds: 40.0,
+            seed: 0,
+            world: "mixed".into(),
+            progress: true,
+            config: Config::default(),
+        }
+    }
+}
+
+/// What the demo did.
+#[derive(Clone, Debug)]
+pub struct DemoSummary {
+    /// The run's files and metrics (ATE, RPE, time per scan).
+    pub outputs: Outputs,
+    /// The recording.
+    pub recording: PathBuf,
+    /// What the recording holds.
+    pub recorder: RecorderStats,
+    /// What the query client saw.
+    pub queries: QueryStats,
+    /// Scans published.
+    pub scans_published: usize,
+    /// Scans that got no pose in time.
+    pub scans_without_pose: usize,
+    /// Seconds of simulated flight.
+    pub flight_secs: f64,
+    /// Wall-clock seconds of the flight.
+    pub wall_secs: f64,
+    /// The server's last status.
+    pub server: proto::Status,
+}
+
+/// Why the demo failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The simulation could not be set up.
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
+    /// Writing the outputs or the recording failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// The server failed.
+    #[error(transparent)]
+    Server(#[from] crate::server::ServerError),
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::ConfigError),
+    /// The query client failed to start.
+    #[error(transparent)]
+    Client(#[from] crate::server::client::ClientError),
+    /// Zenoh or the runtime failed.
+    #[error("{0}")]
+    Transport(String),
+}
+
+/// Runs the demo (blocking; starts its own multi-threaded tokio runtime).
+pub fn run_demo(options: &DemoOptions) -> Result<DemoSummary, DemoError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| DemoError::Transport(format!("tokio runtime: {e}")))?;
+    runtime.block_on(flight::fly(options))
+}
+
+pub use report::report;

@@ -1,0 +1,194 @@
+//! `egomap serve` as a function the tests call: the map server on a Zenoh session, with the
+//! ROS 2 PointCloud2 input of `[ros2]` and the server's own MCAP recording of `[recording]`.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use zenoh::Session;
+
+use super::config::Config;
+use crate::config::ConfigError;
+use crate::server::ros2::Ros2Bridge;
+use crate::server::{self, ServerError, ServerHooks, ServerReport};
+
+/// How the server maps.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ServeOptions {
+    /// Insert scans at the odometry's poses instead of registering them (external
+    /// localisation).
+    pub no_registration: bool,
+}
+
+/// What a served session did, returned when it stops.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServeReport {
+    /// The server's last status.
+    pub server: ServerReport,
+    /// ROS 2 clouds forwarded to the scan queue and rejected, when `[ros2]` names a topic.
+    pub ros2: Option<Ros2Counts>,
+    /// The recording, when `[recording] path` is set.
+    #[cfg(feature = "mcap")]
+    pub recording: Option<super::LiveReport>,
+}
+
+/// What the ROS 2 input did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Ros2Counts {
+    /// Clouds decoded and forwarded.
+    pub forwarded: u64,
+    /// Clouds that failed to decode.
+    pub malformed: u64,
+}
+
+/// Why serving failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The server failed.
+    #[error(transparent)]
+    Server(#[from] ServerError),
+    /// The ROS 2 input could not be declared.
+    #[error("ROS 2 input: {0}")]
+    Ros2(String),
+    /// The recording could not be started or finished.
+    #[error("recording: {0}")]
+    Recording(String),
+}
+
+/// Serves `config`'s map on `session` until `shutdown` resolves: the server, the ROS 2 input
+/// when `[ros2] pointcloud_topic` is set, and a recording of the key space when
+/// `[recording] path` is set. Must run on a multi-threaded tokio runtime.
+pub async fn serve(
+    session: &Session,
+    config: &Config,
+    options: &ServeOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<ServeReport, ServeError> {
+    config.validate()?;
+    let prefix = config.server.key_prefix();
+    let bridge = crate::server::ros2::start(session, &config.ros2, &prefix)
+        .await
+        .map_err(|e| ServeError::Ros2(e.to_string()))?;
+    let recording = Recording::start(session, config)?;
+    let hooks = ServerHooks {
+        recorder_dropped: recording.dropped(),
+    };
+    let served = if options.no_registration {
+        let mapper = server::OdometryMapper::new(config.map.clone())?;
+        server::run_with(
+            session.clone(),
+            config.server.clone(),
+            mapper,
+            shutdown,
+            hooks,
+        )
+        .await
+    } else {
+        let mapper = server::PipelineMapper::new(config)?;
+        server::run_with(
+            session.clone(),
+            config.server.clone(),
+            mapper,
+            shutdown,
+            hooks,
+        )
+        .await
+    };
+    let ros2 = bridge.as_ref().map(counts);
+    let recorded = recording.stop().await;
+    let server = served?;
+    #[cfg(not(feature = "mcap"))]
+    recorded?;
+    Ok(ServeReport {
+        server,
+        ros2,
+        #[cfg(feature = "mcap")]
+        recording: recorded?,
+    })
+}
+
+fn counts(bridge: &Ros2Bridge) -> Ros2Counts {
+    Ros2Counts {
+        forwarded: bridge.forwarded.load(Ordering::Relaxed),
+        malformed: bridge.malformed.load(Ordering::Relaxed),
+    }
+}
+
+/// The server's own recording, on its own subscribers (never stalls the mapping thread).
+#[cfg(feature = "mcap")]
+struct Recording(
+    Option<(
+        tokio::task::JoinHandle<Result<super::LiveReport, super::RunError>>,
+        tokio::sync::oneshot::Sender<()>,
+        Arc<std::sync::atomic::AtomicU64>,
+    )>,
+);
+
+#[cfg(feature = "mcap")]
+impl Recording {
+    fn start(session: &Session, config: &Config) -> Result<Self, ServeError> {
+        let Some(path) = &config.recording.path else {
+            return Ok(Self(None));
+        };
+        let recorder = crate::io::mcap::record::Recorder::create(
+            std::path::Path::new(path),
+            &config.recording.recorder(),
+        )
+        .map_err(|e| ServeError::Recording(e.to_string()))?;
+        let dropped = recorder.dropped_counter();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let (session, prefix) = (session.clone(), config.server.key_prefix());
+        let period = config.recording.snapshot_period_secs;
+        tracing::info!("recording into {path}");
+        let task = tokio::spawn(async move {
+            let shutdown = async move {
+                let _ = stopped.await;
+            };
+            super::record_server(&session, &prefix, recorder, period, shutdown).await
+        });
+        Ok(Self(Some((task, stop, dropped))))
+    }
+
+    fn dropped(&self) -> Option<Arc<std::sync::atomic::AtomicU64>> {
+        self.0.as_ref().map(|(_, _, d)| d.clone())
+    }
+
+    async fn stop(self) -> Result<Option<super::LiveReport>, ServeError> {
+        let Some((task, stop, _)) = self.0 else {
+            return Ok(None);
+        };
+        let _ = stop.send(());
+        let report = task
+            .await
+            .map_err(|e| ServeError::Recording(format!("the recording task failed: {e}")))?
+            .map_err(|e| ServeError::Recording(e.to_string()))?;
+        Ok(Some(report))
+    }
+}
+
+/// Without the `mcap` feature a configured recording is refused.
+#[cfg(not(feature = "mcap"))]
+struct Recording;
+
+#[cfg(not(feature = "mcap"))]
+impl Recording {
+    fn start(_: &Session, config: &Config) -> Result<Self, ServeError> {
+        match &config.recording.path {
+            Some(_) => Err(ServeError::Recording(
+                "[recording] path needs the `mcap` feature".into(),
+            )),
+            None => Ok(Self),
+        }
+    }
+
+    fn dropped(&self) -> Option<Arc<std::sync::atomic::AtomicU64>> {
+        None
+    }
+
+    async fn stop(self) -> Result<(), ServeError> {
+        Ok(())
+    }
+}

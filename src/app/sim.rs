@@ -1,0 +1,72 @@
+//! `egomap sim --format mcap`: a simulated dataset as one MCAP file: scans on
+//! [`TOPIC_SCAN`](crate::io::mcap::record::TOPIC_SCAN), the drifting odometry on
+//! [`TOPIC_ODOM`](crate::io::mcap::record::TOPIC_ODOM) and the ground truth on
+//! [`TOPIC_GT_POSE`](super::TOPIC_GT_POSE), each odometry sample written before the first scan
+//! that may use it.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use super::{RunError, gt_entry};
+use crate::io::mcap::record::{Entry, Recorder, RecorderConfig, RecorderStats};
+use crate::sim::{DatasetOptions, SimError};
+
+/// What [`write_sim_mcap`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimMcapSummary {
+    /// Scans written.
+    pub frames: usize,
+    /// Returns over all scans.
+    pub points: usize,
+    /// Odometry samples written.
+    pub odom_samples: usize,
+    /// The recorder's statistics.
+    pub stats: RecorderStats,
+}
+
+/// Why a simulated recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum SimMcapError {
+    /// The simulation options are invalid.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Writing failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+/// Simulates `options` (its `format` is ignored) and writes the recording to `path`.
+pub fn write_sim_mcap(
+    path: &Path,
+    options: &DatasetOptions,
+    recorder: &RecorderConfig,
+) -> Result<SimMcapSummary, SimMcapError> {
+    let sim = options.simulation()?;
+    let out = Recorder::create(path, recorder).map_err(RunError::from)?;
+    let (mut frames, mut points, mut odom_samples) = (0, 0, 0);
+    let mut last_odom = f64::NEG_INFINITY;
+    for frame in sim.frames(options.seconds) {
+        let last = last_odom;
+        for sample in frame.odom.iter().filter(|s| s.stamp_secs > last) {
+            out.record_blocking(Entry::Odometry(Box::new(sample.into())));
+            last_odom = sample.stamp_secs;
+            odom_samples += 1;
+        }
+        let stamp = frame.scan.stamp_secs;
+        out.record_blocking(gt_entry(stamp, &frame.gt_world_from_sensor));
+        points += frame.scan.points.len();
+        frames += 1;
+        let scan = Arc::new(frame.scan);
+        out.record_blocking(Entry::Scan {
+            scan,
+            frame_id: "sensor".into(),
+        });
+    }
+    let stats = out.finish().map_err(RunError::from)?;
+    Ok(SimMcapSummary {
+        frames,
+        points,
+        odom_samples,
+        stats,
+    })
+}

@@ -1,0 +1,58 @@
+//! Pairwise alignment (`egomap align`): a source cloud against a target cloud.
+//!
+//! The target becomes surfels on the map's cell sizes (a [`SurfelGrid`], unbounded at the
+//! coarsest level, centred on the target's origin), the source is registered against it with the
+//! configured method, exactly as a scan against the map.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use crate::map::MapConfig;
+use crate::math::Pose;
+use crate::registration::{
+    Registration, RegistrationConfig, RegistrationResult, ScanGeometry, SurfelGrid,
+};
+
+/// The outcome of one alignment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Alignment {
+    /// `T_target_source`: `p_target = T · p_source`.
+    pub target_from_source: Pose,
+    /// The registration behind it.
+    pub result: RegistrationResult,
+    /// Seconds to build the target's surfels.
+    pub target_secs: f64,
+    /// Seconds to register the source (subsampling included).
+    pub register_secs: f64,
+}
+
+/// The target structure of `target` points (its own frame).
+pub fn target_surfels(target: &[Vector3<f64>], map: &MapConfig) -> SurfelGrid {
+    ScanGeometry::of_map(map)
+        .unbounded()
+        .surfels(target, map.surfel_min_points)
+}
+
+/// Aligns `source` to `target` from `init` (`T_target_source`).
+pub fn align(
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    init: &Pose,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Alignment {
+    let t = Instant::now();
+    let grid = target_surfels(target, map);
+    let target_secs = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let registration =
+        Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
+    let result = registration.register(&grid, source, init);
+    Alignment {
+        target_from_source: result.world_from_sensor,
+        result,
+        target_secs,
+        register_secs: t.elapsed().as_secs_f64(),
+    }
+}
