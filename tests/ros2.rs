@@ -90,3 +90,78 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
     drop(bridge);
     running.stop().await;
 }
+
+/// `egomap serve` as the binary runs it (`app::serve`): with a ROS 2 topic and a recording
+/// configured, a PointCloud2 published the rmw_zenoh way is mapped, its pose published, and the
+/// recording holds that pose.
+#[cfg(feature = "mcap")]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_pose() {
+    use egomap::app::serve::{ServeOptions, serve};
+    use egomap::io::mcap::read::{ReadOptions, read_recording};
+    use egomap::io::mcap::record::TOPIC_POSE;
+
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "serve");
+    let recording = dir.path().join("serve.mcap");
+    let mut config = egomap::Config {
+        server: server_config("serve"),
+        ..egomap::Config::default()
+    };
+    config.ros2.pointcloud_topic = Some("/ouster/points".into());
+    config.recording.path = Some(recording.display().to_string());
+    let prefix = config.server.key_prefix();
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let served = tokio::spawn(async move {
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        serve(&server_session, &config, &ServeOptions::default(), shutdown).await
+    });
+    let (session, _client) = client(&endpoint, &prefix).await;
+    let (tx, mut poses) = tokio::sync::mpsc::unbounded_channel();
+    let _poses = session
+        .declare_subscriber(format!("{prefix}/pose"))
+        .callback(move |s| {
+            let _ = tx.send(proto::PoseEstimate::decode(&*s.payload().to_bytes()));
+        })
+        .await
+        .unwrap();
+    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
+    let publisher = session.declare_publisher(key).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let pose = within("a pose for the ROS 2 cloud", async {
+        loop {
+            publisher.put(cloud_cdr()).await.unwrap();
+            if let Ok(Some(pose)) =
+                tokio::time::timeout(Duration::from_millis(300), poses.recv()).await
+            {
+                return pose;
+            }
+        }
+    })
+    .await
+    .expect("a valid PoseEstimate");
+    // The recorder subscribes on its own session callbacks: give the last pose time to arrive.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    stop.send(()).unwrap();
+    let report = within("serve stops", served)
+        .await
+        .expect("serve task")
+        .expect("serve result");
+    let ros2 = report.ros2.expect("the ROS 2 input ran");
+    assert!(ros2.forwarded >= 1 && ros2.malformed == 0, "{ros2:?}");
+    assert!(report.server.status.scans_processed >= 1);
+    let live = report.recording.expect("the recording ran");
+    assert!(live.stats.messages.get(TOPIC_POSE).copied().unwrap_or(0) >= 1);
+    let read = read_recording(&recording, ReadOptions::default()).expect("a readable recording");
+    assert!(
+        read.poses.iter().any(|p| p.scan_seq == pose.scan_seq),
+        "the recording holds the pose of scan {}",
+        pose.scan_seq
+    );
+    session.close().await.unwrap();
+}

@@ -5,6 +5,7 @@
 pub mod config;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 pub mod demo;
+pub mod evaluate;
 pub mod folder;
 #[cfg(feature = "mcap")]
 mod outputs;

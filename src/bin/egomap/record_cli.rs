@@ -77,7 +77,7 @@ fn ground_truth(
     format: Option<egomap::io::poses::PoseFormat>,
 ) -> Result<Option<Vec<StampedPose>>> {
     if let Some(path) = gt {
-        return Ok(Some(crate::read_trajectory(path, format)?));
+        return Ok(Some(egomap::app::evaluate::read_trajectory(path, format)?));
     }
     let (poses, bad) = read_ground_truth(input)?;
     if bad > 0 {
@@ -185,7 +185,7 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
     }
     if args.publish {
         #[cfg(feature = "zenoh")]
-        return crate::record_zenoh_cli::publish(&args);
+        return crate::publish::publish(&args);
         #[cfg(not(feature = "zenoh"))]
         bail!("--publish needs the zenoh feature");
     }

@@ -1,35 +1,13 @@
-//! `egomap serve` and `egomap query`: argument parsing and output; the work is in the library.
+//! `egomap query`: a client for every query and control command of a running server.
 
-use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 use egomap::server::client::Client;
 use egomap::wire::proto;
 
-/// Arguments of `egomap serve`.
-#[derive(Args)]
-pub struct ServeArgs {
-    /// The egomap configuration (TOML); absent: the built-in defaults.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// The Zenoh session configuration (JSON5).
-    #[arg(long, default_value = "config/zenoh/peer.json5")]
-    zenoh: PathBuf,
-    /// Replace the Zenoh listen endpoints (e.g. `tcp/127.0.0.1:0`, `unixsock-stream//tmp/e.sock`).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Replace the Zenoh connect endpoints.
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Override `server.robot`.
-    #[arg(long)]
-    robot: Option<String>,
-    /// Insert scans at the odometry's poses instead of registering them (external localisation).
-    #[arg(long)]
-    no_registration: bool,
-}
+use crate::common::{ZenohArgs, ZenohDefault, runtime};
 
 /// Arguments of `egomap query`.
 #[derive(Args)]
@@ -40,12 +18,8 @@ pub struct QueryArgs {
     /// Key prefix of the server.
     #[arg(long, default_value = "egomap/robot", global = true)]
     prefix: String,
-    /// The Zenoh session configuration (JSON5).
-    #[arg(long, default_value = "config/zenoh/query.json5", global = true)]
-    zenoh: PathBuf,
-    /// Replace the Zenoh connect endpoints.
-    #[arg(long, global = true)]
-    connect: Vec<String>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
     /// Print the reply as JSON.
     #[arg(long, global = true)]
     json: bool,
@@ -116,93 +90,20 @@ enum QueryKind {
     },
     /// The server status.
     Status,
-}
-
-/// Opens a Zenoh session from a JSON5 file, with endpoint overrides.
-pub async fn open_session(
-    path: &Path,
-    listen: &[String],
-    connect: &[String],
-) -> Result<zenoh::Session> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut config =
-        zenoh::Config::from_json5(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    if !listen.is_empty() {
-        config
-            .insert_json5("listen/endpoints", &serde_json::to_string(listen)?)
-            .map_err(|e| anyhow::anyhow!("--listen: {e}"))?;
-    }
-    if !connect.is_empty() {
-        config
-            .insert_json5("connect/endpoints", &serde_json::to_string(connect)?)
-            .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
-    }
-    zenoh::open(config)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
-}
-
-/// `egomap serve`.
-pub fn serve(args: ServeArgs) -> Result<()> {
-    let mut config = match &args.config {
-        Some(path) => egomap::Config::from_path(path)?,
-        None => egomap::Config::default(),
-    };
-    if let Some(robot) = args.robot {
-        config.server.robot = robot;
-    }
-    config.validate()?;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(async {
-        let session = open_session(&args.zenoh, &args.listen, &args.connect).await?;
-        let bridge = egomap::server::ros2::start(&session, &config.ros2, &config.server.key_prefix())
-            .await
-            .map_err(|e| anyhow::anyhow!("ROS 2 input: {e}"))?;
-        #[cfg(feature = "mcap")]
-        let recording = crate::record_zenoh_cli::start_recording(&session, &config)?;
-        eprintln!("egomap serve: {} (Ctrl-C to stop)", config.server.key_prefix());
-        let shutdown = async {
-            let _ = tokio::signal::ctrl_c().await;
-        };
-        let server = config.server.clone();
-        #[allow(unused_mut)]
-        let mut hooks = egomap::server::ServerHooks::default();
-        #[cfg(feature = "mcap")]
-        {
-            hooks.recorder_dropped = recording.as_ref().map(|r| r.2.clone());
-        }
-        let report = if args.no_registration {
-            let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
-            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
-        } else {
-            let mapper = egomap::server::PipelineMapper::new(&config)?;
-            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
-        };
-        if let Some(b) = bridge {
-            eprintln!("egomap serve: ROS 2 clouds forwarded {}, rejected {}", b.forwarded.load(std::sync::atomic::Ordering::Relaxed), b.malformed.load(std::sync::atomic::Ordering::Relaxed));
-        }
-        #[cfg(feature = "mcap")]
-        crate::record_zenoh_cli::stop_recording(recording).await?;
-        let s = report.status;
-        eprintln!(
-            "egomap serve: stopped; scans received {} processed {} dropped {} malformed {}, queries {}",
-            s.scans_received, s.scans_processed, s.scans_dropped, s.messages_malformed, s.queries_answered
-        );
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        Ok(())
-    })
+    /// Empties the map and starts a new trajectory (`control/reset`).
+    Reset,
+    /// Empties the map's cells inside a box (`control/clear`).
+    Clear {
+        /// min_x min_y min_z max_x max_y max_z (m).
+        #[arg(num_args = 6, allow_negative_numbers = true)]
+        corners: Vec<f64>,
+    },
 }
 
 /// `egomap query`.
-pub fn query(args: QueryArgs) -> Result<()> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(async {
-        let session = open_session(&args.zenoh, &[], &args.connect).await?;
+pub fn run(args: QueryArgs) -> Result<()> {
+    runtime()?.block_on(async {
+        let session = args.zenoh.open(ZenohDefault::Client).await?;
         let timeout = Duration::from_secs_f64(args.timeout);
         let client = Client::new(&session, &args.prefix, timeout).await?;
         client.wait_for_server(timeout).await?;
@@ -214,7 +115,7 @@ pub fn query(args: QueryArgs) -> Result<()> {
 }
 
 async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
-    use crate::server_output as out;
+    use crate::query_output as out;
     Ok(match what {
         QueryKind::Nearest { point, radius } => {
             out::nearest(&client.nearest(xyz(point)?, *radius).await?, json)
@@ -270,6 +171,13 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
             out::snapshot(&client.snapshot(&request).await?, json)
         }
         QueryKind::Status => out::status(&client.status().await?, json),
+        QueryKind::Reset => out::control(&client.reset().await?, json),
+        QueryKind::Clear { corners } => {
+            let reply = client
+                .clear(xyz(&corners[..3])?, xyz(&corners[3..])?)
+                .await?;
+            out::control(&reply, json)
+        }
     })
 }
 

@@ -219,3 +219,16 @@ pub fn status(s: &proto::Status, as_json: bool) -> String {
     );
     render(value, text, as_json)
 }
+
+/// `query reset`, `query clear`.
+pub fn control(reply: &proto::ControlReply, as_json: bool) -> String {
+    let value = json!({"state": state(&reply.state), "cells_cleared": reply.cells_cleared,
+        "message": reply.message});
+    let text = format!(
+        "{} ({} cells cleared)\n{}",
+        reply.message,
+        reply.cells_cleared,
+        state_line(&reply.state)
+    );
+    render(value, text, as_json)
+}

@@ -1,0 +1,112 @@
+//! What every verb shares: the configuration loader, the Zenoh arguments and session, the tokio
+//! runtime and the log subscriber.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use egomap::Config;
+
+/// Reads and validates `path`, or the built-in defaults (= `config/egomap.toml`) without one.
+pub fn load_config(path: Option<&Path>) -> Result<Config> {
+    match path {
+        Some(p) => Config::from_path(p).with_context(|| format!("config {}", p.display())),
+        None => Ok(Config::default()),
+    }
+}
+
+/// A multi-threaded tokio runtime (Zenoh panics on the current-thread flavour).
+#[cfg(feature = "zenoh")]
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+/// Logs to stderr: `RUST_LOG` filters (default: warnings and egomap's info).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,egomap=info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// The Zenoh session of a verb: a JSON5 file (or `ZENOH_CONFIG`, or the shipped default built
+/// into the binary), with endpoint overrides.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ZenohArgs {
+    /// The Zenoh session configuration (JSON5); absent: `$ZENOH_CONFIG`, else the shipped
+    /// default of this verb (a loopback peer, multicast scouting off).
+    #[arg(long, global = true)]
+    pub zenoh: Option<PathBuf>,
+    /// Replace the Zenoh listen endpoints (e.g. `tcp/127.0.0.1:0`, `unixsock-stream//tmp/e.sock`).
+    #[arg(long, global = true)]
+    pub listen: Vec<String>,
+    /// Replace the Zenoh connect endpoints (e.g. `tcp/127.0.0.1:7447`).
+    #[arg(long, global = true)]
+    pub connect: Vec<String>,
+}
+
+/// Which shipped configuration a verb starts from.
+#[cfg(feature = "zenoh")]
+#[derive(Clone, Copy, Debug)]
+pub enum ZenohDefault {
+    /// `config/zenoh/peer.json5`: the server's, listening on 127.0.0.1:7447.
+    Server,
+    /// `config/zenoh/query.json5`: a client's, connecting to it.
+    Client,
+}
+
+#[cfg(feature = "zenoh")]
+impl ZenohDefault {
+    fn text(self) -> (&'static str, &'static str) {
+        match self {
+            Self::Server => (
+                "config/zenoh/peer.json5 (built in)",
+                include_str!("../../../config/zenoh/peer.json5"),
+            ),
+            Self::Client => (
+                "config/zenoh/query.json5 (built in)",
+                include_str!("../../../config/zenoh/query.json5"),
+            ),
+        }
+    }
+}
+
+#[cfg(feature = "zenoh")]
+impl ZenohArgs {
+    /// Opens the session.
+    pub async fn open(&self, default: ZenohDefault) -> Result<zenoh::Session> {
+        let path = self
+            .zenoh
+            .clone()
+            .or_else(|| std::env::var_os("ZENOH_CONFIG").map(PathBuf::from));
+        let (name, text) = match &path {
+            Some(p) => (
+                p.display().to_string(),
+                std::fs::read_to_string(p)
+                    .with_context(|| format!("cannot read {}", p.display()))?,
+            ),
+            None => {
+                let (name, text) = default.text();
+                (name.to_string(), text.to_string())
+            }
+        };
+        let mut config =
+            zenoh::Config::from_json5(&text).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        let mut set = |key: &str, values: &[String], flag: &str| -> Result<()> {
+            if !values.is_empty() {
+                config
+                    .insert_json5(key, &serde_json::to_string(values)?)
+                    .map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
+            }
+            Ok(())
+        };
+        set("listen/endpoints", &self.listen, "--listen")?;
+        set("connect/endpoints", &self.connect, "--connect")?;
+        zenoh::open(config)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session ({name}): {e}"))
+    }
+}

@@ -1,0 +1,71 @@
+//! `egomap serve`: the Zenoh map server (with the ROS 2 input and recording of its config).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use egomap::app::serve::{ServeOptions, serve};
+
+use crate::common::{ZenohArgs, ZenohDefault, load_config, runtime};
+
+/// Arguments of `egomap serve`.
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// The egomap configuration (TOML); absent: the built-in defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Override `server.robot`.
+    #[arg(long)]
+    robot: Option<String>,
+    /// Insert scans at the odometry's poses instead of registering them (external localisation).
+    #[arg(long)]
+    no_registration: bool,
+}
+
+/// `egomap serve`.
+pub fn run(args: ServeArgs) -> Result<()> {
+    let mut config = load_config(args.config.as_deref())?;
+    if let Some(robot) = args.robot {
+        config.server.robot = robot;
+    }
+    config.validate()?;
+    let options = ServeOptions {
+        no_registration: args.no_registration,
+    };
+    runtime()?.block_on(async {
+        let session = args.zenoh.open(ZenohDefault::Server).await?;
+        eprintln!(
+            "egomap serve: {} (Ctrl-C to stop)",
+            config.server.key_prefix()
+        );
+        let shutdown = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let report = serve(&session, &config, &options, shutdown).await;
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let report = report?;
+        if let Some(r) = report.ros2 {
+            eprintln!(
+                "egomap serve: ROS 2 clouds forwarded {}, rejected {}",
+                r.forwarded, r.malformed
+            );
+        }
+        #[cfg(feature = "mcap")]
+        if let Some(r) = &report.recording {
+            eprintln!(
+                "egomap serve: recording {:.1} MB, {} dropped, {} malformed, {} snapshots",
+                r.stats.file_bytes as f64 / 1e6,
+                r.stats.dropped,
+                r.malformed,
+                r.snapshots
+            );
+        }
+        let s = report.server.status;
+        eprintln!(
+            "egomap serve: stopped; scans received {} processed {} dropped {} malformed {}, queries {}",
+            s.scans_received, s.scans_processed, s.scans_dropped, s.messages_malformed, s.queries_answered
+        );
+        Ok(())
+    })
+}

@@ -1,0 +1,65 @@
+//! `egomap sim`: a simulated dataset with ground truth and a drifting odometry prior.
+
+#[derive(clap::Args)]
+pub struct SimArgs {
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: std::path::PathBuf,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
+    /// Seed of path variation, noise and odometry drift.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// World: indoor, outdoor or mixed.
+    #[arg(long, default_value = "indoor")]
+    world: String,
+    /// Scanner: rotating2d, vlp16 or os1-64.
+    #[arg(long, default_value = "rotating2d")]
+    scanner: String,
+    /// Platform: mav (any world) or car (outdoor).
+    #[arg(long, default_value = "mav")]
+    platform: String,
+    /// Output format: pcd (a folder) or mcap (`--out` is then the file).
+    #[arg(long, default_value = "pcd")]
+    format: String,
+    /// Add two people walking through the storey (indoor and mixed worlds).
+    #[arg(long)]
+    walking_people: bool,
+}
+
+pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    let mcap = args.format == "mcap";
+    let options = egomap::sim::DatasetOptions {
+        seconds: args.seconds,
+        seed: args.seed,
+        world: args.world,
+        scanner: args.scanner.parse()?,
+        platform: args.platform.parse()?,
+        format: if mcap {
+            egomap::sim::DatasetFormat::Pcd
+        } else {
+            args.format.parse()?
+        },
+        walking_people: args.walking_people,
+    };
+    #[cfg(feature = "mcap")]
+    if mcap {
+        return crate::record_cli::sim_mcap(&args.out, &options);
+    }
+    #[cfg(not(feature = "mcap"))]
+    if mcap {
+        anyhow::bail!("--format mcap needs the mcap feature");
+    }
+    let started = std::time::Instant::now();
+    let summary = egomap::sim::write_dataset(&args.out, &options)?;
+    println!(
+        "wrote {} scans ({} points, {} odometry samples) to {} in {:.1} s",
+        summary.frames,
+        summary.points,
+        summary.odom_samples,
+        summary.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
