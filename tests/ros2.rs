@@ -28,6 +28,40 @@ fn cloud_cdr() -> Vec<u8> {
     )
 }
 
+/// Publishes the cloud on the ROS 2 key of `/ouster/points` until `prefix` publishes a pose for
+/// it (a pose subscriber may still be routing); returns the pose and the cloud's publisher.
+async fn publish_until_pose(
+    session: &zenoh::Session,
+    prefix: &str,
+) -> (proto::PoseEstimate, zenoh::pubsub::Publisher<'static>) {
+    let (tx, mut poses) = tokio::sync::mpsc::unbounded_channel();
+    let _poses = session
+        .declare_subscriber(format!("{prefix}/pose"))
+        .callback(move |s| {
+            let _ = tx.send(proto::PoseEstimate::decode(&*s.payload().to_bytes()));
+        })
+        .await
+        .unwrap();
+    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
+    let publisher = session.declare_publisher(key).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let pose = within("a pose for the ROS 2 cloud", async {
+        loop {
+            publisher.put(cloud_cdr()).await.unwrap();
+            if let Ok(Some(pose)) =
+                tokio::time::timeout(Duration::from_millis(300), poses.recv()).await
+            {
+                return pose;
+            }
+        }
+    })
+    .await
+    .expect("a valid PoseEstimate");
+    (pose, publisher)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
     let dir = tempfile::tempdir().unwrap();
@@ -49,32 +83,7 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
     .unwrap()
     .expect("a topic is configured");
     let (session, _client) = client(&endpoint, &prefix).await;
-    let (tx, mut poses) = tokio::sync::mpsc::unbounded_channel();
-    let _poses = session
-        .declare_subscriber(format!("{prefix}/pose"))
-        .callback(move |s| {
-            let _ = tx.send(proto::PoseEstimate::decode(&*s.payload().to_bytes()));
-        })
-        .await
-        .unwrap();
-    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
-    let publisher = session.declare_publisher(key).await.unwrap();
-    while !publisher.matching_status().await.unwrap().matching() {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    // A pose subscriber may still be routing: publish until a pose arrives.
-    let pose = within("a pose for the ROS 2 cloud", async {
-        loop {
-            publisher.put(cloud_cdr()).await.unwrap();
-            if let Ok(Some(pose)) =
-                tokio::time::timeout(Duration::from_millis(300), poses.recv()).await
-            {
-                return pose;
-            }
-        }
-    })
-    .await
-    .expect("a valid PoseEstimate");
+    let (pose, publisher) = publish_until_pose(&session, &prefix).await;
     assert!(
         (pose.stamp_secs - 12.000_000_005).abs() < 1e-6,
         "stamp {}",
@@ -120,31 +129,7 @@ async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_
         serve(&server_session, &config, &ServeOptions::default(), shutdown).await
     });
     let (session, _client) = client(&endpoint, &prefix).await;
-    let (tx, mut poses) = tokio::sync::mpsc::unbounded_channel();
-    let _poses = session
-        .declare_subscriber(format!("{prefix}/pose"))
-        .callback(move |s| {
-            let _ = tx.send(proto::PoseEstimate::decode(&*s.payload().to_bytes()));
-        })
-        .await
-        .unwrap();
-    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
-    let publisher = session.declare_publisher(key).await.unwrap();
-    while !publisher.matching_status().await.unwrap().matching() {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    let pose = within("a pose for the ROS 2 cloud", async {
-        loop {
-            publisher.put(cloud_cdr()).await.unwrap();
-            if let Ok(Some(pose)) =
-                tokio::time::timeout(Duration::from_millis(300), poses.recv()).await
-            {
-                return pose;
-            }
-        }
-    })
-    .await
-    .expect("a valid PoseEstimate");
+    let (pose, _publisher) = publish_until_pose(&session, &prefix).await;
     // The recorder subscribes on its own session callbacks: give the last pose time to arrive.
     tokio::time::sleep(Duration::from_millis(300)).await;
     stop.send(()).unwrap();

@@ -11,17 +11,17 @@ pub struct SimArgs {
     /// Seed of path variation, noise and odometry drift.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// World: indoor, outdoor or mixed.
-    #[arg(long, default_value = "indoor")]
+    /// World.
+    #[arg(long, default_value = "indoor", value_parser = ["indoor", "outdoor", "mixed"])]
     world: String,
-    /// Scanner: rotating2d, vlp16 or os1-64.
-    #[arg(long, default_value = "rotating2d")]
+    /// Scanner.
+    #[arg(long, default_value = "rotating2d", value_parser = egomap::sim::ScannerKind::NAMES)]
     scanner: String,
     /// Platform: mav (any world) or car (outdoor).
-    #[arg(long, default_value = "mav")]
+    #[arg(long, default_value = "mav", value_parser = ["mav", "car"])]
     platform: String,
     /// Output format: pcd (a folder) or mcap (`--out` is then the file).
-    #[arg(long, default_value = "pcd")]
+    #[arg(long, default_value = "pcd", value_parser = ["pcd", "mcap"])]
     format: String,
     /// Add two people walking through the storey (indoor and mixed worlds).
     #[arg(long)]
