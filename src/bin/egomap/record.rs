@@ -7,7 +7,7 @@ use anyhow::Result;
 use egomap::app::record_server;
 use egomap::io::mcap::record::Recorder;
 
-use crate::common::{ZenohArgs, ZenohDefault, runtime};
+use crate::common::{ZenohArgs, ZenohDefault, runtime, stop_signal};
 
 /// `egomap record`.
 #[derive(clap::Args)]
@@ -49,9 +49,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
         let shutdown = async move {
             match seconds {
                 Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
-                None => {
-                    let _ = tokio::signal::ctrl_c().await;
-                }
+                None => stop_signal().await,
             }
         };
         let report = record_server(&session, &prefix, recorder, snapshots, shutdown).await?;

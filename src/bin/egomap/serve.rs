@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use egomap::app::serve::{ServeOptions, serve};
 
-use crate::common::{ZenohArgs, ZenohDefault, load_config, runtime};
+use crate::common::{ZenohArgs, ZenohDefault, load_config, runtime, stop_signal};
 
 /// Arguments of `egomap serve`.
 #[derive(clap::Args)]
@@ -39,9 +39,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
             "egomap serve: {} (Ctrl-C to stop)",
             config.server.key_prefix()
         );
-        let shutdown = async {
-            let _ = tokio::signal::ctrl_c().await;
-        };
+        let shutdown = stop_signal();
         let report = serve(&session, &config, &options, shutdown).await;
         session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
         let report = report?;
