@@ -96,3 +96,13 @@ pub struct OdomSample {
     /// `odom_from_sensor` at that time.
     pub odom_from_sensor: crate::math::Pose,
 }
+
+impl OdomSample {
+    /// `true` when the stamp and every pose component are finite.
+    pub fn is_finite(&self) -> bool {
+        let pose = &self.odom_from_sensor;
+        self.stamp_secs.is_finite()
+            && pose.translation.vector.iter().all(|v| v.is_finite())
+            && pose.rotation.coords.iter().all(|v| v.is_finite())
+    }
+}

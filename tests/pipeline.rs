@@ -2,5 +2,6 @@
 
 mod bad_input;
 mod metrics;
+mod odometry_only;
 mod real_data;
 mod sim_runs;

@@ -1,5 +1,7 @@
 //! What one processed scan yields, and why a scan was refused.
 
+use std::time::Instant;
+
 use nalgebra::Matrix6;
 
 use crate::map::{IntegrateReport, ScanRejection};
@@ -11,7 +13,9 @@ use crate::registration::{RegistrationResult, Termination};
 pub struct StageTimings {
     /// Range crop and NaN removal.
     pub preprocess_secs: f64,
-    /// Prediction and deskew.
+    /// Prediction of the pose at the stamp (odometry or constant velocity).
+    pub predict_secs: f64,
+    /// Deskew of the points with the motion over the scan.
     pub deskew_secs: f64,
     /// Scan surfels (or subsampling) and registration.
     pub register_secs: f64,
@@ -21,6 +25,69 @@ pub struct StageTimings {
     pub recenter_secs: f64,
     /// The whole call.
     pub total_secs: f64,
+}
+
+/// Times the stages of one scan into a [`StageTimings`]: one call per stage.
+pub(super) struct StageClock {
+    start: Instant,
+    timings: StageTimings,
+}
+
+impl StageClock {
+    /// Starts the whole call's clock.
+    pub(super) fn start() -> Self {
+        Self {
+            start: Instant::now(),
+            timings: StageTimings::default(),
+        }
+    }
+
+    /// Runs `f`, adding its time to the `stage` field.
+    pub(super) fn time<T>(
+        &mut self,
+        stage: fn(&mut StageTimings) -> &mut f64,
+        f: impl FnOnce() -> T,
+    ) -> T {
+        let t = Instant::now();
+        let out = f();
+        *stage(&mut self.timings) += t.elapsed().as_secs_f64();
+        out
+    }
+
+    /// The stage times and the whole call's.
+    pub(super) fn finish(mut self) -> StageTimings {
+        self.timings.total_secs = self.start.elapsed().as_secs_f64();
+        self.timings
+    }
+}
+
+/// Where an accepted scan's pose came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseSource {
+    /// Registration against the map.
+    Registration,
+    /// Registration left the odometry prediction by more than the pipeline's gate
+    /// ([`PipelineConfig::odometry_gate_m`](super::PipelineConfig::odometry_gate_m)): the pose is
+    /// the prediction, the covariance the gate's size.
+    OdometryGate,
+    /// A mapper without registration ([`LocalMapper::odometry_only`](super::LocalMapper::odometry_only)):
+    /// the odometry's pose at the stamp.
+    Odometry,
+    /// The first scan on an empty map: the prediction defines the world.
+    FirstScan,
+}
+
+impl PoseSource {
+    /// Lower-case name, as in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Registration => "registration",
+            Self::OdometryGate => "odometry-gate",
+            Self::Odometry => "odometry",
+            Self::FirstScan => "first-scan",
+        }
+    }
 }
 
 /// The outcome of one accepted scan.
@@ -34,10 +101,14 @@ pub struct PoseEstimate {
     pub world_from_sensor: Pose,
     /// The prediction registration started from (odometry or constant velocity).
     pub predicted: Pose,
-    /// Covariance over the left twist (infinite for the first scan, which defines the world).
+    /// Covariance over the left twist (infinite for the first scan, which defines the world,
+    /// and for odometry poses, whose uncertainty the pipeline does not know).
     pub covariance: Matrix6<f64>,
-    /// The registration behind it (`EmptyMap` for the first scan).
-    pub registration: RegistrationResult,
+    /// Where the pose came from.
+    pub source: PoseSource,
+    /// The registration that ran (`EmptyMap` for the first scan; under the odometry gate the
+    /// result registration reached, not the pose taken), `None` without registration.
+    pub registration: Option<RegistrationResult>,
     /// Seconds per stage.
     pub timings: StageTimings,
     /// Points in the input scan.

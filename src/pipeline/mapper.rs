@@ -1,17 +1,16 @@
 //! [`LocalMapper`]: the map, the registration and the motion model, one scan at a time.
 
-use std::time::Instant;
+use nalgebra::{Matrix6, Vector3, Vector6};
 
-use nalgebra::{Matrix6, Vector3};
-
-use super::preprocess::{crop, is_collapsed};
+use super::deskew::ScanMotion;
+use super::estimate::StageClock;
+use super::preprocess::{Preprocessed, crop, is_collapsed};
 use super::{
-    MapperConfig, MotionHistory, PipelineConfig, PoseEstimate, ProcessError, StageTimings,
+    MapperConfig, MotionHistory, PipelineConfig, PoseEstimate, PoseSource, Prediction, ProcessError,
 };
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
-use crate::math::Pose;
-use crate::pipeline::deskew::ScanMotion;
-use crate::registration::{Registration, RegistrationResult, ScanGeometry, Termination};
+use crate::math::{Pose, se3};
+use crate::registration::{Registration, RegistrationResult, ScanGeometry};
 use crate::scan::{OdomSample, Scan};
 
 /// Egocentric odometry and mapping: registers each scan to the map and inserts it.
@@ -23,17 +22,15 @@ pub struct LocalMapper {
     max_range_m: f64,
     history: MotionHistory,
     scans_accepted: u32,
+    /// `false`: scans are inserted at the odometry's poses ([`LocalMapper::odometry_only`]).
+    registering: bool,
 }
 
-/// A preprocessed, deskewed scan on its way through the pipeline.
-struct Prepared {
-    points: Vec<Vector3<f64>>,
-    motion: ScanMotion,
-    guess: Pose,
-    /// `guess` comes from the odometry prior.
-    from_odometry: bool,
-    dropped_non_finite: usize,
-    dropped_range: usize,
+/// The pose a scan is inserted at, and why.
+struct Accepted {
+    pose: Pose,
+    covariance: Matrix6<f64>,
+    source: PoseSource,
 }
 
 impl LocalMapper {
@@ -48,6 +45,17 @@ impl LocalMapper {
             max_range_m: config.map.max_range_m,
             history: MotionHistory::default(),
             scans_accepted: 0,
+            registering: true,
+        }
+    }
+
+    /// A mapper without registration (`egomap serve --no-registration`): every scan is inserted
+    /// at the odometry's pose at its stamp (the world is the odometry frame; the last pose, or
+    /// the identity, while no odometry is known), through the same steps otherwise.
+    pub fn odometry_only(config: impl Into<MapperConfig>) -> Self {
+        Self {
+            registering: false,
+            ..Self::new(config)
         }
     }
 
@@ -68,50 +76,49 @@ impl LocalMapper {
         scan: &Scan,
         odom: &[OdomSample],
     ) -> Result<PoseEstimate, ProcessError> {
-        let start = Instant::now();
-        let mut timings = StageTimings::default();
-        self.check_input(scan, odom)?;
+        let mut clock = StageClock::start();
+        self.check(scan, odom)?;
         self.history.add_odometry(odom);
-        let prepared = self.prepare(scan, &mut timings)?;
-        let t = Instant::now();
-        let (mut result, registration_points) = self.register(&prepared);
-        timings.register_secs = t.elapsed().as_secs_f64();
-        if prepared.from_odometry {
-            self.gate(&mut result, &prepared.guess);
-        }
-        let first = self.map.is_empty();
-        if !first && !result.termination.is_usable() {
-            return Err(ProcessError::Registration {
-                seq: scan.seq,
-                result: Box::new(result),
-            });
-        }
-        let pose = result.world_from_sensor;
-        let map_update = self.update_map(scan, &prepared, &pose, &mut timings)?;
-        self.history.accept(scan.stamp_secs, pose);
+        let cropped = clock.time(|t| &mut t.preprocess_secs, || self.preprocess(scan));
+        let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
+        let (points, motion) = clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
+        self.check_points(scan.seq, &points)?;
+        let registration = clock.time(
+            |t| &mut t.register_secs,
+            || self.register(&points, &prediction),
+        );
+        let accepted = self.accept(scan.seq, &prediction, registration.as_ref())?;
+        let map_update = clock.time(
+            |t| &mut t.update_map_secs,
+            || self.update_map(scan, &points, &motion, &accepted.pose),
+        )?;
+        let centre = accepted.pose.translation.vector;
+        clock.time(|t| &mut t.recenter_secs, || self.map.recenter(&centre));
+        self.history.accept(scan.stamp_secs, accepted.pose);
         self.scans_accepted += 1;
-        timings.total_secs = start.elapsed().as_secs_f64();
         Ok(PoseEstimate {
             seq: scan.seq,
             stamp_secs: scan.stamp_secs,
-            world_from_sensor: pose,
-            predicted: prepared.guess,
-            covariance: if first {
-                Matrix6::from_diagonal_element(f64::INFINITY)
+            world_from_sensor: accepted.pose,
+            predicted: prediction.pose,
+            covariance: accepted.covariance,
+            source: accepted.source,
+            registration_points: if registration.is_some() {
+                points.len()
             } else {
-                result.covariance
+                0
             },
-            registration: result,
-            timings,
+            registration,
+            timings: clock.finish(),
             input_points: scan.points.len(),
-            dropped_non_finite: prepared.dropped_non_finite,
-            dropped_range: prepared.dropped_range,
-            registration_points,
+            dropped_non_finite: cropped.dropped_non_finite,
+            dropped_range: cropped.dropped_range,
             map_update,
         })
     }
 
-    fn check_input(&self, scan: &Scan, odom: &[OdomSample]) -> Result<(), ProcessError> {
+    /// Check: a finite stamp after the last accepted one, a finite odometry prior.
+    fn check(&self, scan: &Scan, odom: &[OdomSample]) -> Result<(), ProcessError> {
         let seq = scan.seq;
         if !scan.stamp_secs.is_finite() {
             return Err(ProcessError::NonFiniteStamp { seq });
@@ -125,32 +132,38 @@ impl LocalMapper {
                 last,
             });
         }
-        let finite = |s: &OdomSample| {
-            s.stamp_secs.is_finite()
-                && s.odom_from_sensor
-                    .translation
-                    .vector
-                    .iter()
-                    .all(|v| v.is_finite())
-                && s.odom_from_sensor
-                    .rotation
-                    .coords
-                    .iter()
-                    .all(|v| v.is_finite())
-        };
-        if !odom.iter().all(finite) {
+        if !odom.iter().all(OdomSample::is_finite) {
             return Err(ProcessError::BadPrior { seq });
         }
         Ok(())
     }
 
-    /// Preprocess → predict → deskew.
-    fn prepare(&self, scan: &Scan, timings: &mut StageTimings) -> Result<Prepared, ProcessError> {
-        let t = Instant::now();
-        let cropped = crop(scan, self.config.min_range_m, self.max_range_m);
-        timings.preprocess_secs = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let prediction = self.history.predict(scan.stamp_secs);
+    /// Preprocess: the finite points inside the range band.
+    fn preprocess(&self, scan: &Scan) -> Preprocessed {
+        crop(scan, self.config.min_range_m, self.max_range_m)
+    }
+
+    /// Predict: the pose at the stamp (registration's start), or the odometry's own pose when
+    /// the mapper does not register.
+    fn predict(&self, stamp_secs: f64) -> Prediction {
+        if self.registering {
+            return self.history.predict(stamp_secs);
+        }
+        let last = self.history.last().map_or_else(Pose::identity, |l| l.1);
+        match self.history.odometry_pose(stamp_secs) {
+            Some(pose) => Prediction {
+                pose,
+                from_odometry: true,
+            },
+            None => Prediction {
+                pose: last,
+                from_odometry: false,
+            },
+        }
+    }
+
+    /// Deskew: every point into the sensor frame at the stamp, with the motion over the scan.
+    fn deskew(&self, scan: &Scan, cropped: &Preprocessed) -> (Vec<Vector3<f64>>, ScanMotion) {
         let duration = cropped
             .points
             .iter()
@@ -161,69 +174,103 @@ impl LocalMapper {
         } else {
             ScanMotion::identity()
         };
-        let points = motion.deskew(&cropped.points);
-        timings.deskew_secs = t.elapsed().as_secs_f64();
+        (motion.deskew(&cropped.points), motion)
+    }
+
+    /// Registration needs enough points spread over more than a cell (a mapper without
+    /// registration inserts whatever is left).
+    fn check_points(&self, seq: u64, points: &[Vector3<f64>]) -> Result<(), ProcessError> {
         let too_few =
-            points.len() < self.config.min_points || is_collapsed(&points, self.map.cell_size(0));
-        if too_few {
+            points.len() < self.config.min_points || is_collapsed(points, self.map.cell_size(0));
+        if self.registering && too_few {
             return Err(ProcessError::TooFewPoints {
-                seq: scan.seq,
+                seq,
                 usable: points.len(),
                 required: self.config.min_points,
             });
         }
-        Ok(Prepared {
-            points,
-            motion,
-            guess: prediction.pose,
-            from_odometry: prediction.from_odometry,
-            dropped_non_finite: cropped.dropped_non_finite,
-            dropped_range: cropped.dropped_range,
+        Ok(())
+    }
+
+    /// Register against the map from the prediction (on the empty map: `EmptyMap`, at once).
+    fn register(
+        &self,
+        points: &[Vector3<f64>],
+        prediction: &Prediction,
+    ) -> Option<RegistrationResult> {
+        self.registering.then(|| {
+            self.registration
+                .register(&self.map, points, &prediction.pose)
         })
     }
 
-    /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): a usable result that left
-    /// the odometry prediction by more than the gate becomes the prediction, its covariance the
-    /// gate's size.
-    fn gate(&self, result: &mut RegistrationResult, predicted: &Pose) {
+    /// Accept: the first scan keeps the prediction, a failed registration is refused, the
+    /// odometry gate overrules a registration that jumped away from an odometry prediction.
+    fn accept(
+        &self,
+        seq: u64,
+        prediction: &Prediction,
+        registration: Option<&RegistrationResult>,
+    ) -> Result<Accepted, ProcessError> {
+        let unknown = Matrix6::from_diagonal_element(f64::INFINITY);
+        let Some(result) = registration else {
+            return Ok(Accepted {
+                pose: prediction.pose,
+                covariance: unknown,
+                source: PoseSource::Odometry,
+            });
+        };
+        if self.map.is_empty() {
+            return Ok(Accepted {
+                pose: prediction.pose,
+                covariance: unknown,
+                source: PoseSource::FirstScan,
+            });
+        }
+        if !result.termination.is_usable() {
+            return Err(ProcessError::Registration {
+                seq,
+                result: Box::new(*result),
+            });
+        }
+        if prediction.from_odometry
+            && let Some(covariance) = self.gate(&prediction.pose, &result.world_from_sensor)
+        {
+            return Ok(Accepted {
+                pose: prediction.pose,
+                covariance,
+                source: PoseSource::OdometryGate,
+            });
+        }
+        Ok(Accepted {
+            pose: result.world_from_sensor,
+            covariance: result.covariance,
+            source: PoseSource::Registration,
+        })
+    }
+
+    /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): when `registered` left the
+    /// odometry prediction by more than the gate, the covariance of the gate's size.
+    fn gate(&self, predicted: &Pose, registered: &Pose) -> Option<Matrix6<f64>> {
         let (gate_m, gate_rad) = (
             self.config.odometry_gate_m,
             self.config.odometry_gate_deg.to_radians(),
         );
-        if !result.termination.is_usable() {
-            return;
-        }
-        let (dt, dr) =
-            crate::math::se3::magnitude(&(predicted.inverse() * result.world_from_sensor));
-        if (gate_m > 0.0 && dt > gate_m) || (gate_rad > 0.0 && dr > gate_rad) {
-            result.world_from_sensor = *predicted;
-            result.termination = Termination::OdometryGate;
-            let diagonal =
-                nalgebra::Vector6::new(gate_m, gate_m, gate_m, gate_rad, gate_rad, gate_rad);
-            result.covariance = Matrix6::from_diagonal(&diagonal.component_mul(&diagonal));
-        }
+        let (dt, dr) = se3::magnitude(&(predicted.inverse() * registered));
+        let outside = (gate_m > 0.0 && dt > gate_m) || (gate_rad > 0.0 && dr > gate_rad);
+        let diagonal = Vector6::new(gate_m, gate_m, gate_m, gate_rad, gate_rad, gate_rad);
+        outside.then(|| Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)))
     }
 
-    /// Registration against the map (the first scan keeps the prediction: `EmptyMap`).
-    fn register(&self, prepared: &Prepared) -> (RegistrationResult, usize) {
-        let points = &prepared.points;
-        let result = self
-            .registration
-            .register(&self.map, points, &prepared.guess);
-        (result, points.len())
-    }
-
-    /// Insert with occupancy, then recentre on the new pose.
+    /// Update the map: insert the points with occupancy at `pose`.
     fn update_map(
         &mut self,
         scan: &Scan,
-        prepared: &Prepared,
+        points: &[Vector3<f64>],
+        motion: &ScanMotion,
         pose: &Pose,
-        timings: &mut StageTimings,
     ) -> Result<IntegrateReport, ProcessError> {
-        let t = Instant::now();
-        let points: Vec<Vector3<f32>> = prepared
-            .points
+        let points: Vec<Vector3<f32>> = points
             .iter()
             .map(|p| (pose * nalgebra::Point3::from(*p)).coords.cast())
             .collect();
@@ -231,7 +278,7 @@ impl LocalMapper {
             .no_returns
             .iter()
             .map(|b| {
-                let r = pose.rotation * prepared.motion.at(f64::from(b.time_offset_secs)).rotation;
+                let r = pose.rotation * motion.at(f64::from(b.time_offset_secs)).rotation;
                 (r * b.direction.cast::<f64>()).cast()
             })
             .collect();
@@ -243,16 +290,12 @@ impl LocalMapper {
             stamp_secs: scan.stamp_secs,
             ray_cast: self.config.ray_cast,
         });
-        timings.update_map_secs = t.elapsed().as_secs_f64();
-        if let Some(reason) = report.rejected {
-            return Err(ProcessError::MapRejected {
+        match report.rejected {
+            Some(reason) => Err(ProcessError::MapRejected {
                 seq: scan.seq,
                 reason,
-            });
+            }),
+            None => Ok(report),
         }
-        let t = Instant::now();
-        self.map.recenter(&pose.translation.vector);
-        timings.recenter_secs = t.elapsed().as_secs_f64();
-        Ok(report)
     }
 }

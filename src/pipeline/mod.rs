@@ -9,6 +9,6 @@ mod motion;
 pub mod preprocess;
 
 pub use config::{MapperConfig, PipelineConfig};
-pub use estimate::{PoseEstimate, ProcessError, StageTimings};
+pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};
 pub use mapper::LocalMapper;
 pub use motion::{MotionHistory, Prediction};

@@ -88,6 +88,25 @@ impl MotionHistory {
         })
     }
 
+    /// The odometry's own pose at `stamp_secs` (`odom_from_sensor`, for a mapper without
+    /// registration whose world is the odometry frame): interpolated where the samples cover
+    /// the stamp, else the sample closest in time; `None` without odometry.
+    pub fn odometry_pose(&self, stamp_secs: f64) -> Option<Pose> {
+        if self.odometry_covers(stamp_secs, stamp_secs)
+            && let Some(pose) = odometry_at(&self.odom, stamp_secs)
+        {
+            return Some(pose);
+        }
+        self.odom
+            .iter()
+            .min_by(|a, b| {
+                (a.stamp_secs - stamp_secs)
+                    .abs()
+                    .total_cmp(&(b.stamp_secs - stamp_secs).abs())
+            })
+            .map(|s| s.odom_from_sensor)
+    }
+
     /// `last_pose` moved by the odometry from `last_stamp` to `stamp_secs`, when it covers both.
     fn odometry_increment(
         &self,

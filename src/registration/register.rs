@@ -28,19 +28,15 @@ pub enum Termination {
     TooFewPoints,
     /// Too few scan features found a counterpart in the map (far from the map, or diverged).
     NoOverlap,
-    /// Registration left the odometry prediction by more than the pipeline's gate: the pose is
-    /// the prediction (set by the pipeline, not by registration).
-    OdometryGate,
 }
 
 impl Termination {
     /// `true` for outcomes whose pose may be used and inserted (converged, out of iterations,
-    /// degenerate: the unconstrained direction stays at the prediction, or the odometry gate:
-    /// the pose is the prediction).
+    /// degenerate: the unconstrained direction stays at the prediction).
     pub fn is_usable(self) -> bool {
         matches!(
             self,
-            Self::Converged | Self::MaxIterations | Self::Degenerate | Self::OdometryGate
+            Self::Converged | Self::MaxIterations | Self::Degenerate
         )
     }
 
@@ -53,7 +49,6 @@ impl Termination {
             Self::EmptyMap => "empty-map",
             Self::TooFewPoints => "too-few-points",
             Self::NoOverlap => "no-overlap",
-            Self::OdometryGate => "odometry-gate",
         }
     }
 }

@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use super::mapper::Mapper;
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{LocalMapper, MapperConfig, PoseEstimate};
+use crate::pipeline::{LocalMapper, MapperConfig, PoseEstimate, PoseSource};
 use crate::registration::Termination;
 use crate::scan::{OdomSample, Scan};
 use crate::wire::{self, proto};
@@ -39,7 +39,6 @@ fn termination(t: Termination) -> proto::Termination {
         Termination::Degenerate | Termination::TooFewPoints => proto::Termination::Degenerate,
         Termination::EmptyMap => proto::Termination::EmptyMap,
         Termination::NoOverlap => proto::Termination::Failed,
-        Termination::OdometryGate => proto::Termination::OdometryGate,
     }
 }
 
@@ -47,7 +46,6 @@ fn termination(t: Termination) -> proto::Termination {
 /// unknown).
 pub fn pose_to_proto(estimate: &PoseEstimate) -> proto::PoseEstimate {
     let t = &estimate.timings;
-    let r = &estimate.registration;
     let finite = estimate.covariance.iter().all(|v| v.is_finite());
     proto::PoseEstimate {
         scan_seq: estimate.seq,
@@ -67,10 +65,13 @@ pub fn pose_to_proto(estimate: &PoseEstimate) -> proto::PoseEstimate {
             total_ms: t.total_secs * 1e3,
             queue_wait_ms: 0.0,
         }),
-        registration: Some(proto::RegistrationSummary {
+        registration: estimate.registration.map(|r| proto::RegistrationSummary {
             scan_seq: estimate.seq,
             iterations: r.iterations as u32,
-            termination: termination(r.termination) as i32,
+            termination: match estimate.source {
+                PoseSource::OdometryGate => proto::Termination::OdometryGate,
+                _ => termination(r.termination),
+            } as i32,
             inliers: r.inliers as u32,
             residual: r.residual,
             candidates: r.features as u32,

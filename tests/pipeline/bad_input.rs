@@ -2,7 +2,7 @@
 
 use egomap::Config;
 use egomap::math::Pose;
-use egomap::pipeline::{LocalMapper, ProcessError};
+use egomap::pipeline::{LocalMapper, PoseSource, ProcessError};
 use egomap::registration::Termination;
 use egomap::scan::{OdomSample, Scan};
 use nalgebra::Vector3;
@@ -66,7 +66,7 @@ fn bad_scans_are_reported_and_leave_the_map_intact() {
     let ok = mapper
         .process(&frames[2].scan, &frames[2].odom)
         .expect("recovers");
-    assert!(ok.registration.termination.is_usable());
+    assert!(ok.registration.expect("registered").termination.is_usable());
 }
 
 #[test]
@@ -98,7 +98,7 @@ fn a_scan_far_from_the_map_is_not_inserted() {
     // The next scan without the bad prior is registered again (constant velocity is unknown
     // after one accepted scan, so the prediction is the last pose).
     let ok = mapper.process(&frames[2].scan, &[]).expect("recovers");
-    assert!(ok.registration.termination.is_usable());
+    assert!(ok.registration.expect("registered").termination.is_usable());
 }
 
 /// An odometry prior that claims a 0.6 m jump the scans do not show: registration finds the
@@ -131,11 +131,16 @@ fn the_odometry_gate_keeps_the_prediction_when_registration_jumps() {
         mapper.process(&frames[1].scan, &[]).expect("second scan")
     };
     let gated = run(0.3);
-    assert_eq!(gated.registration.termination, Termination::OdometryGate);
+    assert_eq!(gated.source, PoseSource::OdometryGate);
     assert_eq!(gated.world_from_sensor, gated.predicted);
     let free = run(0.0);
-    assert!(free.registration.termination.is_usable());
-    assert_ne!(free.registration.termination, Termination::OdometryGate);
+    assert!(
+        free.registration
+            .expect("registered")
+            .termination
+            .is_usable()
+    );
+    assert_ne!(free.source, PoseSource::OdometryGate);
     let (dt, _) = egomap::math::se3::magnitude(&(truth.inverse() * free.world_from_sensor));
     // From 0.6 m off on a one-scan map (skewed scans: deskew off, the prior is the lie) it gets
     // within 0.15 m of the truth: it moved more than the gate allows.

@@ -173,7 +173,10 @@ fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
     );
     let mut terminations: Vec<(&str, usize)> = Vec::new();
     for e in &run.estimates {
-        let name = e.registration.termination.name();
+        let name = match (e.source, e.registration) {
+            (egomap::pipeline::PoseSource::OdometryGate, _) | (_, None) => e.source.name(),
+            (_, Some(r)) => r.termination.name(),
+        };
         match terminations.iter_mut().find(|(n, _)| *n == name) {
             Some((_, count)) => *count += 1,
             None => terminations.push((name, 1)),
