@@ -1,5 +1,6 @@
 //! The odometry pipeline on simulated flights and drives, real sequences, and bad input.
 
+mod bad_clocks;
 mod bad_input;
 mod metrics;
 mod odometry_only;

@@ -46,6 +46,43 @@ pub struct PipelineConfig {
     pub odometry_gate_m: f64,
     /// The same gate on rotation (degrees); 0 turns it off.
     pub odometry_gate_deg: f64,
+    /// The plausibility window for stamps (s): a scan stamped further than this after the last
+    /// accepted one, a first scan this far from its odometry, or an odometry sample this far from
+    /// its scan is refused (`ImplausibleStamp`, or counted in `odometry_rejected`). Default 2 s:
+    /// 4 periods of a 2 Hz rotating scanner, 40 of a 20 Hz lidar, so dropped scans pass; a step
+    /// up to 1.5× the previous one passes too (sparse keyframes). A real jump of the clock costs
+    /// one scan: the next, later scan confirms it. `"off"` (`None`): no window.
+    #[serde(with = "number_or_off")]
+    pub stamp_window_secs: Option<f64>,
+}
+
+/// Serde of an optional number for TOML, which has no null: a number, or `"off"` for `None`.
+mod number_or_off {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(value: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match value {
+            Some(v) => s.serialize_f64(*v),
+            None => s.serialize_str("off"),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum NumberOrOff {
+            Number(f64),
+            Word(String),
+        }
+        match NumberOrOff::deserialize(d)? {
+            NumberOrOff::Number(v) => Ok(Some(v)),
+            NumberOrOff::Word(w) if w == "off" => Ok(None),
+            NumberOrOff::Word(w) => Err(D::Error::custom(format!(
+                "expected a number or \"off\", found \"{w}\""
+            ))),
+        }
+    }
 }
 
 impl Default for PipelineConfig {
@@ -57,6 +94,7 @@ impl Default for PipelineConfig {
             min_points: 100,
             odometry_gate_m: 0.3,
             odometry_gate_deg: 3.0,
+            stamp_window_secs: Some(2.0),
         }
     }
 }
@@ -76,6 +114,14 @@ impl PipelineConfig {
             return Err(ConfigError::invalid(
                 "pipeline.min_range_m",
                 "must be finite and ≥ 0",
+            ));
+        }
+        if let Some(w) = self.stamp_window_secs
+            && !(w.is_finite() && w > 0.0)
+        {
+            return Err(ConfigError::invalid(
+                "pipeline.stamp_window_secs",
+                "must be finite and > 0 (\"off\": no window)",
             ));
         }
         if self.min_points == 0 {

@@ -117,6 +117,9 @@ pub struct PoseEstimate {
     pub dropped_non_finite: usize,
     /// Points dropped by the range crop.
     pub dropped_range: usize,
+    /// Odometry samples of this call refused for an implausible stamp (see
+    /// [`LocalMapper::odometry_rejected`](super::LocalMapper::odometry_rejected) for the total).
+    pub odometry_rejected: usize,
     /// Points registration used (after optional subsampling).
     pub registration_points: usize,
     /// What the map did with the scan.
@@ -141,6 +144,24 @@ pub enum ProcessError {
         stamp: f64,
         /// The last accepted stamp.
         last: f64,
+    },
+    /// The stamp is finite but implausibly far from the previous stamp (the last accepted scan,
+    /// or for the first scan the odometry that came with it): see
+    /// [`PipelineConfig::stamp_window_secs`](super::PipelineConfig::stamp_window_secs).
+    #[error(
+        "scan {seq}: stamp {} s is implausibly far from the previous stamp {} s (window {} s; a \
+         second, later scan confirms a jump of the clock)",
+        secs(*stamp), secs(*previous), secs(*window_secs)
+    )]
+    ImplausibleStamp {
+        /// Sequence number.
+        seq: u64,
+        /// This stamp.
+        stamp: f64,
+        /// The stamp it was judged against.
+        previous: f64,
+        /// The window that applied (s).
+        window_secs: f64,
     },
     /// An odometry sample has a non-finite stamp or pose.
     #[error("scan {seq}: the odometry prior holds a non-finite value")]
@@ -175,6 +196,15 @@ pub enum ProcessError {
         /// Why.
         reason: ScanRejection,
     },
+}
+
+/// Seconds for a message: plain, or in scientific notation when huge or tiny.
+fn secs(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 impl ProcessError {

@@ -5,6 +5,7 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 use super::deskew::ScanMotion;
 use super::estimate::StageClock;
 use super::preprocess::{Preprocessed, crop, is_collapsed};
+use super::stamps::{StampWindow, Verdict};
 use super::{
     MapperConfig, MotionHistory, PipelineConfig, PoseEstimate, PoseSource, Prediction, ProcessError,
 };
@@ -24,6 +25,8 @@ pub struct LocalMapper {
     scans_accepted: u32,
     /// `false`: scans are inserted at the odometry's poses ([`LocalMapper::odometry_only`]).
     registering: bool,
+    stamps: StampWindow,
+    odometry_rejected: u64,
 }
 
 /// The pose a scan is inserted at, and why.
@@ -46,6 +49,8 @@ impl LocalMapper {
             history: MotionHistory::default(),
             scans_accepted: 0,
             registering: true,
+            stamps: StampWindow::new(config.pipeline.stamp_window_secs),
+            odometry_rejected: 0,
         }
     }
 
@@ -64,6 +69,12 @@ impl LocalMapper {
         &self.map
     }
 
+    /// Odometry samples refused so far for an implausible stamp (a sample too far from its
+    /// scan's stamp; see [`PipelineConfig::stamp_window_secs`]).
+    pub fn odometry_rejected(&self) -> u64 {
+        self.odometry_rejected
+    }
+
     /// Empties the map's cells inside the box `[min, max]` (world frame) on every level (the
     /// server's `control/clear`); the trajectory goes on.
     pub fn clear_box(&mut self, min: &Vector3<f64>, max: &Vector3<f64>) {
@@ -78,7 +89,7 @@ impl LocalMapper {
     ) -> Result<PoseEstimate, ProcessError> {
         let mut clock = StageClock::start();
         self.check(scan, odom)?;
-        self.history.add_odometry(odom);
+        let odometry_rejected = self.check_stamp(scan, odom)?;
         let cropped = clock.time(|t| &mut t.preprocess_secs, || self.preprocess(scan));
         let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
         let (points, motion) = clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
@@ -109,6 +120,7 @@ impl LocalMapper {
                 0
             },
             registration,
+            odometry_rejected,
             timings: clock.finish(),
             input_points: scan.points.len(),
             dropped_non_finite: cropped.dropped_non_finite,
@@ -136,6 +148,33 @@ impl LocalMapper {
             return Err(ProcessError::BadPrior { seq });
         }
         Ok(())
+    }
+
+    /// The plausibility window: judges the scan stamp, then keeps the odometry samples near the
+    /// stamp (near the last accepted one when the scan is refused) and counts the others.
+    fn check_stamp(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<usize, ProcessError> {
+        let last = self
+            .history
+            .last()
+            .map(|&(stamp, _)| (stamp, self.history.last_step_secs()));
+        let verdict = self.stamps.scan(scan.seq, scan.stamp_secs, last, odom);
+        let reference = match verdict {
+            Ok(_) => Some(scan.stamp_secs),
+            Err(_) => last.map(|(stamp, _)| stamp),
+        };
+        let mut rejected = 0;
+        if let Some(reference) = reference {
+            let (kept, refused): (Vec<OdomSample>, Vec<OdomSample>) = odom
+                .iter()
+                .partition(|s| self.stamps.odometry(reference, s.stamp_secs));
+            self.history.add_odometry(&kept);
+            rejected = refused.len();
+            self.odometry_rejected += rejected as u64;
+        }
+        if verdict? == Verdict::Jumped {
+            self.history.forget_velocity();
+        }
+        Ok(rejected)
     }
 
     /// Preprocess: the finite points inside the range band.

@@ -47,6 +47,19 @@ impl MotionHistory {
         self.poses.back()
     }
 
+    /// Seconds between the last two accepted scans.
+    pub fn last_step_secs(&self) -> Option<f64> {
+        (self.poses.len() == 2).then(|| self.poses[1].0 - self.poses[0].0)
+    }
+
+    /// Forgets all but the last accepted estimate: after a jump of the clock, constant velocity
+    /// over the gap would be a blind extrapolation.
+    pub fn forget_velocity(&mut self) {
+        while self.poses.len() > 1 {
+            self.poses.pop_front();
+        }
+    }
+
     /// Appends odometry samples that are newer than the ones held.
     pub fn add_odometry(&mut self, samples: &[OdomSample]) {
         for s in samples {

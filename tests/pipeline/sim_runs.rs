@@ -2,8 +2,10 @@
 //! the default drifting odometry prior (2 % scale, 0.5°/s yaw), five seeds per case.
 
 use egomap::Config;
-use egomap::pipeline::LocalMapper;
-use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::pipeline::{LocalMapper, ProcessError};
+use egomap::sim::{
+    OdometryModel, ScannerKind, ScannerModel, SimFrame, Simulation, Trajectory, World,
+};
 
 use super::metrics::{ate_rmse, median, rpe};
 
@@ -18,10 +20,24 @@ pub struct RunStats {
 }
 
 pub fn run(sim: &Simulation, seconds: f64, config: &Config) -> RunStats {
+    run_tampered(sim, seconds, config, |_, _| true).0
+}
+
+/// [`run`] with `tamper(index, frame)` applied to every frame before it is processed (`false`:
+/// the frame is left out); also returns the refusals (frame index, error) and the mapper.
+pub fn run_tampered(
+    sim: &Simulation,
+    seconds: f64,
+    config: &Config,
+    mut tamper: impl FnMut(usize, &mut SimFrame) -> bool,
+) -> (RunStats, Vec<(usize, ProcessError)>, LocalMapper) {
     let mut mapper = LocalMapper::new(config);
     let (mut truth, mut estimate) = (Vec::new(), Vec::new());
-    let (mut scans, mut failed) = (0, 0);
-    for frame in sim.frames(seconds) {
+    let (mut scans, mut refused) = (0, Vec::new());
+    for (i, mut frame) in sim.frames(seconds).enumerate() {
+        if !tamper(i, &mut frame) {
+            continue;
+        }
         scans += 1;
         match mapper.process(&frame.scan, &frame.odom) {
             Ok(e) => {
@@ -30,18 +46,19 @@ pub fn run(sim: &Simulation, seconds: f64, config: &Config) -> RunStats {
             }
             Err(e) => {
                 eprintln!("{e}");
-                failed += 1;
+                refused.push((i, e));
             }
         }
     }
     let errors = rpe(&truth, &estimate);
-    RunStats {
+    let stats = RunStats {
         scans,
-        failed,
+        failed: refused.len(),
         ate_m: ate_rmse(&truth, &estimate),
         rpe_trans_median_m: median(errors.iter().map(|e| e.0).collect()),
         rpe_rot_median_deg: median(errors.iter().map(|e| e.1.to_degrees()).collect()),
-    }
+    };
+    (stats, refused, mapper)
 }
 
 pub fn mav(world: &str, seed: u64) -> Simulation {
