@@ -30,7 +30,7 @@ fn replay(c: &mut Criterion) {
         b.iter(|| {
             let started = Instant::now();
             let scans = McapScans::open(&input, ReadOptions::default()).unwrap();
-            let summary = run_offline(&config, scans, None::<&[_]>, &run).unwrap();
+            let summary = run_offline(&config, scans, None, &run, |_| {}).unwrap();
             let wall = started.elapsed().as_secs_f64();
             eprintln!(
                 "replay: {} scans, {:.1} s sensor time, pipeline {:.2} s ({:.1}x real time), with outputs {:.2} s ({:.1}x)",

@@ -50,7 +50,7 @@ fn short_demo_flight_writes_its_outputs_tracks_well_and_replays_identically() {
     let mut scans = McapScans::open(&out.join("recording.mcap"), ReadOptions::default()).unwrap();
     let mut run = RunOptions::new(&out.join("replay"));
     run.record = false;
-    let replay = run_offline(&options.config, scans.by_ref(), None, &run).unwrap();
+    let replay = run_offline(&options.config, scans.by_ref(), None, &run, |_| {}).unwrap();
     assert_eq!(replay.outputs.metrics.scans, m.scans);
     let live = std::fs::read_to_string(out.join("trajectory.tum")).unwrap();
     let again = std::fs::read_to_string(out.join("replay/trajectory.tum")).unwrap();

@@ -22,7 +22,7 @@ use std::time::Duration;
 use engine::{Finding, campaign, execute};
 use targets::targets;
 
-fn corpus_dir(target: &str) -> PathBuf {
+pub fn corpus_dir(target: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fuzz_corpus")
         .join(target)
@@ -253,5 +253,84 @@ fn regression_mcap_schema_string_length_is_checked_before_allocating() {
             "{name}: expected a length warning, got {warning:?}"
         );
         assert!(largest < 4 << 20, "{name}: allocated {largest} bytes");
+    }
+}
+
+/// The damaged MCAP files of issue 18 in the corpus (the flipped zstd byte is built from the
+/// seed recording by [`flipped_zstd_byte`]).
+#[cfg(feature = "mcap")]
+pub const ISSUE_18_MCAP: [&str; 6] = [
+    "regression-issue18-opcode-01-length-1e12",
+    "regression-issue18-opcode-05-length-2pow40",
+    "regression-issue18-opcode-06-length-2pow40",
+    "regression-issue18-opcode-7f-length-2pow40",
+    "regression-issue18-magic-then-random",
+    "regression-issue18-cut-at-100-bytes",
+];
+
+/// The seed recording with one byte flipped in the middle of its first chunk's zstd data.
+#[cfg(feature = "mcap")]
+fn flipped_zstd_byte() -> Vec<u8> {
+    let mut file = seeds::mcap().remove(0);
+    let le64 = |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+    let mut at = 8;
+    while file[at] != 0x06 {
+        at += 9 + le64(&file, at + 1) as usize;
+    }
+    // Chunk body: start and end time, uncompressed size, CRC, compression, compressed size.
+    let body = at + 9;
+    let name_len = u32::from_le_bytes(file[body + 28..body + 32].try_into().unwrap()) as usize;
+    assert_eq!(&file[body + 32..body + 32 + name_len], b"zstd");
+    let data = body + 32 + name_len + 8;
+    let size = le64(&file, body + 32 + name_len) as usize;
+    file[data + size / 2] ^= 0xff;
+    file
+}
+
+#[cfg(feature = "mcap")]
+#[test]
+fn regression_issue18_damaged_mcap_files_warn_in_every_read_path() {
+    // Issue 18 item 1: a flipped byte in the first chunk's zstd data panicked the ground-truth
+    // pre-pass (`capacity overflow`); a record length of 10^12 (opcode 0x01) or 2^40 (0x05,
+    // 0x06, unknown) and random bytes after the magic aborted it on a huge allocation, and a
+    // cut at 100 bytes was reported as a length limit instead of a truncation. Every read path
+    // (scans, ground truth, topics) now warns with nothing invented and allocates no more than
+    // the fuzz bound (64 MiB) at once.
+    use egomap::io::mcap::ground_truth_from;
+    let flipped = flipped_zstd_byte();
+    if std::env::var_os("EGOMAP_FUZZ_SAVE").is_some() {
+        std::fs::write(
+            corpus_dir("mcap").join("regression-issue18-flipped-zstd-byte"),
+            &flipped,
+        )
+        .unwrap();
+    }
+    let mut inputs = vec![("flipped zstd byte".to_owned(), flipped)];
+    for name in ISSUE_18_MCAP {
+        inputs.push((
+            name.into(),
+            std::fs::read(corpus_dir("mcap").join(name)).unwrap(),
+        ));
+    }
+    let mcap = targets().into_iter().find(|t| t.name == "mcap").unwrap();
+    for (name, input) in &inputs {
+        let outcome = execute(&mcap, input).unwrap_or_else(|f| panic!("{name}: {f:?}"));
+        println!("{name}: {outcome}");
+        assert!(
+            outcome.starts_with("damaged after 0 ok 0 bad"),
+            "{name}: {outcome}"
+        );
+        let path = std::path::Path::new(name);
+        let truth = ground_truth_from(std::io::Cursor::new(input), path, input.len() as u64);
+        assert!(truth.poses.is_empty(), "{name}");
+        let warning = truth
+            .warning
+            .unwrap_or_else(|| panic!("{name}: no warning"));
+        if name.contains("cut-at-100") || name.contains("length") {
+            assert!(
+                warning.to_string().contains("truncated"),
+                "{name}: {warning}"
+            );
+        }
     }
 }

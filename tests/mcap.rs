@@ -296,3 +296,33 @@ fn a_full_queue_drops_and_counts_without_blocking() {
     assert_eq!(stats.messages[mcap_record::TOPIC_SCAN], accepted);
     assert_eq!(stats.dropped, sent - accepted);
 }
+
+#[test]
+fn regression_issue18_a_file_cut_at_100_bytes_says_truncated() {
+    // It said "chunk (de)compressed length exceeds limit".
+    let path = scratch("cut100-source.mcap");
+    record(&path, &scans(5, 2000), &RecorderConfig::default());
+    let cut = scratch("cut100.mcap");
+    std::fs::write(&cut, &std::fs::read(&path).unwrap()[..100]).unwrap();
+    let read = mcap_read::read_recording(&cut, ReadOptions::default()).unwrap();
+    assert_eq!(read.scans.len(), 0);
+    let warning = read.warning.expect("a warning");
+    assert!(warning.to_string().contains("truncated"), "{warning}");
+    // A cut inside a chunk larger than the reader's bound is refused before reading it.
+    let bytes =
+        std::fs::read(crate::fuzz::corpus_dir("mcap").join("regression-issue18-cut-at-100-bytes"))
+            .unwrap();
+    let mut reader = RecordingReader::with_source_len(
+        std::io::Cursor::new(&bytes),
+        Path::new("cut"),
+        ReadOptions::default(),
+        bytes.len() as u64,
+    );
+    assert_eq!(reader.by_ref().count(), 0);
+    let warning = reader.warning().expect("a warning");
+    assert!(
+        matches!(warning, McapReadError::Truncated { len: 100, .. }),
+        "{warning:?}"
+    );
+    assert!(warning.to_string().contains("truncated"), "{warning}");
+}

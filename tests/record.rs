@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use egomap::app::{
-    McapScans, RunOptions, TOPIC_GT_POSE, read_ground_truth, run_offline, write_sim_mcap,
+    GroundTruth, McapScans, RunOptions, RunSummary, SourceOptions, TOPIC_GT_POSE,
+    read_ground_truth, run_offline, write_sim_mcap,
 };
 use egomap::io::mcap::read::{ReadOptions, list_topics, read_recording};
 use egomap::sim::DatasetOptions;
@@ -33,13 +34,14 @@ fn sim_file(dir: &Path, seconds: f64) -> PathBuf {
 }
 
 fn offline(input: &Path, out: &Path) -> egomap::app::RunSummary {
-    let (gt, _) = read_ground_truth(input).unwrap();
+    let gt = GroundTruth::from(read_ground_truth(input).unwrap().poses);
     let mut scans = McapScans::open(input, ReadOptions::default()).unwrap();
     let summary = run_offline(
         &egomap::Config::default(),
         scans.by_ref(),
         Some(&gt),
         &RunOptions::new(out),
+        |_| {},
     )
     .unwrap();
     assert!(scans.warning().is_none(), "{:?}", scans.warning());
@@ -62,7 +64,8 @@ fn simulated_recording_reads_back_identical_scans_odometry_and_ground_truth() {
     let mut odom: Vec<_> = frames.iter().flat_map(|f| f.odom.iter().copied()).collect();
     odom.dedup_by(|a, b| a.stamp_secs <= b.stamp_secs);
     assert_eq!(read.odometry, odom);
-    let (gt, bad) = read_ground_truth(&path).unwrap();
+    let truth = read_ground_truth(&path).unwrap();
+    let (gt, bad) = (truth.poses, truth.malformed);
     assert_eq!((gt.len(), bad), (frames.len(), 0));
     for (g, f) in gt.iter().zip(&frames) {
         assert!((g.stamp_secs.unwrap() - f.scan.stamp_secs).abs() < 1e-9);
@@ -165,6 +168,7 @@ fn run_on_a_truncated_recording_processes_the_scans_before_the_damage() {
         scans.by_ref(),
         None,
         &RunOptions::new(&dir.join("out")),
+        |_| {},
     )
     .unwrap();
     assert!(scans.warning().is_some(), "a truncated file warns");
@@ -264,4 +268,262 @@ fn run_reads_a_foreign_ros2_pointcloud2_recording() {
     let metrics: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("out/metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["scans"], 3);
+}
+
+/// The summary without the lines that hold times.
+fn untimed(summary: &RunSummary) -> Vec<String> {
+    let timed = ["  time/scan", "  stage medians", "  wall"];
+    (summary.to_string().lines())
+        .filter(|l| !timed.iter().any(|t| l.starts_with(t)))
+        .map(str::to_owned)
+        .collect()
+}
+
+/// `metrics.json` without the times.
+fn untimed_metrics(summary: &RunSummary) -> serde_json::Value {
+    let text = std::fs::read_to_string(&summary.outputs.metrics_path).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let keys = json.as_object_mut().unwrap();
+    for timed in ["time_per_scan_ms", "register_and_update_ms"] {
+        assert!(keys.remove(timed).is_some(), "{timed}");
+    }
+    json
+}
+
+#[test]
+fn folder_and_mcap_runs_of_the_same_flight_give_the_same_outputs_and_summary() {
+    // Issue 11 item 2: one runner for every source.
+    let dir = scratch("same-flight");
+    let options = flight(6.0);
+    let dataset = dir.join("dataset");
+    egomap::sim::write_dataset(&dataset, &options).unwrap();
+    let recording = dir.join("flight.mcap");
+    write_sim_mcap(&recording, &options, &Default::default()).unwrap();
+    let config = egomap::Config::default();
+    let run = |input: &Path, out: &str| {
+        let mut options = RunOptions::new(&dir.join(out));
+        options.record = false;
+        let source = SourceOptions::default();
+        egomap::app::run(&config, input, &source, &options, |_| {}).unwrap()
+    };
+    let (folder, mcap) = (run(&dataset, "folder"), run(&recording, "mcap"));
+    let m = &folder.outputs.metrics;
+    assert!(folder.accepted() >= 10, "{folder}");
+    assert_eq!(m.gt_matched_poses, Some(folder.accepted()), "{folder}");
+    assert!(m.ate_rmse_m.is_some() && m.gt_reason.is_none(), "{folder}");
+    let tum = |s: &RunSummary| std::fs::read_to_string(&s.outputs.trajectory).unwrap();
+    assert_eq!(tum(&folder), tum(&mcap));
+    assert_eq!(untimed_metrics(&folder), untimed_metrics(&mcap));
+    assert_eq!(untimed(&folder), untimed(&mcap));
+}
+
+#[test]
+fn ground_truth_that_cannot_be_used_is_reported_in_the_metrics_and_the_summary() {
+    let dir = scratch("gt-reason");
+    let input = sim_file(&dir, 3.0);
+    let shifted: Vec<_> = read_ground_truth(&input)
+        .unwrap()
+        .poses
+        .into_iter()
+        .map(|mut p| {
+            p.stamp_secs = p.stamp_secs.map(|t| t + 100.0);
+            p
+        })
+        .collect();
+    let mut options = RunOptions::new(&dir.join("out"));
+    options.record = false;
+    let scans = McapScans::open(&input, ReadOptions::default()).unwrap();
+    let gt = GroundTruth::from(shifted);
+    let summary = run_offline(
+        &egomap::Config::default(),
+        scans,
+        Some(&gt),
+        &options,
+        |_| {},
+    )
+    .unwrap();
+    let m = &summary.outputs.metrics;
+    assert_eq!(m.gt_matched_poses, Some(0));
+    assert!(m.ate_rmse_m.is_none());
+    let reason = m.gt_reason.as_deref().expect("a reason");
+    assert!(reason.contains("no estimate within"), "{reason}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary.outputs.metrics_path).unwrap())
+            .unwrap();
+    assert_eq!(json["gt_reason"], reason);
+    let text = summary.to_string();
+    assert!(
+        text.contains("ground truth: 0 of") && text.contains(reason),
+        "{text}"
+    );
+}
+
+/// Runs `egomap` with its whole address space limited to `bytes` (`RLIMIT_AS`).
+fn egomap_within(bytes: u64, program: &str, args: &[&std::ffi::OsStr]) -> std::process::Output {
+    use std::os::unix::process::CommandExt;
+    let mut command = Command::new(program);
+    command.args(args);
+    // SAFETY: only async-signal-safe `setrlimit` runs between fork and exec.
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit {
+                rlim_cur: bytes,
+                rlim_max: bytes,
+            };
+            match libc::setrlimit(libc::RLIMIT_AS, &limit) {
+                0 => Ok(()),
+                _ => Err(std::io::Error::last_os_error()),
+            }
+        });
+    }
+    command.output().unwrap()
+}
+
+#[test]
+fn regression_issue18_damaged_mcap_files_warn_within_64_mib_in_run_and_replay() {
+    // Issue 18 item 1: the ground-truth pre-pass of `run` and offline `replay` panicked or
+    // aborted on these files. Now: a clean error that says where reading stopped, in a process
+    // whose whole address space (binary, stacks, heap) is limited to 64 MiB.
+    const LIMIT: u64 = 64 << 20;
+    let shell = egomap_within(LIMIT, "sh", &["-c".as_ref(), "ulimit -v".as_ref()]);
+    assert_eq!(
+        String::from_utf8_lossy(&shell.stdout).trim(),
+        "65536",
+        "the limit holds"
+    );
+    let dir = scratch("damaged");
+    let whole = dir.join("whole.mcap");
+    write_sim_mcap(&whole, &flight(20.0), &Default::default()).unwrap();
+    let mut bytes = std::fs::read(&whole).unwrap();
+    bytes[871_379] ^= 0xff;
+    let mut inputs = vec![dir.join("flipped.mcap")];
+    std::fs::write(&inputs[0], &bytes).unwrap();
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_corpus/mcap");
+    for name in crate::fuzz::ISSUE_18_MCAP {
+        let path = dir.join(format!("{name}.mcap"));
+        std::fs::copy(corpus.join(name), &path).unwrap();
+        inputs.push(path);
+    }
+    let out = dir.join("out");
+    for input in &inputs {
+        let run = ["run".as_ref(), input.as_os_str(), "--no-recording".as_ref()];
+        let replay = ["replay".as_ref(), input.as_os_str()];
+        for args in [&run[..], &replay[..]] {
+            let args = [args, &["--out".as_ref(), out.as_os_str()]].concat();
+            let output = egomap_within(LIMIT, env!("CARGO_BIN_EXE_egomap"), &args);
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
+            assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+            assert!(stderr.contains("no scans (") && stderr.contains("after 0 messages"));
+        }
+    }
+}
+
+#[test]
+fn a_damaged_chunk_keeps_every_scan_and_true_pose_before_it() {
+    let dir = scratch("damaged-later");
+    let input = dir.join("sim.mcap");
+    let small_chunks = egomap::io::mcap::record::RecorderConfig {
+        chunk_bytes: 256 * 1024,
+        ..Default::default()
+    };
+    write_sim_mcap(&input, &flight(6.0), &small_chunks).unwrap();
+    let whole = read_recording(&input, ReadOptions::default()).unwrap();
+    let mut bytes = std::fs::read(&input).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0xff;
+    let damaged = dir.join("damaged.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let truth = read_ground_truth(&damaged).unwrap();
+    assert!(truth.warning.is_some());
+    assert!(!truth.poses.is_empty() && truth.poses.len() < whole.scans.len());
+    let mut options = RunOptions::new(&dir.join("out"));
+    options.record = false;
+    let summary = egomap::app::run(
+        &egomap::Config::default(),
+        &damaged,
+        &SourceOptions::default(),
+        &options,
+        |_| {},
+    )
+    .unwrap();
+    let scans = summary.outputs.metrics.scans;
+    assert!(scans > 0 && scans < whole.scans.len(), "{summary}");
+    assert!(summary.warning.is_some() && summary.to_string().contains("warning: "));
+    assert!(
+        summary
+            .outputs
+            .metrics
+            .gt_reason
+            .as_deref()
+            .is_some_and(|r| r.contains("damage")),
+        "{summary}"
+    );
+}
+
+#[test]
+fn run_on_a_single_frame_says_what_it_takes() {
+    // Issue 18 item 8: `egomap run file.pcd` said "Not a directory (os error 20)".
+    let dir = scratch("single-frame");
+    let frame = dir.join("frame.pcd");
+    let cloud = egomap::io::PointCloud::from_positions(vec![nalgebra::Vector3::new(1.0, 2.0, 3.0)]);
+    egomap::io::pcd::write_pcd(&frame, &cloud, egomap::io::pcd::Encoding::Binary).unwrap();
+    let out = egomap(&[
+        "run".as_ref(),
+        frame.as_os_str(),
+        "--out".as_ref(),
+        dir.join("o").as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("not a folder of frames or an MCAP file"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("os error 20"), "{stderr}");
+}
+
+#[test]
+fn regression_issue18_a_folder_whose_frames_all_fail_ends_with_a_summary_and_reasons() {
+    // Issue 18 item 6: it ended with only "trajectory.png: nothing to draw".
+    let dir = scratch("all-fail");
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("000.pcd"), b"VERSION 0.7\nnot a pcd").unwrap();
+    std::fs::write(frames.join("001.bin"), [0u8; 1001]).unwrap();
+    std::fs::write(frames.join("002.pcd"), b"").unwrap();
+    let out_dir = dir.join("out");
+    let out = egomap(&[
+        "run".as_ref(),
+        frames.as_os_str(),
+        "--out".as_ref(),
+        out_dir.as_os_str(),
+    ]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(!out.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("scans 0  failed 0  unreadable 3"),
+        "{stdout}"
+    );
+    for name in ["000.pcd", "001.bin", "002.pcd"] {
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with("  unreadable: ") && l.contains(name)),
+            "{name}: {stdout}"
+        );
+    }
+    // Item 8: a KITTI `.bin` of odd size is no header lie.
+    assert!(
+        stdout.contains("001.bin: wrong size: 1001 bytes"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("header lies: 1001"), "{stdout}");
+    assert!(stderr.contains("no scan got a pose"), "{stderr}");
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["scans"], 0);
 }

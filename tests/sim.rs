@@ -586,11 +586,10 @@ fn dataset_folder_has_frames_ground_truth_and_odometry() {
             .find_map(|l| l.strip_prefix("POINTS "))
             .and_then(|n| n.trim().parse().ok())
             .unwrap();
-        let header = egomap::sim::pcd_header(points);
-        assert_eq!(
-            bytes.len(),
-            header.len() + points * egomap::sim::PCD_POINT_BYTES
-        );
+        // x y z intensity t (f32) and ring (u16): 22 bytes a point after the header.
+        let header = egomap::io::pcd::Header::parse(&bytes).unwrap();
+        assert_eq!(header.point_size(), 5 * 4 + 2);
+        assert_eq!(bytes.len(), header.data_start + points * (5 * 4 + 2));
         total += points;
     }
     assert_eq!(total, summary.points);

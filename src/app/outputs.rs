@@ -1,18 +1,19 @@
-//! The files of a run: `trajectory.tum`, `metrics.json`, `trajectory.png`, `map.png`.
+//! The files of a run (`trajectory.tum`, `metrics.json`, `trajectory.png`, `map.png`) and what
+//! they are made of: the [`RunLog`] every runner fills (the offline runner, the demo), one
+//! `metrics.json` builder and one rule for the cells of `map.png`.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::RunError;
-use super::replay::RunLog;
-use crate::eval::{Metrics, match_poses};
+use super::source::GroundTruth;
+use crate::eval::{MAX_DT_SECS, Metrics, TimeStats, match_poses};
 use crate::map::MultiResMap;
+use crate::math::Pose;
+use crate::pipeline::{PoseEstimate, ProcessError, StageTimings};
 use crate::plot::{MapCell, map_png, trajectory_png};
 use crate::trajectory::StampedPose;
-
-/// Largest stamp difference (s) when pairing estimates with ground truth.
-const MAX_DT_SECS: f64 = 0.02;
 
 /// The files written by a run.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,28 +30,157 @@ pub struct Outputs {
     pub map_png: PathBuf,
 }
 
-/// The occupied cells of every level, coarsest first (so finer cells are drawn over them).
+/// The cells of `map.png`: the occupied cells of every level, a coarse one only where no finer
+/// level holds a cell at its centre (the finest level holding a place answers for it, as the
+/// queries do), coarsest first so that finer cells are drawn over them.
 pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
+    let finer_holds = |level: usize, p: &nalgebra::Vector3<f64>| {
+        (0..level).any(|finer| map.contains_key(finer, map.cell_key(finer, p)))
+    };
     (0..map.num_levels())
         .rev()
-        .flat_map(|level| map.occupied_cells(level))
-        .map(|c| MapCell {
+        .flat_map(|level| {
+            map.occupied_cells(level)
+                .into_iter()
+                .map(move |c| (level, c))
+        })
+        .filter(|(level, c)| !finer_holds(*level, &c.center))
+        .map(|(_, c)| MapCell {
             center: c.center,
             size: c.size,
         })
         .collect()
 }
 
-/// The metrics of a run, with the ground-truth keys when `ground_truth` matches the estimate.
-pub(crate) fn metrics(log: &RunLog, ground_truth: Option<&[StampedPose]>) -> Metrics {
-    let metrics = Metrics::from_run(log.scans, log.failed, &log.points, &log.times_ms);
-    match ground_truth.map(|gt| match_poses(&log.trajectory, gt, MAX_DT_SECS)) {
-        Some(Ok(matched)) => metrics.with_ground_truth(&matched),
-        Some(Err(e)) => {
-            tracing::warn!("ground truth not used: {e}");
-            metrics
+/// What a run did, scan by scan: everything its outputs and its summary are made of.
+#[derive(Debug, Default)]
+pub(crate) struct RunLog {
+    /// `world_from_sensor` of every accepted scan.
+    pub(crate) trajectory: Vec<StampedPose>,
+    /// Points of every scan read.
+    pub(crate) points: Vec<usize>,
+    /// Stage times of every accepted scan.
+    pub(crate) timings: Vec<StageTimings>,
+    /// Processing time of every accepted scan (ms).
+    pub(crate) times_ms: Vec<f64>,
+    /// How registration ended, with counts, in order of first appearance.
+    pub(crate) terminations: Vec<(String, usize)>,
+    /// Scans read.
+    pub(crate) scans: usize,
+    /// Why each scan that got no pose got none.
+    pub(crate) failures: Vec<RunError>,
+    /// Inputs that could not be read as scans, with why.
+    pub(crate) skipped: Vec<RunError>,
+    pub(crate) first_stamp: Option<f64>,
+    pub(crate) last_stamp: f64,
+}
+
+impl RunLog {
+    /// The pipeline's answer for the scan `name` of `points` points.
+    pub(crate) fn add(
+        &mut self,
+        name: &str,
+        points: usize,
+        result: Result<&PoseEstimate, &ProcessError>,
+    ) {
+        match result {
+            Ok(e) => self.accepted(
+                points,
+                e.stamp_secs,
+                e.world_from_sensor,
+                &e.timings,
+                e.registration.termination.name(),
+            ),
+            Err(e) => self.failed(
+                points,
+                RunError::Process {
+                    input: name.to_owned(),
+                    source: e.clone(),
+                },
+            ),
         }
-        None => metrics,
+    }
+
+    /// A scan of `points` points that got the pose `world_from_sensor`.
+    pub(crate) fn accepted(
+        &mut self,
+        points: usize,
+        stamp_secs: f64,
+        world_from_sensor: Pose,
+        timings: &StageTimings,
+        termination: &str,
+    ) {
+        self.scans += 1;
+        self.points.push(points);
+        self.timings.push(*timings);
+        self.times_ms.push(timings.total_secs * 1e3);
+        match self.terminations.iter_mut().find(|(n, _)| n == termination) {
+            Some((_, count)) => *count += 1,
+            None => self.terminations.push((termination.to_owned(), 1)),
+        }
+        self.trajectory.push(StampedPose {
+            stamp_secs: Some(stamp_secs),
+            world_from_sensor,
+        });
+        self.first_stamp.get_or_insert(stamp_secs);
+        self.last_stamp = stamp_secs;
+    }
+
+    /// A scan of `points` points that got no pose, and why.
+    pub(crate) fn failed(&mut self, points: usize, why: RunError) {
+        self.scans += 1;
+        self.points.push(points);
+        self.failures.push(why);
+    }
+
+    /// Sensor time from the first to the last accepted scan (s).
+    pub(crate) fn sensor_secs(&self) -> f64 {
+        self.first_stamp.map_or(0.0, |t| self.last_stamp - t)
+    }
+
+    /// The median of one stage over the accepted scans (ms).
+    pub(crate) fn stage_median_ms(&self, stage: fn(&StageTimings) -> f64) -> f64 {
+        let ms: Vec<f64> = self.timings.iter().map(|t| stage(t) * 1e3).collect();
+        TimeStats::of(&ms).median
+    }
+}
+
+/// The `metrics.json` of a run: the same keys for every input; the ground-truth keys when
+/// `ground_truth` is given, with `gt_reason` saying why not every pose was evaluated.
+pub(crate) fn metrics(log: &RunLog, ground_truth: Option<&GroundTruth>) -> Metrics {
+    let register_and_update: Vec<f64> = (log.timings.iter())
+        .map(|t| (t.register_secs + t.update_map_secs) * 1e3)
+        .collect();
+    let metrics = Metrics {
+        register_and_update_ms: TimeStats::of(&register_and_update),
+        ..Metrics::from_run(log.scans, log.failures.len(), &log.points, &log.times_ms)
+    };
+    let Some(gt) = ground_truth else {
+        return metrics;
+    };
+    let mut reasons = Vec::new();
+    let matched = match match_poses(&log.trajectory, &gt.poses, MAX_DT_SECS) {
+        Ok(matched) => matched,
+        Err(_) if log.trajectory.is_empty() => {
+            reasons.push("no scan got a pose".to_owned());
+            Vec::new()
+        }
+        Err(e) => {
+            reasons.push(e.to_string());
+            Vec::new()
+        }
+    };
+    let unmatched = log.trajectory.len() - matched.len();
+    if !matched.is_empty() && unmatched > 0 {
+        reasons.push(format!(
+            "{unmatched} of {} estimated poses have no ground-truth pose within {MAX_DT_SECS} s",
+            log.trajectory.len()
+        ));
+    }
+    reasons.extend(gt.notes.iter().cloned());
+    Metrics {
+        gt_reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
+        ..metrics.with_ground_truth(&matched)
     }
 }
 
@@ -65,13 +195,15 @@ fn write_text(
         .map_err(|e| RunError::io(path, e))
 }
 
-/// Writes the four files of a run into `dir`.
+/// Writes the four files of a run into `dir` (created if missing); the pictures only when a
+/// scan got a pose.
 pub(crate) fn write_outputs(
     dir: &Path,
     log: &RunLog,
-    ground_truth: Option<&[StampedPose]>,
+    ground_truth: Option<&GroundTruth>,
     cells: &[MapCell],
 ) -> Result<Outputs, RunError> {
+    std::fs::create_dir_all(dir).map_err(|e| RunError::io(dir, e))?;
     let trajectory = dir.join("trajectory.tum");
     write_text(&trajectory, |w| {
         w.write_all(crate::io::poses::format_tum(&log.trajectory).as_bytes())
@@ -83,9 +215,11 @@ pub(crate) fn write_outputs(
     write_text(&metrics_path, |w| writeln!(w, "{json}"))?;
     let trajectory_png_path = dir.join("trajectory.png");
     let map_png_path = dir.join("map.png");
-    // Pictures need at least one pose (a run whose every scan failed has none).
     if !log.trajectory.is_empty() {
-        trajectory_png(&trajectory_png_path, &log.trajectory, ground_truth)?;
+        let truth = ground_truth
+            .map(|gt| gt.poses.as_slice())
+            .filter(|p| !p.is_empty());
+        trajectory_png(&trajectory_png_path, &log.trajectory, truth)?;
         let path: Vec<_> = log.trajectory.iter().map(|p| p.world_from_sensor).collect();
         map_png(&map_png_path, cells, &path)?;
     }

@@ -15,11 +15,11 @@ use zenoh::Session;
 use zenoh::pubsub::Subscriber;
 
 use super::RunError;
+use crate::io::mcap::foxglove;
 use crate::io::mcap::record::{Entry, Recorder, RecorderStats};
 use crate::math::Pose;
 use crate::server::Keys;
 use crate::server::client::Client;
-use crate::wire::foxglove;
 use crate::wire::proto;
 
 /// What a live recording did.

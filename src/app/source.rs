@@ -1,12 +1,22 @@
-//! Scans of an MCAP file as pipeline inputs: each scan with the odometry samples that came
-//! before it in the file (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`).
+//! Where the scans of an offline run come from: a folder of frames, a dataset written by
+//! `egomap sim`, or an MCAP file; each scan with the odometry samples that came before it, and
+//! the ground truth to evaluate against.
 
-use std::fs::File;
-use std::io::BufReader;
-use std::path::Path;
+mod frames;
+#[cfg(feature = "mcap")]
+mod mcap;
 
-use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader};
-use crate::{OdomSample, Scan};
+use std::path::{Path, PathBuf};
+
+pub use frames::{DEFAULT_FRAME_PERIOD_SECS, FrameScans};
+#[cfg(feature = "mcap")]
+pub use mcap::McapScans;
+
+use super::RunError;
+use crate::io::IoError;
+use crate::io::poses::{PoseFormat, read_poses};
+use crate::scan::{OdomSample, Scan};
+use crate::trajectory::StampedPose;
 
 /// One pipeline input: a scan and the odometry samples received since the previous scan.
 #[derive(Clone, Debug, PartialEq)]
@@ -15,44 +25,173 @@ pub struct ScanInput {
     pub scan: Scan,
     /// Odometry samples, oldest first (may be empty).
     pub odom: Vec<OdomSample>,
+    /// What the summary calls it (the frame's file, or the topic and sequence number).
+    pub name: String,
 }
 
-/// The scans of an MCAP file in file order; a message that fails to decode is an `Err` item
-/// and reading goes on; a damaged file ends early and [`McapScans::warning`] says why.
-pub struct McapScans {
-    reader: RecordingReader<BufReader<File>>,
-    odom: Vec<OdomSample>,
+/// The ground truth of a run, and what of it could not be used.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GroundTruth {
+    /// The true `world_from_sensor` poses, in time order.
+    pub poses: Vec<StampedPose>,
+    /// Why part of it could not be used (malformed poses, a damaged file), for `gt_reason`.
+    pub notes: Vec<String>,
 }
 
-impl McapScans {
-    /// Opens `path`.
-    pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapReadError> {
-        Ok(Self {
-            reader: RecordingReader::open(path, options)?,
-            odom: Vec::new(),
-        })
-    }
-
-    /// Why reading stopped before the end of the file, once the iteration is over.
-    pub fn warning(&self) -> Option<&McapReadError> {
-        self.reader.warning()
-    }
-}
-
-impl Iterator for McapScans {
-    type Item = Result<ScanInput, McapReadError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            match self.reader.next()? {
-                Ok(Record::Scan { scan, .. }) => {
-                    let odom = std::mem::take(&mut self.odom);
-                    return Some(Ok(ScanInput { scan, odom }));
-                }
-                Ok(Record::Odometry { sample, .. }) => self.odom.push(sample),
-                Ok(Record::Pose { .. }) => {}
-                Err(e) => return Some(Err(e)),
-            }
+impl From<Vec<StampedPose>> for GroundTruth {
+    fn from(poses: Vec<StampedPose>) -> Self {
+        Self {
+            poses,
+            notes: Vec::new(),
         }
     }
+}
+
+/// What to read from an input besides its scans.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SourceOptions {
+    /// A ground-truth file (KITTI, TUM or BALM); default: a sim dataset's `gt.tum`, an MCAP
+    /// file's own ground-truth channel.
+    pub ground_truth: Option<PathBuf>,
+    /// Its format; default: detected from the content.
+    pub ground_truth_format: Option<PoseFormat>,
+    /// MCAP input: read scans only from this topic (default: every scan channel).
+    pub scan_topic: Option<String>,
+}
+
+/// The scans of an input, in order; an input that cannot be read as a scan is an `Err` item
+/// and reading goes on.
+pub enum ScanSource {
+    /// A folder of frames or a sim dataset.
+    Frames(FrameScans),
+    /// An MCAP file.
+    #[cfg(feature = "mcap")]
+    Mcap(McapScans),
+}
+
+impl ScanSource {
+    /// Opens `input` (an MCAP file by its `.mcap` extension, else a folder) and its ground truth.
+    pub fn open(
+        input: &Path,
+        options: &SourceOptions,
+    ) -> Result<(Self, Option<GroundTruth>), RunError> {
+        let file = options
+            .ground_truth
+            .as_deref()
+            .map(|p| pose_file(p, options.ground_truth_format))
+            .transpose()?;
+        if is_mcap(input) {
+            return open_mcap(input, options, file);
+        }
+        if input.is_file() {
+            return Err(RunError::NotASequence(input.to_owned()));
+        }
+        let gt = file.as_ref().map(|(p, f, _)| (p.as_path(), *f));
+        let (frames, truth) = FrameScans::open(input, gt)?;
+        Ok((Self::Frames(frames), truth))
+    }
+
+    /// How many inputs there are, when known before reading (for a progress bar).
+    pub fn len_hint(&self) -> Option<usize> {
+        match self {
+            Self::Frames(frames) => Some(frames.len()),
+            #[cfg(feature = "mcap")]
+            Self::Mcap(_) => None,
+        }
+    }
+
+    /// Why reading stopped before the end of a damaged input, once the iteration is over.
+    pub fn take_warning(&mut self) -> Option<RunError> {
+        match self {
+            Self::Frames(_) => None,
+            #[cfg(feature = "mcap")]
+            Self::Mcap(scans) => scans.take_warning().map(RunError::from),
+        }
+    }
+}
+
+impl Iterator for ScanSource {
+    type Item = Result<ScanInput, RunError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match self {
+            Self::Frames(frames) => frames.next(),
+            #[cfg(feature = "mcap")]
+            Self::Mcap(scans) => scans.next().map(|r| r.map_err(RunError::from)),
+        }
+    }
+}
+
+/// `true` for a path named `*.mcap`.
+pub fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// A ground-truth file with its format (`format`, else detected) and its poses.
+fn pose_file(
+    path: &Path,
+    format: Option<PoseFormat>,
+) -> Result<(PathBuf, PoseFormat, Vec<StampedPose>), RunError> {
+    let format = match format {
+        Some(format) => format,
+        None => {
+            let text = std::fs::read_to_string(path).map_err(|source| IoError::Read {
+                path: path.to_owned(),
+                source,
+            })?;
+            PoseFormat::detect(&text).ok_or_else(|| RunError::UnknownPoseFormat(path.to_owned()))?
+        }
+    };
+    let poses = read_poses(path, format)?;
+    Ok((path.to_owned(), format, poses))
+}
+
+#[cfg(feature = "mcap")]
+fn open_mcap(
+    input: &Path,
+    options: &SourceOptions,
+    file: Option<(PathBuf, PoseFormat, Vec<StampedPose>)>,
+) -> Result<(ScanSource, Option<GroundTruth>), RunError> {
+    use crate::io::mcap::read::ReadOptions;
+    let read = ReadOptions {
+        scan_topic: options.scan_topic.clone(),
+        ..ReadOptions::default()
+    };
+    let scans = McapScans::open(input, read)?;
+    let truth = match file {
+        Some((_, _, poses)) => Some(GroundTruth::from(poses)),
+        None => recorded_truth(input)?,
+    };
+    Ok((ScanSource::Mcap(scans), truth))
+}
+
+#[cfg(not(feature = "mcap"))]
+fn open_mcap(
+    input: &Path,
+    _: &SourceOptions,
+    _: Option<(PathBuf, PoseFormat, Vec<StampedPose>)>,
+) -> Result<(ScanSource, Option<GroundTruth>), RunError> {
+    Err(RunError::McapDisabled(input.to_owned()))
+}
+
+/// The ground truth an MCAP file holds itself, `None` when it has none.
+#[cfg(feature = "mcap")]
+fn recorded_truth(input: &Path) -> Result<Option<GroundTruth>, RunError> {
+    let read = crate::io::mcap::read_ground_truth(input)?;
+    let mut notes = Vec::new();
+    if read.malformed > 0 {
+        notes.push(format!(
+            "{} malformed ground-truth poses skipped",
+            read.malformed
+        ));
+    }
+    if let Some(warning) = &read.warning {
+        notes.push(format!("ground truth read up to the damage: {warning}"));
+    }
+    let none = read.poses.is_empty() && notes.is_empty();
+    Ok((!none).then_some(GroundTruth {
+        poses: read.poses,
+        notes,
+    }))
 }

@@ -3,6 +3,10 @@
 use crate::math::Pose;
 use crate::trajectory::StampedPose;
 
+/// The largest stamp difference (s) at which a ground-truth pose still counts as the same
+/// instant as an estimate: the one tolerance of `metrics.json`, the summary and the pictures.
+pub const MAX_DT_SECS: f64 = 0.02;
+
 /// One estimated pose and the ground truth of the same instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Matched {

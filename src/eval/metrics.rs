@@ -91,9 +91,14 @@ pub struct Metrics {
     pub drift_rot_deg_per_100m: Option<f64>,
     /// See [`Accuracy::matched_poses`] (`None` without ground truth).
     pub gt_matched_poses: Option<usize>,
-    /// Registration plus map update per scan (ms), when the run measured it separately.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub register_and_update_ms: Option<TimeStats>,
+    /// Why ground truth was given but not every estimated pose was evaluated against it (none
+    /// matched, only some matched, malformed or unreadable ground truth); `None` when every pose
+    /// was matched or there is no ground truth.
+    #[serde(default)]
+    pub gt_reason: Option<String>,
+    /// Registration plus map update per accepted scan (ms).
+    #[serde(default)]
+    pub register_and_update_ms: TimeStats,
 }
 
 impl TimeStats {

@@ -14,7 +14,8 @@ mod stats;
 
 pub use align::{align_umeyama, aligned, ate_rmse, position_errors};
 pub use associate::{
-    AssociationError, Matched, associate, associate_by_index, associate_by_time, match_poses,
+    AssociationError, MAX_DT_SECS, Matched, associate, associate_by_index, associate_by_time,
+    match_poses,
 };
 pub use drift::{Drift, SEGMENT_LENGTHS_M, kitti_drift};
 pub use metrics::{Accuracy, Metrics, TimeStats};

@@ -36,7 +36,7 @@ pub fn parse_bin(bytes: &[u8], layout: BinLayout) -> Result<PointCloud, IoError>
     .map_err(|reason| reason.at(MEMORY))?;
     let stride = if layout == BinLayout::Xyzi { 16 } else { 12 };
     if !bytes.len().is_multiple_of(stride) {
-        return Err(FormatError::Inconsistent(format!(
+        return Err(FormatError::BadSize(format!(
             "{} bytes is not a whole number of {stride}-byte points",
             bytes.len()
         ))
@@ -80,7 +80,7 @@ pub fn detect_layout(bytes: &[u8]) -> Result<BinLayout, FormatError> {
                 BinLayout::Xyz
             })
         }
-        (false, false) => Err(FormatError::Inconsistent(format!(
+        (false, false) => Err(FormatError::BadSize(format!(
             "{} bytes is neither a whole number of 16-byte (x y z i) nor 12-byte (x y z) points",
             bytes.len()
         ))),
@@ -92,7 +92,7 @@ pub fn detect_layout(bytes: &[u8]) -> Result<BinLayout, FormatError> {
 pub fn read_times(path: &Path, points: usize) -> Result<Vec<f32>, IoError> {
     let bytes = read_file(path)?;
     if bytes.len() != 4 * points {
-        return Err(FormatError::Inconsistent(format!(
+        return Err(FormatError::BadSize(format!(
             "{} bytes of times, {points} points need {}",
             bytes.len(),
             4 * points

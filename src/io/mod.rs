@@ -58,6 +58,9 @@ pub enum FormatError {
     /// The header contradicts itself or the data (POINTS ≠ WIDTH·HEIGHT, data length, ...).
     #[error("header lies: {0}")]
     Inconsistent(String),
+    /// A headerless file whose size is no whole number of its records (KITTI `.bin`, raw times).
+    #[error("wrong size: {0}")]
+    BadSize(String),
     /// A header line (or text line) that cannot be understood.
     #[error("line {line}: {reason}")]
     BadLine {

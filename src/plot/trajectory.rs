@@ -31,7 +31,8 @@ struct Sample {
 }
 
 /// Draws `trajectory.png` with explicit options. With ground truth the estimate is matched to
-/// it (by time when both have stamps, else by index) and aligned with Umeyama; unmatched
+/// it as [`eval::match_poses`] pairs them (by time within [`eval::MAX_DT_SECS`] when both have
+/// stamps, else by index) and aligned with Umeyama; unmatched
 /// estimates are drawn unaligned without errors when nothing matches.
 pub fn trajectory_png_with(
     path: &Path,
@@ -64,13 +65,9 @@ pub fn trajectory_png_with(
 /// The samples to draw, and every estimated position in x-y (aligned like the samples: the
 /// estimate may be denser than the ground truth).
 fn samples(est: &[StampedPose], gt: Option<&[StampedPose]>) -> (Vec<Sample>, Vec<(f64, f64)>) {
-    let matched: Vec<Matched> = match gt {
-        Some(gt) if est.iter().chain(gt).all(|p| p.stamp_secs.is_some()) => {
-            eval::associate(est, gt, 0.05)
-        }
-        Some(gt) => eval::associate_by_index(est, gt).unwrap_or_default(),
-        None => Vec::new(),
-    };
+    let matched: Vec<Matched> = gt
+        .and_then(|gt| eval::match_poses(est, gt, eval::MAX_DT_SECS).ok())
+        .unwrap_or_default();
     let t0 = est[0].stamp_secs.unwrap_or(0.0);
     let time = |k: usize, s: Option<f64>| s.map_or(k as f64, |s| s - t0);
     let xyz = |p: &crate::math::Pose| p.translation.vector.into();

@@ -16,9 +16,11 @@ use std::str::FromStr;
 
 use serde_json::json;
 
-use super::pcd::write_pcd;
 use super::{OdometryModel, ScannerKind, ScannerModel, SimError, Simulation, Trajectory, World};
+use crate::io::PointCloud;
+use crate::io::pcd::{Encoding, to_pcd_bytes};
 use crate::io::poses::{StampedPose, format_tum};
+use crate::scan::Scan;
 
 /// File formats `egomap sim` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -181,7 +183,8 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
     let mut last_end = 0.0f64;
     for frame in sim.frames(options.seconds) {
         let path = frames_dir.join(format!("{:06}.pcd", frame.scan.seq));
-        write_file(&path, |w| write_pcd(w, &frame.scan))?;
+        let bytes = to_pcd_bytes(&scan_cloud(&frame.scan), Encoding::Binary);
+        write_file(&path, |w| w.write_all(&bytes))?;
         gt.push(StampedPose {
             stamp_secs: Some(frame.scan.stamp_secs),
             world_from_sensor: frame.gt_world_from_sensor,
@@ -216,6 +219,18 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
     })?;
     write_file(&out.join("README"), |w| write_readme(w, options, &summary))?;
     Ok(summary)
+}
+
+/// The returns of a scan as PCD columns `x y z intensity t ring` (no-returns are not part of
+/// PCD), in acquisition order.
+fn scan_cloud(scan: &Scan) -> PointCloud {
+    let points = &scan.points;
+    PointCloud {
+        positions: points.iter().map(|p| p.position).collect(),
+        intensity: Some(points.iter().map(|p| p.intensity).collect()),
+        time: Some(points.iter().map(|p| p.time_offset_secs).collect()),
+        ring: Some(points.iter().map(|p| p.ring).collect()),
+    }
 }
 
 fn write_file(

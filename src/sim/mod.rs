@@ -32,7 +32,6 @@ mod flight;
 mod grid;
 mod odometry;
 mod paths;
-mod pcd;
 mod sampler;
 mod scanner;
 mod shape;
@@ -46,7 +45,6 @@ use std::path::{Path, PathBuf};
 
 pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
 pub use odometry::OdometryModel;
-pub use pcd::{PCD_POINT_BYTES, pcd_header, write_pcd};
 pub use scanner::{BeamPattern, Rotating2dPattern, ScannerKind, ScannerModel, SpinningPattern};
 pub use shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};
 pub use simulation::{SimFrame, Simulation};

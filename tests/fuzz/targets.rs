@@ -268,14 +268,15 @@ fn kitti_bin(input: &[u8]) -> String {
 
 #[cfg(feature = "mcap")]
 fn mcap_file(input: &[u8]) -> String {
-    use egomap::io::mcap::read::{ReadOptions, RecordingReader};
-    // As `RecordingReader::open` reads a file: knowing its length.
-    let mut reader = RecordingReader::with_source_len(
-        std::io::Cursor::new(input),
+    use egomap::io::mcap::ground_truth_from;
+    use egomap::io::mcap::read::{ReadOptions, RecordingReader, list_topics_from};
+    // Every MCAP read path, as each reads a file: knowing its length.
+    let (source, name, len) = (
+        || std::io::Cursor::new(input),
         std::path::Path::new("<fuzz>"),
-        ReadOptions::default(),
         input.len() as u64,
     );
+    let mut reader = RecordingReader::with_source_len(source(), name, ReadOptions::default(), len);
     let (mut ok, mut bad) = (0, 0);
     for record in reader.by_ref().take(10_000) {
         match record {
@@ -283,8 +284,19 @@ fn mcap_file(input: &[u8]) -> String {
             Err(_) => bad += 1,
         }
     }
-    match reader.warning() {
+    let scans = match reader.warning() {
         Some(w) => format!("damaged after {ok} ok {bad} bad: {w}"),
         None => format!("ok {} {}", ok > 0, bad > 0),
-    }
+    };
+    // The ground-truth pre-pass of `egomap run` and the topic listing of a run without scans.
+    let truth = ground_truth_from(source(), name, len);
+    let (topics, warning) = list_topics_from(source(), name, len);
+    format!(
+        "{scans}; ground truth {} {} {}; topics {} {}",
+        truth.poses.is_empty(),
+        truth.malformed > 0,
+        truth.warning.is_some(),
+        topics.len(),
+        warning.is_some()
+    )
 }

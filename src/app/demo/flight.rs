@@ -13,14 +13,14 @@ use zenoh::qos::CongestionControl;
 
 use super::queries::ask_while_flying;
 use super::{DemoError, DemoOptions, DemoSummary, MapTap, TappedMapper};
-use crate::app::{RunError, RunLog, gt_entry, write_outputs};
+use crate::app::{GroundTruth, RunError, RunLog, gt_entry, write_outputs};
+use crate::io::mcap::foxglove;
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig};
 use crate::math::Pose;
 use crate::server::client::Client;
 use crate::server::{Keys, PipelineMapper, encoding_of};
 use crate::sim::{DatasetOptions, SimFrame};
 use crate::trajectory::StampedPose;
-use crate::wire::foxglove;
 use crate::wire::{self, proto};
 
 /// Longest wait for one scan's pose when the server gives no news at all.
@@ -197,7 +197,8 @@ impl Flight {
         match pose_of(link, seq, self.published).await {
             Some(estimate) => self.accept(estimate, points, &frame.gt_world_from_sensor),
             None => {
-                self.log.failed(points);
+                let why = RunError::NoPose(format!("scan {seq}: no pose from the server"));
+                self.log.failed(points, why);
                 self.without_pose += 1;
             }
         }
@@ -210,12 +211,25 @@ impl Flight {
             .as_ref()
             .and_then(|p| Pose::try_from(p).ok())
         else {
-            self.log.failed(points);
+            let seq = estimate.scan_seq;
+            let why = RunError::NoPose(format!("scan {seq}: the server's pose is no rigid motion"));
+            self.log.failed(points, why);
             return;
         };
-        let total_ms = estimate.timings.as_ref().map_or(0.0, |t| t.total_ms);
+        let t = estimate.timings.unwrap_or_default();
+        let timings = crate::pipeline::StageTimings {
+            preprocess_secs: t.preprocess_ms * 1e-3,
+            deskew_secs: t.deskew_ms * 1e-3,
+            register_secs: t.registration_ms * 1e-3,
+            update_map_secs: t.map_update_ms * 1e-3,
+            recenter_secs: t.recentre_ms * 1e-3,
+            total_secs: t.total_ms * 1e-3,
+        };
+        let termination = (estimate.registration.as_ref())
+            .and_then(|r| proto::Termination::try_from(r.termination).ok())
+            .map_or("unknown", |t| t.as_str_name());
         self.log
-            .accepted(points, estimate.stamp_secs, pose, total_ms);
+            .accepted(points, estimate.stamp_secs, pose, &timings, termination);
         let (gt0, est0) = *self.first.get_or_insert((*gt, pose));
         let truth = (gt0.inverse() * gt).translation.vector;
         let est = (est0.inverse() * pose).translation.vector;
@@ -362,7 +376,7 @@ pub(super) async fn fly(options: &DemoOptions) -> Result<DemoSummary, DemoError>
         .finish()
         .map_err(RunError::from)?;
     let cells = std::mem::take(&mut *cells.lock().unwrap_or_else(|p| p.into_inner()));
-    let outputs = write_outputs(out, &log, Some(&gt), &cells)?;
+    let outputs = write_outputs(out, &log, Some(&GroundTruth::from(gt)), &cells)?;
     Ok(DemoSummary {
         outputs,
         recording,

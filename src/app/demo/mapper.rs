@@ -6,13 +6,13 @@ use std::sync::{Arc, Mutex};
 use nalgebra::Vector3;
 
 use crate::app::map_cells;
+use crate::io::mcap::foxglove::map_entries;
 use crate::io::mcap::record::Recorder;
 use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::plot::MapCell;
 use crate::scan::{OdomSample, Scan};
 use crate::server::Mapper;
-use crate::wire::foxglove::map_entries;
 use crate::wire::proto;
 
 /// Copies the map every `period_secs` of sensor time: Foxglove clouds into a recorder (never

@@ -2,11 +2,10 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{Context, bail};
 use egomap::Config;
-use egomap::app::folder::{OfflineRun, open_sequence, run_sequence, write_outputs};
+use egomap::app::{RunOptions, RunSummary, SourceOptions};
 use egomap::io::frames::read_frame;
 use egomap::io::poses::PoseFormat;
 use egomap::math::Pose;
@@ -18,22 +17,23 @@ pub struct RunArgs {
     /// A folder of frames (.pcd / .bin, file-name order), an `egomap sim` dataset folder, or an
     /// MCAP file (our `egomap.v1.Scan` channels or ROS 2 `sensor_msgs/msg/PointCloud2`).
     input: PathBuf,
-    /// Output folder: trajectory.tum, metrics.json, trajectory.png, map.png.
+    /// Output folder: trajectory.tum, metrics.json, trajectory.png, map.png, recording.mcap.
     #[arg(long)]
     out: PathBuf,
-    /// Ground-truth trajectory (a sim dataset's gt.tum is used automatically).
+    /// Ground-truth trajectory (default: a sim dataset's gt.tum, an MCAP file's own
+    /// `/egomap/gt/pose`).
     #[arg(long)]
     gt: Option<PathBuf>,
-    /// Format of --gt: kitti, tum or balm (guessed from the file when absent).
+    /// Format of --gt: kitti, tum or balm (detected from the file when absent).
     #[arg(long)]
-    gt_format: Option<String>,
+    gt_format: Option<PoseFormat>,
     /// Configuration file (default: built-in defaults = config/egomap.toml).
     #[arg(long)]
     config: Option<PathBuf>,
     /// MCAP input: read scans only from this topic (default: every scan channel).
     #[arg(long)]
     topic: Option<String>,
-    /// MCAP input: do not write `recording.mcap` into the output folder.
+    /// Do not write `recording.mcap` into the output folder.
     #[arg(long)]
     no_recording: bool,
 }
@@ -56,146 +56,79 @@ pub struct AlignArgs {
     config: Option<PathBuf>,
 }
 
-fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
+pub(crate) fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
     match path {
         Some(p) => Config::from_path(p).with_context(|| format!("config {}", p.display())),
         None => Ok(Config::default()),
     }
 }
 
-fn gt_format(args: &RunArgs, gt: &Path) -> anyhow::Result<PoseFormat> {
-    if let Some(f) = &args.gt_format {
-        return f.parse().map_err(anyhow::Error::msg);
-    }
-    let text = std::fs::read_to_string(gt).with_context(|| format!("reading {}", gt.display()))?;
-    PoseFormat::detect(&text).with_context(|| {
-        format!(
-            "cannot tell the format of {}: pass --gt-format",
-            gt.display()
-        )
-    })
-}
-
 /// `egomap run`.
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
-    if is_mcap(&args.input) {
-        return run_mcap(args);
-    }
     let config = load_config(args.config.as_deref())?;
-    let gt = match &args.gt {
-        Some(p) => Some((p.as_path(), gt_format(&args, p)?)),
-        None => None,
+    let source = SourceOptions {
+        ground_truth: args.gt,
+        ground_truth_format: args.gt_format,
+        scan_topic: args.topic,
     };
-    let sequence = open_sequence(&args.input, gt)
-        .with_context(|| format!("opening {}", args.input.display()))?;
-    let bar = progress_bar(sequence.frames.len() as u64);
-    let started = Instant::now();
-    let result = run_sequence(&sequence, &config, |_| bar.inc(1));
+    #[cfg_attr(not(feature = "mcap"), allow(unused_mut))]
+    let mut options = RunOptions::new(&args.out);
+    #[cfg(feature = "mcap")]
+    {
+        options.record = !args.no_recording;
+    }
+    run_and_print(&config, &args.input, &source, &options)
+}
+
+/// Runs `input` offline with a progress bar and prints the summary; an error when no scan got
+/// a pose.
+pub(crate) fn run_and_print(
+    config: &Config,
+    input: &Path,
+    source: &SourceOptions,
+    options: &RunOptions,
+) -> anyhow::Result<()> {
+    let bar = progress_bar();
+    let summary = egomap::app::run(config, input, source, options, |total| {
+        if let Some(total) = total {
+            bar.set_length(total as u64);
+        }
+        bar.inc(1);
+    });
     bar.finish_and_clear();
-    write_outputs(&args.out, &result)?;
-    print_summary(&args, &result, started.elapsed().as_secs_f64());
+    let summary = summary?;
+    print_summary(input, options, &summary)
+}
+
+fn print_summary(input: &Path, options: &RunOptions, summary: &RunSummary) -> anyhow::Result<()> {
+    if let Some(warning) = &summary.warning {
+        eprintln!("warning: {warning}");
+    }
+    println!(
+        "egomap run: {} → {}",
+        input.display(),
+        options.out_dir.display()
+    );
+    println!("{summary}");
+    if summary.accepted() == 0 {
+        let first = summary.failures.iter().chain(&summary.skipped).next();
+        let why = first.map(|e| format!(": {e}")).unwrap_or_default();
+        bail!("{}: no scan got a pose{why}", input.display());
+    }
     Ok(())
 }
 
-fn is_mcap(path: &Path) -> bool {
-    path.is_file()
-        && path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
-}
-
-#[cfg(feature = "mcap")]
-fn run_mcap(args: RunArgs) -> anyhow::Result<()> {
-    let gt_format = match (&args.gt, &args.gt_format) {
-        (Some(p), Some(_)) => Some(gt_format(&args, p)?),
-        _ => None,
-    };
-    crate::record_cli::run(crate::record_cli::RunArgs {
-        input: args.input,
-        out: args.out,
-        config: args.config,
-        gt: args.gt,
-        gt_format,
-        topic: args.topic,
-        no_recording: args.no_recording,
-    })
-}
-
-#[cfg(not(feature = "mcap"))]
-fn run_mcap(args: RunArgs) -> anyhow::Result<()> {
-    bail!(
-        "{}: MCAP input needs the `mcap` feature",
-        args.input.display()
-    )
-}
-
-fn progress_bar(len: u64) -> indicatif::ProgressBar {
+fn progress_bar() -> indicatif::ProgressBar {
     if !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::new(len);
+    let bar = indicatif::ProgressBar::new(0);
     if let Ok(style) =
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} eta {eta}")
     {
         bar.set_style(style);
     }
     bar
-}
-
-fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
-    let m = &run.metrics;
-    println!(
-        "egomap run: {} → {}",
-        args.input.display(),
-        args.out.display()
-    );
-    println!(
-        "  scans {}  failed {}  points/scan (median) {:.0}  wall time {secs:.1} s",
-        m.scans, m.failed_scans, m.points_per_scan_median
-    );
-    let t = &m.time_per_scan_ms;
-    let r = m.register_and_update_ms.unwrap_or_default();
-    println!(
-        "  time/scan ms: median {:.1}  p95 {:.1}  max {:.1}   (register + map update: median {:.1})",
-        t.median, t.p95, t.max, r.median
-    );
-    let stage = |f: fn(&egomap::pipeline::StageTimings) -> f64| {
-        let ms: Vec<f64> = run.estimates.iter().map(|e| f(&e.timings) * 1e3).collect();
-        egomap::eval::TimeStats::of(&ms).median
-    };
-    println!(
-        "  stage medians ms: preprocess {:.1}  deskew {:.1}  register {:.1}  map update {:.1}  recentre {:.1}",
-        stage(|t| t.preprocess_secs),
-        stage(|t| t.deskew_secs),
-        stage(|t| t.register_secs),
-        stage(|t| t.update_map_secs),
-        stage(|t| t.recenter_secs),
-    );
-    let mut terminations: Vec<(&str, usize)> = Vec::new();
-    for e in &run.estimates {
-        let name = e.registration.termination.name();
-        match terminations.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, count)) => *count += 1,
-            None => terminations.push((name, 1)),
-        }
-    }
-    let listed: Vec<String> = terminations
-        .iter()
-        .map(|(n, c)| format!("{n} {c}"))
-        .collect();
-    println!("  registration: {}", listed.join("  "));
-    if let (Some(ate), Some(rt), Some(rr)) =
-        (m.ate_rmse_m, m.rpe_trans_median_m, m.rpe_rot_median_deg)
-    {
-        println!("  ATE (aligned) {ate:.4} m   RPE median {rt:.4} m {rr:.3}°");
-    }
-    for (path, e) in run.failures.iter().take(5) {
-        println!("  failed {}: {e}", path.display());
-    }
-    for (path, e) in run.unreadable.iter().take(5) {
-        println!("  unreadable {}: {e}", path.display());
-    }
-    println!("  wrote trajectory.tum, metrics.json, trajectory.png, map.png");
 }
 
 fn read_points(path: &Path) -> anyhow::Result<Vec<Vector3<f64>>> {

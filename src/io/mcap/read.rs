@@ -31,7 +31,7 @@ const RECORD_LENGTH_LIMIT: usize = 1 << 30;
 const MAX_EXPANSION: usize = 64;
 
 /// The record (and decompressed chunk) length limit for a source of `len` bytes, if known.
-fn record_limit(len: Option<u64>) -> usize {
+pub(super) fn record_limit(len: Option<u64>) -> usize {
     match len {
         Some(len) => usize::try_from(len)
             .unwrap_or(usize::MAX)
@@ -56,7 +56,7 @@ pub enum McapReadError {
     #[error("{0}: not an MCAP file")]
     NotMcap(PathBuf),
     /// The file is truncated or corrupt after the messages read so far.
-    #[error("{path}: stopped after {messages} messages: {source}")]
+    #[error("{path}: stopped after {messages} messages: {}", damage(source))]
     Damaged {
         /// The file.
         path: PathBuf,
@@ -64,6 +64,22 @@ pub enum McapReadError {
         messages: u64,
         /// What the MCAP reader found.
         source: mcap::McapError,
+    },
+    /// A record or chunk claims more bytes than the whole file holds: the file was cut (or the
+    /// length is corrupt) after the messages read so far.
+    #[error(
+        "{path}: truncated after {messages} messages: a record claims {claimed} bytes, the whole \
+         file has {len}"
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the cut.
+        messages: u64,
+        /// The length the record or chunk claims (bytes).
+        claimed: u64,
+        /// The file's length (bytes).
+        len: u64,
     },
     /// A record of the file claims a string or byte length past its own end: the file is corrupt
     /// after the messages read so far (checked before parsing, so nothing is allocated for it).
@@ -106,6 +122,16 @@ pub enum McapReadError {
         /// Its schema encoding.
         encoding: String,
     },
+}
+
+/// What the MCAP reader found, in words: an end in the middle of a record is a truncation.
+fn damage(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::UnexpectedEof => {
+            "truncated: the file ends in the middle of a record".into()
+        }
+        other => other.to_string(),
+    }
 }
 
 /// One thing read from a file.
@@ -172,9 +198,8 @@ fn kind(channel: &mcap::Channel<'_>) -> Kind {
     }
 }
 
-/// Opens `path` after checking the magic.
 /// The file, checked for the MCAP magic, and its length.
-fn open(path: &Path) -> Result<(BufReader<File>, u64), McapReadError> {
+pub(super) fn open(path: &Path) -> Result<(BufReader<File>, u64), McapReadError> {
     let io = |source| McapReadError::Io {
         path: path.to_owned(),
         source,
@@ -189,16 +214,38 @@ fn open(path: &Path) -> Result<(BufReader<File>, u64), McapReadError> {
     Ok((BufReader::with_capacity(1 << 20, file), len))
 }
 
-fn message_reader<R: Read>(source: R, limit: usize) -> Messages<R> {
+/// The hardened message stream of a source, no record longer than `limit` bytes.
+pub(super) fn message_reader<R: Read>(source: R, limit: usize) -> Messages<R> {
     let options = LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(limit);
     Messages::new(source, options)
 }
 
-/// The warning for a stream that stopped after `messages` messages.
-fn stopped(path: &Path, messages: u64, error: StreamError) -> McapReadError {
+/// The warning for a stream of `source_len` bytes (when known) that stopped after `messages`
+/// messages: a record or chunk claiming more bytes than the whole source is a truncation.
+pub(super) fn stopped(
+    path: &Path,
+    source_len: Option<u64>,
+    messages: u64,
+    error: StreamError,
+) -> McapReadError {
     let path = path.to_owned();
+    let claimed = match &error {
+        StreamError::Mcap(mcap::McapError::ChunkTooLarge(len)) => Some(*len),
+        StreamError::Mcap(mcap::McapError::RecordTooLarge { len, .. }) => Some(*len),
+        _ => None,
+    };
+    if let (Some(claimed), Some(len)) = (claimed, source_len)
+        && claimed > len
+    {
+        return McapReadError::Truncated {
+            path,
+            messages,
+            claimed,
+            len,
+        };
+    }
     match error {
         StreamError::Mcap(source) => McapReadError::Damaged {
             path,
@@ -218,6 +265,7 @@ pub struct RecordingReader<R: Read> {
     messages: Messages<R>,
     decoder: Decoder,
     path: PathBuf,
+    source_len: Option<u64>,
     read: u64,
     warning: Option<McapReadError>,
 }
@@ -239,18 +287,19 @@ impl RecordingReader<BufReader<File>> {
 impl<R: Read> RecordingReader<R> {
     /// Reads from any source; `name` names it in errors.
     pub fn new(source: R, name: &Path, options: ReadOptions) -> Self {
-        Self::with_limit(source, name, options, record_limit(None))
+        Self::with_len(source, name, options, None)
     }
 
     /// Reads from a source of `len` bytes: no chunk may decompress to more than 64 times that
     /// (a small corrupt input cannot make the reader allocate gigabytes).
     pub fn with_source_len(source: R, name: &Path, options: ReadOptions, len: u64) -> Self {
-        Self::with_limit(source, name, options, record_limit(Some(len)))
+        Self::with_len(source, name, options, Some(len))
     }
 
-    fn with_limit(source: R, name: &Path, options: ReadOptions, limit: usize) -> Self {
+    fn with_len(source: R, name: &Path, options: ReadOptions, source_len: Option<u64>) -> Self {
         Self {
-            messages: message_reader(source, limit),
+            messages: message_reader(source, record_limit(source_len)),
+            source_len,
             decoder: Decoder {
                 options,
                 per_topic: BTreeMap::new(),
@@ -262,10 +311,16 @@ impl<R: Read> RecordingReader<R> {
     }
 
     /// Why reading stopped before the end of a complete file, once the iteration is over:
-    /// truncation or corruption ([`McapReadError::Damaged`], [`McapReadError::BadLength`]).
+    /// truncation or corruption ([`McapReadError::Damaged`], [`McapReadError::Truncated`],
+    /// [`McapReadError::BadLength`]).
     /// `None` for an intact file.
     pub fn warning(&self) -> Option<&McapReadError> {
         self.warning.as_ref()
+    }
+
+    /// [`Self::warning`], taken out.
+    pub fn take_warning(&mut self) -> Option<McapReadError> {
+        self.warning.take()
     }
 }
 
@@ -366,7 +421,7 @@ impl<R: Read> Iterator for RecordingReader<R> {
                     }
                 }
                 Err(error) => {
-                    self.warning = Some(stopped(&self.path, self.read, error));
+                    self.warning = Some(stopped(&self.path, self.source_len, self.read, error));
                     return None;
                 }
             }
@@ -434,16 +489,25 @@ pub struct TopicInfo {
 /// Counts every message by streaming through the file (works on truncated files too); a
 /// channel without messages is not listed.
 pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>), McapReadError> {
-    let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
     let (file, len) = open(path)?;
-    let mut messages = message_reader(file, record_limit(Some(len)));
+    Ok(list_topics_from(file, path, len))
+}
+
+/// [`list_topics`] of a source of `len` bytes (`name` names it in the warning).
+pub fn list_topics_from<R: Read>(
+    source: R,
+    name: &Path,
+    len: u64,
+) -> (Vec<TopicInfo>, Option<McapReadError>) {
+    let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
+    let mut messages = message_reader(source, record_limit(Some(len)));
     let mut read = 0;
     while let Some(message) = messages.next_message() {
         let message = match message {
             Ok(m) => m,
             Err(error) => {
-                let warning = stopped(path, read, error);
-                return Ok((topics.into_values().collect(), Some(warning)));
+                let warning = stopped(name, Some(len), read, error);
+                return (topics.into_values().collect(), Some(warning));
             }
         };
         read += 1;
@@ -467,5 +531,5 @@ pub fn list_topics(path: &Path) -> Result<(Vec<TopicInfo>, Option<McapReadError>
             })
             .messages += 1;
     }
-    Ok((topics.into_values().collect(), None))
+    (topics.into_values().collect(), None)
 }

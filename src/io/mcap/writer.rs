@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
 
-use super::record::{EncodedMessage, Entry, RecordError, RecorderConfig, RecorderStats, encode};
+use super::entry::{EncodedMessage, Entry, RecordError, RecorderConfig, RecorderStats, encode};
 
 /// An open MCAP file with one protobuf channel per topic, added on first use.
 pub(crate) struct ChannelWriter {

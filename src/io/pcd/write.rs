@@ -6,24 +6,23 @@ use super::lzf;
 use crate::io::PointCloud;
 use std::path::Path;
 
-/// One output column: name, `SIZE`, `TYPE`, and the value of point `i` as little-endian bytes
-/// (binary) or text (ascii).
+/// One output column: name, `SIZE`, `TYPE`, and the value of point `i` appended as
+/// little-endian bytes (binary) or as text (ascii).
 struct Column<'a> {
     name: &'static str,
     size: usize,
     kind: char,
-    value: Box<dyn Fn(usize) -> (Vec<u8>, String) + 'a>,
+    bytes: Box<dyn Fn(usize, &mut Vec<u8>) + 'a>,
+    text: Box<dyn Fn(usize) -> String + 'a>,
 }
 
-fn f32_column<'a>(name: &'static str, get: impl Fn(usize) -> f32 + 'a) -> Column<'a> {
+fn f32_column<'a>(name: &'static str, get: impl Fn(usize) -> f32 + Copy + 'a) -> Column<'a> {
     Column {
         name,
         size: 4,
         kind: 'F',
-        value: Box::new(move |i| {
-            let v = get(i);
-            (v.to_le_bytes().to_vec(), format!("{v}"))
-        }),
+        bytes: Box::new(move |i, out| out.extend_from_slice(&get(i).to_le_bytes())),
+        text: Box::new(move |i| format!("{}", get(i))),
     }
 }
 
@@ -45,7 +44,8 @@ fn columns(cloud: &PointCloud) -> Vec<Column<'_>> {
             name: "ring",
             size: 2,
             kind: 'U',
-            value: Box::new(move |i| (v[i].to_le_bytes().to_vec(), v[i].to_string())),
+            bytes: Box::new(move |i, out| out.extend_from_slice(&v[i].to_le_bytes())),
+            text: Box::new(move |i| v[i].to_string()),
         });
     }
     cols
@@ -73,21 +73,22 @@ pub fn to_pcd_bytes(cloud: &PointCloud, encoding: Encoding) -> Vec<u8> {
     match encoding {
         Encoding::Ascii => {
             for i in 0..n {
-                let line: Vec<String> = cols.iter().map(|c| (c.value)(i).1).collect();
+                let line: Vec<String> = cols.iter().map(|c| (c.text)(i)).collect();
                 out.extend_from_slice(line.join(" ").as_bytes());
                 out.push(b'\n');
             }
         }
         Encoding::Binary => {
+            out.reserve(n * cols.iter().map(|c| c.size).sum::<usize>());
             for i in 0..n {
-                cols.iter().for_each(|c| out.extend((c.value)(i).0));
+                cols.iter().for_each(|c| (c.bytes)(i, &mut out));
             }
         }
         Encoding::BinaryCompressed => {
-            let by_field: Vec<u8> = cols
-                .iter()
-                .flat_map(|c| (0..n).flat_map(|i| (c.value)(i).0))
-                .collect();
+            let mut by_field = Vec::with_capacity(n * cols.iter().map(|c| c.size).sum::<usize>());
+            for c in &cols {
+                (0..n).for_each(|i| (c.bytes)(i, &mut by_field));
+            }
             let packed = lzf::compress(&by_field);
             out.extend((packed.len() as u32).to_le_bytes());
             out.extend((by_field.len() as u32).to_le_bytes());
