@@ -17,9 +17,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use egomap::server::client::Client;
+use egomap::math::stats::percentile_of_sorted;
+use egomap::server::client::{Client, ScanPublisher, loopback_config};
 use egomap::server::handlers::{self, Request};
-use egomap::server::{Mapper, PipelineMapper, QueryLimits, StateId, percentile};
+use egomap::server::{Mapper, PipelineMapper, QueryLimits, StateId};
 use egomap::sim::{
     OdometryModel, ScannerKind, ScannerModel, SimFrame, Simulation, Trajectory, World,
 };
@@ -50,13 +51,18 @@ fn scale() -> f64 {
         .unwrap_or(1.0)
 }
 
+/// The `p`-th percentile (0-100) of sorted samples (0 for none).
+fn pct(sorted: &[f64], p: f64) -> f64 {
+    percentile_of_sorted(sorted, p).unwrap_or(0.0)
+}
+
 fn summary(name: &str, mut samples_us: Vec<f64>) -> f64 {
     samples_us.sort_by(f64::total_cmp);
-    let p50 = percentile(&samples_us, 0.5);
+    let p50 = pct(&samples_us, 50.0);
     println!(
         "{name}: n={} p50={p50:.1} us p99={:.1} us max={:.1} us",
         samples_us.len(),
-        percentile(&samples_us, 0.99),
+        pct(&samples_us, 99.0),
         samples_us[samples_us.len() - 1]
     );
     p50
@@ -89,7 +95,7 @@ fn in_process(frames: &[SimFrame]) -> Result<()> {
         "pipeline in process: {} scans of ~{} points, median {:.1} ms per scan",
         frames.len(),
         frames[0].scan.points.len(),
-        percentile(&process_ms, 0.5)
+        pct(&process_ms, 50.0)
     );
     ingest_parts(frames.last().expect("frames"), &mapper)?;
     let request = Request::message(&proto::MapSnapshotRequest::default());
@@ -131,7 +137,7 @@ fn median_us(mut f: impl FnMut()) -> f64 {
         })
         .collect();
     us.sort_by(f64::total_cmp);
-    percentile(&us, 0.5)
+    pct(&us, 50.0)
 }
 
 /// What the server adds per scan besides the pipeline, part by part (in process).
@@ -168,11 +174,7 @@ fn free_port() -> Result<u16> {
 }
 
 async fn session(endpoint: &str) -> Result<zenoh::Session> {
-    let json = serde_json::json!({
-        "mode": "peer", "listen": {"endpoints": []}, "connect": {"endpoints": [endpoint]},
-        "scouting": {"multicast": {"enabled": false}},
-    });
-    let config = zenoh::Config::from_json5(&json.to_string()).map_err(anyhow::Error::msg)?;
+    let config = loopback_config("peer", &[], &[endpoint])?;
     zenoh::open(config).await.map_err(anyhow::Error::msg)
 }
 
@@ -201,17 +203,8 @@ async fn ingest(
     stop: Arc<AtomicBool>,
     sent: Arc<AtomicU64>,
 ) -> Result<()> {
-    let block = zenoh::qos::CongestionControl::Block;
-    let scans = session
-        .declare_publisher("egomap/bench/scan")
-        .congestion_control(block)
-        .await
-        .map_err(anyhow::Error::msg)?;
-    let odom = session
-        .declare_publisher("egomap/bench/odom")
-        .congestion_control(block)
-        .await
-        .map_err(anyhow::Error::msg)?;
+    let keys = egomap::server::Keys::new("egomap/bench");
+    let publisher = ScanPublisher::declare(&session, &keys, Duration::from_secs(10)).await?;
     let mut ticks = tokio::time::interval(SCAN_PERIOD);
     for frame in frames.iter() {
         ticks.tick().await;
@@ -219,12 +212,9 @@ async fn ingest(
             break;
         }
         for sample in &frame.odom {
-            odom.put(sample.clone()).await.map_err(anyhow::Error::msg)?;
+            publisher.put_odom(sample.clone()).await?;
         }
-        scans
-            .put(frame.scan.clone())
-            .await
-            .map_err(anyhow::Error::msg)?;
+        publisher.put(frame.scan.clone()).await?;
         sent.fetch_add(1, Ordering::Relaxed);
     }
     Ok(())
@@ -319,11 +309,7 @@ fn echo_server(endpoint: &str) -> Result<()> {
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let json = serde_json::json!({
-            "mode": "peer", "listen": {"endpoints": [endpoint]}, "connect": {"endpoints": []},
-            "scouting": {"multicast": {"enabled": false}},
-        });
-        let config = zenoh::Config::from_json5(&json.to_string()).map_err(anyhow::Error::msg)?;
+        let config = loopback_config("peer", &[endpoint], &[])?;
         let session = zenoh::open(config).await.map_err(anyhow::Error::msg)?;
         let reply = vec![7_u8; 40];
         let _queryable = session

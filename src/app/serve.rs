@@ -10,7 +10,7 @@ use zenoh::Session;
 use super::config::Config;
 use crate::config::ConfigError;
 use crate::server::ros2::Ros2Bridge;
-use crate::server::{self, ServerError, ServerHooks, ServerReport};
+use crate::server::{self, ServerError, ServerOptions, ServerReport};
 
 /// How the server maps.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -18,6 +18,9 @@ pub struct ServeOptions {
     /// Insert scans at the odometry's poses instead of registering them (external
     /// localisation).
     pub no_registration: bool,
+    /// Who can reach the session (from its Zenoh config: [`server::Exposure::of_zenoh_config`]);
+    /// decides whether `control/*` is served without `[server] allow_control`.
+    pub exposure: server::Exposure,
 }
 
 /// What a served session did, returned when it stops.
@@ -73,27 +76,28 @@ pub async fn serve(
         .await
         .map_err(|e| ServeError::Ros2(e.to_string()))?;
     let recording = Recording::start(session, config)?;
-    let hooks = ServerHooks {
+    let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
+        exposure: options.exposure.clone(),
     };
     let served = if options.no_registration {
         let mapper = server::OdometryMapper::new(config.map.clone())?;
-        server::run_with(
+        server::run(
             session.clone(),
             config.server.clone(),
             mapper,
             shutdown,
-            hooks,
+            server_options,
         )
         .await
     } else {
         let mapper = server::PipelineMapper::new(config)?;
-        server::run_with(
+        server::run(
             session.clone(),
             config.server.clone(),
             mapper,
             shutdown,
-            hooks,
+            server_options,
         )
         .await
     };

@@ -31,15 +31,5 @@ impl ErrorStats {
     }
 }
 
-/// The `p`-th percentile (0–100) with linear interpolation between neighbours (the median for
-/// `p = 50`), `None` when empty.
-pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
-    if values.is_empty() {
-        return None;
-    }
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let rank = (p / 100.0).clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
-    let (lo, hi) = (rank.floor() as usize, rank.ceil() as usize);
-    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (rank - lo as f64))
-}
+/// The crate's one percentile (0–100, interpolated), defined in [`crate::math::stats`].
+pub use crate::math::stats::percentile;

@@ -184,8 +184,39 @@ impl MapView {
             .collect()
     }
 
-    /// Smallest `t ∈ [0, 1]` with `a + t(b − a)` within `radius` of an obstacle.
+    /// Smallest `t ∈ [0, 1]` with `a + t(b − a)` within `radius` of an obstacle (or, under
+    /// [`Unknown::Occupied`], of unknown space or the map's edge).
     fn first_contact_on_segment(
+        &self,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        radius: f64,
+        unknown: Unknown,
+    ) -> Option<f64> {
+        let leaves = match unknown {
+            Unknown::Free => None,
+            Unknown::Occupied => self.leaves_map(a, b, radius),
+        };
+        // Obstacles lie inside the coarsest window: search only the piece of the segment within
+        // `radius` of it, so that the search's resolution is the map's, not the segment's (a
+        // segment of 10^21 m otherwise steps over a wall).
+        let (lo, hi) = self.levels.last()?.bounds();
+        let r = Vector3::repeat(radius);
+        let d = b - a;
+        let Some((t0, t1)) = slab(a, &d, &(lo - r), &(hi + r), 1.0) else {
+            return leaves;
+        };
+        let (a, b) = (a + d * t0, a + d * t1);
+        let on_piece = self.first_contact_on_piece(&a, &b, radius, unknown);
+        let contact = on_piece.map(|u| t0 + u * (t1 - t0));
+        match (leaves, contact) {
+            (Some(x), Some(y)) => Some(x.min(y)),
+            (x, y) => x.or(y),
+        }
+    }
+
+    /// Smallest `t ∈ [0, 1]` with `a + t(b − a)` within `radius` of a blocking cell.
+    fn first_contact_on_piece(
         &self,
         a: &Vector3<f64>,
         b: &Vector3<f64>,
@@ -194,10 +225,7 @@ impl MapView {
     ) -> Option<f64> {
         let r = Vector3::repeat(radius);
         let (min, max) = (a.inf(b) - r, a.sup(b) + r);
-        let mut best: Option<f64> = match unknown {
-            Unknown::Free => None,
-            Unknown::Occupied => self.leaves_map(a, b, radius),
-        };
+        let mut best: Option<f64> = None;
         for l in &self.levels {
             let Some(range) = l.key_range(&min, &max) else {
                 continue;

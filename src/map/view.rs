@@ -252,14 +252,27 @@ impl MapView {
     /// observed, or log-odds between the thresholds. Outside: no window contains `p` (or `p` is
     /// not finite).
     pub fn occupancy(&self, p: &Vector3<f64>) -> Occupancy {
-        let Some(level) = self.level_at(p) else {
+        match self.level_at(p) {
+            Some(level) => self.occupancy_on_level(p, level),
+            None => Occupancy {
+                state: OccupancyState::Outside,
+                log_odds: None,
+                level: None,
+            },
+        }
+    }
+
+    /// Occupancy at `p` on `level` (outside when that level's window does not contain `p`, or
+    /// the level does not exist).
+    pub fn occupancy_on_level(&self, p: &Vector3<f64>, level: usize) -> Occupancy {
+        let inside = |l: &LevelView| p.iter().all(|v| v.is_finite()) && l.contains(l.key(p));
+        let Some(l) = self.levels.get(level).filter(|l| inside(l)) else {
             return Occupancy {
                 state: OccupancyState::Outside,
                 log_odds: None,
                 level: None,
             };
         };
-        let l = &self.levels[level];
         let v = l.log_odds[l.slot(l.key(p))];
         let state = if v > self.occupied_above {
             OccupancyState::Occupied

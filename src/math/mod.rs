@@ -4,6 +4,7 @@
 //! Points in scans are `f32` (metres); everything that accumulates is `f64`.
 
 pub mod se3;
+pub mod stats;
 
 pub use se3::{Pose, Twist};
 

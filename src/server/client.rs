@@ -1,17 +1,23 @@
-//! A client of one robot's server: typed requests over Zenoh queriers. Used by `egomap query`,
-//! the tests and the benchmark; a template for other clients (see `examples/python_client.py`).
+//! A client of one robot's server: typed requests over Zenoh queriers, the one scan publisher
+//! (blocking under congestion, once the server subscribes) and the one loopback session config.
+//! Used by `egomap query`, `replay --publish`, the demo, the soak, the tests and the benchmarks;
+//! a template for other clients (see `examples/python_client.py`).
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use prost::{Message, Name};
 use zenoh::Session;
+use zenoh::Wait;
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{Querier, QueryTarget};
 
-use super::handlers::Request;
 use super::keys::{Endpoint, Keys};
-use crate::wire::proto;
+use super::query::request::Request;
+use super::transport::encoding_of;
+use crate::scan::{OdomSample, Scan};
+use crate::wire::{self, proto};
 
 /// Why a request got no answer.
 #[derive(Debug, thiserror::Error)]
@@ -48,9 +54,108 @@ pub enum ClientError {
         /// The decoder's message.
         message: String,
     },
+    /// No server subscribed to the scans before the timeout.
+    #[error("no server subscribes to {key} after {timeout_ms} ms (is `egomap serve` running?)")]
+    NoSubscriber {
+        /// The scan key.
+        key: String,
+        /// How long it waited.
+        timeout_ms: u128,
+    },
     /// Zenoh failed.
     #[error("zenoh: {0}")]
     Zenoh(String),
+}
+
+/// A Zenoh config for a session on this machine in `mode` (`peer`, `client`, `router`):
+/// listening on `listen`, connecting to `connect`, multicast scouting off (tests bind to unix
+/// sockets or port 0 so that runs never collide).
+pub fn loopback_config<S: AsRef<str>>(
+    mode: &str,
+    listen: &[S],
+    connect: &[S],
+) -> Result<zenoh::Config, ClientError> {
+    let strings = |v: &[S]| v.iter().map(|s| s.as_ref().to_owned()).collect::<Vec<_>>();
+    let json = serde_json::json!({
+        "mode": mode,
+        "listen": {"endpoints": strings(listen)},
+        "connect": {"endpoints": strings(connect)},
+        "scouting": {"multicast": {"enabled": false}},
+    });
+    zenoh::Config::from_json5(&json.to_string()).map_err(zenoh)
+}
+
+/// The publishers of a sensor driver: scans and odometry, blocking under congestion (a scan is
+/// never dropped on the way, only by the server's keep-newest queue, where it is counted).
+pub struct ScanPublisher {
+    scan: Publisher<'static>,
+    odom: Publisher<'static>,
+}
+
+impl ScanPublisher {
+    /// Declares both publishers under `keys` and waits, up to `timeout`, until the server's
+    /// scan subscriber matches.
+    pub async fn declare(
+        session: &Session,
+        keys: &Keys,
+        timeout: Duration,
+    ) -> Result<Self, ClientError> {
+        let declare = |key: String, encoding| {
+            session
+                .declare_publisher(key)
+                .encoding(encoding)
+                .congestion_control(CongestionControl::Block)
+        };
+        let scan = declare(keys.scan(), encoding_of::<proto::Scan>())
+            .await
+            .map_err(zenoh)?;
+        let odom = declare(keys.odom(), encoding_of::<proto::OdometrySample>())
+            .await
+            .map_err(zenoh)?;
+        let deadline = Instant::now() + timeout;
+        while !scan.matching_status().await.map_err(zenoh)?.matching() {
+            if Instant::now() > deadline {
+                return Err(ClientError::NoSubscriber {
+                    key: keys.scan(),
+                    timeout_ms: timeout.as_millis(),
+                });
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        Ok(Self { scan, odom })
+    }
+
+    /// Publishes an encoded `egomap.v1.Scan` (or any bytes: the server judges them).
+    pub async fn put(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.scan.put(payload).await.map_err(zenoh)
+    }
+
+    /// Publishes `scan` with its points in `frame_id`.
+    pub async fn scan(&self, scan: &Scan, frame_id: &str) -> Result<(), ClientError> {
+        let payload = prost::Message::encode_to_vec(&wire::scan_to_proto(scan, frame_id));
+        self.put(payload).await
+    }
+
+    /// Publishes an encoded `egomap.v1.OdometrySample`.
+    pub async fn put_odom(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.odom.put(payload).await.map_err(zenoh)
+    }
+
+    /// Publishes an odometry sample.
+    pub async fn odom(&self, sample: &OdomSample) -> Result<(), ClientError> {
+        let payload = proto::OdometrySample::from(sample).encode_to_vec();
+        self.put_odom(payload).await
+    }
+
+    /// [`ScanPublisher::put`] from a thread outside the runtime (blocks it).
+    pub fn put_blocking(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.scan.put(payload).wait().map_err(zenoh)
+    }
+
+    /// [`ScanPublisher::put_odom`] from a thread outside the runtime (blocks it).
+    pub fn put_odom_blocking(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.odom.put(payload).wait().map_err(zenoh)
+    }
 }
 
 fn zenoh(e: zenoh::Error) -> ClientError {

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::wire::ScanLimits;
 
 /// Settings of the Zenoh map server (`egomap serve`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -14,6 +15,12 @@ pub struct ServerConfig {
     pub prefix: Option<String>,
     /// Scans the input queue holds; when full the oldest is dropped (and counted).
     pub queue_capacity: usize,
+    /// Snapshot and control requests waiting for the mapping thread; when full, a new one is
+    /// refused with a `BUSY` error (and counted).
+    pub job_capacity: usize,
+    /// Whether `control/*` is served when the session listens beyond loopback without TLS and
+    /// access control (on loopback, unix sockets, or TLS with access control it always is).
+    pub allow_control: bool,
     /// Odometry samples buffered between two scans (the mapper takes them all); beyond, the
     /// oldest are dropped.
     pub odom_capacity: usize,
@@ -48,6 +55,10 @@ pub struct QueryLimits {
     pub max_box_results: usize,
     /// Largest encoded snapshot (bytes); larger requests get an error asking for a level or a box.
     pub max_snapshot_bytes: usize,
+    /// Longest path one `query/path` checks (m, the sum of its segments).
+    pub max_path_length_m: f64,
+    /// Farthest a path's waypoint may be from the origin on any axis (m).
+    pub max_waypoint_m: f64,
 }
 
 impl Default for ServerConfig {
@@ -56,6 +67,8 @@ impl Default for ServerConfig {
             robot: "robot".into(),
             prefix: None,
             queue_capacity: 4,
+            job_capacity: 64,
+            allow_control: false,
             odom_capacity: 1000,
             max_points_per_scan: 300_000,
             status_period_secs: 1.0,
@@ -76,6 +89,8 @@ impl Default for QueryLimits {
             max_box_edge_m: 1_000.0,
             max_box_results: 100_000,
             max_snapshot_bytes: 256 << 20,
+            max_path_length_m: 100_000.0,
+            max_waypoint_m: 100_000.0,
         }
     }
 }
@@ -86,6 +101,13 @@ impl ServerConfig {
         match &self.prefix {
             Some(prefix) => prefix.clone(),
             None => format!("egomap/{}", self.robot),
+        }
+    }
+
+    /// The limits a received scan must respect.
+    pub fn scan_limits(&self) -> ScanLimits {
+        ScanLimits {
+            max_points: self.max_points_per_scan,
         }
     }
 
@@ -109,6 +131,7 @@ impl ServerConfig {
             }
         }
         positive("server.queue_capacity", self.queue_capacity)?;
+        positive("server.job_capacity", self.job_capacity)?;
         positive("server.odom_capacity", self.odom_capacity)?;
         positive("server.max_points_per_scan", self.max_points_per_scan)?;
         if !(0..=19).contains(&self.mapping_nice) {
@@ -141,6 +164,8 @@ impl QueryLimits {
             ),
             ("server.limits.max_ray_range_m", self.max_ray_range_m),
             ("server.limits.max_box_edge_m", self.max_box_edge_m),
+            ("server.limits.max_path_length_m", self.max_path_length_m),
+            ("server.limits.max_waypoint_m", self.max_waypoint_m),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(ConfigError::invalid(key, "must be a finite number > 0"));

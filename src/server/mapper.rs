@@ -1,18 +1,18 @@
-//! What the server needs from the mapping pipeline: a trait, so the server can be tested with
-//! any mapper and the pipeline knows nothing of the server.
+//! What the server needs from the mapping pipeline: a trait in domain types, so the server can
+//! be tested with any mapper and the pipeline knows nothing of the server or the wire.
 
 use nalgebra::Vector3;
 
 use crate::map::MultiResMap;
 use crate::math::Pose;
+use crate::pipeline::{PoseEstimate, ProcessError};
 use crate::scan::{OdomSample, Scan};
-use crate::wire::proto;
 
 /// A mapping pipeline the server drives from its mapping thread.
 pub trait Mapper: Send + 'static {
     /// Registers `scan` (with the buffered odometry samples, oldest first) and integrates it.
-    /// The error is a message for a person; the scan then counts as failed.
-    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<proto::PoseEstimate, String>;
+    /// On an error the scan counts as failed and the map is unchanged.
+    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<PoseEstimate, ProcessError>;
 
     /// The map.
     fn map(&self) -> &MultiResMap;

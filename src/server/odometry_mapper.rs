@@ -5,13 +5,14 @@
 use std::collections::VecDeque;
 use std::time::Instant;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix6, Vector3};
 
 use super::mapper::Mapper;
 use crate::map::{MapConfig, MultiResMap, ScanUpdate};
 use crate::math::Pose;
+use crate::pipeline::{PoseEstimate, ProcessError, StageTimings};
+use crate::registration::{RegistrationResult, Termination};
 use crate::scan::{OdomSample, Scan};
-use crate::wire::proto;
 
 /// Maps at the odometry's poses.
 #[derive(Debug)]
@@ -50,7 +51,7 @@ fn closest<'a>(
 }
 
 impl Mapper for OdometryMapper {
-    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<proto::PoseEstimate, String> {
+    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<PoseEstimate, ProcessError> {
         let started = Instant::now();
         self.odom.extend(odom);
         while self.odom.len() > ODOM_KEPT {
@@ -78,22 +79,42 @@ impl Mapper for OdometryMapper {
             stamp_secs: scan.stamp_secs,
             ray_cast: true,
         });
-        if let Some(rejected) = report.rejected {
-            return Err(rejected.to_string());
+        if let Some(reason) = report.rejected {
+            return Err(ProcessError::MapRejected {
+                seq: scan.seq,
+                reason,
+            });
         }
         self.world_from_sensor = pose;
-        let total_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(proto::PoseEstimate {
-            scan_seq: scan.seq,
+        let total_secs = started.elapsed().as_secs_f64();
+        // No registration ran: the map was the only stage, the covariance is unknown.
+        let unknown = Matrix6::from_element(f64::INFINITY);
+        Ok(PoseEstimate {
+            seq: scan.seq,
             stamp_secs: scan.stamp_secs,
-            world_from_sensor: Some(proto::Pose::from(&pose)),
-            timings: Some(proto::StageTimings {
-                map_update_ms: total_ms,
-                total_ms,
-                ..Default::default()
-            }),
-            frame_id: "world".into(),
-            ..Default::default()
+            world_from_sensor: pose,
+            predicted: pose,
+            covariance: unknown,
+            registration: RegistrationResult {
+                world_from_sensor: pose,
+                covariance: unknown,
+                iterations: 0,
+                termination: Termination::EmptyMap,
+                inliers: 0,
+                features: 0,
+                residual: 0.0,
+                condition: 0.0,
+            },
+            timings: StageTimings {
+                update_map_secs: total_secs,
+                total_secs,
+                ..StageTimings::default()
+            },
+            input_points: scan.points.len(),
+            dropped_non_finite: report.dropped_non_finite,
+            dropped_range: 0,
+            registration_points: 0,
+            map_update: report,
         })
     }
 

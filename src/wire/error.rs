@@ -47,4 +47,17 @@ pub enum WireError {
         /// The allowed range.
         reason: &'static str,
     },
+    /// The payload is empty (a scan without any field set).
+    #[error("empty payload")]
+    Empty,
+    /// A payload over the size its limits allow, refused before decoding.
+    #[error("`{field}` payload of {bytes} bytes is over the limit of {max} bytes")]
+    TooLarge {
+        /// The message.
+        field: &'static str,
+        /// Its size.
+        bytes: usize,
+        /// The largest size accepted.
+        max: usize,
+    },
 }

@@ -5,15 +5,22 @@
 //! report a [`WireError`]; conversions to the wire cannot fail.
 
 mod error;
+mod estimate;
 #[cfg(feature = "mcap")]
 pub mod foxglove;
 mod map;
 mod pose;
+mod query;
 mod scan;
+mod status;
 
 pub use error::WireError;
-pub use pose::{covariance_from_proto, covariance_to_proto, vec3_from_proto};
-pub use scan::{DEFAULT_MAX_POINTS, ScanLimits, scan_from_proto, scan_to_proto};
+pub use estimate::pose_to_proto;
+pub use pose::{covariance_from_proto, covariance_to_proto, decode_odom, vec3_from_proto};
+pub use query::{cell_state, unknown_from_proto, unknown_to_proto};
+pub use scan::{
+    DEFAULT_MAX_POINTS, ScanLimits, decode_scan, max_scan_bytes, scan_from_proto, scan_to_proto,
+};
 
 /// The generated protobuf types of package `egomap.v1`.
 #[allow(missing_docs, clippy::all, clippy::pedantic)]

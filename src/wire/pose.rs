@@ -150,3 +150,9 @@ impl TryFrom<proto::OdometrySample> for OdomSample {
         (&msg).try_into()
     }
 }
+
+/// Decodes and validates an `egomap.v1.OdometrySample`.
+pub fn decode_odom(payload: &[u8]) -> Result<OdomSample, WireError> {
+    let msg = <proto::OdometrySample as prost::Message>::decode(payload)?;
+    OdomSample::try_from(&msg)
+}

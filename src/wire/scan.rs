@@ -2,6 +2,7 @@
 //! [`Scan`]'s points.
 
 use nalgebra::Vector3;
+use prost::Message;
 
 use super::WireError;
 use super::proto;
@@ -68,6 +69,34 @@ impl TryFrom<proto::Scan> for Scan {
     fn try_from(msg: proto::Scan) -> Result<Self, WireError> {
         scan_from_proto(&msg, &ScanLimits::default())
     }
+}
+
+/// Most bytes a wire scan within `limits` can take: per point 12 (xyz) + 4 (time) + 4
+/// (intensity) + 5 (ring varint), per no-return beam 12 + 4, and 64 KiB for the frame id, the
+/// stamps and the field headers. A larger payload is refused before it is decoded.
+pub fn max_scan_bytes(limits: &ScanLimits) -> usize {
+    limits
+        .max_points
+        .saturating_mul(25 + 16)
+        .saturating_add(64 << 10)
+}
+
+/// Decodes and validates a wire scan; an empty payload (an all-defaults message, no points) and
+/// one over [`max_scan_bytes`] are refused (the latter before decoding).
+pub fn decode_scan(payload: &[u8], limits: &ScanLimits) -> Result<Scan, WireError> {
+    let max = max_scan_bytes(limits);
+    if payload.len() > max {
+        return Err(WireError::TooLarge {
+            field: "scan",
+            bytes: payload.len(),
+            max,
+        });
+    }
+    if payload.is_empty() {
+        return Err(WireError::Empty);
+    }
+    let msg = proto::Scan::decode(payload)?;
+    scan_from_proto(&msg, limits)
 }
 
 /// The domain scan of a wire scan. Rejects non-finite values, negative time offsets, rings over

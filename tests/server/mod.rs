@@ -12,8 +12,8 @@ use std::future::IntoFuture;
 use std::path::Path;
 use std::time::Duration;
 
-use egomap::server::client::Client;
-use egomap::server::{Mapper, ServerConfig, ServerReport};
+use egomap::server::client::{Client, ScanPublisher, loopback_config};
+use egomap::server::{Mapper, ServerConfig, ServerOptions, ServerReport};
 use tokio::sync::oneshot;
 
 /// Every await in these tests is bounded by this.
@@ -37,13 +37,7 @@ pub fn socket(dir: &Path, name: &str) -> String {
 
 /// A Zenoh config: `mode`, listening on `listen`, connecting to `connect`, multicast off.
 pub fn zenoh_config(mode: &str, listen: &[&str], connect: &[&str]) -> zenoh::Config {
-    let json = serde_json::json!({
-        "mode": mode,
-        "listen": {"endpoints": listen},
-        "connect": {"endpoints": connect},
-        "scouting": {"multicast": {"enabled": false}},
-    });
-    zenoh::Config::from_json5(&json.to_string()).expect("valid zenoh config")
+    loopback_config(mode, listen, connect).expect("valid zenoh config")
 }
 
 /// Opens a session.
@@ -62,27 +56,22 @@ pub struct Running {
 impl Running {
     /// Starts `mapper` under `config` on `session`.
     pub fn start<M: Mapper>(session: zenoh::Session, config: ServerConfig, mapper: M) -> Self {
-        Self::start_with(
-            session,
-            config,
-            mapper,
-            egomap::server::ServerHooks::default(),
-        )
+        Self::start_with(session, config, mapper, ServerOptions::default())
     }
 
-    /// [`Running::start`] with hooks.
+    /// [`Running::start`] with options.
     pub fn start_with<M: Mapper>(
         session: zenoh::Session,
         config: ServerConfig,
         mapper: M,
-        hooks: egomap::server::ServerHooks,
+        options: ServerOptions,
     ) -> Self {
         let (stop, stopped) = oneshot::channel::<()>();
         let shutdown = async move {
             let _ = stopped.await;
         };
-        let task = tokio::spawn(egomap::server::run_with(
-            session, config, mapper, shutdown, hooks,
+        let task = tokio::spawn(egomap::server::run(
+            session, config, mapper, shutdown, options,
         ));
         Self {
             stop: Some(stop),
@@ -131,31 +120,15 @@ pub fn test_mapper() -> egomap::server::OdometryMapper {
         .expect("default map config")
 }
 
-/// A publisher on `<prefix>/scan` (blocking under congestion), once the server subscribes.
-pub async fn scan_publisher(
-    session: &zenoh::Session,
-    prefix: &str,
-) -> zenoh::pubsub::Publisher<'static> {
-    let publisher = within(
-        "declare scan publisher",
-        session
-            .declare_publisher(format!("{prefix}/scan"))
-            .congestion_control(zenoh::qos::CongestionControl::Block),
+/// The scan publisher of `<prefix>` (blocking under congestion), once the server subscribes.
+pub async fn scan_publisher(session: &zenoh::Session, prefix: &str) -> ScanPublisher {
+    let keys = egomap::server::Keys::new(prefix);
+    within(
+        "server subscribes to scans",
+        ScanPublisher::declare(session, &keys, TIMEOUT),
     )
     .await
-    .expect("publisher");
-    within("server subscribes to scans", async {
-        while !publisher
-            .matching_status()
-            .await
-            .expect("matching status")
-            .matching()
-        {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-    })
-    .await;
-    publisher
+    .expect("scan publisher")
 }
 
 /// Polls `status` until `done` holds.

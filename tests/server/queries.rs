@@ -283,10 +283,11 @@ async fn status_reports_the_recorders_drops() {
     let endpoint = socket(dir.path(), "recdrops");
     let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
     let dropped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(7));
-    let hooks = egomap::server::ServerHooks {
+    let options = egomap::server::ServerOptions {
         recorder_dropped: Some(dropped.clone()),
+        ..Default::default()
     };
-    let server = Running::start_with(session, server_config("r"), test_mapper(), hooks);
+    let server = Running::start_with(session, server_config("r"), test_mapper(), options);
     let (session, client) = client(&endpoint, "egomap/r").await;
     let status = within("status", client.status()).await.unwrap();
     assert_eq!(status.recorder_dropped, 7);

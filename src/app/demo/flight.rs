@@ -8,16 +8,14 @@ use std::time::{Duration, Instant};
 use prost::Message;
 use tokio::sync::mpsc::{UnboundedReceiver, unbounded_channel};
 use zenoh::Session;
-use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
 
 use super::queries::ask_while_flying;
 use super::{DemoError, DemoOptions, DemoSummary, MapTap, TappedMapper};
 use crate::app::{RunError, RunLog, gt_entry, write_outputs};
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig};
 use crate::math::Pose;
-use crate::server::client::Client;
-use crate::server::{Keys, PipelineMapper, encoding_of};
+use crate::server::client::{Client, ScanPublisher, loopback_config};
+use crate::server::{Keys, PipelineMapper, ServerOptions};
 use crate::sim::{DatasetOptions, SimFrame};
 use crate::trajectory::StampedPose;
 use crate::wire::foxglove;
@@ -38,53 +36,14 @@ fn transport(what: &str) -> impl FnOnce(zenoh::Error) -> DemoError + '_ {
 
 /// A peer session on `listen` / `connect` endpoints, multicast scouting off.
 async fn open(listen: &[String], connect: &[String]) -> Result<Session, DemoError> {
-    let json = serde_json::json!({
-        "mode": "peer",
-        "listen": {"endpoints": listen},
-        "connect": {"endpoints": connect},
-        "scouting": {"multicast": {"enabled": false}},
-    });
-    let config = zenoh::Config::from_json5(&json.to_string()).map_err(transport("zenoh config"))?;
-    zenoh::open(config)
+    zenoh::open(loopback_config("peer", listen, connect)?)
         .await
         .map_err(transport("zenoh session"))
 }
 
-async fn publisher<M: prost::Name>(
-    session: &Session,
-    key: String,
-) -> Result<Publisher<'static>, DemoError> {
-    session
-        .declare_publisher(key)
-        .encoding(encoding_of::<M>())
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(transport("publisher"))
-}
-
-/// Waits until the server's subscriber matches `publisher`.
-async fn wait_matching(publisher: &Publisher<'_>) -> Result<(), DemoError> {
-    let deadline = Instant::now() + START_TIMEOUT;
-    while !publisher
-        .matching_status()
-        .await
-        .map_err(transport("matching"))?
-        .matching()
-    {
-        if Instant::now() > deadline {
-            return Err(DemoError::Transport(
-                "the server's scan subscriber never appeared".into(),
-            ));
-        }
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    Ok(())
-}
-
 /// Everything the flight loop talks to.
 struct Link {
-    scan: Publisher<'static>,
-    odom: Publisher<'static>,
+    publisher: ScanPublisher,
     poses: UnboundedReceiver<proto::PoseEstimate>,
     /// Scans the server has finished with (processed, failed, dropped), from its status.
     handled: tokio::sync::watch::Receiver<u64>,
@@ -112,15 +71,12 @@ async fn link(session: &Session, keys: &Keys) -> Result<Link, DemoError> {
         })
         .await
         .map_err(transport("status subscriber"))?;
-    let scan = publisher::<proto::Scan>(session, keys.scan()).await?;
-    let odom = publisher::<proto::OdometrySample>(session, keys.odom()).await?;
-    wait_matching(&scan).await?;
+    let publisher = ScanPublisher::declare(session, keys, START_TIMEOUT).await?;
     // The server's pose publisher learns of this subscriber asynchronously (no matching status
     // on that side): give the declaration time to reach it before the first scan.
     tokio::time::sleep(ROUTE_SETTLE).await;
     Ok(Link {
-        scan,
-        odom,
+        publisher,
         poses,
         handled,
         _subscribers: [pose_subscriber, status_subscriber],
@@ -167,10 +123,7 @@ impl Flight {
         let last = self.last_odom;
         for sample in frame.odom.iter().filter(|s| s.stamp_secs > last) {
             let wire = proto::OdometrySample::from(sample);
-            link.odom
-                .put(wire.encode_to_vec())
-                .await
-                .map_err(transport("odometry"))?;
+            link.publisher.put_odom(wire.encode_to_vec()).await?;
             self.recorder
                 .record_blocking(Entry::Odometry(Box::new(wire)));
             self.last_odom = sample.stamp_secs;
@@ -187,10 +140,7 @@ impl Flight {
         self.recorder
             .record_blocking(gt_entry(stamp, &frame.gt_world_from_sensor));
         let wire_scan = wire::scan_to_proto(&frame.scan, SENSOR);
-        link.scan
-            .put(wire_scan.encode_to_vec())
-            .await
-            .map_err(transport("scan"))?;
+        link.publisher.put(wire_scan.encode_to_vec()).await?;
         self.recorder
             .record_blocking(Entry::WireScan(Box::new(wire_scan)));
         self.published += 1;
@@ -298,6 +248,7 @@ pub(super) async fn fly(options: &DemoOptions) -> Result<DemoSummary, DemoError>
         async move {
             let _ = stopped.await;
         },
+        ServerOptions::default(),
     ));
     let client = Client::new(&client_session, &keys.prefix, POSE_TIMEOUT).await?;
     client.wait_for_server(START_TIMEOUT).await?;

@@ -9,11 +9,11 @@ use crate::app::map_cells;
 use crate::io::mcap::record::Recorder;
 use crate::map::MultiResMap;
 use crate::math::Pose;
+use crate::pipeline::{PoseEstimate, ProcessError};
 use crate::plot::MapCell;
 use crate::scan::{OdomSample, Scan};
 use crate::server::Mapper;
 use crate::wire::foxglove::map_entries;
-use crate::wire::proto;
 
 /// Copies the map every `period_secs` of sensor time: Foxglove clouds into a recorder (never
 /// blocking: a full queue drops, counted by the recorder) and the cells into a shared slot.
@@ -66,7 +66,7 @@ impl<M: Mapper> TappedMapper<M> {
 }
 
 impl<M: Mapper> Mapper for TappedMapper<M> {
-    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<proto::PoseEstimate, String> {
+    fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<PoseEstimate, ProcessError> {
         let estimate = self.inner.process(scan, odom)?;
         self.tap.observe(self.inner.map(), estimate.stamp_secs);
         Ok(estimate)

@@ -7,12 +7,13 @@ use std::time::{Duration, Instant};
 use prost::Message;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use zenoh::Wait;
-use zenoh::qos::CongestionControl;
 
 use super::{ScanSource, SoakError, SoakOptions, rss_mib};
-use crate::server::client::Client;
-use crate::server::{self, OdometryMapper, PipelineMapper, ServerConfig, percentile};
+use crate::math::stats::percentile;
+use crate::server::client::{Client, ScanPublisher, loopback_config};
+use crate::server::{
+    self, Keys, Mapper, OdometryMapper, PipelineMapper, ServerConfig, ServerOptions,
+};
 use crate::wire::{self, proto};
 
 /// The figures of one interval.
@@ -117,18 +118,27 @@ pub fn table(rows: &[IntervalRow]) -> String {
     out
 }
 
+type ServerTask = tokio::task::JoinHandle<Result<server::ServerReport, server::ServerError>>;
+
+/// The server on its own task, in process and on loopback (its default options).
+fn spawn_server<M: Mapper>(
+    session: zenoh::Session,
+    config: ServerConfig,
+    mapper: M,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> ServerTask {
+    let options = ServerOptions::default();
+    tokio::spawn(server::run(session, config, mapper, shutdown, options))
+}
+
 fn zenoh_err(e: impl std::fmt::Display) -> SoakError {
     SoakError::Zenoh(e.to_string())
 }
 
 fn session_config(listen: Option<&str>, connect: Option<&str>) -> Result<zenoh::Config, SoakError> {
-    let json = serde_json::json!({
-        "mode": "peer",
-        "listen": {"endpoints": listen.into_iter().collect::<Vec<_>>()},
-        "connect": {"endpoints": connect.into_iter().collect::<Vec<_>>()},
-        "scouting": {"multicast": {"enabled": false}},
-    });
-    zenoh::Config::from_json5(&json.to_string()).map_err(zenoh_err)
+    let (listen, connect): (Vec<&str>, Vec<&str>) =
+        (listen.into_iter().collect(), connect.into_iter().collect());
+    Ok(loopback_config("peer", &listen, &connect)?)
 }
 
 async fn connect(endpoint: &str) -> Result<zenoh::Session, SoakError> {
@@ -175,12 +185,13 @@ pub(super) async fn run(options: &SoakOptions) -> Result<SoakReport, SoakError> 
     let shutdown = async move {
         let _ = stopped.await;
     };
+    let session = server_session;
     let server = if options.registration {
         let mapper = PipelineMapper::new(&crate::Config::default())?;
-        tokio::spawn(server::run(server_session, config, mapper, shutdown))
+        spawn_server(session, config, mapper, shutdown)
     } else {
         let mapper = OdometryMapper::new(crate::map::MapConfig::default())?;
-        tokio::spawn(server::run(server_session, config, mapper, shutdown))
+        spawn_server(session, config, mapper, shutdown)
     };
     let shared = Arc::new(Shared {
         stop_queries: AtomicBool::new(false),
@@ -220,11 +231,17 @@ pub(super) async fn run(options: &SoakOptions) -> Result<SoakReport, SoakError> 
         query_tasks.push(tokio::spawn(query_loop(client, shared.clone(), k as u64)));
     }
     let producer_session = connect(&endpoint).await?;
+    let publisher =
+        ScanPublisher::declare(&producer_session, &Keys::new(prefix.clone()), timeout).await?;
     let producer = {
-        let (options, shared, prefix) = (options.clone(), shared.clone(), prefix.clone());
+        let (options, shared) = (options.clone(), shared.clone());
         std::thread::Builder::new()
             .name("soak-producer".into())
-            .spawn(move || produce(&producer_session, &prefix, &options, &shared))
+            .spawn(move || {
+                let produced = produce(&publisher, &options, &shared);
+                drop(producer_session);
+                produced
+            })
             .map_err(zenoh_err)?
     };
 
@@ -255,29 +272,10 @@ pub(super) async fn run(options: &SoakOptions) -> Result<SoakReport, SoakError> 
 
 /// Scans at the nominal rate for the first half, overloaded for the second; odometry with each.
 fn produce(
-    session: &zenoh::Session,
-    prefix: &str,
+    publisher: &ScanPublisher,
     options: &SoakOptions,
     shared: &Shared,
 ) -> Result<([u64; 2], u64), SoakError> {
-    let scans = session
-        .declare_publisher(format!("{prefix}/scan"))
-        .congestion_control(CongestionControl::Block)
-        .wait()
-        .map_err(zenoh_err)?;
-    let odom = session
-        .declare_publisher(format!("{prefix}/odom"))
-        .congestion_control(CongestionControl::Block)
-        .wait()
-        .map_err(zenoh_err)?;
-    while !scans
-        .matching_status()
-        .wait()
-        .map_err(zenoh_err)?
-        .matching()
-    {
-        std::thread::sleep(Duration::from_millis(5));
-    }
     let mut source = ScanSource::new(options.points, 1.0, 42);
     let started = Instant::now();
     let half = options.duration / 2;
@@ -290,9 +288,9 @@ fn produce(
         stamp += period;
         let scan = source.scan(seq, stamp);
         let sample = proto::OdometrySample::from(&source.odom(stamp));
-        odom.put(sample.encode_to_vec()).wait().map_err(zenoh_err)?;
+        publisher.put_odom_blocking(sample.encode_to_vec())?;
         let payload = wire::scan_to_proto(&scan, "lidar").encode_to_vec();
-        scans.put(payload).wait().map_err(zenoh_err)?;
+        publisher.put_blocking(payload)?;
         sent[phase] += 1;
         shared.sent.fetch_add(1, Ordering::Relaxed);
         shared
@@ -399,7 +397,7 @@ fn row(started: Instant, shared: &Shared, status: &proto::Status) -> IntervalRow
     let latency_ms = if latencies.is_empty() {
         [0.0; 4]
     } else {
-        [0.5, 0.95, 0.99, 1.0].map(|q| percentile(&latencies, q))
+        [50.0, 95.0, 99.0, 100.0].map(|p| percentile(&latencies, p).unwrap_or(0.0))
     };
     IntervalRow {
         t_secs: started.elapsed().as_secs_f64(),

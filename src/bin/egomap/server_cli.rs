@@ -124,6 +124,13 @@ pub async fn open_session(
     listen: &[String],
     connect: &[String],
 ) -> Result<zenoh::Session> {
+    zenoh::open(session_config(path, listen, connect)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
+}
+
+/// The Zenoh config of a JSON5 file, with endpoint overrides.
+pub fn session_config(path: &Path, listen: &[String], connect: &[String]) -> Result<zenoh::Config> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut config =
@@ -138,9 +145,7 @@ pub async fn open_session(
             .insert_json5("connect/endpoints", &serde_json::to_string(connect)?)
             .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
     }
-    zenoh::open(config)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
+    Ok(config)
 }
 
 /// `egomap serve`.
@@ -157,7 +162,11 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let session = open_session(&args.zenoh, &args.listen, &args.connect).await?;
+        let zenoh_config = session_config(&args.zenoh, &args.listen, &args.connect)?;
+        let exposure = egomap::server::Exposure::of_zenoh_config(&zenoh_config);
+        let session = zenoh::open(zenoh_config)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
         let bridge = egomap::server::ros2::start(&session, &config.ros2, &config.server.key_prefix())
             .await
             .map_err(|e| anyhow::anyhow!("ROS 2 input: {e}"))?;
@@ -169,17 +178,20 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         };
         let server = config.server.clone();
         #[allow(unused_mut)]
-        let mut hooks = egomap::server::ServerHooks::default();
+        let mut hooks = egomap::server::ServerOptions {
+            exposure,
+            ..Default::default()
+        };
         #[cfg(feature = "mcap")]
         {
             hooks.recorder_dropped = recording.as_ref().map(|r| r.2.clone());
         }
         let report = if args.no_registration {
             let mapper = egomap::server::OdometryMapper::new(config.map.clone())?;
-            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
+            egomap::server::run(session.clone(), server, mapper, shutdown, hooks).await?
         } else {
             let mapper = egomap::server::PipelineMapper::new(&config)?;
-            egomap::server::run_with(session.clone(), server, mapper, shutdown, hooks).await?
+            egomap::server::run(session.clone(), server, mapper, shutdown, hooks).await?
         };
         if let Some(b) = bridge {
             eprintln!("egomap serve: ROS 2 clouds forwarded {}, rejected {}", b.forwarded.load(std::sync::atomic::Ordering::Relaxed), b.malformed.load(std::sync::atomic::Ordering::Relaxed));

@@ -1,54 +1,6 @@
-//! Request errors and the selector parameters of a query (`?x=1;y=2;z=0.5;radius=2`).
+//! The selector parameters of a query (`?x=1;y=2;z=0.5;radius=2`).
 
-/// What kind of error a request met (mirrors `egomap.v1.ErrorCode`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ErrorKind {
-    /// The payload is not a valid protobuf message of the expected type.
-    Malformed,
-    /// A parameter is missing, not a number, NaN or out of range.
-    InvalidArgument,
-    /// The request exceeds a configured limit.
-    TooLarge,
-    /// The map is not ready to answer.
-    NotReady,
-    /// An unexpected failure inside the server.
-    Internal,
-}
-
-/// Why a request could not be answered, for the error reply.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{message}")]
-pub struct RequestError {
-    /// The kind of error.
-    pub kind: ErrorKind,
-    /// What is wrong, naming the parameter and the allowed range.
-    pub message: String,
-}
-
-impl RequestError {
-    /// A [`ErrorKind::Malformed`] error.
-    pub fn malformed(message: impl Into<String>) -> Self {
-        Self::new(ErrorKind::Malformed, message)
-    }
-
-    /// A [`ErrorKind::InvalidArgument`] error.
-    pub fn invalid(message: impl Into<String>) -> Self {
-        Self::new(ErrorKind::InvalidArgument, message)
-    }
-
-    /// A [`ErrorKind::TooLarge`] error.
-    pub fn too_large(message: impl Into<String>) -> Self {
-        Self::new(ErrorKind::TooLarge, message)
-    }
-
-    /// An error of `kind`.
-    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
-        Self {
-            kind,
-            message: message.into(),
-        }
-    }
-}
+use super::error::RequestError;
 
 /// The `name=value` pairs of a selector, in order (Zenoh's own `_`-prefixed ones are skipped).
 #[derive(Clone, Debug, Default)]
@@ -133,6 +85,7 @@ impl<'a> Params<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::server::query::error::ErrorKind;
 
     #[test]
     fn numbers_are_parsed_and_zenoh_parameters_skipped() {

@@ -1,14 +1,13 @@
-//! `control/reset` and `control/clear`: run on the mapping thread, the only writer of the map.
+//! `control/reset` and `control/clear?min_x=;..;max_z=` (or a `ClearRequest`): run on the
+//! mapping thread, the only writer of the map.
 
-use prost::Message;
-
-use super::Request;
-use super::requests;
-use crate::scan::OdomSample;
+use super::box_query::BoxQuery;
+use super::error::RequestError;
+use super::fields::{BOX_PARAMS, level, param_box, proto_box};
+use super::request::Request;
 use crate::server::config::QueryLimits;
 use crate::server::keys::Endpoint;
 use crate::server::mapper::Mapper;
-use crate::server::params::{ErrorKind, Params, RequestError};
 use crate::wire::proto;
 
 /// What a control command did.
@@ -22,6 +21,24 @@ pub struct ControlDone {
     pub message: String,
 }
 
+/// The box of a `control/clear` request.
+pub fn parse_clear(request: &Request, limits: &QueryLimits) -> Result<BoxQuery, RequestError> {
+    match request.params_only(&BOX_PARAMS)? {
+        Some(p) => Ok(BoxQuery {
+            aabb: param_box(&p, limits)?
+                .ok_or_else(|| RequestError::invalid("missing box parameters min_x ... max_z"))?,
+            level: level(p.opt_u32("level")?),
+        }),
+        None => {
+            let msg: proto::ClearRequest = request.decode()?;
+            Ok(BoxQuery {
+                aabb: proto_box(msg.r#box.as_ref(), limits)?,
+                level: level(msg.level),
+            })
+        }
+    }
+}
+
 /// Executes a control request on `mapper`.
 pub fn control<M: Mapper + ?Sized>(
     mapper: &mut M,
@@ -31,9 +48,9 @@ pub fn control<M: Mapper + ?Sized>(
 ) -> Result<ControlDone, RequestError> {
     match endpoint {
         Endpoint::Reset => {
-            Params::parse(&request.params).expect_only(&[])?;
+            request.params_only(&[])?;
             if request.has_payload() {
-                super::parse::decode::<proto::ResetRequest>(request)?;
+                request.decode::<proto::ResetRequest>()?;
             }
             mapper.reset();
             Ok(ControlDone {
@@ -43,7 +60,7 @@ pub fn control<M: Mapper + ?Sized>(
             })
         }
         Endpoint::Clear => {
-            let query = requests::clear(request, limits)?;
+            let query = parse_clear(request, limits)?;
             if query.level.is_some() {
                 return Err(RequestError::invalid(
                     "control/clear empties the box on every level; `level` is not supported",
@@ -63,15 +80,8 @@ pub fn control<M: Mapper + ?Sized>(
             })
         }
         _ => Err(RequestError::new(
-            ErrorKind::Internal,
+            super::error::ErrorKind::Internal,
             format!("{} is not a control command", endpoint.suffix()),
         )),
     }
-}
-
-/// Decodes an `egomap.v1.OdometrySample`.
-pub fn decode_odom(payload: &[u8]) -> Result<OdomSample, String> {
-    let msg =
-        proto::OdometrySample::decode(payload).map_err(|e| format!("malformed protobuf: {e}"))?;
-    OdomSample::try_from(&msg).map_err(|e| e.to_string())
 }

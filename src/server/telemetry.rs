@@ -1,0 +1,180 @@
+//! The server's telemetry: counters (since start, never reset), timing windows and memory,
+//! shared by its threads, and the `status` message built from them.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use crate::math::stats::TimingSummary;
+use crate::wire::proto;
+
+/// Monotonic counters, updated without locks from every thread.
+#[derive(Debug, Default)]
+pub struct Counters {
+    /// Scans received on `scan`.
+    pub scans_received: AtomicU64,
+    /// Scans the pipeline processed.
+    pub scans_processed: AtomicU64,
+    /// Scans the pipeline rejected (registration failed).
+    pub scans_failed: AtomicU64,
+    /// Messages rejected as malformed (bad protobuf, NaN, over the limit, empty).
+    pub messages_malformed: AtomicU64,
+    /// Odometry samples received on `odom`.
+    pub odom_received: AtomicU64,
+    /// Odometry samples dropped because the buffer between two scans was full.
+    pub odom_dropped: AtomicU64,
+    /// Queries answered (with a result or an error).
+    pub queries_answered: AtomicU64,
+    /// Queries answered with an error.
+    pub queries_failed: AtomicU64,
+    /// Snapshot and control requests refused because the job lane was full.
+    pub jobs_refused: AtomicU64,
+    /// Snapshot requests answered from the snapshot of an identical queued request.
+    pub snapshots_coalesced: AtomicU64,
+}
+
+impl Counters {
+    /// Adds one to `counter`.
+    pub fn bump(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Reads `counter`.
+    pub fn read(counter: &AtomicU64) -> u64 {
+        counter.load(Ordering::Relaxed)
+    }
+}
+
+/// The most recent durations of one kind.
+#[derive(Debug)]
+pub struct TimingWindow {
+    samples_ms: Mutex<VecDeque<f64>>,
+    capacity: usize,
+}
+
+impl TimingWindow {
+    /// A window of the last `capacity` samples.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            samples_ms: Mutex::new(VecDeque::with_capacity(capacity)),
+            capacity: capacity.max(1),
+        }
+    }
+
+    /// Records one duration.
+    pub fn record(&self, duration_ms: f64) {
+        let mut samples = self.samples_ms.lock().unwrap_or_else(|p| p.into_inner());
+        if samples.len() == self.capacity {
+            samples.pop_front();
+        }
+        samples.push_back(duration_ms);
+    }
+
+    /// Last, median, p95 and max of the window (all 0 when empty).
+    pub fn summary(&self) -> TimingSummary {
+        let mut samples = self.samples_ms.lock().unwrap_or_else(|p| p.into_inner());
+        TimingSummary::of(samples.make_contiguous())
+    }
+}
+
+/// Everything the server measures about itself.
+#[derive(Debug)]
+pub struct Telemetry {
+    /// The counters.
+    pub counters: Counters,
+    /// Dequeue to published, per scan.
+    pub scan_time: TimingWindow,
+    /// The pipeline alone, per scan.
+    pub registration_time: TimingWindow,
+    map_bytes: AtomicU64,
+    started: Instant,
+    recorder_dropped: Option<Arc<AtomicU64>>,
+}
+
+/// The queue depths and capacity `status` reports, read from the inbox.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct QueueLevels {
+    /// Scans waiting now.
+    pub scans_waiting: usize,
+    /// Scans the lane holds.
+    pub scan_capacity: usize,
+    /// Scans dropped (the oldest, when full) since start.
+    pub scans_dropped: u64,
+}
+
+impl Telemetry {
+    /// Zero counters, empty windows of 100 samples; `recorder_dropped` is a recorder's drop
+    /// counter reported in `status`.
+    pub fn new(recorder_dropped: Option<Arc<AtomicU64>>) -> Self {
+        Self {
+            counters: Counters::default(),
+            scan_time: TimingWindow::new(100),
+            registration_time: TimingWindow::new(100),
+            map_bytes: AtomicU64::new(0),
+            started: Instant::now(),
+            recorder_dropped,
+        }
+    }
+
+    /// Records the map's heap size.
+    pub fn set_map_bytes(&self, bytes: usize) {
+        self.map_bytes.store(bytes as u64, Ordering::Relaxed);
+    }
+
+    /// The status message now.
+    pub fn status(&self, robot: &str, state: proto::MapState, queue: QueueLevels) -> proto::Status {
+        let c = &self.counters;
+        let read = Counters::read;
+        proto::Status {
+            robot: robot.to_owned(),
+            state: Some(state),
+            scans_received: read(&c.scans_received),
+            scans_processed: read(&c.scans_processed),
+            scans_dropped: queue.scans_dropped,
+            messages_malformed: read(&c.messages_malformed),
+            scans_failed: read(&c.scans_failed),
+            queue_depth: queue.scans_waiting as u32,
+            queue_capacity: queue.scan_capacity as u32,
+            scan_time: Some((&self.scan_time.summary()).into()),
+            registration_time: Some((&self.registration_time.summary()).into()),
+            queries_answered: read(&c.queries_answered),
+            queries_failed: read(&c.queries_failed),
+            map_bytes: self.map_bytes.load(Ordering::Relaxed),
+            rss_bytes: rss_bytes().unwrap_or(0),
+            uptime_secs: self.started.elapsed().as_secs_f64(),
+            odom_received: read(&c.odom_received),
+            recorder_dropped: (self.recorder_dropped.as_ref())
+                .map_or(0, |d| d.load(Ordering::Relaxed)),
+            odom_dropped: read(&c.odom_dropped),
+            jobs_refused: read(&c.jobs_refused),
+            snapshots_coalesced: read(&c.snapshots_coalesced),
+        }
+    }
+}
+
+/// Resident set size from `/proc/self/statm` (Linux), `None` elsewhere.
+pub fn rss_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn window_keeps_the_most_recent_samples() {
+        let window = TimingWindow::new(3);
+        assert_eq!(window.summary().samples, 0);
+        for ms in [100.0, 1.0, 3.0, 2.0] {
+            window.record(ms);
+        }
+        let summary = window.summary();
+        assert_eq!(summary.samples, 3);
+        assert_eq!(summary.last_ms, 2.0);
+        assert_eq!(summary.median_ms, 2.0);
+        assert_eq!(summary.max_ms, 3.0);
+    }
+}
