@@ -89,7 +89,7 @@ impl RunLog {
                 e.stamp_secs,
                 e.world_from_sensor,
                 &e.timings,
-                e.registration.termination.name(),
+                outcome(e),
             ),
             Err(e) => self.failed(
                 points,
@@ -230,4 +230,13 @@ pub(crate) fn write_outputs(
         trajectory_png: trajectory_png_path,
         map_png: map_png_path,
     })
+}
+
+/// How an accepted scan got its pose, for the summary: the registration's termination, or the
+/// pose source when registration did not decide it.
+fn outcome(estimate: &crate::pipeline::PoseEstimate) -> &'static str {
+    match (estimate.source, &estimate.registration) {
+        (crate::pipeline::PoseSource::Registration, Some(r)) => r.termination.name(),
+        (source, _) => source.name(),
+    }
 }

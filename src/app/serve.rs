@@ -10,7 +10,7 @@ use zenoh::Session;
 use super::config::Config;
 use crate::config::ConfigError;
 use crate::server::ros2::Ros2Bridge;
-use crate::server::{self, ServerError, ServerHooks, ServerReport};
+use crate::server::{self, PipelineMapper, ServerError, ServerOptions, ServerReport};
 
 /// How the server maps.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -18,6 +18,9 @@ pub struct ServeOptions {
     /// Insert scans at the odometry's poses instead of registering them (external
     /// localisation).
     pub no_registration: bool,
+    /// Who can reach the session (from its Zenoh config: [`server::Exposure::of_zenoh_config`]);
+    /// decides whether `control/*` is served without `[server] allow_control`.
+    pub exposure: server::Exposure,
 }
 
 /// What a served session did, returned when it stops.
@@ -73,29 +76,21 @@ pub async fn serve(
         .await
         .map_err(|e| ServeError::Ros2(e.to_string()))?;
     let recording = Recording::start(session, config)?;
-    let hooks = ServerHooks {
+    let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
+        exposure: options.exposure.clone(),
     };
-    let served = if options.no_registration {
-        let mapper = server::OdometryMapper::new(config.map.clone())?;
-        server::run_with(
-            session.clone(),
-            config.server.clone(),
-            mapper,
-            shutdown,
-            hooks,
-        )
-        .await
+    let mapper = if options.no_registration {
+        PipelineMapper::odometry_only(config)
     } else {
-        let mapper = server::PipelineMapper::new(config)?;
-        server::run_with(
-            session.clone(),
-            config.server.clone(),
-            mapper,
-            shutdown,
-            hooks,
-        )
-        .await
+        PipelineMapper::new(config)
+    };
+    let served = match mapper {
+        Ok(mapper) => {
+            let server = config.server.clone();
+            server::run(session.clone(), server, mapper, shutdown, server_options).await
+        }
+        Err(e) => Err(e.into()),
     };
     let ros2 = bridge.as_ref().map(counts);
     let recorded = recording.stop().await;

@@ -9,7 +9,7 @@ use egomap::io::pcd::{self, lzf};
 use egomap::io::pointcloud2::{self, ScanConversion};
 use egomap::map::MultiResMap;
 use egomap::server::handlers::{self, Request, requests};
-use egomap::server::{Endpoint, Mapper, OdometryMapper, Published, QueryLimits, StateId};
+use egomap::server::{Endpoint, Mapper, PipelineMapper, Published, QueryLimits, StateId};
 use egomap::wire::{self, ScanLimits, proto};
 use egomap::{OdomSample, Scan};
 use prost::Message;
@@ -165,8 +165,9 @@ pub fn request_to_bytes(endpoint: u8, request: &Request) -> Vec<u8> {
 }
 
 /// A mapper holding a small room, mapped once.
-fn mapped() -> OdometryMapper {
-    let mut mapper = OdometryMapper::new(egomap::map::MapConfig::default()).expect("config");
+fn mapped() -> PipelineMapper {
+    let mut mapper =
+        PipelineMapper::odometry_only(egomap::pipeline::MapperConfig::default()).expect("config");
     mapper
         .process(&seeds::room_scan(0), &[])
         .expect("room scan");
@@ -209,7 +210,7 @@ fn server_request(input: &[u8]) -> String {
 
 fn server_control(input: &[u8]) -> String {
     thread_local! {
-        static MAPPER: std::cell::RefCell<OdometryMapper> = std::cell::RefCell::new(mapped());
+        static MAPPER: std::cell::RefCell<PipelineMapper> = std::cell::RefCell::new(mapped());
     }
     let (selector, request) = request_from_bytes(input);
     let endpoint = [Endpoint::Reset, Endpoint::Clear][selector as usize % 2];

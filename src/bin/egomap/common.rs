@@ -95,6 +95,13 @@ impl ZenohDefault {
 impl ZenohArgs {
     /// Opens the session.
     pub async fn open(&self, default: ZenohDefault) -> Result<zenoh::Session> {
+        zenoh::open(self.config(default)?)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))
+    }
+
+    /// The session's configuration.
+    pub fn config(&self, default: ZenohDefault) -> Result<zenoh::Config> {
         let path = self
             .zenoh
             .clone()
@@ -122,8 +129,6 @@ impl ZenohArgs {
         };
         set("listen/endpoints", &self.listen, "--listen")?;
         set("connect/endpoints", &self.connect, "--connect")?;
-        zenoh::open(config)
-            .await
-            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session ({name}): {e}"))
+        Ok(config)
     }
 }

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use egomap::app::serve::{ServeOptions, serve};
+use egomap::server::Exposure;
 
 use crate::common::{ZenohArgs, ZenohDefault, load_config, runtime, stop_signal};
 
@@ -30,11 +31,15 @@ pub fn run(args: ServeArgs) -> Result<()> {
         config.server.robot = robot;
     }
     config.validate()?;
+    let zenoh_config = args.zenoh.config(ZenohDefault::Server)?;
     let options = ServeOptions {
         no_registration: args.no_registration,
+        exposure: Exposure::of_zenoh_config(&zenoh_config),
     };
     runtime()?.block_on(async {
-        let session = args.zenoh.open(ZenohDefault::Server).await?;
+        let session = zenoh::open(zenoh_config)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
         eprintln!(
             "egomap serve: {} (Ctrl-C to stop)",
             config.server.key_prefix()
