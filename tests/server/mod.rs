@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod distribution;
+mod hardening;
 mod pipeline;
 mod process;
 mod python;
@@ -12,7 +13,7 @@ use std::future::IntoFuture;
 use std::path::Path;
 use std::time::Duration;
 
-use egomap::server::client::{Client, ScanPublisher, loopback_config};
+use egomap::server::client::{Client, ClientError, ScanPublisher, loopback_config};
 use egomap::server::{Mapper, ServerConfig, ServerOptions, ServerReport};
 use tokio::sync::oneshot;
 

@@ -7,9 +7,8 @@ use anyhow::{Result, bail};
 use egomap::app::{McapScans, record_server};
 use egomap::io::mcap::read::ReadOptions;
 use egomap::io::mcap::record::Recorder;
-use egomap::server::{Keys, encoding_of};
-use egomap::wire::{self, proto};
-use prost::Message;
+use egomap::server::Keys;
+use egomap::server::client::ScanPublisher;
 
 /// `egomap demo`.
 #[derive(clap::Args)]
@@ -148,28 +147,7 @@ pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
     runtime()?.block_on(async {
         let session = crate::server_cli::open_session(&zenoh, &[], &[]).await?;
         let keys = Keys::new(args.prefix.clone());
-        let declare = |key: String, encoding| session.declare_publisher(key).encoding(encoding);
-        let scan_pub = declare(keys.scan(), encoding_of::<proto::Scan>())
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let odom_pub = declare(keys.odom(), encoding_of::<proto::OdometrySample>())
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while !scan_pub
-            .matching_status()
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .matching()
-        {
-            if Instant::now() > deadline {
-                bail!(
-                    "no server subscribes to {} (is `egomap serve` running?)",
-                    keys.scan()
-                );
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
+        let publisher = ScanPublisher::declare(&session, &keys, Duration::from_secs(10)).await?;
         let started = Instant::now();
         let (mut first, mut sent, mut bad) = (None, 0usize, 0usize);
         for input in scans.by_ref() {
@@ -183,17 +161,9 @@ pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
                 tokio::time::sleep(due.saturating_sub(started.elapsed())).await;
             }
             for sample in &input.odom {
-                let wire = proto::OdometrySample::from(sample);
-                odom_pub
-                    .put(wire.encode_to_vec())
-                    .await
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                publisher.odom(sample).await?;
             }
-            let bytes = wire::scan_to_proto(&input.scan, "sensor").encode_to_vec();
-            scan_pub
-                .put(bytes)
-                .await
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            publisher.scan(&input.scan, "sensor").await?;
             sent += 1;
         }
         if let Some(w) = scans.warning() {
