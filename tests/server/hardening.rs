@@ -417,3 +417,31 @@ async fn control_is_refused_off_loopback_unless_allowed() {
         server.stop().await;
     }
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn dropped_odometry_samples_are_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "odomdrop");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let config = ServerConfig {
+        odom_capacity: 2,
+        ..server_config("odomdrop")
+    };
+    let server = Running::start(session, config, test_mapper());
+    let (session, client) = client(&endpoint, "egomap/odomdrop").await;
+    let publisher = scan_publisher(&session, "egomap/odomdrop").await;
+    // Five samples and no scan to take them: the buffer of two keeps the newest, drops three.
+    for i in 0..5 {
+        let sample = egomap::OdomSample {
+            stamp_secs: f64::from(i) * 0.01,
+            odom_from_sensor: nalgebra::Isometry3::identity(),
+        };
+        within("put odometry", publisher.odom(&sample))
+            .await
+            .unwrap();
+    }
+    let status = wait_for_status(&client, |s| s.odom_received == 5).await;
+    assert_eq!(status.odom_dropped, 3);
+    drop(session);
+    server.stop().await;
+}
