@@ -9,6 +9,8 @@ pub mod demo;
 pub mod evaluate;
 mod outputs;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
+pub mod publish;
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod record;
 mod recording_config;
 mod run;
