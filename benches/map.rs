@@ -58,7 +58,7 @@ fn car_map_with(config: MapConfig, scans: u32, clouds: &[Vec<Vector3<f32>>]) -> 
         let shift = Vector3::new(0.69 * id as f32, 0.0, 0.0);
         let pts: Vec<Vector3<f32>> = clouds[id as usize % 2].iter().map(|p| p + shift).collect();
         let origin = shift.cast::<f64>();
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     map
@@ -74,7 +74,7 @@ fn mav_map(scans: u32) -> MultiResMap {
             1.0,
         );
         let pts = data::rotating_2d_scan(&origin);
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     map
@@ -103,7 +103,7 @@ fn balm_map(scans: u32) -> Option<MultiResMap> {
             })
             .collect();
         let origin = pose.translation.vector;
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     Some(map)
@@ -206,19 +206,19 @@ fn bench_shift<M: Measurement>(c: &mut Criterion<M>, clouds: &[Vec<Vector3<f32>>
         };
         let map = car_map_with(config, 4, clouds);
         // Just past level 0's shift step (2 cells = 1 m) from its centre along x.
-        let target = map.center() + Vector3::new(1.01, 0.0, 0.0);
+        let target = map.centre() + Vector3::new(1.01, 0.0, 0.0);
         let mut moved = map.clone();
-        moved.recenter(&target);
+        moved.recentre(&target);
         let shifted: Vec<usize> = (0..map.num_levels())
             .filter(|&l| moved.level_min_key(l) != map.level_min_key(l))
             .collect();
-        println!("shift_vs_clear/recenter_one_step/{n}: shifts levels {shifted:?}");
+        println!("shift_vs_clear/recentre_one_step/{n}: shifts levels {shifted:?}");
         // Outputs are returned so that dropping the map is not timed.
-        g.bench_with_input(BenchmarkId::new("recenter_one_step", n), &map, |b, map| {
+        g.bench_with_input(BenchmarkId::new("recentre_one_step", n), &map, |b, map| {
             b.iter_batched(
                 || map.clone(),
                 |mut m| {
-                    m.recenter(&target);
+                    m.recentre(&target);
                     m
                 },
                 BatchSize::LargeInput,

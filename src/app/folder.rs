@@ -255,9 +255,9 @@ pub fn occupied_cells(map: &crate::map::MultiResMap) -> Vec<MapCell> {
                 .into_iter()
                 .map(move |c| (level, c))
         })
-        .filter(|(level, c)| !finer_covers(*level, &c.center))
+        .filter(|(level, c)| !finer_covers(*level, &c.centre))
         .map(|(_, c)| MapCell {
-            center: c.center,
+            center: c.centre,
             size: c.size,
         })
         .collect()

@@ -35,7 +35,7 @@ pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
         .rev()
         .flat_map(|level| map.occupied_cells(level))
         .map(|c| MapCell {
-            center: c.center,
+            center: c.centre,
             size: c.size,
         })
         .collect()

@@ -3,10 +3,10 @@
 use nalgebra::Vector3;
 
 use super::cell::PointRecord;
-use super::level::key_of;
 use super::occupancy::{CastInput, CastMode, PreparedEnd, coarser, update_level};
 use super::report::{IntegrateReport, ScanRejection};
 use super::{LevelCastReport, MultiResMap, ScanUpdate};
+use crate::math::grid::key_of;
 
 impl MultiResMap {
     /// Inserts a scan: drops bad points (counted), casts rays for occupancy at every level

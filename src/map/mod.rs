@@ -36,6 +36,7 @@ mod raycast;
 mod report;
 mod snapshot;
 mod view;
+mod window;
 
 pub use cell::PointRecord;
 pub use config::{MapConfig, OccupancyConfig};
@@ -47,5 +48,4 @@ pub use report::{IntegrateReport, ScanRejection};
 pub use snapshot::OccupiedCell;
 pub use view::{MapView, Occupancy, OccupancyState, Unknown};
 
-/// Global integer cell coordinates at a level: `floor(p_world / cell_size)` per axis.
-pub type CellKey = [i32; 3];
+pub use crate::math::grid::CellKey;

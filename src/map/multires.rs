@@ -3,8 +3,9 @@
 use nalgebra::Vector3;
 
 use super::cell::{Cell, PointRecord};
-use super::level::{Level, for_each_key_in_a_not_b};
+use super::level::Level;
 use super::occupancy::{CastScratch, PreparedEnd};
+use super::window::for_each_key_in_a_not_b;
 use super::{CellKey, MapConfig};
 use crate::config::ConfigError;
 use crate::surfel::Surfel;
@@ -89,7 +90,7 @@ impl MultiResMap {
     }
 
     /// World position of the map centre (the centre of level 0's window).
-    pub fn center(&self) -> Vector3<f64> {
+    pub fn centre(&self) -> Vector3<f64> {
         let (lo, hi) = self.levels[0].bounds();
         (lo + hi) * 0.5
     }
@@ -220,7 +221,7 @@ impl MultiResMap {
     /// next coarser level: its points that fall in them, its log-odds when it is free, and when
     /// it is occupied for the refilled cells that received points. Non-finite or absurdly far
     /// positions (beyond 2^28 cells) are ignored.
-    pub fn recenter(&mut self, position: &Vector3<f64>) {
+    pub fn recentre(&mut self, position: &Vector3<f64>) {
         if !position.iter().all(|v| v.is_finite()) {
             return;
         }

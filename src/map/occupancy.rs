@@ -13,9 +13,10 @@ use nalgebra::Vector3;
 
 use super::cell::CachedSurfel;
 use super::keyset::KeySet;
-use super::level::{EMPTY, Level, key_of};
+use super::level::{EMPTY, Level};
 use super::raycast::walk;
 use super::{CellKey, OccupancyConfig};
+use crate::math::grid::{cell_centre, key_of};
 
 /// How rays are chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,15 +141,6 @@ pub fn update_level(
     }
 }
 
-#[inline]
-fn centre(k: CellKey, size: f64) -> Vector3<f64> {
-    Vector3::new(
-        (f64::from(k[0]) + 0.5) * size,
-        (f64::from(k[1]) + 0.5) * size,
-        (f64::from(k[2]) + 0.5) * size,
-    )
-}
-
 fn collect_targets(
     level: &Level,
     i: usize,
@@ -186,7 +178,7 @@ fn collect_targets(
         if fresh {
             let target = match mode {
                 CastMode::PerPointExact => e.p,
-                _ => centre(kj, input.cell_sizes[j]),
+                _ => cell_centre(kj, input.cell_sizes[j]),
             };
             s.targets.push((key_of(&target, level.inv_cell), target));
         }

@@ -28,7 +28,7 @@ pub struct Obstacle {
     /// The cell's key at that level.
     pub key: CellKey,
     /// Centre of the cell (world frame).
-    pub center: Vector3<f64>,
+    pub centre: Vector3<f64>,
     /// Edge of the cell (m).
     pub size: f64,
     /// Log-odds of the cell.
@@ -140,7 +140,7 @@ impl MapView {
                     out.push(Obstacle {
                         level,
                         key,
-                        center: (lo + hi) * 0.5,
+                        centre: (lo + hi) * 0.5,
                         size: l.cell_size,
                         log_odds: l.log_odds[l.slot(key)],
                     });

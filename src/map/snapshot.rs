@@ -12,7 +12,7 @@ pub struct OccupiedCell {
     /// The cell's key at its level.
     pub key: CellKey,
     /// Centre (world frame).
-    pub center: Vector3<f64>,
+    pub centre: Vector3<f64>,
     /// Edge (m).
     pub size: f64,
     /// Log-odds (`None`: never ray cast).
@@ -51,7 +51,7 @@ impl MultiResMap {
             let key = cell.map_or_else(|| key_of_slot(l.min_key, l.n, slot), |c| c.key);
             out.push(OccupiedCell {
                 key,
-                center: l.centre(key),
+                centre: l.centre(key),
                 size: l.cell_size,
                 log_odds: (!lo.is_nan()).then_some(lo),
                 state,

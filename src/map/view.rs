@@ -5,9 +5,12 @@
 //! this level's cells, so a cell is wholly inside or outside it). Together the levels form one
 //! map: at a point, the finest level whose window contains it is authoritative.
 
+use std::ops::Deref;
+
 use nalgebra::Vector3;
 
-use super::level::{Level, key_of};
+use super::level::Level;
+use super::window::Window;
 use super::{CellKey, MultiResMap};
 
 /// Occupancy state of a point.
@@ -37,11 +40,8 @@ pub struct Occupancy {
 /// One level of a view.
 #[derive(Clone, Debug)]
 pub(super) struct LevelView {
-    pub n: usize,
-    pub bits: u32,
-    pub cell_size: f64,
-    pub inv_cell: f64,
-    pub min_key: CellKey,
+    /// The level's window (the view derefs to it).
+    pub window: Window,
     pub log_odds: Vec<f32>,
     /// Per column (x slot, y slot): bit z slot set when the cell is effectively occupied.
     pub occupied: Vec<u64>,
@@ -70,16 +70,19 @@ pub struct MapView {
     pub stamp_secs: Option<f64>,
 }
 
+impl Deref for LevelView {
+    type Target = Window;
+    fn deref(&self) -> &Window {
+        &self.window
+    }
+}
+
 impl LevelView {
     fn new(l: &Level, finer: Option<&Level>, occupied_above: f32, free_below: f32) -> Self {
         let inner = finer.map(|f| f.min_key.map(|k| k >> 1));
         let n = l.n;
         let mut v = Self {
-            n,
-            bits: l.bits,
-            cell_size: l.cell_size,
-            inv_cell: l.inv_cell,
-            min_key: l.min_key,
+            window: l.window.clone(),
             log_odds: l.log_odds.clone(),
             occupied: vec![0; n * n],
             unknown: vec![0; n * n],
@@ -112,26 +115,6 @@ impl LevelView {
                 self.unknown[col] &= !zmask;
             }
         }
-    }
-
-    #[inline]
-    pub fn key(&self, p: &Vector3<f64>) -> CellKey {
-        key_of(p, self.inv_cell)
-    }
-
-    #[inline]
-    pub fn contains(&self, key: CellKey) -> bool {
-        let n = self.n as u32;
-        (0..3).all(|a| (key[a].wrapping_sub(self.min_key[a]) as u32) < n)
-    }
-
-    #[inline]
-    pub fn slot(&self, key: CellKey) -> usize {
-        let m = (self.n - 1) as i32;
-        let b = self.bits;
-        (((key[0] & m) as usize) << (2 * b))
-            | (((key[1] & m) as usize) << b)
-            | (key[2] & m) as usize
     }
 
     /// Index of the column of keys `(x, y)` in `occupied`.
@@ -170,23 +153,6 @@ impl LevelView {
         lo + ((slot as i32 - lo) & m)
     }
 
-    /// Keys `lo..=hi` of the box `[min, max]` clipped to the window, or `None` if disjoint.
-    pub fn key_range(&self, min: &Vector3<f64>, max: &Vector3<f64>) -> Option<(CellKey, CellKey)> {
-        let (a, b) = (self.key(min), self.key(max));
-        let n = self.n as i32;
-        let lo: CellKey = std::array::from_fn(|i| a[i].max(self.min_key[i]));
-        let hi: CellKey = std::array::from_fn(|i| b[i].min(self.min_key[i] + n - 1));
-        (0..3).all(|i| lo[i] <= hi[i]).then_some((lo, hi))
-    }
-
-    /// World bounds of the cell `key`.
-    #[inline]
-    pub fn cube(&self, key: CellKey) -> (Vector3<f64>, Vector3<f64>) {
-        let lo =
-            Vector3::new(f64::from(key[0]), f64::from(key[1]), f64::from(key[2])) * self.cell_size;
-        (lo, lo + Vector3::repeat(self.cell_size))
-    }
-
     /// The column word of cells that block under `unknown`: occupied, and unknown ones too.
     #[inline]
     pub fn blocking_word(&self, col: usize, unknown: Unknown) -> u64 {
@@ -202,16 +168,6 @@ impl LevelView {
     pub fn is_blocking(&self, key: CellKey, unknown: Unknown) -> bool {
         let m = self.n as i32 - 1;
         (self.blocking_word(self.column(key[0], key[1]), unknown) >> (key[2] & m)) & 1 == 1
-    }
-
-    /// World bounds of the window.
-    pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
-        let lo = Vector3::new(
-            f64::from(self.min_key[0]),
-            f64::from(self.min_key[1]),
-            f64::from(self.min_key[2]),
-        ) * self.cell_size;
-        (lo, lo + Vector3::repeat(self.n as f64 * self.cell_size))
     }
 }
 
@@ -282,7 +238,7 @@ impl MapView {
 
     /// World bounds `(min, max)` of `level`'s window (`None` for a level out of range).
     pub fn level_bounds(&self, level: usize) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        self.levels.get(level).map(LevelView::bounds)
+        self.levels.get(level).map(|l| l.bounds())
     }
 
     /// Heap bytes of the snapshot.

@@ -40,12 +40,15 @@ pub struct PipelineConfig {
     /// Points a scan needs after preprocessing.
     pub min_points: usize,
     /// When the prediction comes from odometry and registration moves the pose further from it
-    /// than this (m), the scan takes the odometry pose (termination `odometry-gate`): one step of
-    /// a 2 % odometry is centimetres, a jump of decimetres is a wrong registration minimum
-    /// (sparse outdoor scans on a young map). 0 turns the gate off.
-    pub odometry_gate_m: f64,
-    /// The same gate on rotation (degrees); 0 turns it off.
-    pub odometry_gate_deg: f64,
+    /// than this (m), the scan takes the odometry pose (pose source `odometry-gate`): one step
+    /// of a 2 % odometry is centimetres, a jump of decimetres is a wrong registration minimum
+    /// (sparse outdoor scans on a young map). `"off"` (`None`): no gate on translation (the
+    /// deprecated `0` loads as `"off"` with a warning).
+    #[serde(with = "gate_m")]
+    pub odometry_gate_m: Option<f64>,
+    /// The same gate on rotation (degrees); `"off"` (`None`): none.
+    #[serde(with = "gate_deg")]
+    pub odometry_gate_deg: Option<f64>,
     /// The plausibility window for stamps (s): a scan stamped further than this after the last
     /// accepted one, a first scan this far from its odometry, or an odometry sample this far from
     /// its scan is refused (`ImplausibleStamp`, or counted in `odometry_rejected`). Default 2 s:
@@ -54,6 +57,24 @@ pub struct PipelineConfig {
     /// one scan: the next, later scan confirms it. `"off"` (`None`): no window.
     #[serde(with = "number_or_off")]
     pub stamp_window_secs: Option<f64>,
+}
+
+/// `pipeline.odometry_gate_m`: a number or `"off"` (the deprecated `0`: off, with a warning).
+mod gate_m {
+    pub use super::number_or_off::serialize;
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        super::number_or_off::deserialize_zero_deprecated(d, Some("pipeline.odometry_gate_m"))
+    }
+}
+
+/// `pipeline.odometry_gate_deg`, as [`gate_m`].
+mod gate_deg {
+    pub use super::number_or_off::serialize;
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        super::number_or_off::deserialize_zero_deprecated(d, Some("pipeline.odometry_gate_deg"))
+    }
 }
 
 /// Serde of an optional number for TOML, which has no null: a number, or `"off"` for `None`.
@@ -69,6 +90,14 @@ mod number_or_off {
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        deserialize_zero_deprecated(d, None)
+    }
+
+    /// A number or `"off"`; with `key`, a `0` (once "off") loads as `None` with a warning.
+    pub fn deserialize_zero_deprecated<'de, D: Deserializer<'de>>(
+        d: D,
+        key: Option<&str>,
+    ) -> Result<Option<f64>, D::Error> {
         #[derive(Deserialize)]
         #[serde(untagged)]
         enum NumberOrOff {
@@ -76,6 +105,13 @@ mod number_or_off {
             Word(String),
         }
         match NumberOrOff::deserialize(d)? {
+            NumberOrOff::Number(v) if v == 0.0 && key.is_some() => {
+                tracing::warn!(
+                    "{} = 0 is deprecated: write {0} = \"off\" (0 will be refused)",
+                    key.unwrap_or_default()
+                );
+                Ok(None)
+            }
             NumberOrOff::Number(v) => Ok(Some(v)),
             NumberOrOff::Word(w) if w == "off" => Ok(None),
             NumberOrOff::Word(w) => Err(D::Error::custom(format!(
@@ -92,8 +128,8 @@ impl Default for PipelineConfig {
             deskew: true,
             ray_cast: true,
             min_points: 100,
-            odometry_gate_m: 0.3,
-            odometry_gate_deg: 3.0,
+            odometry_gate_m: Some(0.3),
+            odometry_gate_deg: Some(3.0),
             stamp_window_secs: Some(2.0),
         }
     }
@@ -106,8 +142,13 @@ impl PipelineConfig {
             ("pipeline.odometry_gate_m", self.odometry_gate_m),
             ("pipeline.odometry_gate_deg", self.odometry_gate_deg),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ConfigError::invalid(key, "must be finite and ≥ 0 (0: off)"));
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(ConfigError::invalid(
+                    key,
+                    "must be finite and > 0 (\"off\": no gate)",
+                ));
             }
         }
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {

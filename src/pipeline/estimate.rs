@@ -22,7 +22,7 @@ pub struct StageTimings {
     /// Insertion with occupancy ray casting.
     pub update_map_secs: f64,
     /// Recentring the map.
-    pub recenter_secs: f64,
+    pub recentre_secs: f64,
     /// The whole call.
     pub total_secs: f64,
 }
@@ -180,8 +180,8 @@ pub enum ProcessError {
         required: usize,
     },
     /// Registration ended without a usable pose.
-    #[error("scan {seq}: registration failed ({}), residual {:.3e}, {} of {} features matched",
-        .result.termination.name(), .result.residual, .result.inliers, .result.features)]
+    #[error("scan {seq}: registration failed ({}), residual {:.3e}, {} of {} candidates matched",
+        .result.termination.name(), .result.residual, .result.inliers, .result.candidates)]
     Registration {
         /// Sequence number.
         seq: u64,

@@ -104,7 +104,7 @@ impl LocalMapper {
             || self.update_map(scan, &points, &motion, &accepted.pose),
         )?;
         let centre = accepted.pose.translation.vector;
-        clock.time(|t| &mut t.recenter_secs, || self.map.recenter(&centre));
+        clock.time(|t| &mut t.recentre_secs, || self.map.recentre(&centre));
         self.history.accept(scan.stamp_secs, accepted.pose);
         self.scans_accepted += 1;
         Ok(PoseEstimate {
@@ -291,13 +291,12 @@ impl LocalMapper {
     /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): when `registered` left the
     /// odometry prediction by more than the gate, the covariance of the gate's size.
     fn gate(&self, predicted: &Pose, registered: &Pose) -> Option<Matrix6<f64>> {
-        let (gate_m, gate_rad) = (
-            self.config.odometry_gate_m,
-            self.config.odometry_gate_deg.to_radians(),
-        );
+        let gate_m = self.config.odometry_gate_m;
+        let gate_rad = self.config.odometry_gate_deg.map(f64::to_radians);
         let (dt, dr) = se3::magnitude(&(predicted.inverse() * registered));
-        let outside = (gate_m > 0.0 && dt > gate_m) || (gate_rad > 0.0 && dr > gate_rad);
-        let diagonal = Vector6::new(gate_m, gate_m, gate_m, gate_rad, gate_rad, gate_rad);
+        let outside = gate_m.is_some_and(|g| dt > g) || gate_rad.is_some_and(|g| dr > g);
+        let (m, r) = (gate_m.unwrap_or(0.0), gate_rad.unwrap_or(0.0));
+        let diagonal = Vector6::new(m, m, m, r, r, r);
         outside.then(|| Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)))
     }
 

@@ -34,8 +34,9 @@ pub struct RegistrationConfig {
     /// Points a scan cell needs to form a surfel.
     pub min_surfel_points: u32,
     /// Fewer scan surfels (GMM) or points (point-to-plane) than this: `TooFewPoints`.
-    pub min_scan_features: usize,
-    /// Fewer than this fraction of the scan features associated: `NoOverlap`.
+    #[serde(alias = "min_scan_features")]
+    pub min_scan_candidates: usize,
+    /// Fewer than this fraction of the scan candidates associated: `NoOverlap`.
     pub min_overlap_fraction: f64,
     /// Register the coarsest level first, then all levels (wider basin of convergence).
     pub coarse_to_fine: bool,
@@ -66,7 +67,7 @@ impl Default for RegistrationConfig {
             sigma_cell_fraction: 0.1,
             outlier_prior: 0.25,
             min_surfel_points: 10,
-            min_scan_features: 20,
+            min_scan_candidates: 20,
             min_overlap_fraction: 0.2,
             coarse_to_fine: false,
             refine_with_points: true,
@@ -125,15 +126,15 @@ impl RegistrationConfig {
                 "must be ≥ 3",
             ));
         }
-        if self.max_refine_points < self.min_scan_features {
+        if self.max_refine_points < self.min_scan_candidates {
             return Err(ConfigError::invalid(
                 "registration.max_refine_points",
-                "must be ≥ registration.min_scan_features",
+                "must be ≥ registration.min_scan_candidates",
             ));
         }
-        if self.min_scan_features == 0 {
+        if self.min_scan_candidates == 0 {
             return Err(ConfigError::invalid(
-                "registration.min_scan_features",
+                "registration.min_scan_candidates",
                 "must be ≥ 1",
             ));
         }

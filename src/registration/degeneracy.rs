@@ -1,6 +1,6 @@
 //! Observability of the pose from the information matrix (the Hessian over the left twist).
 //!
-//! Rotation is scaled by a lever arm (the RMS range of the scan features), so that a rotation of
+//! Rotation is scaled by a lever arm (the RMS range of the scan candidates), so that a rotation of
 //! `φ` rad counts like a displacement of `φ·lever` m; then the eigenvalues of the scaled matrix
 //! are comparable. A tiny smallest/largest ratio means a direction the scan does not constrain
 //! (a corridor's axis, a plane's in-plane motions); the covariance shows it as a huge variance.

@@ -56,7 +56,7 @@ pub struct LmSettings {
 pub struct Remap {
     /// The eigenvalue ratio below which a direction is held.
     pub ratio: f64,
-    /// RMS range of the features (m): a rotation of `φ` counts as `φ · lever_m` metres.
+    /// RMS range of the candidates (m): a rotation of `φ` counts as `φ · lever_m` metres.
     pub lever_m: f64,
 }
 

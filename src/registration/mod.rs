@@ -17,6 +17,7 @@ mod point_to_plane;
 mod register;
 mod surfel_grid;
 
+pub use crate::math::grid::{CellKey, CellMap, FxHasher, cell_centre, cell_key};
 pub use align::{Alignment, align, target_surfels};
 pub use config::{Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
@@ -25,7 +26,7 @@ pub use linear_system::LinearSystem;
 pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
-pub use surfel_grid::{CellKey, CellMap, FxHasher, ScanSurfel, SurfelGrid, cell_centre, cell_key};
+pub use surfel_grid::{ScanSurfel, SurfelGrid};
 
 use crate::map::MultiResMap;
 use crate::surfel::Surfel;

@@ -26,7 +26,7 @@ pub enum Termination {
     EmptyMap,
     /// The scan has too few surfels (or points) to register.
     TooFewPoints,
-    /// Too few scan features found a counterpart in the map (far from the map, or diverged).
+    /// Too few scan candidates found a counterpart in the map (far from the map, or diverged).
     NoOverlap,
 }
 
@@ -64,10 +64,10 @@ pub struct RegistrationResult {
     pub iterations: usize,
     /// Why it stopped.
     pub termination: Termination,
-    /// Scan features (surfels or points) with a counterpart in the map.
+    /// Candidates with a counterpart in the map.
     pub inliers: usize,
-    /// Scan features offered to registration.
-    pub features: usize,
+    /// Candidates offered to registration: scan surfels (mixture) or points (point-to-plane).
+    pub candidates: usize,
     /// Weighted squared error per associated pair at the last linearisation.
     pub residual: f64,
     /// Smallest / largest eigenvalue of the lever-scaled information (observability).
@@ -231,7 +231,7 @@ impl Registration {
                 })
                 .copied()
                 .collect();
-            if subset.len() < c.min_scan_features && from_level > 0 {
+            if subset.len() < c.min_scan_candidates && from_level > 0 {
                 continue;
             }
             let mut objective =
@@ -248,7 +248,7 @@ impl Registration {
                 information_of(&info, lever),
             ));
         }
-        let Some((out, matched, features, info)) = result else {
+        let Some((out, matched, candidates, info)) = result else {
             return self.failure(guess, Termination::TooFewPoints, scan.len());
         };
         self.finish(
@@ -258,7 +258,7 @@ impl Registration {
             out.last.error,
             out.last.inliers,
             matched,
-            features,
+            candidates,
             &info,
         )
     }
@@ -296,7 +296,7 @@ impl Registration {
         )
     }
 
-    /// The optimiser's settings for `max_iterations` on features of RMS range `lever_m`.
+    /// The optimiser's settings for `max_iterations` on candidates of RMS range `lever_m`.
     fn settings(&self, max_iterations: usize, lever_m: f64) -> LmSettings {
         let c = &self.config;
         LmSettings {
@@ -313,21 +313,21 @@ impl Registration {
     fn precheck<M: SurfelMap + ?Sized>(
         &self,
         map: &M,
-        features: usize,
+        candidates: usize,
         guess: &Pose,
     ) -> Option<RegistrationResult> {
         if map.is_empty() {
-            return Some(self.failure(guess, Termination::EmptyMap, features));
+            return Some(self.failure(guess, Termination::EmptyMap, candidates));
         }
-        (features < self.config.min_scan_features)
-            .then(|| self.failure(guess, Termination::TooFewPoints, features))
+        (candidates < self.config.min_scan_candidates)
+            .then(|| self.failure(guess, Termination::TooFewPoints, candidates))
     }
 
     fn failure(
         &self,
         guess: &Pose,
         termination: Termination,
-        features: usize,
+        candidates: usize,
     ) -> RegistrationResult {
         RegistrationResult {
             world_from_sensor: *guess,
@@ -335,7 +335,7 @@ impl Registration {
             iterations: 0,
             termination,
             inliers: 0,
-            features,
+            candidates,
             residual: f64::NAN,
             condition: 0.0,
         }
@@ -350,10 +350,11 @@ impl Registration {
         error: f64,
         pairs: usize,
         matched: usize,
-        features: usize,
+        candidates: usize,
         info: &Information,
     ) -> RegistrationResult {
-        let termination = if (matched as f64) < self.config.min_overlap_fraction * features as f64 {
+        let termination = if (matched as f64) < self.config.min_overlap_fraction * candidates as f64
+        {
             Termination::NoOverlap
         } else if info.condition < self.config.degeneracy_ratio {
             Termination::Degenerate
@@ -368,7 +369,7 @@ impl Registration {
             iterations,
             termination,
             inliers: matched,
-            features,
+            candidates,
             residual: if pairs > 0 {
                 error / pairs as f64
             } else {

@@ -2,67 +2,11 @@
 //! hash of cell key → [`SurfelStats`], on the same cell sizes as the map. No dense grid is
 //! allocated: only the cells the points fall into exist.
 
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
-
 use nalgebra::Vector3;
 
 use super::SurfelMap;
-use crate::math::floor_i32;
+use crate::math::grid::{CellKey, CellMap, cell_centre, cell_key};
 use crate::surfel::{Surfel, SurfelStats};
-
-/// A cell key `floor(p / cell_size)` per axis.
-pub type CellKey = [i32; 3];
-
-/// FxHash (rustc's multiply–rotate hash): a few cycles per key, ample for integer cell keys.
-#[derive(Default, Clone, Copy)]
-pub struct FxHasher(u64);
-
-impl Hasher for FxHasher {
-    /// Eight bytes a round (a `[i32; 3]` key arrives here as one 12-byte slice).
-    fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            let word = c.iter().rev().fold(0u64, |w, &b| w << 8 | u64::from(b));
-            self.write_u64(word);
-        }
-        let rest = chunks.remainder();
-        if !rest.is_empty() {
-            let word = rest.iter().rev().fold(0u64, |w, &b| w << 8 | u64::from(b));
-            self.write_u64(word);
-        }
-    }
-    fn write_i32(&mut self, v: i32) {
-        self.write_u64(u64::from(v as u32));
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-/// A `HashMap` keyed by cell keys with [`FxHasher`].
-pub type CellMap<V> = HashMap<CellKey, V, BuildHasherDefault<FxHasher>>;
-
-/// The key of the cell of edge `size` containing `p`.
-pub fn cell_key(p: &Vector3<f64>, size: f64) -> CellKey {
-    [
-        floor_i32(p.x / size),
-        floor_i32(p.y / size),
-        floor_i32(p.z / size),
-    ]
-}
-
-/// The centre of cell `key` of edge `size`.
-pub fn cell_centre(key: CellKey, size: f64) -> Vector3<f64> {
-    Vector3::new(
-        (f64::from(key[0]) + 0.5) * size,
-        (f64::from(key[1]) + 0.5) * size,
-        (f64::from(key[2]) + 0.5) * size,
-    )
-}
 
 /// The first point of every voxel of edge `voxel_m`, in input order.
 pub fn voxel_subsample(points: &[Vector3<f64>], voxel_m: f64) -> Vec<Vector3<f64>> {

@@ -69,7 +69,7 @@ impl Mapper for OdometryMapper {
             .map(|b| (pose.rotation * b.direction.cast::<f64>()).cast::<f32>())
             .collect();
         let origin = pose.translation.vector;
-        self.map.recenter(&origin);
+        self.map.recentre(&origin);
         let report = self.map.integrate(&ScanUpdate {
             origin,
             points: &points,

@@ -95,7 +95,7 @@ fn field(name: &str, offset: u32, kind: NumericType) -> PackedElementField {
 /// The occupied cells of `level` as a point cloud in the world frame, one point per cell centre,
 /// coloured by height (turbo over the 2nd..98th height percentile).
 pub fn level_cloud(map: &MultiResMap, level: usize, stamp_secs: f64) -> PointCloud {
-    let centers: Vec<_> = map.occupied_cells(level).iter().map(|c| c.center).collect();
+    let centers: Vec<_> = map.occupied_cells(level).iter().map(|c| c.centre).collect();
     centers_cloud(&centers, stamp_secs)
 }
 

@@ -80,3 +80,41 @@ fn unknown_keys_and_wrong_types_are_parse_errors() {
         );
     }
 }
+
+#[test]
+fn old_files_keep_loading_zero_gates_as_off_and_the_old_candidates_key() {
+    let text = "[pipeline]\nodometry_gate_m = 0\nodometry_gate_deg = 0.0\n\
+                [registration]\nmin_scan_features = 30";
+    let old = Config::from_toml_str(text).expect("an old file loads (with warnings)");
+    assert_eq!(old.pipeline.odometry_gate_m, None);
+    assert_eq!(old.pipeline.odometry_gate_deg, None);
+    assert_eq!(old.registration.min_scan_candidates, 30);
+}
+
+#[test]
+fn optional_keys_are_a_number_or_off() {
+    let off =
+        Config::from_toml_str("[pipeline]\nodometry_gate_m = \"off\"\nstamp_window_secs = \"off\"")
+            .expect("off parses");
+    assert_eq!(off.pipeline.odometry_gate_m, None);
+    assert_eq!(off.pipeline.stamp_window_secs, None);
+    let set =
+        Config::from_toml_str("[pipeline]\nstamp_window_secs = 5").expect("an integer parses");
+    assert_eq!(set.pipeline.stamp_window_secs, Some(5.0));
+    assert!(matches!(
+        Config::from_toml_str("[pipeline]\nstamp_window_secs = \"never\""),
+        Err(ConfigError::Parse(_))
+    ));
+    for text in [
+        "[pipeline]\nstamp_window_secs = 0",
+        "[pipeline]\nodometry_gate_deg = -1.0",
+    ] {
+        assert!(
+            matches!(
+                Config::from_toml_str(text),
+                Err(ConfigError::Invalid { .. })
+            ),
+            "{text}"
+        );
+    }
+}

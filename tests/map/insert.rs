@@ -221,7 +221,7 @@ mod garbage {
             for (id, (pts, (ox, oy, oz), stamp)) in scans.iter().enumerate() {
                 let points: Vec<Vector3<f32>> = pts.iter().map(|&(x, y, z)| Vector3::new(x, y, z)).collect();
                 let origin = Vector3::new(*ox, *oy, *oz);
-                map.recenter(&origin);
+                map.recentre(&origin);
                 let dirs = points.clone();
                 let report = map.integrate(&ScanUpdate {
                     origin,

@@ -182,7 +182,7 @@ fn cells_entering_a_fine_level_inherit_points_and_occupancy_from_the_coarser_lev
     let on_wall = Vector3::new(6.1, 0.8, 0.2);
     let in_front = Vector3::new(5.2, 0.2, 0.2);
     assert!(!map.contains_key(0, map.cell_key(0, &on_wall)));
-    map.recenter(&Vector3::new(3.0, 0.0, 0.0));
+    map.recentre(&Vector3::new(3.0, 0.0, 0.0));
     map.assert_well_formed();
     let (k0, k1) = (map.cell_key(0, &on_wall), map.cell_key(1, &on_wall));
     assert!(map.contains_key(0, k0), "the wall entered level 0");

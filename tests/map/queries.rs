@@ -13,7 +13,7 @@ fn random_map(seed: u64) -> (MultiResMap, ChaCha8Rng) {
     let mut map = MultiResMap::new(small_config());
     for id in 0..6u32 {
         let origin = Vector3::new(r.random_range(-2.0..2.0), r.random_range(-2.0..2.0), 0.0);
-        map.recenter(&origin);
+        map.recentre(&origin);
         let mut pts = room_points(&mut r, Vector3::new(0.5, -0.5, 1.0), 9.0, 3000);
         for _ in 0..4 {
             let c = Vector3::new(
@@ -42,8 +42,8 @@ fn obstacles(map: &MultiResMap) -> Vec<Cube> {
                 continue;
             }
             let (lo, hi) = (
-                c.center - Vector3::repeat(s / 2.0),
-                c.center + Vector3::repeat(s / 2.0),
+                c.centre - Vector3::repeat(s / 2.0),
+                c.centre + Vector3::repeat(s / 2.0),
             );
             if level > 0 {
                 let (flo, fhi) = map.level_bounds(level - 1);

@@ -31,7 +31,7 @@ fn kitti_scans_build_a_well_formed_map_with_a_ground_surfel() {
         let shift = Vector3::new(0.69 * i as f32, 0.0, 0.0);
         let world: Vec<Vector3<f32>> = points.iter().map(|p| p + shift).collect();
         let origin = shift.cast::<f64>();
-        map.recenter(&origin);
+        map.recentre(&origin);
         let report = map.integrate(&ScanUpdate {
             origin,
             points: &world,

@@ -102,7 +102,7 @@ fn run(ops: &[Op]) {
                 let old: Vec<[i32; 3]> = (0..map.num_levels())
                     .map(|i| map.level_min_key(i))
                     .collect();
-                map.recenter(&robot);
+                map.recentre(&robot);
                 model.shift(&map, &old);
                 for i in 0..map.num_levels() {
                     let step = 2.0 * map.cell_size(i) + 1e-9;

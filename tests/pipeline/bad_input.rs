@@ -123,8 +123,8 @@ fn the_odometry_gate_keeps_the_prediction_when_registration_jumps() {
     ];
     let run = |gate_m: f64| {
         let mut config = Config::default();
-        config.pipeline.odometry_gate_m = gate_m;
-        config.pipeline.odometry_gate_deg = 0.0;
+        config.pipeline.odometry_gate_m = (gate_m > 0.0).then_some(gate_m);
+        config.pipeline.odometry_gate_deg = None;
         config.pipeline.deskew = false;
         let mut mapper = LocalMapper::new(&config);
         mapper.process(&frames[0].scan, &odom).expect("first scan");

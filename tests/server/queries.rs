@@ -131,7 +131,7 @@ async fn every_queryable_answers_like_the_in_process_map() {
     assert_eq!(boxed.occupied.len(), expected.len());
     assert_eq!(
         boxed.occupied[0].center,
-        Some(proto::Vec3::from(&expected[0].center))
+        Some(proto::Vec3::from(&expected[0].centre))
     );
 
     let ray = within(

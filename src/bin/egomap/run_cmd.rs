@@ -169,7 +169,7 @@ fn print_summary(args: &RunArgs, run: &OfflineRun, secs: f64) {
         stage(|t| t.deskew_secs),
         stage(|t| t.register_secs),
         stage(|t| t.update_map_secs),
-        stage(|t| t.recenter_secs),
+        stage(|t| t.recentre_secs),
     );
     let mut terminations: Vec<(&str, usize)> = Vec::new();
     for e in &run.estimates {
@@ -262,7 +262,7 @@ pub fn align(args: AlignArgs) -> anyhow::Result<()> {
             "target_ms": a.target_secs * 1e3,
             "register_ms": a.register_secs * 1e3,
             "inliers": a.result.inliers,
-            "features": a.result.features,
+            "candidates": a.result.candidates,
             "residual": a.result.residual,
             "condition": a.result.condition,
         });

@@ -156,7 +156,7 @@ pub fn answer_box(
                     y: o.key[1].into(),
                     z: o.key[2].into(),
                 }),
-                center: vec3(&o.center),
+                center: vec3(&o.centre),
                 log_odds: o.log_odds,
             })
             .collect(),

@@ -25,7 +25,7 @@ fn inside(aabb: Option<&Aabb>, p: &nalgebra::Vector3<f64>) -> bool {
 fn occupied_to_proto(c: &OccupiedCell) -> proto::OccupiedCell {
     proto::OccupiedCell {
         index: Some(c.key.into()),
-        center: Some((&c.center).into()),
+        center: Some((&c.centre).into()),
         log_odds: c.log_odds.unwrap_or(0.0),
     }
 }
@@ -50,7 +50,7 @@ fn level_snapshot(map: &MultiResMap, level: usize, q: &SnapshotQuery) -> proto::
         for cell in map
             .occupied_cells(level)
             .iter()
-            .filter(|c| inside(aabb, &c.center))
+            .filter(|c| inside(aabb, &c.centre))
         {
             if q.content & SURFELS != 0
                 && let Some(s) = &cell.surfel
