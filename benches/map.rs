@@ -286,6 +286,32 @@ fn bench_queries<M: Measurement>(c: &mut Criterion<M>, name: &str, map: &MultiRe
     g.finish();
 }
 
+/// The per-point transforms of the pipeline on a KITTI scan: deskew with a constant-velocity
+/// motion over 0.1 s, and sensor → world.
+fn bench_points(c: &mut Criterion<impl Measurement>, clouds: &[Vec<Vector3<f32>>]) {
+    use egomap::math::{Twist, se3};
+    use egomap::pipeline::deskew::{ScanMotion, transform_points};
+    let cloud = &clouds[0];
+    let points: Vec<egomap::ScanPoint> = cloud
+        .iter()
+        .enumerate()
+        .map(|(i, p)| egomap::ScanPoint {
+            time_offset_secs: 0.1 * i as f32 / cloud.len() as f32,
+            ..egomap::ScanPoint::at(p.x, p.y, p.z)
+        })
+        .collect();
+    let motion = ScanMotion::constant_velocity(&Twist::new(10.0, 0.5, 0.1, 0.01, 0.02, 0.3), 0.1);
+    let pose = se3::exp(&Twist::new(120.0, -40.0, 3.0, 0.05, -0.02, 1.2));
+    let deskewed = motion.deskew(&points);
+    let mut g = c.benchmark_group("points");
+    g.throughput(Throughput::Elements(points.len() as u64));
+    g.bench_function("deskew", |b| b.iter(|| black_box(motion.deskew(&points))));
+    g.bench_function("to_world", |b| {
+        b.iter(|| black_box(transform_points(&pose, &deskewed)))
+    });
+    g.finish();
+}
+
 fn main() {
     let clouds = kitti();
     if clouds.iter().any(Vec::is_empty) {
@@ -299,6 +325,7 @@ fn main() {
         .with_measurement(cpu_time::ThreadCpuTime::default())
         .without_plots()
         .configure_from_args();
+    bench_points(&mut c, &clouds);
     bench_insert(&mut c, &clouds);
     bench_scan_update(&mut c, &clouds);
     bench_shift(&mut c, &clouds);

@@ -4,7 +4,8 @@
 //! The motion comes from the odometry prior (its samples interpolated in SE(3)) or, without one,
 //! from constant velocity of the previous two estimates.
 
-use nalgebra::{Point3, Vector3};
+use glam::{Affine3A, Vec3A};
+use nalgebra::Vector3;
 
 use crate::math::{Pose, Twist, se3};
 use crate::scan::{OdomSample, ScanPoint};
@@ -18,6 +19,17 @@ const TABLE_STEPS: usize = 512;
 pub struct ScanMotion {
     duration_secs: f64,
     table: Vec<Pose>,
+    /// `table` as `f32` SIMD transforms, for the per-point deskew.
+    affine: Vec<Affine3A>,
+}
+
+/// `pose` as an `f32` SIMD affine transform (the per-point hot paths; estimation stays `f64`).
+pub fn affine_of(pose: &Pose) -> Affine3A {
+    let r = pose.rotation.to_rotation_matrix();
+    let (m, t) = (r.matrix(), &pose.translation.vector);
+    let col = |j: usize| Vec3A::new(m[(0, j)] as f32, m[(1, j)] as f32, m[(2, j)] as f32);
+    let translation = Vec3A::new(t.x as f32, t.y as f32, t.z as f32);
+    Affine3A::from_cols(col(0), col(1), col(2), translation)
 }
 
 impl ScanMotion {
@@ -26,6 +38,7 @@ impl ScanMotion {
         Self {
             duration_secs: 0.0,
             table: vec![Pose::identity()],
+            affine: vec![Affine3A::IDENTITY],
         }
     }
 
@@ -48,22 +61,29 @@ impl ScanMotion {
         if !(duration_secs.is_finite() && duration_secs > 0.0) {
             return Self::identity();
         }
-        let table = (0..=TABLE_STEPS)
+        let table: Vec<Pose> = (0..=TABLE_STEPS)
             .map(|k| motion(duration_secs * k as f64 / TABLE_STEPS as f64))
             .collect();
         Self {
             duration_secs,
+            affine: table.iter().map(affine_of).collect(),
             table,
         }
     }
 
     /// `sensor0_from_sensor(τ)` (nearest tabulated instant, clamped to the scan).
     pub fn at(&self, tau_secs: f64) -> &Pose {
+        &self.table[self.index(tau_secs)]
+    }
+
+    /// The table entry nearest to `tau_secs`.
+    #[inline]
+    fn index(&self, tau_secs: f64) -> usize {
         if self.table.len() == 1 {
-            return &self.table[0];
+            return 0;
         }
         let k = (tau_secs / self.duration_secs * TABLE_STEPS as f64).round();
-        &self.table[k.clamp(0.0, TABLE_STEPS as f64) as usize]
+        k.clamp(0.0, TABLE_STEPS as f64) as usize
     }
 
     /// The motion over the whole scan, `sensor0_from_sensor(duration)`.
@@ -76,11 +96,25 @@ impl ScanMotion {
         points
             .iter()
             .map(|p| {
-                let q = Point3::from(p.position.cast::<f64>());
-                (self.at(f64::from(p.time_offset_secs)) * q).coords
+                let a = &self.affine[self.index(f64::from(p.time_offset_secs))];
+                let (x, y, z) = (p.position.x, p.position.y, p.position.z);
+                let q = a.transform_point3a(Vec3A::new(x, y, z));
+                Vector3::new(f64::from(q.x), f64::from(q.y), f64::from(q.z))
             })
             .collect()
     }
+}
+
+/// `pose · p` for every point, as `f32` (the map's points).
+pub fn transform_points(pose: &Pose, points: &[Vector3<f64>]) -> Vec<Vector3<f32>> {
+    let a = affine_of(pose);
+    points
+        .iter()
+        .map(|p| {
+            let q = a.transform_point3a(Vec3A::new(p.x as f32, p.y as f32, p.z as f32));
+            Vector3::new(q.x, q.y, q.z)
+        })
+        .collect()
 }
 
 /// `odom_from_sensor` at `t`, interpolated (or extrapolated at the ends) in SE(3).
@@ -108,6 +142,7 @@ pub fn body_velocity(earlier: &Pose, later: &Pose, dt_secs: f64) -> Option<Twist
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Point3;
 
     fn odom(t: f64, x: f64, yaw: f64) -> OdomSample {
         OdomSample {
@@ -154,6 +189,21 @@ mod tests {
         }
         let smeared = ScanMotion::identity().deskew(&points);
         assert!(smeared.iter().any(|p| (p - world_point).norm() > 0.5));
+    }
+
+    #[test]
+    fn the_f32_transforms_match_the_f64_poses() {
+        let pose = se3::exp(&Twist::new(120.0, -40.0, 3.0, 0.05, -0.02, 1.2));
+        let points: Vec<Vector3<f64>> = (0..100)
+            .map(|k| Vector3::new(k as f64 * 0.5 - 25.0, 10.0 - k as f64 * 0.1, 1.5))
+            .collect();
+        for (p, q) in points.iter().zip(transform_points(&pose, &points)) {
+            let exact = (pose * Point3::from(*p)).coords;
+            assert!(
+                (q.cast::<f64>() - exact).norm() < 1e-4,
+                "{q} against {exact}"
+            );
+        }
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix6, Vector3, Vector6};
 
-use super::deskew::ScanMotion;
+use super::deskew::{ScanMotion, transform_points};
 use super::estimate::StageClock;
 use super::preprocess::{Preprocessed, crop, is_collapsed};
 use super::stamps::{StampWindow, Verdict};
@@ -308,10 +308,7 @@ impl LocalMapper {
         motion: &ScanMotion,
         pose: &Pose,
     ) -> Result<IntegrateReport, ProcessError> {
-        let points: Vec<Vector3<f32>> = points
-            .iter()
-            .map(|p| (pose * nalgebra::Point3::from(*p)).coords.cast())
-            .collect();
+        let points = transform_points(pose, points);
         let no_return_dirs: Vec<Vector3<f32>> = scan
             .no_returns
             .iter()
