@@ -58,7 +58,7 @@ fn car_map_with(config: MapConfig, scans: u32, clouds: &[Vec<Vector3<f32>>]) -> 
         let shift = Vector3::new(0.69 * id as f32, 0.0, 0.0);
         let pts: Vec<Vector3<f32>> = clouds[id as usize % 2].iter().map(|p| p + shift).collect();
         let origin = shift.cast::<f64>();
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     map
@@ -74,7 +74,7 @@ fn mav_map(scans: u32) -> MultiResMap {
             1.0,
         );
         let pts = data::rotating_2d_scan(&origin);
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     map
@@ -103,7 +103,7 @@ fn balm_map(scans: u32) -> Option<MultiResMap> {
             })
             .collect();
         let origin = pose.translation.vector;
-        map.recenter(&origin);
+        map.recentre(&origin);
         map.integrate(&update(&pts, origin, id, true));
     }
     Some(map)
@@ -206,19 +206,19 @@ fn bench_shift<M: Measurement>(c: &mut Criterion<M>, clouds: &[Vec<Vector3<f32>>
         };
         let map = car_map_with(config, 4, clouds);
         // Just past level 0's shift step (2 cells = 1 m) from its centre along x.
-        let target = map.center() + Vector3::new(1.01, 0.0, 0.0);
+        let target = map.centre() + Vector3::new(1.01, 0.0, 0.0);
         let mut moved = map.clone();
-        moved.recenter(&target);
+        moved.recentre(&target);
         let shifted: Vec<usize> = (0..map.num_levels())
             .filter(|&l| moved.level_min_key(l) != map.level_min_key(l))
             .collect();
-        println!("shift_vs_clear/recenter_one_step/{n}: shifts levels {shifted:?}");
+        println!("shift_vs_clear/recentre_one_step/{n}: shifts levels {shifted:?}");
         // Outputs are returned so that dropping the map is not timed.
-        g.bench_with_input(BenchmarkId::new("recenter_one_step", n), &map, |b, map| {
+        g.bench_with_input(BenchmarkId::new("recentre_one_step", n), &map, |b, map| {
             b.iter_batched(
                 || map.clone(),
                 |mut m| {
-                    m.recenter(&target);
+                    m.recentre(&target);
                     m
                 },
                 BatchSize::LargeInput,
@@ -286,6 +286,32 @@ fn bench_queries<M: Measurement>(c: &mut Criterion<M>, name: &str, map: &MultiRe
     g.finish();
 }
 
+/// The per-point transforms of the pipeline on a KITTI scan: deskew with a constant-velocity
+/// motion over 0.1 s, and sensor → world.
+fn bench_points(c: &mut Criterion<impl Measurement>, clouds: &[Vec<Vector3<f32>>]) {
+    use egomap::math::{Twist, se3};
+    use egomap::pipeline::deskew::{ScanMotion, transform_points};
+    let cloud = &clouds[0];
+    let points: Vec<egomap::ScanPoint> = cloud
+        .iter()
+        .enumerate()
+        .map(|(i, p)| egomap::ScanPoint {
+            time_offset_secs: 0.1 * i as f32 / cloud.len() as f32,
+            ..egomap::ScanPoint::at(p.x, p.y, p.z)
+        })
+        .collect();
+    let motion = ScanMotion::constant_velocity(&Twist::new(10.0, 0.5, 0.1, 0.01, 0.02, 0.3), 0.1);
+    let pose = se3::exp(&Twist::new(120.0, -40.0, 3.0, 0.05, -0.02, 1.2));
+    let deskewed = motion.deskew(&points);
+    let mut g = c.benchmark_group("points");
+    g.throughput(Throughput::Elements(points.len() as u64));
+    g.bench_function("deskew", |b| b.iter(|| black_box(motion.deskew(&points))));
+    g.bench_function("to_world", |b| {
+        b.iter(|| black_box(transform_points(&pose, &deskewed)))
+    });
+    g.finish();
+}
+
 fn main() {
     let clouds = kitti();
     if clouds.iter().any(Vec::is_empty) {
@@ -299,6 +325,7 @@ fn main() {
         .with_measurement(cpu_time::ThreadCpuTime::default())
         .without_plots()
         .configure_from_args();
+    bench_points(&mut c, &clouds);
     bench_insert(&mut c, &clouds);
     bench_scan_update(&mut c, &clouds);
     bench_shift(&mut c, &clouds);

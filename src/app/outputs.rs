@@ -44,9 +44,9 @@ pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
                 .into_iter()
                 .map(move |c| (level, c))
         })
-        .filter(|(level, c)| !finer_holds(*level, &c.center))
+        .filter(|(level, c)| !finer_holds(*level, &c.centre))
         .map(|(_, c)| MapCell {
-            center: c.center,
+            center: c.centre,
             size: c.size,
         })
         .collect()

@@ -212,7 +212,7 @@ pub fn run_offline<E: Into<RunError>>(
             log.stage_median_ms(|t| t.deskew_secs),
             log.stage_median_ms(|t| t.register_secs),
             log.stage_median_ms(|t| t.update_map_secs),
-            log.stage_median_ms(|t| t.recenter_secs),
+            log.stage_median_ms(|t| t.recentre_secs),
         ],
         trajectory: log.trajectory,
         outputs,

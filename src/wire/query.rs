@@ -63,7 +63,7 @@ impl From<&Obstacle> for proto::OccupiedCell {
     fn from(o: &Obstacle) -> Self {
         Self {
             index: Some(o.key.into()),
-            center: Some((&o.center).into()),
+            center: Some((&o.centre).into()),
             log_odds: o.log_odds,
         }
     }
@@ -73,7 +73,7 @@ impl From<&OccupiedCell> for proto::OccupiedCell {
     fn from(c: &OccupiedCell) -> Self {
         Self {
             index: Some(c.key.into()),
-            center: Some((&c.center).into()),
+            center: Some((&c.centre).into()),
             log_odds: c.log_odds.unwrap_or(0.0),
         }
     }

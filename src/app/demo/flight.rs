@@ -173,7 +173,7 @@ impl Flight {
             deskew_secs: t.deskew_ms * 1e-3,
             register_secs: t.registration_ms * 1e-3,
             update_map_secs: t.map_update_ms * 1e-3,
-            recenter_secs: t.recentre_ms * 1e-3,
+            recentre_secs: t.recentre_ms * 1e-3,
             total_secs: t.total_ms * 1e-3,
         };
         let termination = (estimate.registration.as_ref())

@@ -192,7 +192,7 @@ pub fn align(args: AlignArgs) -> anyhow::Result<()> {
             "target_ms": a.target_secs * 1e3,
             "register_ms": a.register_secs * 1e3,
             "inliers": a.result.inliers,
-            "features": a.result.features,
+            "candidates": a.result.candidates,
             "residual": a.result.residual,
             "condition": a.result.condition,
         });

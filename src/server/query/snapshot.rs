@@ -90,7 +90,7 @@ fn level_snapshot(map: &MultiResMap, level: usize, q: &SnapshotQuery) -> proto::
         for cell in map
             .occupied_cells(level)
             .iter()
-            .filter(|c| inside(&c.center))
+            .filter(|c| inside(&c.centre))
         {
             if q.content & SURFELS != 0
                 && let Some(s) = &cell.surfel
