@@ -10,6 +10,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::str::FromStr;
 
+/// A quaternion read from a file whose squared norm is this close to 1 is taken as it is.
+const UNIT_NORM_SQUARED_TOLERANCE: f64 = 1e-12;
+
 /// The trajectory file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PoseFormat {
@@ -149,10 +152,14 @@ fn tum_line(line_no: usize, line: &str) -> Result<StampedPose, FormatError> {
             reason: format!("quaternion norm {:.4} is not 1", q.norm()),
         });
     }
-    let pose = Pose::from_parts(
-        Translation3::new(v[1], v[2], v[3]),
-        UnitQuaternion::from_quaternion(q),
-    );
+    // Keep a unit quaternion's bits, as the wire conversion does, so that a trajectory written by
+    // [`format_tum`] reads back exactly; normalise the others.
+    let rotation = if (q.norm_squared() - 1.0).abs() <= UNIT_NORM_SQUARED_TOLERANCE {
+        UnitQuaternion::new_unchecked(q)
+    } else {
+        UnitQuaternion::from_quaternion(q)
+    };
+    let pose = Pose::from_parts(Translation3::new(v[1], v[2], v[3]), rotation);
     Ok(StampedPose {
         stamp_secs: Some(v[0]),
         world_from_sensor: pose,
@@ -201,6 +208,9 @@ fn balm_pose(rows: &[(usize, Vec<f64>)]) -> Result<StampedPose, FormatError> {
 }
 
 /// The TUM text of a trajectory; a pose without a time is written with its index as time.
+/// Every number is written in the shortest form that reads back to the same `f64`, so a
+/// trajectory survives a round trip through a file bit for bit (a simulated dataset's odometry
+/// prior and ground truth are the same on disk as in a recording).
 pub fn format_tum(poses: &[StampedPose]) -> String {
     let mut out = String::from("# timestamp tx ty tz qx qy qz qw\n");
     for (i, p) in poses.iter().enumerate() {
@@ -209,7 +219,7 @@ pub fn format_tum(poses: &[StampedPose]) -> String {
         let stamp = p.stamp_secs.unwrap_or(i as f64);
         let _ = writeln!(
             out,
-            "{stamp:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
+            "{stamp} {} {} {} {} {} {} {}",
             t.x, t.y, t.z, q.i, q.j, q.k, q.w
         );
     }
