@@ -7,8 +7,9 @@ mod estimate;
 mod mapper;
 mod motion;
 pub mod preprocess;
+mod stamps;
 
 pub use config::{MapperConfig, PipelineConfig};
-pub use estimate::{PoseEstimate, ProcessError, StageTimings};
+pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};
 pub use mapper::LocalMapper;
 pub use motion::{MotionHistory, Prediction};

@@ -47,6 +47,19 @@ impl MotionHistory {
         self.poses.back()
     }
 
+    /// Seconds between the last two accepted scans.
+    pub fn last_step_secs(&self) -> Option<f64> {
+        (self.poses.len() == 2).then(|| self.poses[1].0 - self.poses[0].0)
+    }
+
+    /// Forgets all but the last accepted estimate: after a jump of the clock, constant velocity
+    /// over the gap would be a blind extrapolation.
+    pub fn forget_velocity(&mut self) {
+        while self.poses.len() > 1 {
+            self.poses.pop_front();
+        }
+    }
+
     /// Appends odometry samples that are newer than the ones held.
     pub fn add_odometry(&mut self, samples: &[OdomSample]) {
         for s in samples {
@@ -86,6 +99,25 @@ impl MotionHistory {
             Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
             None => last_pose,
         })
+    }
+
+    /// The odometry's own pose at `stamp_secs` (`odom_from_sensor`, for a mapper without
+    /// registration whose world is the odometry frame): interpolated where the samples cover
+    /// the stamp, else the sample closest in time; `None` without odometry.
+    pub fn odometry_pose(&self, stamp_secs: f64) -> Option<Pose> {
+        if self.odometry_covers(stamp_secs, stamp_secs)
+            && let Some(pose) = odometry_at(&self.odom, stamp_secs)
+        {
+            return Some(pose);
+        }
+        self.odom
+            .iter()
+            .min_by(|a, b| {
+                (a.stamp_secs - stamp_secs)
+                    .abs()
+                    .total_cmp(&(b.stamp_secs - stamp_secs).abs())
+            })
+            .map(|s| s.odom_from_sensor)
     }
 
     /// `last_pose` moved by the odometry from `last_stamp` to `stamp_secs`, when it covers both.

@@ -46,7 +46,7 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
     }
     if args.publish {
         #[cfg(feature = "zenoh")]
-        return crate::record_zenoh_cli::publish(&args);
+        return crate::publish::publish(&args);
         #[cfg(not(feature = "zenoh"))]
         bail!("--publish needs the zenoh feature");
     }
