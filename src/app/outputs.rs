@@ -11,7 +11,7 @@ use super::source::GroundTruth;
 use crate::eval::{MAX_DT_SECS, Metrics, TimeStats, match_poses};
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{PoseEstimate, ProcessError, StageTimings};
+use crate::pipeline::{PoseEstimate, PoseSource, ProcessError, StageTimings};
 use crate::plot::{MapCell, map_png, trajectory_png};
 use crate::trajectory::StampedPose;
 
@@ -63,7 +63,8 @@ pub(crate) struct RunLog {
     pub(crate) timings: Vec<StageTimings>,
     /// Processing time of every accepted scan (ms).
     pub(crate) times_ms: Vec<f64>,
-    /// How registration ended, with counts, in order of first appearance.
+    /// Where the poses came from (how registration ended, or the pose source when registration
+    /// did not give the pose), with counts, in order of first appearance.
     pub(crate) terminations: Vec<(String, usize)>,
     /// Scans read.
     pub(crate) scans: usize,
@@ -89,7 +90,10 @@ impl RunLog {
                 e.stamp_secs,
                 e.world_from_sensor,
                 &e.timings,
-                e.registration.termination.name(),
+                match (e.source, &e.registration) {
+                    (PoseSource::Registration, Some(r)) => r.termination.name(),
+                    (source, _) => source.name(),
+                },
             ),
             Err(e) => self.failed(
                 points,

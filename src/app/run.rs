@@ -72,10 +72,11 @@ pub struct RunSummary {
     pub wall_secs: f64,
     /// Sensor time covered by the accepted scans (s).
     pub sensor_secs: f64,
-    /// Median stage times over the accepted scans (ms): preprocess, deskew, register, map
-    /// update, recentre.
-    pub stage_medians_ms: [f64; 5],
-    /// How registration ended, with counts, in order of first appearance.
+    /// Median stage times over the accepted scans (ms): preprocess, predict, deskew, register,
+    /// map update, recentre.
+    pub stage_medians_ms: [f64; 6],
+    /// How registration ended (or where the pose came from when registration did not give it),
+    /// with counts, in order of first appearance.
     pub registration: Vec<(String, usize)>,
     /// Why each scan that got no pose got none.
     pub failures: Vec<RunError>,
@@ -209,6 +210,7 @@ pub fn run_offline<E: Into<RunError>>(
         sensor_secs: log.sensor_secs(),
         stage_medians_ms: [
             log.stage_median_ms(|t| t.preprocess_secs),
+            log.stage_median_ms(|t| t.predict_secs),
             log.stage_median_ms(|t| t.deskew_secs),
             log.stage_median_ms(|t| t.register_secs),
             log.stage_median_ms(|t| t.update_map_secs),
@@ -256,10 +258,10 @@ impl fmt::Display for RunSummary {
             "  time/scan ms: median {:.1}  p95 {:.1}  max {:.1}   (register + map update: median {:.1})",
             t.median, t.p95, t.max, r.median
         )?;
-        let [pre, deskew, register, update, recentre] = self.stage_medians_ms;
+        let [pre, predict, deskew, register, update, recentre] = self.stage_medians_ms;
         writeln!(
             f,
-            "  stage medians ms: preprocess {pre:.1}  deskew {deskew:.1}  register {register:.1}  map update {update:.1}  recentre {recentre:.1}"
+            "  stage medians ms: preprocess {pre:.1}  predict {predict:.1}  deskew {deskew:.1}  register {register:.1}  map update {update:.1}  recentre {recentre:.1}"
         )?;
         writeln!(
             f,

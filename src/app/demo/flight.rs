@@ -224,6 +224,8 @@ impl Flight {
             update_map_secs: t.map_update_ms * 1e-3,
             recenter_secs: t.recentre_ms * 1e-3,
             total_secs: t.total_ms * 1e-3,
+            // The wire carries no prediction time of its own (it is part of the total).
+            ..Default::default()
         };
         let termination = (estimate.registration.as_ref())
             .and_then(|r| proto::Termination::try_from(r.termination).ok())

@@ -50,7 +50,7 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
         #[cfg(not(feature = "zenoh"))]
         bail!("--publish needs the zenoh feature");
     }
-    let config = crate::run_cmd::load_config(args.config.as_deref())?;
+    let config = crate::common::load_config(args.config.as_deref())?;
     let source = SourceOptions {
         scan_topic: args.topic.clone(),
         ..SourceOptions::default()

@@ -4,6 +4,8 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+
+use crate::common::load_config;
 use egomap::Config;
 use egomap::app::{RunOptions, RunSummary, SourceOptions};
 use egomap::io::frames::read_frame;
@@ -54,13 +56,6 @@ pub struct AlignArgs {
     /// Configuration file.
     #[arg(long)]
     config: Option<PathBuf>,
-}
-
-pub(crate) fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
-    match path {
-        Some(p) => Config::from_path(p).with_context(|| format!("config {}", p.display())),
-        None => Ok(Config::default()),
-    }
 }
 
 /// `egomap run`.
