@@ -165,8 +165,9 @@ pub fn run_offline<E: Into<RunError>>(
     mut on_scan: impl FnMut(usize),
 ) -> Result<RunSummary, RunError> {
     std::fs::create_dir_all(&options.out_dir).map_err(|e| RunError::io(&options.out_dir, e))?;
+    // The recording starts with the first scan: an input without any leaves none behind.
     #[cfg(feature = "mcap")]
-    let mut recorder = recording::RunRecorder::create(options)?;
+    let mut recorder: Option<recording::RunRecorder> = None;
     let mut mapper = LocalMapper::new(config);
     let mut log = RunLog::default();
     let start = Instant::now();
@@ -178,6 +179,10 @@ pub fn run_offline<E: Into<RunError>>(
                 pace(options.rate, start, first, input.scan.stamp_secs);
                 let result = mapper.process(&input.scan, &input.odom);
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
+                #[cfg(feature = "mcap")]
+                if recorder.is_none() {
+                    recorder = recording::RunRecorder::create(options)?;
+                }
                 #[cfg(feature = "mcap")]
                 if let Some(r) = recorder.as_mut() {
                     r.scan(&mapper, &input, result.as_ref().ok());
