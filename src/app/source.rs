@@ -64,9 +64,9 @@ pub struct SourceOptions {
 pub enum ScanSource {
     /// A folder of frames or a sim dataset.
     Frames(FrameScans),
-    /// An MCAP file.
+    /// An MCAP file (its reader holds a 1 MiB buffer: boxed).
     #[cfg(feature = "mcap")]
-    Mcap(McapScans),
+    Mcap(Box<McapScans>),
 }
 
 impl ScanSource {
@@ -163,7 +163,7 @@ fn open_mcap(
         Some((_, _, poses)) => Some(GroundTruth::from(poses)),
         None => recorded_truth(input)?,
     };
-    Ok((ScanSource::Mcap(scans), truth))
+    Ok((ScanSource::Mcap(Box::new(scans)), truth))
 }
 
 #[cfg(not(feature = "mcap"))]

@@ -6,13 +6,16 @@ use super::lzf;
 use crate::io::PointCloud;
 use std::path::Path;
 
+/// Appends the little-endian bytes of point `i`'s value.
+type AppendBytes<'a> = Box<dyn Fn(usize, &mut Vec<u8>) + 'a>;
+
 /// One output column: name, `SIZE`, `TYPE`, and the value of point `i` appended as
 /// little-endian bytes (binary) or as text (ascii).
 struct Column<'a> {
     name: &'static str,
     size: usize,
     kind: char,
-    bytes: Box<dyn Fn(usize, &mut Vec<u8>) + 'a>,
+    bytes: AppendBytes<'a>,
     text: Box<dyn Fn(usize) -> String + 'a>,
 }
 
