@@ -11,7 +11,7 @@ use super::source::GroundTruth;
 use crate::eval::{MAX_DT_SECS, Metrics, TimeStats, match_poses};
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{PoseEstimate, ProcessError, StageTimings};
+use crate::pipeline::{PoseEstimate, PoseSource, ProcessError, StageTimings};
 use crate::plot::{MapCell, map_png, trajectory_png};
 use crate::trajectory::StampedPose;
 
@@ -63,7 +63,8 @@ pub(crate) struct RunLog {
     pub(crate) timings: Vec<StageTimings>,
     /// Processing time of every accepted scan (ms).
     pub(crate) times_ms: Vec<f64>,
-    /// How registration ended, with counts, in order of first appearance.
+    /// Where the poses came from (how registration ended, or the pose source when registration
+    /// did not give the pose), with counts, in order of first appearance.
     pub(crate) terminations: Vec<(String, usize)>,
     /// Scans read.
     pub(crate) scans: usize,
@@ -89,7 +90,10 @@ impl RunLog {
                 e.stamp_secs,
                 e.world_from_sensor,
                 &e.timings,
-                outcome(e),
+                match (e.source, &e.registration) {
+                    (PoseSource::Registration, Some(r)) => r.termination.name(),
+                    (source, _) => source.name(),
+                },
             ),
             Err(e) => self.failed(
                 points,
@@ -230,13 +234,4 @@ pub(crate) fn write_outputs(
         trajectory_png: trajectory_png_path,
         map_png: map_png_path,
     })
-}
-
-/// How an accepted scan got its pose, for the summary: the registration's termination, or the
-/// pose source when registration did not decide it.
-fn outcome(estimate: &crate::pipeline::PoseEstimate) -> &'static str {
-    match (estimate.source, &estimate.registration) {
-        (crate::pipeline::PoseSource::Registration, Some(r)) => r.termination.name(),
-        (source, _) => source.name(),
-    }
 }
