@@ -4,4 +4,5 @@ mod bad_input;
 mod metrics;
 mod odometry_only;
 mod real_data;
+mod robust;
 mod sim_runs;

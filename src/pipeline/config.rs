@@ -46,6 +46,24 @@ pub struct PipelineConfig {
     pub odometry_gate_m: f64,
     /// The same gate on rotation (degrees); 0 turns it off.
     pub odometry_gate_deg: f64,
+    /// Verification: a registration is accepted only when at least this fraction of the scan's
+    /// points lie on the map's surfels at its pose (see [`crate::registration::verify`]); below,
+    /// the scan is refused (`ProcessError::Unverified`) and not inserted.
+    pub min_inlier_fraction: f64,
+    /// A first registration verified below this fraction, out of iterations, or whose
+    /// refinement left the mixture's pose by more than `retry_disagreement_m` / `_deg`, is
+    /// doubtful: more attempts follow (coarse to fine, zero motion, yaw samples), unless the
+    /// prediction is odometry's and the odometry gate is on.
+    pub retry_inlier_fraction: f64,
+    /// See `retry_inlier_fraction` (m).
+    pub retry_disagreement_m: f64,
+    /// See `retry_inlier_fraction` (degrees).
+    pub retry_disagreement_deg: f64,
+    /// Doubtful registrations are retried coarse to fine over the map's levels.
+    pub retry_coarse_to_fine: bool,
+    /// Yaw offsets about the world's z axis tried around the prediction when the first attempt
+    /// is doubtful (degrees).
+    pub retry_yaw_deg: Vec<f64>,
 }
 
 impl Default for PipelineConfig {
@@ -57,6 +75,12 @@ impl Default for PipelineConfig {
             min_points: 100,
             odometry_gate_m: 0.3,
             odometry_gate_deg: 3.0,
+            min_inlier_fraction: 0.5,
+            retry_inlier_fraction: 0.7,
+            retry_disagreement_m: 0.1,
+            retry_disagreement_deg: 1.0,
+            retry_coarse_to_fine: true,
+            retry_yaw_deg: vec![-30.0, 30.0],
         }
     }
 }
@@ -71,6 +95,37 @@ impl PipelineConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::invalid(key, "must be finite and ≥ 0 (0: off)"));
             }
+        }
+        for (key, v) in [
+            ("pipeline.min_inlier_fraction", self.min_inlier_fraction),
+            ("pipeline.retry_inlier_fraction", self.retry_inlier_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(ConfigError::invalid(key, "must be in [0, 1]"));
+            }
+        }
+        if self.retry_inlier_fraction < self.min_inlier_fraction {
+            return Err(ConfigError::invalid(
+                "pipeline.retry_inlier_fraction",
+                "must be ≥ pipeline.min_inlier_fraction",
+            ));
+        }
+        for (key, v) in [
+            ("pipeline.retry_disagreement_m", self.retry_disagreement_m),
+            (
+                "pipeline.retry_disagreement_deg",
+                self.retry_disagreement_deg,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::invalid(key, "must be finite and ≥ 0"));
+            }
+        }
+        if !self.retry_yaw_deg.iter().all(|v| v.is_finite()) {
+            return Err(ConfigError::invalid(
+                "pipeline.retry_yaw_deg",
+                "must be finite",
+            ));
         }
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
             return Err(ConfigError::invalid(

@@ -6,7 +6,7 @@ use nalgebra::Matrix6;
 
 use crate::map::{IntegrateReport, ScanRejection};
 use crate::math::Pose;
-use crate::registration::{RegistrationResult, Termination};
+use crate::registration::{RegistrationResult, Termination, Verification};
 
 /// Seconds spent in each stage of one scan.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -167,6 +167,24 @@ pub enum ProcessError {
         /// The full result.
         result: Box<RegistrationResult>,
     },
+    /// Registration ended with a usable pose that verification refused: too few of the scan's
+    /// points lie on the map's surfels there (a wrong minimum, or a scan from elsewhere), at
+    /// every attempt.
+    #[error("scan {seq}: registration not verified ({}): {:.2} of the points on the map's \
+        surfels, {required:.2} required, after {attempts} attempts",
+        .result.termination.name(), .verification.inlier_fraction())]
+    Unverified {
+        /// Sequence number.
+        seq: u64,
+        /// The best attempt's registration.
+        result: Box<RegistrationResult>,
+        /// Its verification.
+        verification: Verification,
+        /// The configured minimum inlier fraction.
+        required: f64,
+        /// Registrations run.
+        attempts: usize,
+    },
     /// The map refused the scan.
     #[error("scan {seq}: map refused the scan: {reason}")]
     MapRejected {
@@ -181,7 +199,9 @@ impl ProcessError {
     /// The registration termination, when registration ran.
     pub fn termination(&self) -> Option<Termination> {
         match self {
-            Self::Registration { result, .. } => Some(result.termination),
+            Self::Registration { result, .. } | Self::Unverified { result, .. } => {
+                Some(result.termination)
+            }
             _ => None,
         }
     }

@@ -5,12 +5,13 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 use super::deskew::ScanMotion;
 use super::estimate::StageClock;
 use super::preprocess::{Preprocessed, crop, is_collapsed};
+use super::robust::{self, Verified};
 use super::{
     MapperConfig, MotionHistory, PipelineConfig, PoseEstimate, PoseSource, Prediction, ProcessError,
 };
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::{Pose, se3};
-use crate::registration::{Registration, RegistrationResult, ScanGeometry};
+use crate::registration::{Registration, ScanGeometry};
 use crate::scan::{OdomSample, Scan};
 
 /// Egocentric odometry and mapping: registers each scan to the map and inserts it.
@@ -83,11 +84,12 @@ impl LocalMapper {
         let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
         let (points, motion) = clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
         self.check_points(scan.seq, &points)?;
-        let registration = clock.time(
+        let verified = clock.time(
             |t| &mut t.register_secs,
             || self.register(&points, &prediction),
         );
-        let accepted = self.accept(scan.seq, &prediction, registration.as_ref())?;
+        let registration = verified.map(|v| v.best.result);
+        let accepted = self.accept(scan.seq, &prediction, verified.as_ref())?;
         let map_update = clock.time(
             |t| &mut t.update_map_secs,
             || self.update_map(scan, &points, &motion, &accepted.pose),
@@ -192,28 +194,33 @@ impl LocalMapper {
         Ok(())
     }
 
-    /// Register against the map from the prediction (on the empty map: `EmptyMap`, at once).
-    fn register(
-        &self,
-        points: &[Vector3<f64>],
-        prediction: &Prediction,
-    ) -> Option<RegistrationResult> {
+    /// Register against the map from the prediction (on the empty map: `EmptyMap`, at once),
+    /// verified, with more attempts when the first is doubtful ([`robust`]).
+    fn register(&self, points: &[Vector3<f64>], prediction: &Prediction) -> Option<Verified> {
         self.registering.then(|| {
-            self.registration
-                .register(&self.map, points, &prediction.pose)
+            let last = self.history.last().map(|l| &l.1);
+            robust::register(
+                &self.registration,
+                &self.map,
+                points,
+                prediction,
+                last,
+                &self.config,
+            )
         })
     }
 
-    /// Accept: the first scan keeps the prediction, a failed registration is refused, the
-    /// odometry gate overrules a registration that jumped away from an odometry prediction.
+    /// Accept: the first scan keeps the prediction, a failed or unverified registration is
+    /// refused (an odometry prediction that verifies is taken instead), the odometry gate
+    /// overrules a registration that jumped away from an odometry prediction.
     fn accept(
         &self,
         seq: u64,
         prediction: &Prediction,
-        registration: Option<&RegistrationResult>,
+        verified: Option<&Verified>,
     ) -> Result<Accepted, ProcessError> {
         let unknown = Matrix6::from_diagonal_element(f64::INFINITY);
-        let Some(result) = registration else {
+        let Some(verified) = verified else {
             return Ok(Accepted {
                 pose: prediction.pose,
                 covariance: unknown,
@@ -227,10 +234,31 @@ impl LocalMapper {
                 source: PoseSource::FirstScan,
             });
         }
+        let result = &verified.best.result;
         if !result.termination.is_usable() {
             return Err(ProcessError::Registration {
                 seq,
                 result: Box::new(*result),
+            });
+        }
+        if !verified.best.passes(&self.config) {
+            let min = self.config.min_inlier_fraction;
+            if let Some(at) = verified.at_prediction
+                && at.inlier_fraction() >= min
+            {
+                let gate = self.gate(&prediction.pose, &result.world_from_sensor);
+                return Ok(Accepted {
+                    pose: prediction.pose,
+                    covariance: gate.unwrap_or(unknown),
+                    source: PoseSource::OdometryGate,
+                });
+            }
+            return Err(ProcessError::Unverified {
+                seq,
+                result: Box::new(*result),
+                verification: verified.best.verification,
+                required: min,
+                attempts: verified.attempts,
             });
         }
         if prediction.from_odometry

@@ -7,6 +7,7 @@ mod estimate;
 mod mapper;
 mod motion;
 pub mod preprocess;
+pub mod robust;
 
 pub use config::{MapperConfig, PipelineConfig};
 pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};

@@ -16,6 +16,7 @@ mod lm;
 mod point_to_plane;
 mod register;
 mod surfel_grid;
+pub mod verify;
 
 pub use align::{Alignment, align, target_surfels};
 pub use config::{Method, RegistrationConfig};
@@ -26,6 +27,7 @@ pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{CellKey, CellMap, FxHasher, ScanSurfel, SurfelGrid, cell_centre, cell_key};
+pub use verify::{Verification, verify};
 
 use crate::map::MultiResMap;
 use crate::surfel::Surfel;

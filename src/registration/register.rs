@@ -156,7 +156,18 @@ impl Registration {
         points_in_sensor: &[Vector3<f64>],
         guess: &Pose,
     ) -> RegistrationResult {
-        match self.config.method {
+        self.register_staged(map, points_in_sensor, guess).1
+    }
+
+    /// [`Registration::register`], with the mixture stage's pose when point-to-plane refined it
+    /// (the two stages' agreement is one sign of a right minimum).
+    pub fn register_staged<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        points_in_sensor: &[Vector3<f64>],
+        guess: &Pose,
+    ) -> (Option<Pose>, RegistrationResult) {
+        let result = match self.config.method {
             Method::SurfelGmm => {
                 let (geometry, min_points) = (&self.geometry, self.config.min_surfel_points);
                 let grid = if self.config.coarse_to_fine {
@@ -166,7 +177,7 @@ impl Registration {
                 };
                 let coarse = self.register_surfels(map, &grid.scan_surfels(), guess);
                 if !self.config.refine_with_points || !coarse.termination.is_usable() {
-                    return coarse;
+                    return (None, coarse);
                 }
                 let mut fine = self.register_points(
                     map,
@@ -174,12 +185,13 @@ impl Registration {
                     &coarse.world_from_sensor,
                 );
                 fine.iterations += coarse.iterations;
-                fine
+                return (Some(coarse.world_from_sensor), fine);
             }
             Method::PointToPlane => {
                 self.register_points(map, &self.point_subset(points_in_sensor), guess)
             }
-        }
+        };
+        (None, result)
     }
 
     /// The points point-to-plane sees: one per `point_voxel_m` voxel (or all), thinned to an

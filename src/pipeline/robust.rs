@@ -1,0 +1,155 @@
+//! Verified registration with a wider basin (DESIGN.md §8): the cheap attempt first, more only
+//! when it is doubtful.
+//!
+//! Every attempt is verified ([`crate::registration::verify`]): the fraction of the scan's
+//! points lying on the map's surfels at its pose. The first attempt (the configured method from
+//! the prediction) is kept when it is usable, verified above
+//! [`PipelineConfig::retry_inlier_fraction`], converged, and its mixture and refinement stages
+//! agree. Otherwise it is doubtful, and further attempts start from the prediction coarse to
+//! fine over the map's levels, from zero motion (the last pose), and from yaw samples around
+//! the prediction (each plain and coarse to fine); the first confident one ends the search,
+//! else the best verified one (highest inlier fraction) wins. Under an odometry prediction with
+//! the odometry gate on, only the first attempt runs: the gate would overrule any other.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::{PipelineConfig, Prediction};
+use crate::map::MultiResMap;
+use crate::math::{Pose, se3};
+use crate::registration::{Registration, RegistrationResult, Termination, Verification, verify};
+
+/// One verified registration attempt.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Attempt {
+    /// The registration.
+    pub result: RegistrationResult,
+    /// Verification at its pose.
+    pub verification: Verification,
+    /// How far the refinement moved the mixture's pose (m, rad); zero without refinement.
+    pub disagreement: (f64, f64),
+}
+
+impl Attempt {
+    /// A usable termination, verified above [`PipelineConfig::min_inlier_fraction`].
+    pub fn passes(&self, config: &PipelineConfig) -> bool {
+        self.result.termination.is_usable()
+            && self.verification.inlier_fraction() >= config.min_inlier_fraction
+    }
+
+    /// Passes, converged, verified above [`PipelineConfig::retry_inlier_fraction`], and the
+    /// two stages agree within the retry bounds.
+    pub fn is_confident(&self, config: &PipelineConfig) -> bool {
+        let (dt, dr) = self.disagreement;
+        self.passes(config)
+            && self.result.termination != Termination::MaxIterations
+            && self.verification.inlier_fraction() >= config.retry_inlier_fraction
+            && dt <= config.retry_disagreement_m
+            && dr <= config.retry_disagreement_deg.to_radians()
+    }
+
+    /// Ranks attempts: passing first, then the higher inlier fraction.
+    fn better_than(&self, other: &Attempt, config: &PipelineConfig) -> bool {
+        let key = |a: &Attempt| (a.passes(config), a.verification.inlier_fraction());
+        let (a, b) = (key(self), key(other));
+        a.0 && !b.0 || (a.0 == b.0 && a.1 > b.1)
+    }
+}
+
+/// What verified registration reached.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Verified {
+    /// The best attempt (the first one when no other passed).
+    pub best: Attempt,
+    /// Registrations run.
+    pub attempts: usize,
+    /// Verification at the odometry prediction itself, when no attempt passed under it.
+    pub at_prediction: Option<Verification>,
+}
+
+/// Registers `points` (sensor frame) against `map` from `prediction`, verifying and retrying as
+/// the module says; `last` is the last accepted pose (zero motion).
+pub(super) fn register(
+    registration: &Registration,
+    map: &MultiResMap,
+    points: &[Vector3<f64>],
+    prediction: &Prediction,
+    last: Option<&Pose>,
+    config: &PipelineConfig,
+) -> Verified {
+    let sigma = registration.config().sigma_cell_fraction;
+    let attempt = |r: &Registration, guess: &Pose| {
+        let (mixture, result) = r.register_staged(map, points, guess);
+        let disagreement = mixture.map_or((0.0, 0.0), |m| {
+            se3::magnitude(&(m.inverse() * result.world_from_sensor))
+        });
+        Attempt {
+            result,
+            verification: verify(map, points, &result.world_from_sensor, sigma),
+            disagreement,
+        }
+    };
+    let first = attempt(registration, &prediction.pose);
+    let mut verified = Verified {
+        best: first,
+        attempts: 1,
+        at_prediction: None,
+    };
+    let gated = prediction.from_odometry
+        && (config.odometry_gate_m > 0.0 || config.odometry_gate_deg > 0.0);
+    let hopeless = matches!(
+        first.result.termination,
+        Termination::EmptyMap | Termination::TooFewPoints
+    );
+    if first.is_confident(config) || hopeless {
+        return verified;
+    }
+    if !gated {
+        let mut coarse_config = registration.config().clone();
+        coarse_config.coarse_to_fine = true;
+        let coarse = Registration::new(coarse_config, registration.geometry().clone());
+        for (coarse_to_fine, guess) in hypotheses(prediction, last, config) {
+            let r = if coarse_to_fine {
+                &coarse
+            } else {
+                registration
+            };
+            let a = attempt(r, &guess);
+            verified.attempts += 1;
+            if a.passes(config) && a.better_than(&verified.best, config) {
+                verified.best = a;
+            }
+            if verified.best.is_confident(config) {
+                break;
+            }
+        }
+    }
+    if prediction.from_odometry && !verified.best.passes(config) {
+        verified.at_prediction = Some(verify(map, points, &prediction.pose, sigma));
+    }
+    verified
+}
+
+/// The further attempts, in order: `(coarse_to_fine, guess)`.
+fn hypotheses(
+    prediction: &Prediction,
+    last: Option<&Pose>,
+    config: &PipelineConfig,
+) -> Vec<(bool, Pose)> {
+    let coarse = config.retry_coarse_to_fine;
+    let mut out = Vec::new();
+    if coarse {
+        out.push((true, prediction.pose));
+    }
+    let mut guesses: Vec<Pose> = last.copied().into_iter().collect();
+    guesses.extend(config.retry_yaw_deg.iter().map(|deg| {
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+        Pose::from_parts(prediction.pose.translation, yaw * prediction.pose.rotation)
+    }));
+    for guess in guesses {
+        out.push((false, guess));
+        if coarse {
+            out.push((true, guess));
+        }
+    }
+    out
+}

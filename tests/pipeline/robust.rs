@@ -1,0 +1,178 @@
+//! Verified registration and the wider basin (issue 12 items 1–2): BALM without a prior at
+//! every 2nd and 3rd frame, the full sequence unchanged, a scan from elsewhere refused.
+
+use egomap::Config;
+use egomap::io::frames::read_frame;
+use egomap::io::poses::{PoseFormat, read_poses};
+use egomap::pipeline::{LocalMapper, ProcessError};
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+
+use super::metrics::{ate_rmse, median, rpe};
+use super::sim_runs::mav;
+use crate::support::test_data;
+
+/// One BALM run: per step `(translation m, rotation deg)` error of the relative motion, scans
+/// refused.
+struct BalmRun {
+    steps: Vec<(f64, f64)>,
+    refused: usize,
+}
+
+fn balm(step: usize, config: &Config) -> Option<BalmRun> {
+    let dir = test_data("balm_realworld")?;
+    let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
+    let mut mapper = LocalMapper::new(config);
+    let (mut truth, mut est, mut refused) = (Vec::new(), Vec::new(), 0);
+    for i in (24..=41usize).step_by(step) {
+        let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
+        let stamp = poses[i].stamp_secs.expect("BALM stamps");
+        match mapper.process(&cloud.into_scan(i as u64, stamp), &[]) {
+            Ok(e) => {
+                truth.push(poses[i].world_from_sensor);
+                est.push(e.world_from_sensor);
+            }
+            Err(e) => {
+                println!("  {i}: {e}");
+                refused += 1;
+            }
+        }
+    }
+    let steps = rpe(&truth, &est)
+        .into_iter()
+        .map(|(t, r)| (t, r.to_degrees()))
+        .collect();
+    Some(BalmRun { steps, refused })
+}
+
+/// Steps within 5 cm and 0.5° of the reference.
+fn within(run: &BalmRun) -> usize {
+    run.steps
+        .iter()
+        .filter(|(t, r)| *t <= 0.05 && *r <= 0.5)
+        .count()
+}
+
+fn subsampled(step: usize) {
+    let Some(run) = balm(step, &Config::default()) else {
+        return;
+    };
+    for (k, (t, r)) in run.steps.iter().enumerate() {
+        println!("every {step}: step {k}: {t:.4} m {r:.3}°");
+    }
+    println!(
+        "every {step}: {} of {} steps within 5 cm / 0.5°, {} refused",
+        within(&run),
+        run.steps.len(),
+        run.refused
+    );
+    assert_eq!(run.refused, 0);
+    assert_eq!(within(&run), run.steps.len());
+}
+
+/// BALM 24–41 at every 2nd frame (1 s apart, 0.3–1.1 m and up to ~30° a step), no prior:
+/// every step right (1 of 8 before verification and retries).
+#[test]
+fn balm_every_second_frame_without_prior() {
+    subsampled(2);
+}
+
+/// Every 3rd frame (up to 1.5 m / 43° a step): 1 of 5 before.
+#[test]
+fn balm_every_third_frame_without_prior() {
+    subsampled(3);
+}
+
+/// The full sequence keeps its accuracy: every frame verified at the first attempt or after
+/// retries, RPE median ≤ 5 mm / 0.06°.
+#[test]
+fn balm_full_sequence_unchanged() {
+    let Some(run) = balm(1, &Config::default()) else {
+        return;
+    };
+    let t = median(run.steps.iter().map(|s| s.0).collect());
+    let r = median(run.steps.iter().map(|s| s.1).collect());
+    println!("full: refused {} RPE median {t:.4} m {r:.3}°", run.refused);
+    assert_eq!(run.refused, 0);
+    assert!(t <= 0.005 && r <= 0.06, "RPE {t} m {r}°");
+}
+
+/// Without verification and retries (`min_inlier_fraction = 0`, nothing doubtful) the 2nd-frame
+/// run is as before: the wider basin is what fixes it.
+#[test]
+fn balm_every_second_frame_needs_the_retries() {
+    let mut config = Config::default();
+    config.pipeline.min_inlier_fraction = 0.0;
+    config.pipeline.retry_inlier_fraction = 0.0;
+    config.pipeline.retry_disagreement_m = f64::INFINITY;
+    config.pipeline.retry_disagreement_deg = f64::INFINITY;
+    let Some(run) = balm(2, &config) else {
+        return;
+    };
+    println!(
+        "every 2 without retries: {} of {} within, {} refused",
+        within(&run),
+        run.steps.len(),
+        run.refused
+    );
+    assert!(within(&run) < run.steps.len());
+}
+
+fn map_points(mapper: &LocalMapper) -> usize {
+    (0..mapper.map().num_levels())
+        .map(|l| mapper.map().points_unsorted(l).len())
+        .sum()
+}
+
+/// A scan from elsewhere (the outdoor world, seen from the flight's pose at that time) injected
+/// into a simulated indoor flight with its odometry prior: refused by verification, not
+/// inserted, and the following scans are tracked as before.
+#[test]
+fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
+    let sim = mav("indoor", 4);
+    let frames: Vec<_> = sim.frames(8.0).collect();
+    let inject = 8;
+    let mut mapper = LocalMapper::new(&Config::default());
+    let (mut truth, mut est) = (Vec::new(), Vec::new());
+    for (k, frame) in frames.iter().enumerate() {
+        if k == inject {
+            let elsewhere = Simulation::new(
+                World::outdoor(),
+                ScannerModel::new(ScannerKind::Rotating2d),
+                Trajectory::stationary(frame.gt_world_from_sensor),
+                OdometryModel::perfect(50.0),
+                11,
+            );
+            let mut scan = elsewhere.scan_at(0.0, frame.scan.seq).scan;
+            scan.stamp_secs = frame.scan.stamp_secs;
+            let before = map_points(&mapper);
+            let e = mapper
+                .process(&scan, &frame.odom)
+                .expect_err("scan from elsewhere");
+            println!("injected: {e}");
+            assert!(
+                matches!(
+                    e,
+                    ProcessError::Unverified { .. } | ProcessError::Registration { .. }
+                ),
+                "{e}"
+            );
+            assert_eq!(
+                map_points(&mapper),
+                before,
+                "the refused scan changed the map"
+            );
+            continue;
+        }
+        let e = mapper.process(&frame.scan, &frame.odom).expect("tracked");
+        truth.push(frame.gt_world_from_sensor);
+        est.push(e.world_from_sensor);
+    }
+    let worst = rpe(&truth, &est)
+        .into_iter()
+        .fold((0.0f64, 0.0f64), |w, (t, r)| (w.0.max(t), w.1.max(r)));
+    println!("worst step {:.4} m {:.3}°", worst.0, worst.1.to_degrees());
+    assert!(worst.0 <= 0.05 && worst.1.to_degrees() <= 0.5);
+    let ate = ate_rmse(&truth, &est);
+    println!("ATE {ate:.4} m over {} scans", est.len());
+    assert!(ate <= 0.05, "ATE {ate} m");
+}
