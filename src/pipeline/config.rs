@@ -55,6 +55,8 @@ pub struct PipelineConfig {
     /// doubtful: more attempts follow (coarse to fine, zero motion, yaw samples), unless the
     /// prediction is odometry's and the odometry gate is on.
     pub retry_inlier_fraction: f64,
+    /// Retry doubtful registrations at all (off: the first attempt is only verified).
+    pub retry: bool,
     /// See `retry_inlier_fraction` (m).
     pub retry_disagreement_m: f64,
     /// See `retry_inlier_fraction` (degrees).
@@ -77,6 +79,7 @@ impl Default for PipelineConfig {
             odometry_gate_deg: 3.0,
             min_inlier_fraction: 0.5,
             retry_inlier_fraction: 0.7,
+            retry: true,
             retry_disagreement_m: 0.1,
             retry_disagreement_deg: 1.0,
             retry_coarse_to_fine: true,

@@ -103,7 +103,7 @@ pub(super) fn register(
     if first.is_confident(config) || hopeless {
         return verified;
     }
-    if !gated {
+    if config.retry && !gated {
         let mut coarse_config = registration.config().clone();
         coarse_config.coarse_to_fine = true;
         let coarse = Registration::new(coarse_config, registration.geometry().clone());

@@ -4,6 +4,7 @@
 use egomap::Config;
 use egomap::io::frames::read_frame;
 use egomap::io::poses::{PoseFormat, read_poses};
+use egomap::math::{Pose, se3};
 use egomap::pipeline::{LocalMapper, ProcessError};
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 
@@ -96,15 +97,13 @@ fn balm_full_sequence_unchanged() {
     assert!(t <= 0.005 && r <= 0.06, "RPE {t} m {r}°");
 }
 
-/// Without verification and retries (`min_inlier_fraction = 0`, nothing doubtful) the 2nd-frame
-/// run is as before: the wider basin is what fixes it.
+/// Without retries (the first attempt only verified; nothing refused) the 2nd-frame run is as
+/// before: the wider basin is what fixes it.
 #[test]
 fn balm_every_second_frame_needs_the_retries() {
     let mut config = Config::default();
+    config.pipeline.retry = false;
     config.pipeline.min_inlier_fraction = 0.0;
-    config.pipeline.retry_inlier_fraction = 0.0;
-    config.pipeline.retry_disagreement_m = f64::INFINITY;
-    config.pipeline.retry_disagreement_deg = f64::INFINITY;
     let Some(run) = balm(2, &config) else {
         return;
     };
@@ -123,18 +122,16 @@ fn map_points(mapper: &LocalMapper) -> usize {
         .sum()
 }
 
-/// A scan from elsewhere (the outdoor world, seen from the flight's pose at that time) injected
-/// into a simulated indoor flight with its odometry prior: refused by verification, not
-/// inserted, and the following scans are tracked as before.
-#[test]
-fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
+/// The simulated indoor flight (seed 4, odometry prior) for 8 s, with frame `inject` (if any)
+/// replaced by a scan of the outdoor world seen from the flight's pose at that time: the
+/// refusals, and per tracked frame `(ground truth, estimate)`.
+fn flight_with_injection(inject: Option<usize>) -> (Vec<String>, Vec<(Pose, Pose)>) {
     let sim = mav("indoor", 4);
-    let frames: Vec<_> = sim.frames(8.0).collect();
-    let inject = 8;
     let mut mapper = LocalMapper::new(&Config::default());
-    let (mut truth, mut est) = (Vec::new(), Vec::new());
-    for (k, frame) in frames.iter().enumerate() {
-        if k == inject {
+    let (mut refused, mut tracked) = (Vec::new(), Vec::new());
+    for (k, frame) in sim.frames(8.0).enumerate() {
+        let mut scan = frame.scan.clone();
+        if Some(k) == inject {
             let elsewhere = Simulation::new(
                 World::outdoor(),
                 ScannerModel::new(ScannerKind::Rotating2d),
@@ -142,37 +139,61 @@ fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
                 OdometryModel::perfect(50.0),
                 11,
             );
-            let mut scan = elsewhere.scan_at(0.0, frame.scan.seq).scan;
+            scan = elsewhere.scan_at(0.0, frame.scan.seq).scan;
             scan.stamp_secs = frame.scan.stamp_secs;
-            let before = map_points(&mapper);
-            let e = mapper
-                .process(&scan, &frame.odom)
-                .expect_err("scan from elsewhere");
-            println!("injected: {e}");
-            assert!(
-                matches!(
-                    e,
-                    ProcessError::Unverified { .. } | ProcessError::Registration { .. }
-                ),
-                "{e}"
-            );
-            assert_eq!(
-                map_points(&mapper),
-                before,
-                "the refused scan changed the map"
-            );
-            continue;
         }
-        let e = mapper.process(&frame.scan, &frame.odom).expect("tracked");
-        truth.push(frame.gt_world_from_sensor);
-        est.push(e.world_from_sensor);
+        let before = map_points(&mapper);
+        match mapper.process(&scan, &frame.odom) {
+            Ok(e) => tracked.push((frame.gt_world_from_sensor, e.world_from_sensor)),
+            Err(e) => {
+                assert!(
+                    matches!(
+                        e,
+                        ProcessError::Unverified { .. } | ProcessError::Registration { .. }
+                    ),
+                    "{e}"
+                );
+                assert_eq!(
+                    map_points(&mapper),
+                    before,
+                    "a refused scan changed the map"
+                );
+                refused.push(format!("{k}: {e}"));
+            }
+        }
     }
-    let worst = rpe(&truth, &est)
-        .into_iter()
-        .fold((0.0f64, 0.0f64), |w, (t, r)| (w.0.max(t), w.1.max(r)));
-    println!("worst step {:.4} m {:.3}°", worst.0, worst.1.to_degrees());
-    assert!(worst.0 <= 0.05 && worst.1.to_degrees() <= 0.5);
-    let ate = ate_rmse(&truth, &est);
-    println!("ATE {ate:.4} m over {} scans", est.len());
-    assert!(ate <= 0.05, "ATE {ate} m");
+    (refused, tracked)
+}
+
+/// A scan from elsewhere injected into a simulated flight is refused by verification, not
+/// inserted, and the flight is tracked as well as without it (the map stays intact).
+#[test]
+fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
+    let (clean_refused, clean) = flight_with_injection(None);
+    let (refused, injected) = flight_with_injection(Some(8));
+    println!("clean refused {clean_refused:?}; injected refused {refused:?}");
+    assert!(clean_refused.is_empty());
+    assert_eq!(refused.len(), 1);
+    assert!(refused[0].starts_with("8: "), "{}", refused[0]);
+    let ate = |run: &[(Pose, Pose)]| {
+        let (truth, est): (Vec<Pose>, Vec<Pose>) = run.iter().copied().unzip();
+        ate_rmse(&truth, &est)
+    };
+    let (ate_clean, ate_injected) = (ate(&clean), ate(&injected));
+    println!(
+        "ATE clean {ate_clean:.4} m over {} scans, with the injected scan {ate_injected:.4} m over {}",
+        clean.len(),
+        injected.len()
+    );
+    // The frames after the injection: the same poses as the clean run, to a centimetre.
+    for ((g, a), (_, b)) in clean[9..].iter().zip(&injected[8..]) {
+        let (dt, dr) = se3::magnitude(&(a.inverse() * b));
+        let (et, _) = se3::magnitude(&(g.inverse() * b));
+        println!(
+            "  {dt:.4} m {:.3}° from the clean run, {et:.4} m from the truth",
+            dr.to_degrees()
+        );
+        assert!(dt <= 0.01 && dr.to_degrees() <= 0.1);
+    }
+    assert!(ate_injected <= ate_clean + 0.005);
 }
