@@ -186,13 +186,9 @@ fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
         injected.len()
     );
     // The frames after the injection: the same poses as the clean run, to a centimetre.
-    for ((g, a), (_, b)) in clean[9..].iter().zip(&injected[8..]) {
+    for ((_, a), (_, b)) in clean[9..].iter().zip(&injected[8..]) {
         let (dt, dr) = se3::magnitude(&(a.inverse() * b));
-        let (et, _) = se3::magnitude(&(g.inverse() * b));
-        println!(
-            "  {dt:.4} m {:.3}° from the clean run, {et:.4} m from the truth",
-            dr.to_degrees()
-        );
+        println!("  {dt:.4} m {:.3}° from the clean run", dr.to_degrees());
         assert!(dt <= 0.01 && dr.to_degrees() <= 0.1);
     }
     assert!(ate_injected <= ate_clean + 0.005);
