@@ -7,6 +7,7 @@ mod estimate;
 mod mapper;
 mod motion;
 pub mod preprocess;
+pub mod robust;
 mod stamps;
 
 pub use config::{MapperConfig, PipelineConfig};

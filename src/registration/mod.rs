@@ -16,6 +16,7 @@ mod lm;
 mod point_to_plane;
 mod register;
 mod surfel_grid;
+pub mod verify;
 
 pub use crate::math::grid::{CellKey, CellMap, FxHasher, cell_centre, cell_key};
 pub use align::{Alignment, align, target_surfels};
@@ -27,6 +28,7 @@ pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{ScanSurfel, SurfelGrid};
+pub use verify::{Verification, verify};
 
 use crate::map::MultiResMap;
 use crate::surfel::Surfel;

@@ -1,0 +1,195 @@
+//! Verified registration and the wider basin (issue 12 items 1–2): BALM without a prior at
+//! every 2nd and 3rd frame, the full sequence unchanged, a scan from elsewhere refused.
+
+use egomap::Config;
+use egomap::io::frames::read_frame;
+use egomap::io::poses::{PoseFormat, read_poses};
+use egomap::math::{Pose, se3};
+use egomap::pipeline::{LocalMapper, ProcessError};
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+
+use super::metrics::{ate_rmse, median, rpe};
+use super::sim_runs::mav;
+use crate::support::test_data;
+
+/// One BALM run: per step `(translation m, rotation deg)` error of the relative motion, scans
+/// refused.
+struct BalmRun {
+    steps: Vec<(f64, f64)>,
+    refused: usize,
+}
+
+fn balm(step: usize, config: &Config) -> Option<BalmRun> {
+    let dir = test_data("balm_realworld")?;
+    let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
+    let mut mapper = LocalMapper::new(config);
+    let (mut truth, mut est, mut refused) = (Vec::new(), Vec::new(), 0);
+    for i in (24..=41usize).step_by(step) {
+        let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
+        let stamp = poses[i].stamp_secs.expect("BALM stamps");
+        match mapper.process(&cloud.into_scan(i as u64, stamp), &[]) {
+            Ok(e) => {
+                truth.push(poses[i].world_from_sensor);
+                est.push(e.world_from_sensor);
+            }
+            Err(e) => {
+                println!("  {i}: {e}");
+                refused += 1;
+            }
+        }
+    }
+    let steps = rpe(&truth, &est)
+        .into_iter()
+        .map(|(t, r)| (t, r.to_degrees()))
+        .collect();
+    Some(BalmRun { steps, refused })
+}
+
+/// Steps within 5 cm and 0.5° of the reference.
+fn within(run: &BalmRun) -> usize {
+    run.steps
+        .iter()
+        .filter(|(t, r)| *t <= 0.05 && *r <= 0.5)
+        .count()
+}
+
+fn subsampled(step: usize) {
+    let Some(run) = balm(step, &Config::default()) else {
+        return;
+    };
+    for (k, (t, r)) in run.steps.iter().enumerate() {
+        println!("every {step}: step {k}: {t:.4} m {r:.3}°");
+    }
+    println!(
+        "every {step}: {} of {} steps within 5 cm / 0.5°, {} refused",
+        within(&run),
+        run.steps.len(),
+        run.refused
+    );
+    assert_eq!(run.refused, 0);
+    assert_eq!(within(&run), run.steps.len());
+}
+
+/// BALM 24–41 at every 2nd frame (1 s apart, 0.3–1.1 m and up to ~30° a step), no prior:
+/// every step right (1 of 8 before verification and retries).
+#[test]
+fn balm_every_second_frame_without_prior() {
+    subsampled(2);
+}
+
+/// Every 3rd frame (up to 1.5 m / 43° a step): 1 of 5 before.
+#[test]
+fn balm_every_third_frame_without_prior() {
+    subsampled(3);
+}
+
+/// The full sequence keeps its accuracy: every frame verified at the first attempt or after
+/// retries, RPE median ≤ 5 mm / 0.06°.
+#[test]
+fn balm_full_sequence_unchanged() {
+    let Some(run) = balm(1, &Config::default()) else {
+        return;
+    };
+    let t = median(run.steps.iter().map(|s| s.0).collect());
+    let r = median(run.steps.iter().map(|s| s.1).collect());
+    println!("full: refused {} RPE median {t:.4} m {r:.3}°", run.refused);
+    assert_eq!(run.refused, 0);
+    assert!(t <= 0.005 && r <= 0.06, "RPE {t} m {r}°");
+}
+
+/// Without retries (the first attempt only verified; nothing refused) the 2nd-frame run is as
+/// before: the wider basin is what fixes it.
+#[test]
+fn balm_every_second_frame_needs_the_retries() {
+    let mut config = Config::default();
+    config.pipeline.retry = false;
+    config.pipeline.min_inlier_fraction = 0.0;
+    let Some(run) = balm(2, &config) else {
+        return;
+    };
+    println!(
+        "every 2 without retries: {} of {} within, {} refused",
+        within(&run),
+        run.steps.len(),
+        run.refused
+    );
+    assert!(within(&run) < run.steps.len());
+}
+
+fn map_points(mapper: &LocalMapper) -> usize {
+    (0..mapper.map().num_levels())
+        .map(|l| mapper.map().points_unsorted(l).len())
+        .sum()
+}
+
+/// The simulated indoor flight (seed 4, odometry prior) for 8 s, with frame `inject` (if any)
+/// replaced by a scan of the outdoor world seen from the flight's pose at that time: the
+/// refusals, and per tracked frame `(ground truth, estimate)`.
+fn flight_with_injection(inject: Option<usize>) -> (Vec<String>, Vec<(Pose, Pose)>) {
+    let sim = mav("indoor", 4);
+    let mut mapper = LocalMapper::new(&Config::default());
+    let (mut refused, mut tracked) = (Vec::new(), Vec::new());
+    for (k, frame) in sim.frames(8.0).enumerate() {
+        let mut scan = frame.scan.clone();
+        if Some(k) == inject {
+            let elsewhere = Simulation::new(
+                World::outdoor(),
+                ScannerModel::new(ScannerKind::Rotating2d),
+                Trajectory::stationary(frame.gt_world_from_sensor),
+                OdometryModel::perfect(50.0),
+                11,
+            );
+            scan = elsewhere.scan_at(0.0, frame.scan.seq).scan;
+            scan.stamp_secs = frame.scan.stamp_secs;
+        }
+        let before = map_points(&mapper);
+        match mapper.process(&scan, &frame.odom) {
+            Ok(e) => tracked.push((frame.gt_world_from_sensor, e.world_from_sensor)),
+            Err(e) => {
+                assert!(
+                    matches!(
+                        e,
+                        ProcessError::Unverified { .. } | ProcessError::Registration { .. }
+                    ),
+                    "{e}"
+                );
+                assert_eq!(
+                    map_points(&mapper),
+                    before,
+                    "a refused scan changed the map"
+                );
+                refused.push(format!("{k}: {e}"));
+            }
+        }
+    }
+    (refused, tracked)
+}
+
+/// A scan from elsewhere injected into a simulated flight is refused by verification, not
+/// inserted, and the flight is tracked as well as without it (the map stays intact).
+#[test]
+fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
+    let (clean_refused, clean) = flight_with_injection(None);
+    let (refused, injected) = flight_with_injection(Some(8));
+    println!("clean refused {clean_refused:?}; injected refused {refused:?}");
+    assert!(clean_refused.is_empty());
+    assert_eq!(refused.len(), 1);
+    assert!(refused[0].starts_with("8: "), "{}", refused[0]);
+    let ate = |run: &[(Pose, Pose)]| {
+        let (truth, est): (Vec<Pose>, Vec<Pose>) = run.iter().copied().unzip();
+        ate_rmse(&truth, &est)
+    };
+    let (ate_clean, ate_injected) = (ate(&clean), ate(&injected));
+    println!(
+        "ATE clean {ate_clean:.4} m over {} scans, with the injected scan {ate_injected:.4} m over {}",
+        clean.len(),
+        injected.len()
+    );
+    // The frames after the injection: the same poses as the clean run, to a centimetre.
+    for ((_, a), (_, b)) in clean[9..].iter().zip(&injected[8..]) {
+        let (dt, dr) = se3::magnitude(&(a.inverse() * b));
+        println!("  {dt:.4} m {:.3}° from the clean run", dr.to_degrees());
+        assert!(dt <= 0.01 && dr.to_degrees() <= 0.1);
+    }
+    assert!(ate_injected <= ate_clean + 0.005);
+}
