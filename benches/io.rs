@@ -1,5 +1,6 @@
 //! Reader and evaluation speed: parsing a real BALM PCD frame (90k points × 8 fields), a
 //! synthetic 100k-point `binary_compressed` PCD, and the full metrics of KITTI 00 (4541 poses).
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use egomap::eval::{Accuracy, Matched};

@@ -1,6 +1,7 @@
 //! Map benchmarks (criterion, single thread): insertion, scan updates with ray casting, shift
 //! versus clear, view creation and queries; memory after 100 real scans is printed first.
 //! Times are the benchmark thread's CPU time (see `map/cpu_time.rs`).
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 #[path = "map/cpu_time.rs"]
 mod cpu_time;

@@ -5,7 +5,7 @@
 //! - criterion `record/os1_64_x10`: ten scans queued and written; throughput in protobuf bytes;
 //! - then a 10 Hz real-time run (5 s, queue of 4 scans = 0.4 s of slack) that prints the drops
 //!   and the written MB/s.
-
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 #![allow(missing_docs)] // `criterion_group!` generates undocumented items
 
 use std::sync::Arc;

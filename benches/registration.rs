@@ -9,7 +9,7 @@
 //!
 //! The mapper is cloned outside the timed part, so every sample processes the same scan on the
 //! same map.
-
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 #![allow(missing_docs)] // criterion_group! generates an undocumented function
 
 use std::path::PathBuf;

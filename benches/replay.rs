@@ -1,6 +1,7 @@
 //! Replay of the simulated 60 s MAV flight (rotating 2D scanner, mixed world) through the
 //! pipeline from MCAP, without writing a recording: the figure is sensor time / wall time
 //! (target ≥ 20× real time). Prints the real-time factor of each pass.
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 use std::time::Instant;
 

@@ -10,6 +10,7 @@
 //! binary again, a fixed reply, no map), measured with the same client settings; the last line
 //! gives the server's figures as ratios of it. `EGOMAP_BENCH_UNIX=/tmp/x.sock` runs the baseline
 //! over a unix socket instead of TCP.
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;

@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 #![allow(missing_docs)] // criterion_group! generates undocumented functions
 //! Simulator speed: one full scan (every beam cast from its own pose), single thread.
 //! Targets (issue 3): a 21,600-beam rotating-2D scan ≤ 5 ms, a 64 × 1024 scan ≤ 20 ms.

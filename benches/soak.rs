@@ -5,6 +5,7 @@
 //!
 //! Prints a row per interval (RSS, query latency percentiles, scan counters), then the totals
 //! and every violated guarantee of the drop policy; exits with 1 if one was violated.
+#![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 use std::time::Duration;
 

@@ -1,4 +1,7 @@
 //! The integration tests: one binary, a module per area (keeps link time down).
+// Test helpers outside `#[test]` functions unwrap and use unbounded channels freely: a failure
+// there is a test failure, and a test ends.
+#![allow(clippy::unwrap_used, clippy::disallowed_methods)]
 
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod demo;

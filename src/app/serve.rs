@@ -114,12 +114,14 @@ fn counts(bridge: &Ros2Bridge) -> Ros2Counts {
 
 /// The server's own recording, on its own subscribers (never stalls the mapping thread).
 #[cfg(feature = "mcap")]
-struct Recording(
-    Option<(
-        tokio::task::JoinHandle<Result<super::LiveReport, super::RunError>>,
-        tokio::sync::oneshot::Sender<()>,
-        Arc<std::sync::atomic::AtomicU64>,
-    )>,
+struct Recording(Option<RecordingTask>);
+
+/// The recording task, its stop signal and the recorder's drop counter.
+#[cfg(feature = "mcap")]
+type RecordingTask = (
+    tokio::task::JoinHandle<Result<super::LiveReport, super::RunError>>,
+    tokio::sync::oneshot::Sender<()>,
+    Arc<std::sync::atomic::AtomicU64>,
 );
 
 #[cfg(feature = "mcap")]

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use prost::Message;
-use tokio::sync::mpsc::{UnboundedReceiver, unbounded_channel};
+use tokio::sync::mpsc::{Receiver, channel};
 use zenoh::Session;
 
 use super::queries::ask_while_flying;
@@ -44,19 +44,21 @@ async fn open(listen: &[String], connect: &[String]) -> Result<Session, DemoErro
 /// Everything the flight loop talks to.
 struct Link {
     publisher: ScanPublisher,
-    poses: UnboundedReceiver<proto::PoseEstimate>,
+    poses: Receiver<proto::PoseEstimate>,
     /// Scans the server has finished with (processed, failed, dropped), from its status.
     handled: tokio::sync::watch::Receiver<u64>,
     _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
 }
 
 async fn link(session: &Session, keys: &Keys) -> Result<Link, DemoError> {
-    let (tx, poses) = unbounded_channel();
+    // The flight waits for each pose before it sends the next scan: a few slots are plenty, and
+    // a pose that found them full (a server answering scans nobody sent) is not ours to wait for.
+    let (tx, poses) = channel(16);
     let pose_subscriber = session
         .declare_subscriber(keys.pose())
         .callback(move |sample| {
             if let Ok(pose) = proto::PoseEstimate::decode(&*sample.payload().to_bytes()) {
-                let _ = tx.send(pose);
+                let _ = tx.try_send(pose);
             }
         })
         .await
@@ -175,8 +177,6 @@ impl Flight {
             update_map_secs: t.map_update_ms * 1e-3,
             recentre_secs: t.recentre_ms * 1e-3,
             total_secs: t.total_ms * 1e-3,
-            // The wire carries no prediction time of its own (it is part of the total).
-            ..Default::default()
         };
         let termination = (estimate.registration.as_ref())
             .and_then(|r| proto::Termination::try_from(r.termination).ok())
