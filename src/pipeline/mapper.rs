@@ -15,6 +15,10 @@ use crate::math::{Pose, se3};
 use crate::registration::{Registration, ScanGeometry};
 use crate::scan::{OdomSample, Scan};
 
+/// Verification refuses scans only once the map holds this many: against one or two sparse
+/// outdoor scans a right pose verifies at 0.34–0.46 (simulated MAV, 5 seeds).
+const MIN_SCANS_VERIFIED: u32 = 3;
+
 /// Egocentric odometry and mapping: registers each scan to the map and inserts it.
 #[derive(Clone, Debug)]
 pub struct LocalMapper {
@@ -280,7 +284,7 @@ impl LocalMapper {
                 result: Box::new(*result),
             });
         }
-        if !verified.best.passes(&self.config) {
+        if !verified.best.passes(&self.config) && self.scans_accepted >= MIN_SCANS_VERIFIED {
             let min = self.config.min_inlier_fraction;
             if let Some(at) = verified.at_prediction
                 && at.inlier_fraction() >= min

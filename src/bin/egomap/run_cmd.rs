@@ -108,7 +108,12 @@ fn print_summary(input: &Path, options: &RunOptions, summary: &RunSummary) -> an
     if summary.accepted() == 0 {
         let first = summary.failures.iter().chain(&summary.skipped).next();
         let why = first.map(|e| format!(": {e}")).unwrap_or_default();
-        bail!("{}: no scan got a pose{why}", input.display());
+        // Scans that were read and refused are results (the summary gives each reason); an
+        // input of which nothing could be read is an error.
+        if summary.failures.is_empty() {
+            bail!("{}: no scan got a pose{why}", input.display());
+        }
+        eprintln!("warning: {}: no scan got a pose{why}", input.display());
     }
     Ok(())
 }
