@@ -39,10 +39,12 @@ pub async fn stop_signal() {
     let _ = tokio::signal::ctrl_c().await;
 }
 
-/// Logs to stderr: `RUST_LOG` filters (default: warnings and egomap's info).
+/// Logs to stderr: `RUST_LOG` filters (default: warnings, egomap's info; the unix-socket link's
+/// routine "cannot bind" of every client session only as an error).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,egomap=info"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("warn,zenoh_link_unixsock_stream=error,egomap=info")
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
