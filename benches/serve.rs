@@ -306,9 +306,7 @@ async fn server_throughput(endpoint: &str, in_flight: usize, duration: Duration)
 /// The baseline: a bare Zenoh queryable (same session settings, a fixed 40-byte reply, no map),
 /// in this binary started again as a child process. Runs until killed.
 fn echo_server(endpoint: &str) -> Result<()> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
+    let runtime = egomap::server::client::runtime()?;
     runtime.block_on(async {
         let config = loopback_config("peer", &[endpoint], &[])?;
         let session = zenoh::open(config).await.map_err(anyhow::Error::msg)?;
@@ -482,9 +480,7 @@ fn main() -> Result<()> {
     }
     let frames = frames();
     in_process(&frames)?;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
+    let runtime = egomap::server::client::runtime()?;
     let echo_endpoint = match std::env::var("EGOMAP_BENCH_UNIX") {
         Ok(path) => format!("unixsock-stream/{path}"),
         Err(_) => format!("tcp/127.0.0.1:{}", free_port()?),

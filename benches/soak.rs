@@ -46,10 +46,7 @@ fn main() {
         }
     };
     println!("soak: {options:?}");
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-        .expect("tokio runtime");
+    let runtime = egomap::server::client::runtime().expect("tokio runtime");
     let report = match runtime.block_on(run(&options)) {
         Ok(r) => r,
         Err(e) => {

@@ -85,6 +85,14 @@ pub fn loopback_config<S: AsRef<str>>(
     zenoh::Config::from_json5(&json.to_string()).map_err(zenoh)
 }
 
+/// A multi-threaded tokio runtime: Zenoh panics on the current-thread flavour. Every process of
+/// egomap's (binary, demo, soak, benches) builds its runtime here.
+pub fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+}
+
 /// The publishers of a sensor driver: scans and odometry, blocking under congestion (a scan is
 /// never dropped on the way, only by the server's keep-newest queue, where it is counted).
 pub struct ScanPublisher {

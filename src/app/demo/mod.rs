@@ -101,9 +101,7 @@ pub enum DemoError {
 
 /// Runs the demo (blocking; starts its own multi-threaded tokio runtime).
 pub fn run_demo(options: &DemoOptions) -> Result<DemoSummary, DemoError> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
+    let runtime = crate::server::client::runtime()
         .map_err(|e| DemoError::Transport(format!("tokio runtime: {e}")))?;
     runtime.block_on(flight::fly(options))
 }

@@ -17,9 +17,7 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
 /// A multi-threaded tokio runtime (Zenoh panics on the current-thread flavour).
 #[cfg(feature = "zenoh")]
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?)
+    Ok(egomap::server::client::runtime()?)
 }
 
 /// Resolves at Ctrl-C (SIGINT) or SIGTERM, so a service manager's stop ends a verb cleanly.
