@@ -279,6 +279,34 @@ fn untimed(summary: &RunSummary) -> Vec<String> {
         .collect()
 }
 
+/// `a` equals `b`, numbers to a relative 1e-9.
+fn assert_same_json(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(y.abs()),
+                "{path}: {x} != {y}"
+            );
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            let keys = |o: &serde_json::Map<String, Value>| o.keys().cloned().collect::<Vec<_>>();
+            assert_eq!(keys(x), keys(y), "{path}");
+            for (k, v) in x {
+                assert_same_json(v, &y[k], &format!("{path}.{k}"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}");
+            for (i, (u, v)) in x.iter().zip(y).enumerate() {
+                assert_same_json(u, v, &format!("{path}[{i}]"));
+            }
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
+
 /// `metrics.json` without the times.
 fn untimed_metrics(summary: &RunSummary) -> serde_json::Value {
     let text = std::fs::read_to_string(&summary.outputs.metrics_path).unwrap();
@@ -291,10 +319,6 @@ fn untimed_metrics(summary: &RunSummary) -> serde_json::Value {
 }
 
 #[test]
-#[ignore = "open: the PCD reader makes per-point times relative to the earliest return, while \
-            the simulator stamps a scan at its first beam, whose return may be missing (frame 2 \
-            of this flight starts 87 µs late): the folder's deskew differs and the paths part by \
-            ~2 mm from the third scan on"]
 fn folder_and_mcap_runs_of_the_same_flight_give_the_same_outputs_and_summary() {
     // Issue 11 item 2: one runner for every source.
     let dir = scratch("same-flight");
@@ -317,7 +341,13 @@ fn folder_and_mcap_runs_of_the_same_flight_give_the_same_outputs_and_summary() {
     assert!(m.ate_rmse_m.is_some() && m.gt_reason.is_none(), "{folder}");
     let tum = |s: &RunSummary| std::fs::read_to_string(&s.outputs.trajectory).unwrap();
     assert_eq!(tum(&folder), tum(&mcap));
-    assert_eq!(untimed_metrics(&folder), untimed_metrics(&mcap));
+    // Stamps travel as decimal text in a folder and as nanoseconds in MCAP, so derived figures
+    // may part in the last bits; the trajectories above are the same to the printed digit.
+    assert_same_json(
+        &untimed_metrics(&folder),
+        &untimed_metrics(&mcap),
+        "metrics",
+    );
     assert_eq!(untimed(&folder), untimed(&mcap));
 }
 

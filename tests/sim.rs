@@ -278,7 +278,8 @@ fn a_moving_scan_deskewed_with_the_truth_matches_the_static_scan_from_its_start_
         .points
         .iter()
         .map(|p| {
-            let start_from_now = start_inv * traj.pose_at(stamp + p.time_offset_secs as f64);
+            let start_from_now =
+                start_inv * traj.pose_at(frame.scan.stamp_secs + p.time_offset_secs as f64);
             (start_from_now * Point3::from(position(p))).coords
         })
         .collect();

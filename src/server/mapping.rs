@@ -87,11 +87,13 @@ impl<M: Mapper> Mapping<M> {
         let processing = Instant::now();
         let result = self.mapper.process(&scan, &odom);
         let registration_ms = ms(processing.elapsed());
-        Counters::bump(&counters.scans_processed);
+        // `scans_processed` is bumped once the scan's outcome is visible (its state published,
+        // or its failure counted), so a status that counts it also shows its state.
         let estimate = match result {
             Ok(estimate) => estimate,
             Err(e) => {
                 Counters::bump(&counters.scans_failed);
+                Counters::bump(&counters.scans_processed);
                 tracing::warn!("scan {} failed: {e}", scan.seq);
                 return;
             }
@@ -102,6 +104,8 @@ impl<M: Mapper> Mapping<M> {
             scans_integrated: self.id.scans_integrated + 1,
         };
         self.publish_state();
+        std::sync::atomic::fence(std::sync::atomic::Ordering::Release);
+        Counters::bump(&counters.scans_processed);
         let mut pose = wire::pose_to_proto(&estimate);
         if let Some(timings) = pose.timings.as_mut() {
             timings.queue_wait_ms = queue_wait_ms;

@@ -123,12 +123,20 @@ impl Telemetry {
     }
 
     /// The status message now.
-    pub fn status(&self, robot: &str, state: proto::MapState, queue: QueueLevels) -> proto::Status {
+    ///
+    /// `state` is read after the counters: the mapper publishes a scan's state before it counts
+    /// the scan as processed, so the state is never older than `scans_processed` says.
+    pub fn status(
+        &self,
+        robot: &str,
+        state: impl FnOnce() -> proto::MapState,
+        queue: QueueLevels,
+    ) -> proto::Status {
         let c = &self.counters;
         let read = Counters::read;
-        proto::Status {
+        let mut status = proto::Status {
             robot: robot.to_owned(),
-            state: Some(state),
+            state: None,
             scans_received: read(&c.scans_received),
             scans_processed: read(&c.scans_processed),
             scans_dropped: queue.scans_dropped,
@@ -149,7 +157,10 @@ impl Telemetry {
             odom_dropped: read(&c.odom_dropped),
             jobs_refused: read(&c.jobs_refused),
             snapshots_coalesced: read(&c.snapshots_coalesced),
-        }
+        };
+        std::sync::atomic::fence(Ordering::Acquire);
+        status.state = Some(state());
+        status
     }
 }
 

@@ -62,7 +62,7 @@ impl Context {
             scan_capacity: self.inbox.capacities().scans,
             scans_dropped: self.inbox.scans_dropped(),
         };
-        let state = self.state.load().id.into();
+        let state = || self.state.load().id.into();
         self.telemetry.status(&self.config.robot, state, queue)
     }
 }

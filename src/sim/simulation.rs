@@ -103,8 +103,12 @@ impl Simulation {
         (0..count as u64).map(move |k| self.scan_at(k as f64 * period, k))
     }
 
-    /// The scan starting at `stamp` (s), with sequence number `seq`. Its noise depends on the
-    /// seed, `seq` and `stamp`, so it is the same however scans are requested.
+    /// The scan whose first beam fires at `stamp` (s), with sequence number `seq`. Its noise
+    /// depends on the seed, `seq` and `stamp`, so it is the same however scans are requested.
+    ///
+    /// The scan is stamped at its first *return*, as a driver stamps it and as a point file
+    /// (which holds no no-returns) can tell it: when the first beams return nothing, the stamp
+    /// is later than `stamp` by their time, and the ground-truth pose is taken there.
     pub fn scan_at(&self, stamp: f64, seq: u64) -> SimFrame {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ stamp.to_bits().rotate_left(29));
         rng.set_stream(seq);
@@ -128,8 +132,9 @@ impl Simulation {
             };
             self.measure(beam, &turn, &pose, stamp, &mut rng, &mut scan);
         }
+        rebase_on_first_return(&mut scan);
         SimFrame {
-            gt_world_from_sensor: self.trajectory.pose_at(stamp),
+            gt_world_from_sensor: self.trajectory.pose_at(scan.stamp_secs),
             odom: self.odom_samples(stamp, stamp + self.scan_duration_secs()),
             scan,
         }
@@ -235,5 +240,26 @@ fn gaussian(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     match Normal::new(0.0, sigma) {
         Ok(n) if sigma > 0.0 => n.sample(rng),
         _ => 0.0,
+    }
+}
+
+/// Moves `scan.stamp_secs` to its earliest point and makes every time offset relative to it.
+/// No-returns fired before the first return keep their direction but get offset 0: the clearing
+/// ray of a beam a few microseconds earlier is drawn from the pose at the first return.
+fn rebase_on_first_return(scan: &mut Scan) {
+    let first = scan
+        .points
+        .iter()
+        .map(|p| p.time_offset_secs)
+        .fold(f32::INFINITY, f32::min);
+    if !(first.is_finite() && first > 0.0) {
+        return;
+    }
+    scan.stamp_secs += f64::from(first);
+    for p in &mut scan.points {
+        p.time_offset_secs -= first;
+    }
+    for n in &mut scan.no_returns {
+        n.time_offset_secs = (n.time_offset_secs - first).max(0.0);
     }
 }

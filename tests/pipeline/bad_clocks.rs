@@ -84,12 +84,13 @@ fn a_first_scan_stamped_minus_1e300_is_refused_and_the_flight_keeps_its_prior() 
         matches!(refused[0], (0, ProcessError::ImplausibleStamp { .. })),
         "{refused:?}"
     );
+    // The refused scan costs exactly what the scan costs, nothing more: the flight equals the
+    // clean flight that starts at scan 1. (Against the clean flight from scan 0 it is not within
+    // 10 %: 2.32 cm against 0.71 cm. That is the start, not the fault: measured on this flight,
+    // the clean ATE is 0.71, 2.32, 2.59, 1.12, 0.66, 0.59 cm when the map starts at scan 0..5, and
+    // on seeds 1-3 it ranges 0.59-2.93 cm over the first three starts.)
     println!("the clean flight with its first scan: {:?}", clean(None));
-    assert_close_to(
-        &clean(Some(0)),
-        &stats,
-        "first scan at -1e300 (clean without it)",
-    );
+    assert_eq!(stats.ate_m, clean(Some(0)).ate_m, "first scan at -1e300");
 }
 
 /// A real jump of the clock (a sensor restart 30 s ahead) costs one scan, not the flight.

@@ -117,3 +117,74 @@ async fn serve_and_query_as_separate_processes() {
     .unwrap();
     assert!(exit.0.unwrap().success());
 }
+
+/// Issue 18 items 7-8: `replay --publish` takes `--connect` like every other Zenoh verb, and
+/// every scan it says it published reaches the server and is mapped or counted as dropped.
+#[tokio::test(flavor = "multi_thread")]
+async fn replay_publish_connects_where_it_is_told_and_every_scan_arrives() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("flight.mcap");
+    let flight = egomap::sim::DatasetOptions {
+        seconds: 3.0,
+        ..egomap::sim::DatasetOptions::default()
+    };
+    egomap::app::write_sim_mcap(&recording, &flight, &Default::default()).unwrap();
+    let endpoint = socket(dir.path(), "replay");
+    let child = Command::new(EGOMAP)
+        .current_dir(dir.path())
+        .args(["serve", "--robot", "replay", "--listen", &endpoint])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start egomap serve");
+    let _server = Reaper(child);
+
+    let published = within(
+        "egomap replay --publish --connect",
+        tokio::task::spawn_blocking({
+            let endpoint = endpoint.clone();
+            let recording = recording.clone();
+            move || {
+                Command::new(EGOMAP)
+                    .args(["replay", "--publish", "--max-speed", "--prefix"])
+                    .args(["egomap/replay", "--connect", &endpoint])
+                    .arg(&recording)
+                    .output()
+                    .expect("run egomap replay")
+            }
+        }),
+    )
+    .await
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&published.stdout).into_owned();
+    assert!(
+        published.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&published.stderr)
+    );
+    let scans: u64 = (stdout.split_whitespace())
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("published N scans: {stdout}"));
+    assert!(scans >= 5, "{stdout}");
+
+    let (_session, client) = client(&endpoint, "egomap/replay").await;
+    let mut status = client.status().await.expect("status");
+    for _ in 0..200 {
+        if status.scans_processed + status.scans_dropped >= scans {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        status = client.status().await.expect("status");
+    }
+    // At full speed the server's scan queue (4) may overflow: then the oldest waiting scans are
+    // dropped and counted, never lost silently.
+    assert_eq!(status.scans_received, scans, "{stdout}{status:?}");
+    assert_eq!(
+        status.scans_processed + status.scans_dropped,
+        scans,
+        "{stdout}{status:?}"
+    );
+    assert!(status.scans_processed >= 2, "{status:?}");
+}

@@ -5,7 +5,7 @@ use std::time::Duration;
 use anyhow::Result;
 use egomap::app::publish::{PublishOptions, publish_recording};
 
-use crate::common::{ZenohArgs, ZenohDefault, runtime};
+use crate::common::{ZenohDefault, runtime};
 
 /// `egomap replay --publish`.
 pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
@@ -15,12 +15,8 @@ pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
         rate: (!args.max_speed).then(|| args.rate.unwrap_or(1.0)),
         wait_for_server: Duration::from_secs(10),
     };
-    let zenoh = ZenohArgs {
-        zenoh: args.zenoh.clone(),
-        ..ZenohArgs::default()
-    };
     runtime()?.block_on(async {
-        let session = zenoh.open(ZenohDefault::Client).await?;
+        let session = args.zenoh.open(ZenohDefault::Client).await?;
         let report = publish_recording(&session, &args.input, &options).await;
         let _ = session.close().await;
         let report = report?;

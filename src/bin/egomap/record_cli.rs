@@ -23,9 +23,9 @@ pub struct ReplayArgs {
     /// Key prefix to publish under (with `--publish`).
     #[arg(long, default_value = "egomap/robot")]
     pub prefix: String,
-    /// Zenoh configuration file (with `--publish`).
-    #[arg(long)]
-    pub zenoh: Option<PathBuf>,
+    /// The Zenoh session (with `--publish`): `--zenoh FILE`, `--connect`, `--listen`.
+    #[command(flatten)]
+    pub zenoh: crate::common::ZenohArgs,
     /// Output folder of the offline replay.
     #[arg(long, default_value = "out/replay")]
     pub out: PathBuf,
