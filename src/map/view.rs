@@ -37,6 +37,15 @@ pub struct Occupancy {
     pub level: Option<usize>,
 }
 
+impl Occupancy {
+    /// The answer outside every window.
+    pub const OUTSIDE: Self = Self {
+        state: OccupancyState::Outside,
+        log_odds: None,
+        level: None,
+    };
+}
+
 /// One level of a view.
 #[derive(Clone, Debug)]
 pub(super) struct LevelView {
@@ -209,12 +218,8 @@ impl MapView {
     /// not finite).
     pub fn occupancy(&self, p: &Vector3<f64>) -> Occupancy {
         match self.level_at(p) {
-            Some(level) => self.occupancy_on_level(p, level),
-            None => Occupancy {
-                state: OccupancyState::Outside,
-                log_odds: None,
-                level: None,
-            },
+            Some(level) => self.occupancy_inside(p, level),
+            None => Occupancy::OUTSIDE,
         }
     }
 
@@ -222,13 +227,16 @@ impl MapView {
     /// the level does not exist).
     pub fn occupancy_on_level(&self, p: &Vector3<f64>, level: usize) -> Occupancy {
         let inside = |l: &LevelView| p.iter().all(|v| v.is_finite()) && l.contains(l.key(p));
-        let Some(l) = self.levels.get(level).filter(|l| inside(l)) else {
-            return Occupancy {
-                state: OccupancyState::Outside,
-                log_odds: None,
-                level: None,
-            };
-        };
+        match self.levels.get(level) {
+            Some(l) if inside(l) => self.occupancy_inside(p, level),
+            _ => Occupancy::OUTSIDE,
+        }
+    }
+
+    /// Occupancy at `p`, which `level`'s window contains.
+    #[inline]
+    fn occupancy_inside(&self, p: &Vector3<f64>, level: usize) -> Occupancy {
+        let l = &self.levels[level];
         let v = l.log_odds[l.slot(l.key(p))];
         let state = if v > self.occupied_above {
             OccupancyState::Occupied
