@@ -9,7 +9,7 @@
 //!
 //! | floor | modules | what |
 //! |---|---|---|
-//! | vocabulary | [`math`], [`config`], [`scan`], [`trajectory`], [`surfel`] | SE(3), grid geometry and statistics, configuration errors, scans, stamped poses, surfel statistics |
+//! | vocabulary | [`math`], [`config`], [`scan`], [`trajectory`], [`surfel`], [`frames`] | SE(3), grid geometry and statistics, configuration errors, scans, stamped poses, surfel statistics, frame names and the sensor's extrinsic |
 //! | core | [`map`] → [`registration`] → [`pipeline`] | the multi-resolution map; surfel registration and pairwise alignment; [`pipeline::LocalMapper`] with deskew and the motion model |
 //! | edges | [`wire`], [`io`], [`eval`], [`plot`], [`sim`] | protobuf and Foxglove conversions; PCD, KITTI, pose files, MCAP, PointCloud2; ATE/RPE; pictures; the simulator |
 //! | service | [`server`] | the Zenoh map server, its client and the ROS 2 input |
@@ -22,6 +22,7 @@
 pub mod app;
 pub mod config;
 pub mod eval;
+pub mod frames;
 pub mod io;
 pub mod map;
 pub mod math;

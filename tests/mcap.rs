@@ -42,6 +42,7 @@ pub fn pose_for(scan: &Scan) -> proto::PoseEstimate {
             }),
         }),
         covariance: (0..36).map(|i| i as f64 * 1e-4).collect(),
+        world_from_base: None,
         timings: Some(proto::StageTimings {
             registration_ms: 3.5,
             total_ms: 5.0,

@@ -3,12 +3,15 @@
 
 use std::time::Duration;
 
-use egomap::server::ros2::Ros2Config;
+use egomap::frames::FramesConfig;
+use egomap::server::ros2::names::{Distro, ODOMETRY, POINT_CLOUD2};
+use egomap::server::ros2::{Ros2Config, Ros2Setup};
 use egomap::wire::proto;
 use prost::Message;
 
 use crate::server::{
-    Running, client, open, server_config, socket, test_mapper, within, zenoh_config,
+    Running, client, open, server_config, socket, test_mapper, wait_for_status, within,
+    zenoh_config,
 };
 
 /// A 200-point Ouster-style cloud in CDR (the independent encoder of the PointCloud2 tests).
@@ -42,7 +45,7 @@ async fn publish_until_pose(
         })
         .await
         .unwrap();
-    let key = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
+    let key = POINT_CLOUD2.data_key(0, "/ouster/points", Distro::Jazzy);
     let publisher = session.declare_publisher(key).await.unwrap();
     while !publisher.matching_status().await.unwrap().matching() {
         tokio::time::sleep(Duration::from_millis(5)).await;
@@ -62,6 +65,16 @@ async fn publish_until_pose(
     (pose, publisher)
 }
 
+/// Polls `done` every 10 ms for up to 10 s.
+async fn wait_until(what: &str, done: impl Fn() -> bool) {
+    within(what, async {
+        while !done() {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
     let dir = tempfile::tempdir().unwrap();
@@ -75,9 +88,16 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
         ..Ros2Config::default()
     };
     ros2.validate().unwrap();
+    let frames = FramesConfig::default();
+    let setup = Ros2Setup {
+        config: &ros2,
+        frames: &frames,
+        prefix: &prefix,
+        levels: 3,
+    };
     let bridge = within(
         "bridge",
-        egomap::server::ros2::start(&server_session, &ros2, &prefix),
+        egomap::server::ros2::start(&server_session, setup),
     )
     .await
     .unwrap()
@@ -89,13 +109,22 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
         "stamp {}",
         pose.stamp_secs
     );
+    let counters = bridge.counters.clone();
+    let read = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
     publisher.put(vec![0u8, 1, 0, 0, 7]).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    assert!(bridge.forwarded.load(std::sync::atomic::Ordering::Relaxed) >= 1);
-    assert_eq!(
-        bridge.malformed.load(std::sync::atomic::Ordering::Relaxed),
-        1
-    );
+    wait_until("the truncated cloud is refused", || {
+        read(&counters.rejected_cdr) == 1
+    })
+    .await;
+    // A cloud on the same topic with a made-up type hash: refused before it is decoded.
+    let wrong = "0/ouster/points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9a2f5d1e";
+    session.put(wrong, cloud_cdr()).await.unwrap();
+    wait_until("the wrong hash is refused", || {
+        read(&counters.rejected_type_hash) == 1
+    })
+    .await;
+    assert!(read(&counters.forwarded) >= 1);
+    assert_eq!(read(&counters.rejected_frame), 0);
     drop(bridge);
     running.stop().await;
 }
@@ -150,3 +179,99 @@ async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_
     );
     session.close().await.unwrap();
 }
+
+/// A `nav_msgs/Odometry` of `child` at x = `x`, in CDR.
+fn odometry_cdr(x: f64, child: &str) -> Vec<u8> {
+    use egomap::server::ros2::msgs::*;
+    let pose = egomap::math::Pose::translation(x, 0.0, 0.0);
+    let odometry = Odometry {
+        header: Header {
+            stamp: Time::from_secs(12.0),
+            frame_id: "wheel_odom".into(),
+        },
+        child_frame_id: child.into(),
+        pose: PoseWithCovariance {
+            pose: (&pose).into(),
+            covariance: Covariance([0.0; 36]),
+        },
+        twist: TwistWithCovariance {
+            twist: Twist::default(),
+            covariance: Covariance([0.0; 36]),
+        },
+    };
+    encode(&odometry).unwrap()
+}
+
+/// Bad ROS input: a wrong type hash, a truncated CDR body, an Odometry with NaN and one of a
+/// frame that `[frames]` does not name are each refused and counted in `status.ros2_*`; a good
+/// Odometry reaches the server's `odom` input; nothing panics.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
+    use egomap::server::ServerOptions;
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "rosodom");
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let config = server_config("rosodom");
+    let prefix = config.key_prefix();
+    let ros2 = Ros2Config {
+        odometry_topic: Some("/wheel/odom".into()),
+        ..Ros2Config::default()
+    };
+    let frames = FramesConfig::default();
+    let setup = Ros2Setup {
+        config: &ros2,
+        frames: &frames,
+        prefix: &prefix,
+        levels: 3,
+    };
+    let bridge = within(
+        "bridge",
+        egomap::server::ros2::start(&server_session, setup),
+    )
+    .await
+    .unwrap()
+    .expect("an odometry topic is configured");
+    let options = ServerOptions {
+        ros2: Some(bridge.counters.clone()),
+        ..Default::default()
+    };
+    let running = Running::start_with(server_session.clone(), config, test_mapper(), options);
+    let (session, client) = client(&endpoint, &prefix).await;
+    let key = ODOMETRY.data_key(0, "/wheel/odom", Distro::Jazzy);
+    let publisher = session.declare_publisher(key.clone()).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let good = odometry_cdr(1.0, "base_link");
+    publisher.put(good.clone()).await.unwrap();
+    publisher
+        .put(good[..good.len() - 3].to_vec())
+        .await
+        .unwrap();
+    publisher
+        .put(odometry_cdr(f64::NAN, "base_link"))
+        .await
+        .unwrap();
+    publisher
+        .put(odometry_cdr(1.0, "camera_link"))
+        .await
+        .unwrap();
+    let humble = ODOMETRY.data_key(0, "/wheel/odom", Distro::Humble);
+    session.put(humble, good).await.unwrap();
+    let counters = bridge.counters.clone();
+    let read = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
+    wait_until("every odometry is counted", || {
+        read(&counters.forwarded) + counters.rejected() == 5
+    })
+    .await;
+    assert_eq!(read(&counters.forwarded), 1);
+    let status = wait_for_status(&client, |s| s.odom_received == 1).await;
+    assert_eq!(status.ros2_rejected_cdr, 2, "{status:?}");
+    assert_eq!(status.ros2_rejected_frame, 1);
+    assert_eq!(status.ros2_rejected_type_hash, 1);
+    assert_eq!(status.odom_received, 1);
+    drop(bridge);
+    running.stop().await;
+}
+
+mod router;

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::RecordingConfig;
 use crate::config::ConfigError;
+use crate::frames::FramesConfig;
 use crate::map::MapConfig;
 use crate::pipeline::{MapperConfig, PipelineConfig};
 use crate::registration::RegistrationConfig;
@@ -31,6 +32,8 @@ pub struct Config {
     pub recording: RecordingConfig,
     /// ROS 2 point clouds as input (over rmw_zenoh).
     pub ros2: Ros2Config,
+    /// Frame names and the sensor's mounting on the base.
+    pub frames: FramesConfig,
 }
 
 impl Config {
@@ -57,6 +60,7 @@ impl Config {
         self.pipeline.validate()?;
         self.recording.validate()?;
         self.ros2.validate()?;
+        self.frames.validate()?;
         self.server.validate()
     }
 }

@@ -9,7 +9,7 @@ use zenoh::Session;
 
 use super::config::Config;
 use crate::config::ConfigError;
-use crate::server::ros2::Ros2Bridge;
+use crate::server::ros2::{Ros2Bridge, Ros2Setup};
 use crate::server::{self, PipelineMapper, ServerError, ServerOptions, ServerReport};
 
 /// How the server maps.
@@ -28,20 +28,22 @@ pub struct ServeOptions {
 pub struct ServeReport {
     /// The server's last status.
     pub server: ServerReport,
-    /// ROS 2 clouds forwarded to the scan queue and rejected, when `[ros2]` names a topic.
+    /// What the ROS 2 node did, when `[ros2]` is active.
     pub ros2: Option<Ros2Counts>,
     /// The recording, when `[recording] path` is set.
     #[cfg(feature = "mcap")]
     pub recording: Option<super::LiveReport>,
 }
 
-/// What the ROS 2 input did.
+/// What the ROS 2 node did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Ros2Counts {
-    /// Clouds decoded and forwarded.
+    /// Clouds and odometry samples decoded and forwarded.
     pub forwarded: u64,
-    /// Clouds that failed to decode.
+    /// Messages refused (type hash, CDR, frame id), all counted in `status.ros2_rejected_*`.
     pub malformed: u64,
+    /// Messages published (Odometry, TF, PointCloud2).
+    pub published: u64,
 }
 
 /// Why serving failed.
@@ -72,13 +74,21 @@ pub async fn serve(
 ) -> Result<ServeReport, ServeError> {
     config.validate()?;
     let prefix = config.server.key_prefix();
-    let bridge = crate::server::ros2::start(session, &config.ros2, &prefix)
+    let setup = Ros2Setup {
+        config: &config.ros2,
+        frames: &config.frames,
+        prefix: &prefix,
+        levels: config.map.levels,
+    };
+    let bridge = crate::server::ros2::start(session, setup)
         .await
         .map_err(|e| ServeError::Ros2(e.to_string()))?;
     let recording = Recording::start(session, config)?;
     let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
         exposure: options.exposure.clone(),
+        ros2: bridge.as_ref().map(|b| b.counters.clone()),
+        base_from_sensor: config.frames.base_from_sensor(),
     };
     let mapper = if options.no_registration {
         PipelineMapper::odometry_only(config)
@@ -106,9 +116,11 @@ pub async fn serve(
 }
 
 fn counts(bridge: &Ros2Bridge) -> Ros2Counts {
+    let c = &bridge.counters;
     Ros2Counts {
-        forwarded: bridge.forwarded.load(Ordering::Relaxed),
-        malformed: bridge.malformed.load(Ordering::Relaxed),
+        forwarded: c.forwarded.load(Ordering::Relaxed),
+        malformed: c.rejected(),
+        published: c.published.load(Ordering::Relaxed),
     }
 }
 

@@ -103,6 +103,8 @@ impl<M: Mapper> Mapping<M> {
         };
         self.publish_state();
         let mut pose = wire::pose_to_proto(&estimate);
+        let world_from_base = estimate.world_from_sensor * ctx.base_from_sensor.inverse();
+        pose.world_from_base = Some((&world_from_base).into());
         if let Some(timings) = pose.timings.as_mut() {
             timings.queue_wait_ms = queue_wait_ms;
         }

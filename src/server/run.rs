@@ -30,6 +30,11 @@ pub struct ServerOptions {
     /// Who can reach the session ([`Exposure::of_zenoh_config`]); decides whether `control/*`
     /// is served without `[server] allow_control = true`. Default: in-process or loopback.
     pub exposure: Exposure,
+    /// The ROS 2 bridge's counters (`status.ros2_*`), when `[ros2]` runs.
+    pub ros2: Option<Arc<super::telemetry::Ros2Counters>>,
+    /// `base_from_sensor` of `[frames]` (identity by default): the `pose` messages also carry
+    /// `world_from_base`.
+    pub base_from_sensor: crate::math::Pose,
 }
 
 /// What the server did, returned when it stops.
@@ -119,7 +124,9 @@ fn context<M: Mapper>(
         world_from_sensor: mapper.world_from_sensor(),
         cell_sizes: (0..map.num_levels()).map(|l| map.cell_size(l)).collect(),
     };
-    let telemetry = Telemetry::new(options.recorder_dropped);
+    let mut telemetry = Telemetry::new(options.recorder_dropped);
+    telemetry.ros2 = options.ros2;
+    let base_from_sensor = options.base_from_sensor;
     telemetry.set_map_bytes(map.memory_bytes());
     Context {
         keys: Keys::new(config.key_prefix()),
@@ -132,6 +139,7 @@ fn context<M: Mapper>(
         state: LatestState::new(first),
         control_allowed,
         config: config.clone(),
+        base_from_sensor,
     }
 }
 

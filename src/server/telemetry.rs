@@ -90,6 +90,37 @@ pub struct Telemetry {
     map_bytes: AtomicU64,
     started: Instant,
     recorder_dropped: Option<Arc<AtomicU64>>,
+    /// The ROS 2 bridge's counters, when it runs.
+    pub ros2: Option<Arc<Ros2Counters>>,
+}
+
+/// What the ROS 2 bridge counts (`status.ros2_*`).
+#[derive(Debug, Default)]
+pub struct Ros2Counters {
+    /// Clouds and odometry samples forwarded into the server.
+    pub forwarded: AtomicU64,
+    /// Messages published (Odometry, TF, PointCloud2).
+    pub published: AtomicU64,
+    /// Messages refused for a type hash other than the configured distribution's.
+    pub rejected_type_hash: AtomicU64,
+    /// Messages refused as malformed.
+    pub rejected_cdr: AtomicU64,
+    /// Messages refused for a frame id that is not configured.
+    pub rejected_frame: AtomicU64,
+}
+
+impl Ros2Counters {
+    /// All rejections.
+    pub fn rejected(&self) -> u64 {
+        [
+            &self.rejected_type_hash,
+            &self.rejected_cdr,
+            &self.rejected_frame,
+        ]
+        .iter()
+        .map(|c| c.load(Ordering::Relaxed))
+        .sum()
+    }
 }
 
 /// The queue depths and capacity `status` reports, read from the inbox.
@@ -114,6 +145,7 @@ impl Telemetry {
             map_bytes: AtomicU64::new(0),
             started: Instant::now(),
             recorder_dropped,
+            ros2: None,
         }
     }
 
@@ -126,6 +158,9 @@ impl Telemetry {
     pub fn status(&self, robot: &str, state: proto::MapState, queue: QueueLevels) -> proto::Status {
         let c = &self.counters;
         let read = Counters::read;
+        let ros2 = |counter: fn(&Ros2Counters) -> &AtomicU64| {
+            (self.ros2.as_ref()).map_or(0, |r| counter(r).load(Ordering::Relaxed))
+        };
         proto::Status {
             robot: robot.to_owned(),
             state: Some(state),
@@ -149,6 +184,10 @@ impl Telemetry {
             odom_dropped: read(&c.odom_dropped),
             jobs_refused: read(&c.jobs_refused),
             snapshots_coalesced: read(&c.snapshots_coalesced),
+            ros2_published: ros2(|r| &r.published),
+            ros2_rejected_type_hash: ros2(|r| &r.rejected_type_hash),
+            ros2_rejected_cdr: ros2(|r| &r.rejected_cdr),
+            ros2_rejected_frame: ros2(|r| &r.rejected_frame),
         }
     }
 }

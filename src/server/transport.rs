@@ -52,6 +52,8 @@ pub(crate) struct Context {
     pub(crate) state: LatestState,
     /// Whether `control/*` is served (see [`super::run::ServerOptions`]).
     pub(crate) control_allowed: bool,
+    /// `base_from_sensor` of `[frames]`: poses also go out as `world_from_base`.
+    pub(crate) base_from_sensor: crate::math::Pose,
 }
 
 impl Context {

@@ -51,5 +51,7 @@ pub fn pose_to_proto(estimate: &PoseEstimate) -> proto::PoseEstimate {
         }),
         frame_id: "world".into(),
         child_frame_id: "sensor".into(),
+        // Without an extrinsic the base is the sensor; the server sets `[frames]`' own.
+        world_from_base: Some((&estimate.world_from_sensor).into()),
     }
 }

@@ -73,6 +73,9 @@ pub enum ZenohDefault {
     Server,
     /// `config/zenoh/query.json5`: a client's, connecting to it.
     Client,
+    /// `config/zenoh/ros2.json5`: the server's when `[ros2]` is active: a peer of an rmw_zenoh
+    /// router on tcp/localhost:7447, as rmw_zenoh's own sessions are.
+    Ros2,
 }
 
 #[cfg(feature = "zenoh")]
@@ -86,6 +89,10 @@ impl ZenohDefault {
             Self::Client => (
                 "config/zenoh/query.json5 (built in)",
                 include_str!("../../../config/zenoh/query.json5"),
+            ),
+            Self::Ros2 => (
+                "config/zenoh/ros2.json5 (built in)",
+                include_str!("../../../config/zenoh/ros2.json5"),
             ),
         }
     }

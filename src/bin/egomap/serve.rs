@@ -31,7 +31,12 @@ pub fn run(args: ServeArgs) -> Result<()> {
         config.server.robot = robot;
     }
     config.validate()?;
-    let zenoh_config = args.zenoh.config(ZenohDefault::Server)?;
+    let default = if config.ros2.is_active() {
+        ZenohDefault::Ros2
+    } else {
+        ZenohDefault::Server
+    };
+    let zenoh_config = args.zenoh.config(default)?;
     let options = ServeOptions {
         no_registration: args.no_registration,
         exposure: Exposure::of_zenoh_config(&zenoh_config),
@@ -50,8 +55,8 @@ pub fn run(args: ServeArgs) -> Result<()> {
         let report = report?;
         if let Some(r) = report.ros2 {
             eprintln!(
-                "egomap serve: ROS 2 clouds forwarded {}, rejected {}",
-                r.forwarded, r.malformed
+                "egomap serve: ROS 2 messages forwarded {}, rejected {}, published {}",
+                r.forwarded, r.malformed, r.published
             );
         }
         #[cfg(feature = "mcap")]

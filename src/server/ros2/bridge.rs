@@ -1,71 +1,217 @@
-//! The Zenoh side of the bridge.
+//! The Zenoh side of the ROS 2 node: the inputs (PointCloud2 into `scan`, Odometry into
+//! `odom`), the outputs ([`super::outputs`]) and the liveliness tokens.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 
 use prost::Message;
 use zenoh::Session;
 use zenoh::Wait;
+use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
 
 use super::Ros2Config;
+use super::convert::odometry_prior;
+use super::msgs::decode_odometry;
+use super::names::{Distro, EndpointKind, MsgType, NodeName, ODOMETRY, POINT_CLOUD2};
+use super::outputs::{self, OutputPlan};
+use crate::frames::FramesConfig;
 use crate::io::pointcloud2::{ScanConversion, scan_from_cdr};
+use crate::server::telemetry::Ros2Counters;
 use crate::server::{Keys, encoding_of};
 use crate::wire::{self, proto};
 
-/// A running bridge; dropping it stops it.
+/// A running ROS 2 node; dropping it stops it and withdraws its tokens.
 pub struct Ros2Bridge {
-    _subscriber: Subscriber<()>,
-    /// Clouds forwarded to the server.
-    pub forwarded: Arc<AtomicU64>,
-    /// Clouds that failed to decode (counted, not forwarded).
-    pub malformed: Arc<AtomicU64>,
+    _subscribers: Vec<Subscriber<()>>,
+    _tokens: Vec<LivelinessToken>,
+    /// What it counted.
+    pub counters: Arc<Ros2Counters>,
 }
 
-/// Starts the bridge of `config` into the server under `prefix`; `None` without a topic.
-pub async fn start(
+/// What a node serves: its configuration, frames, the server's prefix and the map's levels.
+pub struct Ros2Setup<'a> {
+    /// `[ros2]`.
+    pub config: &'a Ros2Config,
+    /// `[frames]`.
+    pub frames: &'a FramesConfig,
+    /// The server's key prefix (`egomap/<robot>`).
+    pub prefix: &'a str,
+    /// The map's levels (one occupied-cells cloud each).
+    pub levels: usize,
+}
+
+/// Starts the ROS 2 node of `setup` next to the server under its prefix; `None` when `[ros2]`
+/// is not active ([`Ros2Config::is_active`]).
+pub async fn start(session: &Session, setup: Ros2Setup<'_>) -> zenoh::Result<Option<Ros2Bridge>> {
+    let config = setup.config;
+    if !config.is_active() {
+        return Ok(None);
+    }
+    let counters = Arc::new(Ros2Counters::default());
+    let keys = Keys::new(setup.prefix);
+    let mut subscribers = Vec::new();
+    let mut endpoints = Vec::new();
+    if let Some(topic) = &config.pointcloud_topic {
+        subscribers.push(cloud_input(session, config, &keys, &counters).await?);
+        endpoints.push((EndpointKind::Subscription, topic.clone(), POINT_CLOUD2));
+    }
+    if let Some(topic) = &config.odometry_topic {
+        let input = odometry_input(session, config, setup.frames, &keys, &counters).await?;
+        subscribers.push(input);
+        endpoints.push((EndpointKind::Subscription, topic.clone(), ODOMETRY));
+    }
+    let plan = OutputPlan {
+        config,
+        frames: setup.frames,
+        prefix: setup.prefix,
+        levels: setup.levels,
+        counters: &counters,
+        first_id: endpoints.len() as u32 + 1,
+    };
+    let (outputs, published) = outputs::start(session, plan).await?;
+    subscribers.extend(outputs);
+    endpoints
+        .extend((published.into_iter()).map(|(topic, ty)| (EndpointKind::Publisher, topic, ty)));
+    let tokens = declare_tokens(session, config, &endpoints).await?;
+    tracing::info!(
+        "ROS 2 node /{} on domain {} ({} endpoints)",
+        config.node_name,
+        config.domain,
+        endpoints.len()
+    );
+    Ok(Some(Ros2Bridge {
+        _subscribers: subscribers,
+        _tokens: tokens,
+        counters,
+    }))
+}
+
+/// The node's token and one per endpoint (entity ids 1, 2, … in `endpoints`' order).
+async fn declare_tokens(
     session: &Session,
     config: &Ros2Config,
-    prefix: &str,
-) -> zenoh::Result<Option<Ros2Bridge>> {
-    let Some(key) = config.key() else {
-        return Ok(None);
+    endpoints: &[(EndpointKind, String, MsgType)],
+) -> zenoh::Result<Vec<LivelinessToken>> {
+    let node = NodeName {
+        domain: config.domain,
+        zid: session.zid().to_string(),
+        node_id: 0,
+        namespace: String::new(),
+        name: config.node_name.clone(),
     };
+    let mut keys = vec![node.node_token()];
+    for (i, (kind, topic, ty)) in endpoints.iter().enumerate() {
+        keys.push(node.endpoint_token(i as u32 + 1, *kind, topic, ty, config.distro));
+    }
+    let mut tokens = Vec::with_capacity(keys.len());
+    for key in keys {
+        tokens.push(session.liveliness().declare_token(key).await?);
+    }
+    Ok(tokens)
+}
+
+/// Refuses (counts, logs) a sample whose key carries another type hash than `distro`'s.
+fn type_hash_ok(sample: &Sample, ty: &MsgType, distro: Distro, counters: &Ros2Counters) -> bool {
+    let key = sample.key_expr().as_str();
+    if ty.hash_matches(key, distro) {
+        return true;
+    }
+    counters.rejected_type_hash.fetch_add(1, Ordering::Relaxed);
+    tracing::warn!(
+        "ROS 2: {} refused on {key}: the type hash is not {}'s {}",
+        ty.name,
+        match distro {
+            Distro::Jazzy => "Jazzy",
+            Distro::Humble => "Humble",
+        },
+        ty.hash(distro)
+    );
+    false
+}
+
+/// PointCloud2 → the server's `scan` key.
+async fn cloud_input(
+    session: &Session,
+    config: &Ros2Config,
+    keys: &Keys,
+    counters: &Arc<Ros2Counters>,
+) -> zenoh::Result<Subscriber<()>> {
     let publisher = session
-        .declare_publisher(Keys::new(prefix).scan())
+        .declare_publisher(keys.scan())
         .encoding(encoding_of::<proto::Scan>())
         .congestion_control(CongestionControl::Block)
         .await?;
-    let (forwarded, malformed) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
-    let (fwd, bad, frame) = (
-        forwarded.clone(),
-        malformed.clone(),
-        config.frame_id.clone(),
-    );
+    let (counters, frame, distro) = (counters.clone(), config.frame_id.clone(), config.distro);
     let conversion = ScanConversion::default();
-    let subscriber = session
+    let key = config.key().unwrap_or_default();
+    session
         .declare_subscriber(key)
         .callback(move |sample| {
-            let seq = fwd.load(Ordering::Relaxed) + bad.load(Ordering::Relaxed);
+            if !type_hash_ok(&sample, &POINT_CLOUD2, distro, &counters) {
+                return;
+            }
+            let seq = counters.forwarded.load(Ordering::Relaxed) + counters.rejected();
             match scan_from_cdr(&sample.payload().to_bytes(), seq, &conversion) {
                 Ok(scan) => {
                     let bytes = wire::scan_to_proto(&scan, &frame).encode_to_vec();
                     if let Err(e) = publisher.put(bytes).wait() {
                         tracing::warn!("ROS 2 bridge: cannot forward a scan: {e}");
                     }
-                    fwd.fetch_add(1, Ordering::Relaxed);
+                    counters.forwarded.fetch_add(1, Ordering::Relaxed);
                 }
                 Err(e) => {
-                    bad.fetch_add(1, Ordering::Relaxed);
+                    counters.rejected_cdr.fetch_add(1, Ordering::Relaxed);
                     tracing::warn!("ROS 2 bridge: PointCloud2 rejected: {e}");
                 }
             }
         })
+        .await
+}
+
+/// Odometry (base frame) → the server's `odom` key (sensor frame).
+async fn odometry_input(
+    session: &Session,
+    config: &Ros2Config,
+    frames: &FramesConfig,
+    keys: &Keys,
+    counters: &Arc<Ros2Counters>,
+) -> zenoh::Result<Subscriber<()>> {
+    let publisher = session
+        .declare_publisher(keys.odom())
+        .encoding(encoding_of::<proto::OdometrySample>())
+        .congestion_control(CongestionControl::Block)
         .await?;
-    Ok(Some(Ros2Bridge {
-        _subscriber: subscriber,
-        forwarded,
-        malformed,
-    }))
+    let (counters, frames, distro) = (counters.clone(), frames.clone(), config.distro);
+    let topic = config.odometry_topic.as_deref().unwrap_or_default();
+    session
+        .declare_subscriber(ODOMETRY.any_hash_key(config.domain, topic))
+        .callback(move |sample| {
+            if !type_hash_ok(&sample, &ODOMETRY, distro, &counters) {
+                return;
+            }
+            let received = match decode_odometry(&sample.payload().to_bytes()) {
+                Ok(received) => received,
+                Err(e) => {
+                    counters.rejected_cdr.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("ROS 2 bridge: Odometry rejected: {e}");
+                    return;
+                }
+            };
+            match odometry_prior(&received, &frames) {
+                Ok(prior) => {
+                    if let Err(e) = publisher.put(prior.encode_to_vec()).wait() {
+                        tracing::warn!("ROS 2 bridge: cannot forward an odometry sample: {e}");
+                    }
+                    counters.forwarded.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    counters.rejected_frame.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("ROS 2 bridge: Odometry rejected: {e}");
+                }
+            }
+        })
+        .await
 }

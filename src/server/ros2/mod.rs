@@ -1,18 +1,38 @@
-//! ROS 2 point clouds into the server without a ROS installation: subscribes to a
-//! `sensor_msgs/msg/PointCloud2` topic as rmw_zenoh publishes it (key
-//! `<domain>/<topic>/sensor_msgs::msg::dds_::PointCloud2_/<type hash>`, CDR with its 4-byte
-//! encapsulation header), decodes each cloud with [`scan_from_cdr`] and puts it on the server's
-//! `scan` key, so it enters the same bounded, counted scan queue as every other scan.
+//! ROS 2 in both directions over rmw_zenoh, without a ROS installation.
 //!
-//! Configured by the `[ros2]` section ([`Ros2Config`]); `egomap serve` starts it on its own
-//! session next to the server.
+//! - in: `sensor_msgs/msg/PointCloud2` (`pointcloud_topic`), decoded with [`scan_from_cdr`]
+//!   and put on the server's `scan` key, so it enters the same bounded, counted scan queue as
+//!   every other scan; `nav_msgs/msg/Odometry` (`odometry_topic`, the base frame's pose in the
+//!   robot's odom frame) converted to the sensor frame with `[frames]` and put on `odom` as the
+//!   prior (`sensor_msgs/msg/Imu` goes here once the pipeline takes an IMU prior: [`names::IMU`]);
+//! - out, after every pose: `nav_msgs/msg/Odometry` (`world_frame → base_frame`, pose and twist
+//!   with covariance), `tf2_msgs/msg/TFMessage` on `/tf` (`world_frame → base_frame → sensor`),
+//!   and a `sensor_msgs/msg/PointCloud2` of the occupied cells' centres per level;
+//! - liveliness tokens for the node and every publisher and subscription, so `ros2 node list`
+//!   and `ros2 topic list` see egomap.
+//!
+//! Keys, type hashes and tokens are rmw_zenoh's ([`names`]); every message carries rmw_zenoh's
+//! attachment ([`attachment`]); messages are CDR ([`msgs`], written by the `cdr` crate). A
+//! message with another type hash, bad CDR, NaN or an unknown frame is refused, counted
+//! ([`Ros2Counters`](crate::server::telemetry::Ros2Counters), `status.ros2_*`) and logged.
+//!
+//! [`scan_from_cdr`]: crate::io::pointcloud2::scan_from_cdr
+
+pub mod attachment;
+pub mod convert;
+pub mod msgs;
+pub mod names;
 
 #[cfg(feature = "zenoh")]
 mod bridge;
 #[cfg(feature = "zenoh")]
-pub use bridge::{Ros2Bridge, start};
+mod outputs;
+#[cfg(feature = "zenoh")]
+pub use bridge::{Ros2Bridge, Ros2Setup, start};
 
 use serde::{Deserialize, Serialize};
+
+pub use names::Distro;
 
 use crate::config::ConfigError;
 
@@ -20,12 +40,27 @@ use crate::config::ConfigError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ros2Config {
-    /// The PointCloud2 topic to map (e.g. `/ouster/points`); absent: no ROS 2 input.
+    /// The PointCloud2 topic to map (e.g. `/ouster/points`); absent: no ROS 2 cloud input.
     pub pointcloud_topic: Option<String>,
     /// The ROS domain id (`ROS_DOMAIN_ID`).
     pub domain: u32,
-    /// Name of the sensor frame the scans are given.
+    /// Name of the sensor frame the scans are given (in egomap's own `Scan` messages).
     pub frame_id: String,
+    /// Run the ROS 2 node (outputs and tokens) even without an input topic.
+    pub enabled: bool,
+    /// Whose type hashes the keys carry.
+    pub distro: Distro,
+    /// The node's name (`ros2 node list` shows `/<name>`).
+    pub node_name: String,
+    /// A `nav_msgs/msg/Odometry` topic taken as the odometry prior (its `child_frame_id` the
+    /// base or the sensor frame of `[frames]`); absent: none.
+    pub odometry_topic: Option<String>,
+    /// Where the Odometry of every pose goes.
+    pub odometry_out_topic: String,
+    /// Publish `/tf` (`world_frame → base_frame → sensor_frame`).
+    pub publish_tf: bool,
+    /// Publish the occupied cells per level on `<map_topic>/level_<i>`; absent: no map clouds.
+    pub map_topic: Option<String>,
 }
 
 impl Default for Ros2Config {
@@ -34,37 +69,64 @@ impl Default for Ros2Config {
             pointcloud_topic: None,
             domain: 0,
             frame_id: "sensor".into(),
+            enabled: false,
+            distro: Distro::Jazzy,
+            node_name: "egomap".into(),
+            odometry_topic: None,
+            odometry_out_topic: "/odom".into(),
+            publish_tf: true,
+            map_topic: Some("/egomap/occupied".into()),
         }
     }
 }
 
+fn is_topic(topic: &str) -> bool {
+    topic.starts_with('/')
+        && topic.len() > 1
+        && topic[1..].split('/').all(|c| {
+            !c.is_empty()
+                && !c.starts_with(|ch: char| ch.is_ascii_digit())
+                && c.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+        })
+}
+
 impl Ros2Config {
-    /// Rejects topic names that are no ROS 2 names.
+    /// Whether the ROS 2 node runs: enabled, or an input topic is configured.
+    pub fn is_active(&self) -> bool {
+        self.enabled || self.pointcloud_topic.is_some() || self.odometry_topic.is_some()
+    }
+
+    /// Rejects topic and node names that are no ROS 2 names.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let Some(topic) = &self.pointcloud_topic else {
-            return Ok(());
-        };
-        let ok = topic.starts_with('/')
-            && topic.len() > 1
-            && topic[1..].split('/').all(|c| {
-                !c.is_empty() && c.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
-            });
-        if !ok {
+        let topics = [
+            ("ros2.pointcloud_topic", self.pointcloud_topic.as_deref()),
+            ("ros2.odometry_topic", self.odometry_topic.as_deref()),
+            (
+                "ros2.odometry_out_topic",
+                Some(self.odometry_out_topic.as_str()),
+            ),
+            ("ros2.map_topic", self.map_topic.as_deref()),
+        ];
+        for (key, topic) in topics {
+            if topic.is_some_and(|t| !is_topic(t)) {
+                return Err(ConfigError::invalid(
+                    key,
+                    "must be an absolute ROS 2 topic name like /ouster/points",
+                ));
+            }
+        }
+        if !is_topic(&format!("/{}", self.node_name)) || self.node_name.contains('/') {
             return Err(ConfigError::invalid(
-                "ros2.pointcloud_topic",
-                "must be an absolute ROS 2 topic name like /ouster/points",
+                "ros2.node_name",
+                "must be a ROS 2 node name (letters, digits, _)",
             ));
         }
         Ok(())
     }
 
-    /// The key expression rmw_zenoh publishes the topic on (any type hash).
+    /// The key expression the PointCloud2 input subscribes (any type hash).
     pub fn key(&self) -> Option<String> {
         let topic = self.pointcloud_topic.as_deref()?;
-        Some(format!(
-            "{}/{}/sensor_msgs::msg::dds_::PointCloud2_/*",
-            self.domain,
-            topic.trim_start_matches('/')
-        ))
+        Some(names::POINT_CLOUD2.any_hash_key(self.domain, topic))
     }
 }

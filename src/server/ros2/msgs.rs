@@ -1,0 +1,451 @@
+//! The ROS 2 messages egomap writes, as serde structs in the field order of their `.msg`
+//! definitions, encoded by the `cdr` crate (little-endian XCDR1 with its 4-byte encapsulation
+//! header, as rmw_zenoh sends them); and the one it reads besides PointCloud2,
+//! `nav_msgs/msg/Odometry`, decoded by a bounds-checked reader (the `cdr` crate allocates a
+//! string's claimed length before checking it, so it never sees bytes from the network).
+
+use serde::ser::{Serialize, SerializeTuple, Serializer};
+
+use crate::math::Pose;
+
+/// `builtin_interfaces/Time`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Time {
+    /// Whole seconds.
+    pub sec: i32,
+    /// Nanoseconds in the second.
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// A time in seconds (negative or beyond 2038 saturates at the i32 range).
+    pub fn from_secs(secs: f64) -> Self {
+        let whole = secs.floor();
+        let nanosec = ((secs - whole) * 1e9).round().min(999_999_999.0) as u32;
+        Self {
+            sec: whole.clamp(i32::MIN as f64, i32::MAX as f64) as i32,
+            nanosec,
+        }
+    }
+
+    /// The time in seconds.
+    pub fn secs(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+}
+
+/// `std_msgs/Header`.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Header {
+    /// The stamp.
+    pub stamp: Time,
+    /// The frame the data is in.
+    pub frame_id: String,
+}
+
+/// `geometry_msgs/Vector3` (also `Point`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Vector3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// `geometry_msgs/Quaternion`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+/// `geometry_msgs/Pose` and `geometry_msgs/Transform` (the same layout).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PoseMsg {
+    /// Position / translation.
+    pub position: Vector3,
+    /// Orientation / rotation.
+    pub orientation: Quaternion,
+}
+
+impl From<&Pose> for PoseMsg {
+    fn from(pose: &Pose) -> Self {
+        let t = &pose.translation.vector;
+        let q = pose.rotation.quaternion();
+        Self {
+            position: Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            orientation: Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        }
+    }
+}
+
+/// A 6×6 covariance, row-major, a fixed array in CDR (no length).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Covariance(pub [f64; 36]);
+
+impl Serialize for Covariance {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for v in &self.0 {
+            t.serialize_element(v)?;
+        }
+        t.end()
+    }
+}
+
+/// `geometry_msgs/PoseWithCovariance`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PoseWithCovariance {
+    /// The pose.
+    pub pose: PoseMsg,
+    /// Over (x, y, z, rotation about x, y, z), row-major.
+    pub covariance: Covariance,
+}
+
+/// `geometry_msgs/Twist`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Twist {
+    /// m/s.
+    pub linear: Vector3,
+    /// rad/s.
+    pub angular: Vector3,
+}
+
+/// `geometry_msgs/TwistWithCovariance`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct TwistWithCovariance {
+    /// The twist.
+    pub twist: Twist,
+    /// Row-major.
+    pub covariance: Covariance,
+}
+
+/// `nav_msgs/msg/Odometry`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Odometry {
+    /// Stamp and the pose's frame (`odom`).
+    pub header: Header,
+    /// The moving frame (`base_link`), also the twist's frame.
+    pub child_frame_id: String,
+    /// `header.frame_id ← child_frame_id`.
+    pub pose: PoseWithCovariance,
+    /// In `child_frame_id`.
+    pub twist: TwistWithCovariance,
+}
+
+/// `geometry_msgs/TransformStamped`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TransformStamped {
+    /// Stamp and the parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// `parent_from_child`.
+    pub transform: PoseMsg,
+}
+
+/// `tf2_msgs/msg/TFMessage`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TfMessage {
+    /// The transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// `sensor_msgs/PointField`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PointField {
+    /// Field name.
+    pub name: String,
+    /// Byte offset in a point.
+    pub offset: u32,
+    /// `7` = FLOAT32.
+    pub datatype: u8,
+    /// Elements.
+    pub count: u32,
+}
+
+/// A byte sequence (`uint8[]`), written in one piece.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bytes(pub Vec<u8>);
+
+impl Serialize for Bytes {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(&self.0)
+    }
+}
+
+/// `sensor_msgs/msg/PointCloud2`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PointCloud2Msg {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Rows (1: unorganised).
+    pub height: u32,
+    /// Points a row.
+    pub width: u32,
+    /// The layout.
+    pub fields: Vec<PointField>,
+    /// Byte order of `data`.
+    pub is_bigendian: bool,
+    /// Bytes a point.
+    pub point_step: u32,
+    /// Bytes a row.
+    pub row_step: u32,
+    /// The points.
+    pub data: Bytes,
+    /// No invalid points.
+    pub is_dense: bool,
+}
+
+impl PointCloud2Msg {
+    /// An unorganised little-endian cloud of `x y z` float32 points.
+    pub fn xyz(header: Header, points: impl IntoIterator<Item = [f32; 3]>) -> Self {
+        let mut data = Vec::new();
+        for p in points {
+            for v in p {
+                data.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let width = (data.len() / 12) as u32;
+        let field = |name: &str, offset| PointField {
+            name: name.into(),
+            offset,
+            datatype: 7,
+            count: 1,
+        };
+        Self {
+            header,
+            height: 1,
+            width,
+            fields: vec![field("x", 0), field("y", 4), field("z", 8)],
+            is_bigendian: false,
+            point_step: 12,
+            row_step: 12 * width,
+            data: Bytes(data),
+            is_dense: true,
+        }
+    }
+}
+
+/// CDR, little-endian, with the encapsulation header `00 01 00 00`.
+pub fn encode<T: Serialize>(message: &T) -> Result<Vec<u8>, cdr::Error> {
+    cdr::serialize::<_, _, cdr::CdrLe>(message, cdr::Infinite)
+}
+
+/// Why a received message was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum Ros2MsgError {
+    /// Not a CDR body.
+    #[error("bad CDR encapsulation header {0:02x?}")]
+    Encapsulation([u8; 2]),
+    /// The bytes end inside a field.
+    #[error("truncated at {what} (byte {offset})")]
+    Truncated {
+        /// The field.
+        what: &'static str,
+        /// Where.
+        offset: usize,
+    },
+    /// A string is not NUL-terminated UTF-8.
+    #[error("{0} is not a NUL-terminated UTF-8 string")]
+    BadString(&'static str),
+    /// A number is NaN or infinite.
+    #[error("{0} is not finite")]
+    NonFinite(&'static str),
+    /// The orientation is no rotation.
+    #[error("the orientation quaternion has norm {0}")]
+    BadQuaternion(f64),
+}
+
+/// A received `nav_msgs/msg/Odometry`, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReceivedOdometry {
+    /// `header.stamp` in seconds.
+    pub stamp_secs: f64,
+    /// `header.frame_id`.
+    pub frame_id: String,
+    /// `child_frame_id`.
+    pub child_frame_id: String,
+    /// `frame_id ← child_frame_id`.
+    pub parent_from_child: Pose,
+}
+
+/// A cursor over a CDR body (alignment counted after the encapsulation header).
+struct Reader<'a> {
+    body: &'a [u8],
+    pos: usize,
+    little_endian: bool,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], Ros2MsgError> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.body.len());
+        let end = end.ok_or(Ros2MsgError::Truncated {
+            what,
+            offset: self.pos + 4,
+        })?;
+        let out = &self.body[self.pos..end];
+        self.pos = end;
+        Ok(out)
+    }
+
+    fn aligned<const N: usize>(&mut self, what: &'static str) -> Result<[u8; N], Ros2MsgError> {
+        let pad = (N - self.pos % N) % N;
+        self.take(pad, what)?;
+        let mut out = [0u8; N];
+        out.copy_from_slice(self.take(N, what)?);
+        if !self.little_endian {
+            out.reverse();
+        }
+        Ok(out)
+    }
+
+    fn u32(&mut self, what: &'static str) -> Result<u32, Ros2MsgError> {
+        self.aligned::<4>(what).map(u32::from_le_bytes)
+    }
+
+    fn f64(&mut self, what: &'static str) -> Result<f64, Ros2MsgError> {
+        let v = f64::from_le_bytes(self.aligned::<8>(what)?);
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(Ros2MsgError::NonFinite(what))
+        }
+    }
+
+    fn string(&mut self, what: &'static str) -> Result<String, Ros2MsgError> {
+        let len = self.u32(what)? as usize;
+        match self.take(len, what)?.split_last() {
+            Some((0, text)) => std::str::from_utf8(text)
+                .map(str::to_owned)
+                .map_err(|_| Ros2MsgError::BadString(what)),
+            None => Ok(String::new()),
+            Some(_) => Err(Ros2MsgError::BadString(what)),
+        }
+    }
+}
+
+/// Decodes an Odometry in CDR (either byte order); its twist and covariances are skipped
+/// (checked present, not used: the prior is the pose).
+pub fn decode_odometry(bytes: &[u8]) -> Result<ReceivedOdometry, Ros2MsgError> {
+    let little_endian = match bytes {
+        [0, 1, ..] => true,
+        [0, 0, ..] => false,
+        [a, b, ..] => return Err(Ros2MsgError::Encapsulation([*a, *b])),
+        _ => return Err(Ros2MsgError::Encapsulation([0, 0])),
+    };
+    let mut r = Reader {
+        body: bytes.get(4..).unwrap_or_default(),
+        pos: 0,
+        little_endian,
+    };
+    if bytes.len() < 4 {
+        return Err(Ros2MsgError::Truncated {
+            what: "encapsulation",
+            offset: 0,
+        });
+    }
+    let sec = r.u32("header.stamp.sec")? as i32;
+    let nanosec = r.u32("header.stamp.nanosec")?;
+    let frame_id = r.string("header.frame_id")?;
+    let child_frame_id = r.string("child_frame_id")?;
+    let mut p = [0.0; 7];
+    let names = [
+        "pose.position.x",
+        "pose.position.y",
+        "pose.position.z",
+        "pose.orientation.x",
+        "pose.orientation.y",
+        "pose.orientation.z",
+        "pose.orientation.w",
+    ];
+    for (v, name) in p.iter_mut().zip(names) {
+        *v = r.f64(name)?;
+    }
+    // pose.covariance (36), twist (6), twist.covariance (36): present and finite.
+    for _ in 0..78 {
+        r.f64("covariance or twist")?;
+    }
+    let q = nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]);
+    let norm = q.norm();
+    if (norm - 1.0).abs() > 1e-3 {
+        return Err(Ros2MsgError::BadQuaternion(norm));
+    }
+    Ok(ReceivedOdometry {
+        stamp_secs: Time { sec, nanosec }.secs(),
+        frame_id,
+        child_frame_id,
+        parent_from_child: Pose::from_parts(
+            nalgebra::Translation3::new(p[0], p[1], p[2]),
+            nalgebra::UnitQuaternion::new_normalize(q),
+        ),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn odometry(x: f64) -> Odometry {
+        let pose = Pose::translation(x, 2.0, 3.0);
+        Odometry {
+            header: Header {
+                stamp: Time::from_secs(12.25),
+                frame_id: "odom".into(),
+            },
+            child_frame_id: "base_link".into(),
+            pose: PoseWithCovariance {
+                pose: (&pose).into(),
+                covariance: Covariance([0.0; 36]),
+            },
+            twist: TwistWithCovariance {
+                twist: Twist::default(),
+                covariance: Covariance([0.0; 36]),
+            },
+        }
+    }
+
+    #[test]
+    fn an_encoded_odometry_decodes_back() {
+        let bytes = encode(&odometry(1.5)).unwrap();
+        assert_eq!(&bytes[..4], &[0, 1, 0, 0]);
+        let back = decode_odometry(&bytes).unwrap();
+        assert_eq!(back.stamp_secs, 12.25);
+        assert_eq!(back.frame_id, "odom");
+        assert_eq!(back.child_frame_id, "base_link");
+        assert_eq!(back.parent_from_child.translation.vector.x, 1.5);
+    }
+
+    #[test]
+    fn every_truncation_and_a_nan_are_refused() {
+        let bytes = encode(&odometry(1.5)).unwrap();
+        for len in 0..bytes.len() {
+            assert!(decode_odometry(&bytes[..len]).is_err(), "length {len}");
+        }
+        let nan = encode(&odometry(f64::NAN)).unwrap();
+        assert_eq!(
+            decode_odometry(&nan),
+            Err(Ros2MsgError::NonFinite("pose.position.x"))
+        );
+        let mut huge = bytes.clone();
+        huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(decode_odometry(&huge).is_err());
+    }
+}
