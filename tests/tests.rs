@@ -4,6 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::disallowed_methods)]
 
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
+mod cli;
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod demo;
 mod eval;
 #[cfg(feature = "zenoh")]

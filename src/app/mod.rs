@@ -108,6 +108,9 @@ pub enum RunError {
     /// A Zenoh declaration or query failed.
     #[error("zenoh: {0}")]
     Transport(String),
+    /// An option or an auxiliary file of the run is wrong (what, and why).
+    #[error("{0}")]
+    BadInput(String),
 }
 
 impl RunError {

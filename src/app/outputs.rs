@@ -175,7 +175,18 @@ pub(crate) fn metrics(log: &RunLog, ground_truth: Option<&GroundTruth>) -> Metri
         }
     };
     let unmatched = log.trajectory.len() - matched.len();
-    if !matched.is_empty() && unmatched > 0 {
+    if matched.len() * 2 < log.trajectory.len() {
+        let why = format!(
+            "only {} of {} estimated poses match a ground-truth pose within {MAX_DT_SECS} s: \
+             are the frame times right? (frames without stamps are taken {} s apart: give \
+             --frame-period or --frame-times)",
+            matched.len(),
+            log.trajectory.len(),
+            super::source::DEFAULT_FRAME_PERIOD_SECS
+        );
+        tracing::warn!("{why}");
+        reasons.push(why);
+    } else if unmatched > 0 {
         reasons.push(format!(
             "{unmatched} of {} estimated poses have no ground-truth pose within {MAX_DT_SECS} s",
             log.trajectory.len()
@@ -199,6 +210,46 @@ fn write_text(
         .map_err(|e| RunError::io(path, e))
 }
 
+/// The offline run's further files in `dir`: `trajectory.kitti` (`world_from_sensor`, 12
+/// numbers a line), `trajectory_base.tum` (`world_from_base` with `[frames]`' extrinsic) and
+/// `config.toml` (the configuration used, every default filled in).
+pub(crate) fn write_run_files(
+    dir: &Path,
+    log: &RunLog,
+    config: &crate::Config,
+) -> Result<(), RunError> {
+    write_text(&dir.join("trajectory.kitti"), |w| {
+        for p in &log.trajectory {
+            let m = p.world_from_sensor.to_homogeneous();
+            let row = |r: usize| (0..4).map(move |c| m[(r, c)].to_string());
+            let line: Vec<String> = (0..3).flat_map(row).collect();
+            writeln!(w, "{}", line.join(" "))?;
+        }
+        Ok(())
+    })?;
+    let frames = &config.frames;
+    let base: Vec<StampedPose> = (log.trajectory.iter())
+        .map(|p| StampedPose {
+            stamp_secs: p.stamp_secs,
+            world_from_sensor: frames.world_from_base(&p.world_from_sensor),
+        })
+        .collect();
+    write_text(&dir.join("trajectory_base.tum"), |w| {
+        writeln!(
+            w,
+            "# world_from_base: the pose of {} in {} ([frames] base_from_sensor applied)",
+            frames.base_frame, frames.world_frame
+        )?;
+        w.write_all(crate::io::poses::format_tum(&base).as_bytes())
+    })?;
+    let path = dir.join("config.toml");
+    let text = toml::to_string_pretty(config).map_err(|e| RunError::io(&path, std::io::Error::other(e)))?;
+    write_text(&path, |w| {
+        writeln!(w, "# the configuration of this run, every default filled in")?;
+        w.write_all(text.as_bytes())
+    })
+}
+
 /// Writes the four files of a run into `dir` (created if missing); the pictures only when a
 /// scan got a pose.
 pub(crate) fn write_outputs(
@@ -210,6 +261,7 @@ pub(crate) fn write_outputs(
     std::fs::create_dir_all(dir).map_err(|e| RunError::io(dir, e))?;
     let trajectory = dir.join("trajectory.tum");
     write_text(&trajectory, |w| {
+        w.write_all(b"# world_from_sensor: the sensor's pose in the world frame, per scan\n")?;
         w.write_all(crate::io::poses::format_tum(&log.trajectory).as_bytes())
     })?;
     let metrics = metrics(log, ground_truth);

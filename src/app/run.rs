@@ -102,7 +102,8 @@ pub fn run(
     options: &RunOptions,
     on_scan: impl FnMut(Option<usize>),
 ) -> Result<RunSummary, RunError> {
-    let (mut scans, ground_truth) = ScanSource::open(input, source)?;
+    let (scans, ground_truth) = ScanSource::open(input, source)?;
+    let mut scans = scans.window(source);
     let total = scans.len_hint();
     let mut on_scan = on_scan;
     let result = run_offline(
@@ -211,6 +212,7 @@ pub fn run_offline<E: Into<RunError>>(
         ground_truth,
         &map_cells(mapper.map()),
     )?;
+    super::outputs::write_run_files(&options.out_dir, &log, config)?;
     Ok(RunSummary {
         sensor_secs: log.sensor_secs(),
         stage_medians_ms: [

@@ -57,6 +57,16 @@ pub struct SourceOptions {
     pub ground_truth_format: Option<PoseFormat>,
     /// MCAP input: read scans only from this topic (default: every scan channel).
     pub scan_topic: Option<String>,
+    /// A folder of frames: the time between two frames (s), for frames without stamps; default:
+    /// the ground truth's or BALM's times where known, else 0.1 s.
+    pub frame_period_secs: Option<f64>,
+    /// A folder of frames: a file with one time (s) per frame, in frame order (the first number
+    /// of each line; `#` lines skipped); wins over every other source of frame times.
+    pub frame_times: Option<PathBuf>,
+    /// Inputs to skip at the start.
+    pub skip: usize,
+    /// Process at most this many inputs (after `skip`).
+    pub max_scans: Option<usize>,
 }
 
 /// The scans of an input, in order; an input that cannot be read as a scan is an `Err` item
@@ -87,8 +97,21 @@ impl ScanSource {
             return Err(RunError::NotASequence(input.to_owned()));
         }
         let gt = file.as_ref().map(|(p, f, _)| (p.as_path(), *f));
-        let (frames, truth) = FrameScans::open(input, gt)?;
+        let timing = FrameTiming::of(options)?;
+        let (frames, truth) = FrameScans::open(input, gt, &timing)?;
         Ok((Self::Frames(frames), truth))
+    }
+
+    /// The scans of `options`' `skip` and `max_scans`.
+    pub fn window(self, options: &SourceOptions) -> Windowed {
+        let len = self.len_hint();
+        let max = options.max_scans.unwrap_or(usize::MAX);
+        Windowed {
+            len: len.map(|n| n.saturating_sub(options.skip).min(max)),
+            skip: options.skip,
+            left: max,
+            source: self,
+        }
     }
 
     /// How many inputs there are, when known before reading (for a progress bar).
@@ -118,6 +141,89 @@ impl Iterator for ScanSource {
             Self::Frames(frames) => frames.next(),
             #[cfg(feature = "mcap")]
             Self::Mcap(scans) => scans.next().map(|r| r.map_err(RunError::from)),
+        }
+    }
+}
+
+/// A [`ScanSource`] from its `skip`-th input, at most `left` more.
+pub struct Windowed {
+    source: ScanSource,
+    skip: usize,
+    left: usize,
+    len: Option<usize>,
+}
+
+impl Windowed {
+    /// Inputs it will give, when known.
+    pub fn len_hint(&self) -> Option<usize> {
+        self.len
+    }
+
+    /// See [`ScanSource::take_warning`].
+    pub fn take_warning(&mut self) -> Option<RunError> {
+        self.source.take_warning()
+    }
+}
+
+impl Iterator for Windowed {
+    type Item = Result<ScanInput, RunError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while self.skip > 0 {
+            self.skip -= 1;
+            let _skipped = self.source.next()?;
+        }
+        if self.left == 0 {
+            return None;
+        }
+        self.left -= 1;
+        self.source.next()
+    }
+}
+
+/// Where the times of a folder's frames come from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum FrameTiming {
+    /// The ground truth's (sim dataset, BALM) where known, else [`DEFAULT_FRAME_PERIOD_SECS`].
+    #[default]
+    Default,
+    /// Frame i at `i · period` (s).
+    Period(f64),
+    /// One time per frame (s).
+    Times(Vec<f64>),
+}
+
+impl FrameTiming {
+    /// The timing `options` ask for: `frame_times` read, else `frame_period_secs`.
+    pub fn of(options: &SourceOptions) -> Result<Self, RunError> {
+        if let Some(path) = &options.frame_times {
+            let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
+            let mut times = Vec::new();
+            for (n, line) in text.lines().enumerate() {
+                let line = line.trim();
+                if line.is_empty() || line.starts_with('#') {
+                    continue;
+                }
+                let first = line.split([' ', ',', '\t']).next().unwrap_or_default();
+                match first.parse::<f64>() {
+                    Ok(t) if t.is_finite() => times.push(t),
+                    _ => {
+                        return Err(RunError::BadInput(format!(
+                            "{} line {}: {first:?} is not a time in seconds",
+                            path.display(),
+                            n + 1
+                        )));
+                    }
+                }
+            }
+            return Ok(Self::Times(times));
+        }
+        match options.frame_period_secs {
+            Some(p) if p.is_finite() && p > 0.0 => Ok(Self::Period(p)),
+            Some(p) => Err(RunError::BadInput(format!(
+                "--frame-period {p}: must be a positive number of seconds"
+            ))),
+            None => Ok(Self::Default),
         }
     }
 }

@@ -4,9 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{GroundTruth, ScanInput};
+use super::{FrameTiming, GroundTruth, ScanInput};
 use crate::app::RunError;
-use crate::io::IoError;
 use crate::io::frames::{frame_index, list_frames, read_frame};
 use crate::io::poses::{PoseFormat, read_poses};
 use crate::scan::OdomSample;
@@ -40,7 +39,8 @@ impl FrameScans {
     pub fn open(
         input: &Path,
         gt: Option<(&Path, PoseFormat)>,
-    ) -> Result<(Self, Option<GroundTruth>), IoError> {
+        timing: &FrameTiming,
+    ) -> Result<(Self, Option<GroundTruth>), RunError> {
         let is_sim = is_sim_dataset(input);
         let frames = list_frames(&if is_sim {
             input.join("frames")
@@ -52,7 +52,18 @@ impl FrameScans {
         let truth = gt
             .map(|(p, f)| read_poses(p, f).map(|v| (v, f)))
             .transpose()?;
-        let stamps = frame_stamps(&frames, truth.as_ref(), is_sim);
+        let stamps = match timing {
+            FrameTiming::Default => frame_stamps(&frames, truth.as_ref(), is_sim),
+            FrameTiming::Period(period) => (0..frames.len()).map(|i| i as f64 * period).collect(),
+            FrameTiming::Times(times) if times.len() == frames.len() => times.clone(),
+            FrameTiming::Times(times) => {
+                return Err(RunError::BadInput(format!(
+                    "--frame-times gives {} times for {} frames",
+                    times.len(),
+                    frames.len()
+                )));
+            }
+        };
         let ground_truth = truth.map(|(poses, format)| GroundTruth {
             poses: frame_truth(&frames, &stamps, poses, format),
             notes: Vec::new(),

@@ -6,13 +6,21 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use egomap::Config;
 
-/// Reads and validates `path`, or the built-in defaults (= `config/egomap.toml`) without one.
+/// Reads and validates `path`, else the file `EGOMAP_CONFIG` names, else the built-in defaults
+/// (= `config/egomap.toml`).
 pub fn load_config(path: Option<&Path>) -> Result<Config> {
-    match path {
-        Some(p) => Config::from_path(p).with_context(|| format!("config {}", p.display())),
+    let from_env = std::env::var_os("EGOMAP_CONFIG").map(PathBuf::from);
+    match path.map(Path::to_path_buf).or(from_env) {
+        Some(p) => {
+            tracing::debug!("configuration {}", p.display());
+            Config::from_path(&p).with_context(|| format!("config {}", p.display()))
+        }
         None => Ok(Config::default()),
     }
 }
+
+/// The shipped default configuration with its comments (`config/egomap.toml`, built in).
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../config/egomap.toml");
 
 /// A multi-threaded tokio runtime (Zenoh panics on the current-thread flavour).
 #[cfg(feature = "zenoh")]
@@ -37,12 +45,43 @@ pub async fn stop_signal() {
     let _ = tokio::signal::ctrl_c().await;
 }
 
-/// Logs to stderr: `RUST_LOG` filters (default: warnings, egomap's info; the unix-socket link's
-/// routine "cannot bind" of every client session only as an error).
-pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("warn,zenoh_link_unixsock_stream=error,egomap=info")
-    });
+/// `-v` / `-q`, on every command.
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+pub struct Verbosity {
+    /// More log output: -v egomap's debug messages, -vv everything's debug, -vvv trace
+    /// (replaces `RUST_LOG`).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// Less log output: -q warnings and errors only, -qq errors only (replaces `RUST_LOG`).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true, conflicts_with = "verbose")]
+    pub quiet: u8,
+}
+
+/// The default filter: warnings, egomap's info; the unix-socket link's routine "cannot bind"
+/// of every client session only as an error.
+const DEFAULT_LOG: &str = "warn,zenoh_link_unixsock_stream=error,egomap=info";
+
+impl Verbosity {
+    /// The filter of `-v` / `-q`, `None` without either.
+    fn filter(self) -> Option<&'static str> {
+        match (self.verbose, self.quiet) {
+            (0, 0) => None,
+            (0, 1) => Some("warn,zenoh_link_unixsock_stream=error"),
+            (0, _) => Some("error"),
+            (1, _) => Some("warn,zenoh_link_unixsock_stream=error,egomap=debug"),
+            (2, _) => Some("debug"),
+            _ => Some("trace"),
+        }
+    }
+}
+
+/// Logs to stderr: `-v` / `-q` when given, else `RUST_LOG`, else warnings and egomap's info.
+pub fn init_logging(verbosity: Verbosity) {
+    let filter = match verbosity.filter() {
+        Some(f) => tracing_subscriber::EnvFilter::new(f),
+        None => tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
+    };
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

@@ -12,11 +12,11 @@ pub struct EvalArgs {
     /// The ground truth.
     gt: PathBuf,
     /// Format of the estimate: kitti, tum or balm (default: detected from the content).
-    #[arg(long)]
-    est_format: Option<egomap::io::poses::PoseFormat>,
+    #[arg(long, value_enum)]
+    est_format: Option<crate::choices::PoseFormatArg>,
     /// Format of the ground truth: kitti, tum or balm (default: detected from the content).
-    #[arg(long)]
-    gt_format: Option<egomap::io::poses::PoseFormat>,
+    #[arg(long, value_enum)]
+    gt_format: Option<crate::choices::PoseFormatArg>,
     /// A KITTI `times.txt` giving the ground-truth poses their times.
     #[arg(long)]
     gt_times: Option<PathBuf>,
@@ -38,8 +38,8 @@ pub struct EvalArgs {
 /// `egomap eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let options = EvalOptions {
-        est: (args.est.clone(), args.est_format),
-        gt: (args.gt.clone(), args.gt_format),
+        est: (args.est.clone(), args.est_format.map(Into::into)),
+        gt: (args.gt.clone(), args.gt_format.map(Into::into)),
         gt_times: args.gt_times.clone(),
         kitti_calib: args.kitti_calib.clone(),
         max_dt_secs: args.max_dt,

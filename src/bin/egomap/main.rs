@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod choices;
 mod common;
 mod config;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
@@ -32,6 +33,8 @@ mod sim;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    verbosity: common::Verbosity,
 }
 
 #[derive(Subcommand)]
@@ -62,11 +65,23 @@ enum Command {
     Replay(record_cli::ReplayArgs),
     /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
     Eval(eval::EvalArgs),
+    /// Prints a shell completion script (e.g. `egomap completions bash > ~/.local/share/bash-completion/completions/egomap`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
 }
 
 fn main() -> anyhow::Result<()> {
-    common::init_logging();
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    common::init_logging(cli.verbosity);
+    match cli.command {
+        Command::Completions { shell } => {
+            let mut command = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut command, "egomap", &mut std::io::stdout());
+            Ok(())
+        }
         Command::Config(args) => config::run(&args),
         #[cfg(feature = "zenoh")]
         Command::Serve(args) => serve::run(args),

@@ -9,7 +9,6 @@ use crate::common::load_config;
 use egomap::Config;
 use egomap::app::{RunOptions, RunSummary, SourceOptions};
 use egomap::io::frames::read_frame;
-use egomap::io::poses::PoseFormat;
 use egomap::math::Pose;
 use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
 
@@ -27,8 +26,8 @@ pub struct RunArgs {
     #[arg(long)]
     gt: Option<PathBuf>,
     /// Format of --gt: kitti, tum or balm (detected from the file when absent).
-    #[arg(long)]
-    gt_format: Option<PoseFormat>,
+    #[arg(long, value_enum)]
+    gt_format: Option<crate::choices::PoseFormatArg>,
     /// Configuration file (default: built-in defaults = config/egomap.toml).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -38,6 +37,19 @@ pub struct RunArgs {
     /// Do not write `recording.mcap` into the output folder.
     #[arg(long)]
     no_recording: bool,
+    /// A folder of frames without stamps: seconds between two frames (default 0.1, or the
+    /// ground truth's times where known).
+    #[arg(long, conflicts_with = "frame_times")]
+    frame_period: Option<f64>,
+    /// A folder of frames: a file with one time (s) per frame, in order (first number a line).
+    #[arg(long)]
+    frame_times: Option<PathBuf>,
+    /// Skip this many inputs at the start.
+    #[arg(long, default_value_t = 0)]
+    skip: usize,
+    /// Process at most this many inputs (after --skip).
+    #[arg(long)]
+    n_scans: Option<usize>,
 }
 
 /// Arguments of `egomap align`.
@@ -63,8 +75,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
     let source = SourceOptions {
         ground_truth: args.gt,
-        ground_truth_format: args.gt_format,
+        ground_truth_format: args.gt_format.map(Into::into),
         scan_topic: args.topic,
+        frame_period_secs: args.frame_period,
+        frame_times: args.frame_times,
+        skip: args.skip,
+        max_scans: args.n_scans,
     };
     #[cfg_attr(not(feature = "mcap"), allow(unused_mut))]
     let mut options = RunOptions::new(&args.out);

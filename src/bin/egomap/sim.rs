@@ -1,5 +1,7 @@
 //! `egomap sim`: a simulated dataset with ground truth and a drifting odometry prior.
 
+use crate::choices::{PlatformArg, ScannerArg, SimFormatArg, WorldArg, name};
+
 #[derive(clap::Args)]
 pub struct SimArgs {
     /// Output folder (created if missing).
@@ -12,35 +14,31 @@ pub struct SimArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// World.
-    #[arg(long, default_value = "indoor", value_parser = ["indoor", "outdoor", "mixed"])]
-    world: String,
+    #[arg(long, value_enum, default_value_t = WorldArg::Indoor)]
+    world: WorldArg,
     /// Scanner.
-    #[arg(long, default_value = "rotating2d", value_parser = egomap::sim::ScannerKind::NAMES)]
-    scanner: String,
+    #[arg(long, value_enum, default_value_t = ScannerArg::Rotating2d)]
+    scanner: ScannerArg,
     /// Platform: mav (any world) or car (outdoor).
-    #[arg(long, default_value = "mav", value_parser = ["mav", "car"])]
-    platform: String,
+    #[arg(long, value_enum, default_value_t = PlatformArg::Mav)]
+    platform: PlatformArg,
     /// Output format: pcd (a folder) or mcap (`--out` is then the file).
-    #[arg(long, default_value = "pcd", value_parser = ["pcd", "mcap"])]
-    format: String,
+    #[arg(long, value_enum, default_value_t = SimFormatArg::Pcd)]
+    format: SimFormatArg,
     /// Add two people walking through the storey (indoor and mixed worlds).
     #[arg(long)]
     walking_people: bool,
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
-    let mcap = args.format == "mcap";
+    let mcap = args.format == SimFormatArg::Mcap;
     let options = egomap::sim::DatasetOptions {
         seconds: args.seconds,
         seed: args.seed,
-        world: args.world,
-        scanner: args.scanner.parse()?,
-        platform: args.platform.parse()?,
-        format: if mcap {
-            egomap::sim::DatasetFormat::Pcd
-        } else {
-            args.format.parse()?
-        },
+        world: name(&args.world),
+        scanner: name(&args.scanner).parse()?,
+        platform: name(&args.platform).parse()?,
+        format: egomap::sim::DatasetFormat::Pcd,
         walking_people: args.walking_people,
     };
     #[cfg(feature = "mcap")]
