@@ -66,7 +66,12 @@ fn a_folder_without_stamps_runs_with_frame_period_and_warns_on_unmatched_ground_
     };
     let dataset = run("dataset", "sim", &[], &[]);
     let gt = ["--gt", "sim/gt.tum"];
-    let periodic = run("periodic", "frames", &[&gt[..], &["--frame-period", "0.5"]].concat(), &[]);
+    let periodic = run(
+        "periodic",
+        "frames",
+        &[&gt[..], &["--frame-period", "0.5"]].concat(),
+        &[],
+    );
     let reference = poses(&dir.join("dataset/trajectory.tum"));
     let same = poses(&dir.join("periodic/trajectory.tum"));
     assert_eq!(reference.len(), 8, "{}", text(&dataset.stdout));
@@ -80,18 +85,28 @@ fn a_folder_without_stamps_runs_with_frame_period_and_warns_on_unmatched_ground_
     // Without --frame-period the frames are taken 10 Hz apart: 2 of 8 match the 2 Hz truth.
     let unmatched = run("unmatched", "frames", &gt, &[]);
     let stderr = text(&unmatched.stderr);
-    assert!(stderr.contains("WARN") && stderr.contains("--frame-period"), "{stderr}");
-    let metrics: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("unmatched/metrics.json")).unwrap(),
-    )
-    .unwrap();
+    assert!(
+        stderr.contains("WARN") && stderr.contains("--frame-period"),
+        "{stderr}"
+    );
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("unmatched/metrics.json")).unwrap())
+            .unwrap();
     let reason = metrics["gt_reason"].as_str().unwrap_or_default();
     assert!(reason.contains("frame times"), "{metrics}");
     // RUST_LOG=error hides the warning; -v adds egomap's debug messages.
     let silent = run("silent", "frames", &gt, &[("RUST_LOG", "error")]);
-    assert!(!text(&silent.stderr).contains("WARN"), "{}", text(&silent.stderr));
+    assert!(
+        !text(&silent.stderr).contains("WARN"),
+        "{}",
+        text(&silent.stderr)
+    );
     let verbose = run("verbose", "frames", &[&gt[..], &["-v"]].concat(), &[]);
-    assert!(text(&verbose.stderr).contains("DEBUG"), "{}", text(&verbose.stderr));
+    assert!(
+        text(&verbose.stderr).contains("DEBUG"),
+        "{}",
+        text(&verbose.stderr)
+    );
     assert!(!text(&unmatched.stderr).contains("DEBUG"));
     let quiet = run("quiet", "frames", &[&gt[..], &["-qq"]].concat(), &[]);
     assert!(!text(&quiet.stderr).contains("WARN"));

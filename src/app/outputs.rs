@@ -243,9 +243,13 @@ pub(crate) fn write_run_files(
         w.write_all(crate::io::poses::format_tum(&base).as_bytes())
     })?;
     let path = dir.join("config.toml");
-    let text = toml::to_string_pretty(config).map_err(|e| RunError::io(&path, std::io::Error::other(e)))?;
+    let text = toml::to_string_pretty(config)
+        .map_err(|e| RunError::io(&path, std::io::Error::other(e)))?;
     write_text(&path, |w| {
-        writeln!(w, "# the configuration of this run, every default filled in")?;
+        writeln!(
+            w,
+            "# the configuration of this run, every default filled in"
+        )?;
         w.write_all(text.as_bytes())
     })
 }

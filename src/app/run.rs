@@ -105,6 +105,12 @@ pub fn run(
     let (scans, ground_truth) = ScanSource::open(input, source)?;
     let mut scans = scans.window(source);
     let total = scans.len_hint();
+    tracing::debug!(
+        "run: {} ({} inputs, ground truth: {} poses)",
+        input.display(),
+        total.map_or("unknown".into(), |n| n.to_string()),
+        ground_truth.as_ref().map_or(0, |g| g.poses.len())
+    );
     let mut on_scan = on_scan;
     let result = run_offline(
         config,

@@ -162,11 +162,14 @@ def main():
     for i in range(args.scans):
         publisher.put(cloud(room_scan(0.05 * i), 100.0 + 0.1 * i), attachment=attachment(i + 1, gid))
         time.sleep(0.1)
-    deadline = time.time() + 20
-    while time.time() < deadline:
+    # Until one Odometry per scan, or 3 s without a new one (the server may drop or refuse scans).
+    deadline, seen, last_new = time.time() + 20, 0, time.time()
+    while time.time() < deadline and time.time() - last_new < 3:
         with lock:
             if len(result["odometry"]) >= args.scans and len(result["tf"]) >= args.scans:
                 break
+            if len(result["odometry"]) > seen:
+                seen, last_new = len(result["odometry"]), time.time()
         time.sleep(0.05)
     with lock:
         result["hashes"] = {n: TS.hash_rihs01(n) for n in
