@@ -37,4 +37,4 @@ pub mod wire;
 
 pub use app::config::Config;
 pub use config::ConfigError;
-pub use scan::{NoReturn, OdomSample, Scan, ScanPoint};
+pub use scan::{ImuSample, NoReturn, OdomSample, Scan, ScanPoint};

@@ -106,3 +106,23 @@ impl OdomSample {
             && pose.rotation.coords.iter().all(|v| v.is_finite())
     }
 }
+
+/// One sample of an inertial measurement unit, in the IMU's own frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuSample {
+    /// Time of the sample (s, the same epoch as [`Scan::stamp_secs`]).
+    pub stamp_secs: f64,
+    /// Angular velocity (rad/s).
+    pub angular_velocity: nalgebra::Vector3<f64>,
+    /// Specific force (m/s², gravity included: ≈ +9.81 up at rest).
+    pub linear_acceleration: nalgebra::Vector3<f64>,
+}
+
+impl ImuSample {
+    /// `true` when the stamp and every component are finite.
+    pub fn is_finite(&self) -> bool {
+        self.stamp_secs.is_finite()
+            && self.angular_velocity.iter().all(|v| v.is_finite())
+            && self.linear_acceleration.iter().all(|v| v.is_finite())
+    }
+}

@@ -2,6 +2,8 @@
 
 mod bad_clocks;
 mod bad_input;
+mod global;
+mod imu;
 mod metrics;
 mod odometry_only;
 mod real_data;

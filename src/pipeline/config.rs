@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::ImuConfig;
 use crate::config::ConfigError;
 use crate::map::MapConfig;
 use crate::registration::RegistrationConfig;
@@ -77,6 +78,13 @@ pub struct PipelineConfig {
     /// Yaw offsets about the world's z axis tried around the prediction when the first attempt
     /// is doubtful (degrees).
     pub retry_yaw_deg: Vec<f64>,
+    /// Re-localisation: when a scan fails registration or verification right after a refused
+    /// scan, it is registered globally against the map (features, RANSAC, refinement:
+    /// [`crate::registration::align_global`]) and accepted when that verifies above
+    /// `retry_inlier_fraction` (pose source `relocalised`; the velocity is forgotten).
+    pub relocalise: bool,
+    /// The IMU prior (`[pipeline.imu]`): extrinsic and limits.
+    pub imu: ImuConfig,
 }
 
 /// `pipeline.odometry_gate_m`: a number or `"off"` (the deprecated `0`: off, with a warning).
@@ -158,6 +166,8 @@ impl Default for PipelineConfig {
             retry_disagreement_deg: 1.0,
             retry_coarse_to_fine: true,
             retry_yaw_deg: vec![-30.0, 30.0],
+            relocalise: true,
+            imu: ImuConfig::default(),
         }
     }
 }
@@ -226,6 +236,6 @@ impl PipelineConfig {
         if self.min_points == 0 {
             return Err(ConfigError::invalid("pipeline.min_points", "must be ≥ 1"));
         }
-        Ok(())
+        self.imu.validate()
     }
 }

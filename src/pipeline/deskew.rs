@@ -57,6 +57,39 @@ impl ScanMotion {
         }))
     }
 
+    /// Translation and rotation given separately: `sensor0_from_sensor(τ) = (t(τ), R(τ))`.
+    pub fn from_parts(
+        duration_secs: f64,
+        motion: impl Fn(f64) -> (Vector3<f64>, nalgebra::UnitQuaternion<f64>),
+    ) -> Self {
+        Self::tabulate(duration_secs, |tau| {
+            let (t, r) = motion(tau);
+            Pose::from_parts(t.into(), r)
+        })
+    }
+
+    /// The same translation with the rotation `rotation(τ)` where it is known.
+    pub fn with_rotation(
+        &self,
+        rotation: impl Fn(f64) -> Option<nalgebra::UnitQuaternion<f64>>,
+    ) -> Self {
+        let steps = self.table.len().saturating_sub(1).max(1) as f64;
+        let table: Vec<Pose> = self
+            .table
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let tau = self.duration_secs * k as f64 / steps;
+                rotation(tau).map_or(*p, |r| Pose::from_parts(p.translation, r))
+            })
+            .collect();
+        Self {
+            duration_secs: self.duration_secs,
+            affine: table.iter().map(affine_of).collect(),
+            table,
+        }
+    }
+
     fn tabulate(duration_secs: f64, motion: impl Fn(f64) -> Pose) -> Self {
         if !(duration_secs.is_finite() && duration_secs > 0.0) {
             return Self::identity();

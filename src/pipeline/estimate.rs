@@ -76,6 +76,9 @@ pub enum PoseSource {
     Odometry,
     /// The first scan on an empty map: the prediction defines the world.
     FirstScan,
+    /// Local registration failed after a refused scan; global registration against the map
+    /// found the pose ([`PipelineConfig::relocalise`](super::PipelineConfig::relocalise)).
+    Relocalised,
 }
 
 impl PoseSource {
@@ -86,6 +89,7 @@ impl PoseSource {
             Self::OdometryGate => "odometry-gate",
             Self::Odometry => "odometry",
             Self::FirstScan => "first-scan",
+            Self::Relocalised => "relocalised",
         }
     }
 }

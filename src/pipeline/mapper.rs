@@ -4,6 +4,7 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 
 use super::deskew::{ScanMotion, transform_points};
 use super::estimate::StageClock;
+use super::imu::{AttitudeTrack, ImuReport};
 use super::preprocess::{Preprocessed, crop, is_collapsed};
 use super::robust::{self, Verified};
 use super::stamps::{StampWindow, Verdict};
@@ -12,8 +13,8 @@ use super::{
 };
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::{Pose, se3};
-use crate::registration::{Registration, ScanGeometry};
-use crate::scan::{OdomSample, Scan};
+use crate::registration::{Registration, RegistrationResult, ScanGeometry, align_global};
+use crate::scan::{ImuSample, OdomSample, Scan};
 
 /// Verification refuses scans only once the map holds this many: against one or two sparse
 /// outdoor scans a right pose verifies at 0.34–0.46 (simulated MAV, 5 seeds).
@@ -32,6 +33,10 @@ pub struct LocalMapper {
     registering: bool,
     stamps: StampWindow,
     odometry_rejected: u64,
+    /// Scans refused by registration or verification since the last accepted one.
+    refused_in_row: usize,
+    /// Global registrations run for re-localisation, and those that were accepted.
+    relocalisation: (u64, u64),
 }
 
 /// The pose a scan is inserted at, and why.
@@ -46,16 +51,20 @@ impl LocalMapper {
     pub fn new(config: impl Into<MapperConfig>) -> Self {
         let config: MapperConfig = config.into();
         let geometry = ScanGeometry::of_map(&config.map);
+        let mut history = MotionHistory::default();
+        history.imu = AttitudeTrack::new(&config.pipeline.imu);
         Self {
             map: MultiResMap::new(config.map.clone()),
             registration: Registration::new(config.registration.clone(), geometry),
             config: config.pipeline.clone(),
             max_range_m: config.map.max_range_m,
-            history: MotionHistory::default(),
+            history,
             scans_accepted: 0,
             registering: true,
             stamps: StampWindow::new(config.pipeline.stamp_window_secs),
             odometry_rejected: 0,
+            refused_in_row: 0,
+            relocalisation: (0, 0),
         }
     }
 
@@ -78,6 +87,24 @@ impl LocalMapper {
     /// scan's stamp; see [`PipelineConfig::stamp_window_secs`]).
     pub fn odometry_rejected(&self) -> u64 {
         self.odometry_rejected
+    }
+
+    /// Global registrations run for re-localisation so far, and how many of them were accepted
+    /// (see [`PipelineConfig::relocalise`]).
+    pub fn relocalisations(&self) -> (u64, u64) {
+        self.relocalisation
+    }
+
+    /// Adds IMU samples (the IMU prior: gyro rotation for the prediction and the deskew); hand
+    /// them over before the scans they cover. Bad samples are skipped and counted
+    /// ([`LocalMapper::imu_report`]).
+    pub fn add_imu(&mut self, samples: &[ImuSample]) {
+        samples.iter().for_each(|s| self.history.imu.add(s));
+    }
+
+    /// What became of the IMU samples so far.
+    pub fn imu_report(&self) -> ImuReport {
+        self.history.imu.report()
     }
 
     /// Empties the map's cells inside the box `[min, max]` (world frame) on every level (the
@@ -103,8 +130,26 @@ impl LocalMapper {
             |t| &mut t.register_secs,
             || self.register(&points, &prediction),
         );
-        let registration = verified.map(|v| v.best.result);
-        let accepted = self.accept(scan.seq, &prediction, verified.as_ref())?;
+        let mut registration = verified.map(|v| v.best.result);
+        let accepted = match self.accept(scan.seq, &prediction, verified.as_ref()) {
+            Ok(accepted) => accepted,
+            Err(error) => {
+                let found = clock.time(
+                    |t| &mut t.register_secs,
+                    || self.relocalise(&points, &error),
+                );
+                let Some((accepted, result)) = found else {
+                    if error.termination().is_some() {
+                        self.refused_in_row += 1;
+                    }
+                    return Err(error);
+                };
+                registration = Some(result);
+                self.history.forget_velocity();
+                accepted
+            }
+        };
+        self.refused_in_row = 0;
         let map_update = clock.time(
             |t| &mut t.update_map_secs,
             || self.update_map(scan, &points, &motion, &accepted.pose),
@@ -318,6 +363,62 @@ impl LocalMapper {
             covariance: result.covariance,
             source: PoseSource::Registration,
         })
+    }
+
+    /// Re-localisation ([`PipelineConfig::relocalise`]): after a refused scan, a scan that
+    /// `error` refused too is registered globally against the map's finest points.
+    fn relocalise(
+        &mut self,
+        points: &[Vector3<f64>],
+        error: &ProcessError,
+    ) -> Option<(Accepted, RegistrationResult)> {
+        if !self.config.relocalise || self.refused_in_row == 0 || error.termination().is_none() {
+            return None;
+        }
+        let map_points: Vec<Vector3<f64>> = self
+            .map
+            .points_unsorted(0)
+            .iter()
+            .map(|r| r.position())
+            .collect();
+        let viewpoint = self
+            .history
+            .last()
+            .map_or_else(|| self.map.centre(), |l| l.1.translation.vector);
+        self.relocalisation.0 += 1;
+        let global = &self.registration.config().global;
+        let found = align_global(
+            &self.registration,
+            &self.map,
+            &map_points,
+            &viewpoint,
+            points,
+            global,
+        );
+        let inliers = found.map_or(0.0, |f| f.verification.inlier_fraction());
+        let Some(found) = found.filter(|f| {
+            f.result.termination.is_usable() && inliers >= self.config.retry_inlier_fraction
+        }) else {
+            tracing::info!(
+                inliers,
+                refused = self.refused_in_row,
+                "re-localisation against the map did not verify"
+            );
+            return None;
+        };
+        self.relocalisation.1 += 1;
+        tracing::info!(
+            inliers,
+            refused = self.refused_in_row,
+            ms = found.secs * 1e3,
+            "re-localised against the map"
+        );
+        let accepted = Accepted {
+            pose: found.target_from_source,
+            covariance: found.result.covariance,
+            source: PoseSource::Relocalised,
+        };
+        Some((accepted, found.result))
     }
 
     /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): when `registered` left the

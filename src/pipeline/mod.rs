@@ -4,6 +4,7 @@
 mod config;
 pub mod deskew;
 mod estimate;
+pub mod imu;
 mod mapper;
 mod motion;
 pub mod preprocess;
@@ -12,5 +13,6 @@ mod stamps;
 
 pub use config::{MapperConfig, PipelineConfig};
 pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};
+pub use imu::{ImuConfig, ImuReport};
 pub use mapper::LocalMapper;
 pub use motion::{MotionHistory, Prediction};

@@ -3,6 +3,9 @@
 
 use std::collections::VecDeque;
 
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::imu::AttitudeTrack;
 use crate::math::{Pose, se3};
 use crate::pipeline::deskew::{ScanMotion, body_velocity, odometry_at};
 use crate::scan::OdomSample;
@@ -39,6 +42,8 @@ pub struct MotionHistory {
     /// `(stamp, world_from_sensor)` of the last two accepted scans, oldest first.
     poses: VecDeque<(f64, Pose)>,
     odom: Vec<OdomSample>,
+    /// The gyro's attitude track (empty without an IMU).
+    pub(super) imu: AttitudeTrack,
 }
 
 impl MotionHistory {
@@ -85,15 +90,23 @@ impl MotionHistory {
 
     /// The predicted `world_from_sensor` at `stamp_secs`: odometry increment, else constant
     /// velocity, else the last pose, else the identity (the first scan defines the world).
+    /// With an IMU covering the step, its rotation replaces the rotation of either.
     pub fn predict(&self, stamp_secs: f64) -> Prediction {
         let Some(&(last_stamp, last_pose)) = self.last() else {
             return Prediction::other(Pose::identity());
         };
+        let gyro = self.imu.sensor_rotation(last_stamp, stamp_secs);
         if let Some(pose) = self.odometry_increment(last_stamp, last_pose, stamp_secs) {
+            let rotation = gyro.map_or(pose.rotation, |r| last_pose.rotation * r);
             return Prediction {
-                pose,
+                pose: Pose::from_parts(pose.translation, rotation),
                 from_odometry: true,
             };
+        }
+        if let Some(r) = gyro {
+            let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
+            let t = last_pose.translation.vector + v * (stamp_secs - last_stamp);
+            return Prediction::other(Pose::from_parts(t.into(), last_pose.rotation * r));
         }
         Prediction::other(match self.velocity() {
             Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
@@ -136,11 +149,28 @@ impl MotionHistory {
     }
 
     /// The motion over a scan of `duration_secs` starting at `stamp_secs`.
+    /// With an IMU covering the scan, its rotation replaces the rotation of either.
     pub fn scan_motion(&self, stamp_secs: f64, duration_secs: f64) -> ScanMotion {
-        if self.odometry_covers(stamp_secs, stamp_secs + duration_secs)
+        let end = stamp_secs + duration_secs;
+        let gyro_covers = self.imu.sensor_rotation(stamp_secs, end).is_some();
+        if self.odometry_covers(stamp_secs, end)
             && let Some(m) = ScanMotion::from_odometry(&self.odom, stamp_secs, duration_secs)
         {
+            if gyro_covers {
+                return m
+                    .with_rotation(|tau| self.imu.sensor_rotation(stamp_secs, stamp_secs + tau));
+            }
             return m;
+        }
+        if gyro_covers {
+            // Translation: the world velocity in the sensor frame at the stamp (predicted).
+            let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
+            let rotation = self.predict(stamp_secs).pose.rotation;
+            let v_sensor = rotation.inverse() * v;
+            return ScanMotion::from_parts(duration_secs, |tau| {
+                let r = self.imu.sensor_rotation(stamp_secs, stamp_secs + tau);
+                (v_sensor * tau, r.unwrap_or_else(UnitQuaternion::identity))
+            });
         }
         match self.velocity() {
             Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
@@ -157,6 +187,13 @@ impl MotionHistory {
             }
             _ => false,
         }
+    }
+
+    /// World-frame translational velocity between the last two accepted estimates (m/s).
+    fn world_velocity(&self) -> Option<Vector3<f64>> {
+        let (a, b) = (self.poses.front()?, self.poses.back()?);
+        let dt = b.0 - a.0;
+        (dt > 0.0).then(|| (b.1.translation.vector - a.1.translation.vector) / dt)
     }
 
     /// Body velocity between the last two accepted estimates.

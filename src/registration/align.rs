@@ -11,7 +11,8 @@ use nalgebra::Vector3;
 use crate::map::MapConfig;
 use crate::math::Pose;
 use crate::registration::{
-    Registration, RegistrationConfig, RegistrationResult, ScanGeometry, SurfelGrid,
+    GlobalAlignment, Registration, RegistrationConfig, RegistrationResult, ScanGeometry,
+    SurfelGrid, align_global,
 };
 
 /// The outcome of one alignment.
@@ -55,4 +56,31 @@ pub fn align(
         target_secs,
         register_secs: t.elapsed().as_secs_f64(),
     }
+}
+
+/// Aligns `source` to `target` without a guess ([`align_global`] with `target`'s surfels, its
+/// viewpoint the target's origin); `None` when no hypothesis could be formed.
+pub fn align_pair_global(
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Option<GlobalAlignment> {
+    let start = Instant::now();
+    let grid = target_surfels(target, map);
+    let global = registration.global.clone();
+    let registration =
+        Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
+    let found = align_global(
+        &registration,
+        &grid,
+        target,
+        &Vector3::zeros(),
+        source,
+        &global,
+    )?;
+    Some(GlobalAlignment {
+        secs: start.elapsed().as_secs_f64(),
+        ..found
+    })
 }

@@ -55,6 +55,9 @@ pub struct RegistrationConfig {
     /// `Degenerate` when the smallest/largest eigenvalue ratio of the (rotation-scaled)
     /// information is below this.
     pub degeneracy_ratio: f64,
+    /// Global registration without a guess (`[registration.global]`): `align --global` and
+    /// re-localisation.
+    pub global: GlobalConfig,
 }
 
 impl Default for RegistrationConfig {
@@ -75,6 +78,7 @@ impl Default for RegistrationConfig {
             max_refine_points: 15_000,
             hold_unconstrained: false,
             degeneracy_ratio: 5e-3,
+            global: GlobalConfig::default(),
         }
     }
 }
@@ -137,6 +141,80 @@ impl RegistrationConfig {
                 "registration.min_scan_candidates",
                 "must be ≥ 1",
             ));
+        }
+        self.global.validate()
+    }
+}
+
+/// Settings of global registration (`[registration.global]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GlobalConfig {
+    /// At most this many source keypoints: the voxel grows from `min_voxel_m` until the
+    /// source's voxel centroids are this few (matching costs source × target keypoints).
+    pub max_keypoints: usize,
+    /// The smallest voxel of the keypoints (m).
+    pub min_voxel_m: f64,
+    /// Normal radius in voxels.
+    pub normal_voxels: f64,
+    /// Feature radius in voxels.
+    pub feature_voxels: f64,
+    /// A correspondence is a RANSAC inlier within this many voxels.
+    pub inlier_voxels: f64,
+    /// RANSAC triples drawn at most.
+    pub max_iterations: usize,
+    /// RANSAC stops once a better hypothesis is this unlikely to be missed.
+    pub confidence: f64,
+    /// Distinct RANSAC hypotheses refined and verified.
+    pub hypotheses: usize,
+    /// Seed of the sampling.
+    pub seed: u64,
+}
+
+impl Default for GlobalConfig {
+    fn default() -> Self {
+        Self {
+            max_keypoints: 3000,
+            min_voxel_m: 0.25,
+            normal_voxels: 2.5,
+            feature_voxels: 5.0,
+            inlier_voxels: 1.5,
+            max_iterations: 200_000,
+            confidence: 0.9999,
+            hypotheses: 4,
+            seed: 0,
+        }
+    }
+}
+
+impl GlobalConfig {
+    /// Rejects values global registration cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(key, "must be finite and > 0"))
+            }
+        };
+        positive("registration.global.min_voxel_m", self.min_voxel_m)?;
+        positive("registration.global.normal_voxels", self.normal_voxels)?;
+        positive("registration.global.feature_voxels", self.feature_voxels)?;
+        positive("registration.global.inlier_voxels", self.inlier_voxels)?;
+        if !(0.0..1.0).contains(&self.confidence) {
+            return Err(ConfigError::invalid(
+                "registration.global.confidence",
+                "must be in [0, 1)",
+            ));
+        }
+        for (key, v) in [
+            ("registration.global.max_keypoints", self.max_keypoints),
+            ("registration.global.max_iterations", self.max_iterations),
+            ("registration.global.hypotheses", self.hypotheses),
+        ] {
+            if v == 0 {
+                return Err(ConfigError::invalid(key, "must be ≥ 1"));
+            }
         }
         Ok(())
     }

@@ -10,6 +10,8 @@
 pub mod align;
 mod config;
 mod degeneracy;
+pub mod features;
+pub mod global;
 mod gmm;
 mod linear_system;
 mod lm;
@@ -19,9 +21,10 @@ mod surfel_grid;
 pub mod verify;
 
 pub use crate::math::grid::{CellKey, CellMap, FxHasher, cell_centre, cell_key};
-pub use align::{Alignment, align, target_surfels};
-pub use config::{Method, RegistrationConfig};
+pub use align::{Alignment, align, align_pair_global, target_surfels};
+pub use config::{GlobalConfig, Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
+pub use global::{GlobalAlignment, align_global};
 pub use gmm::{GmmObjective, plane_variance};
 pub use linear_system::LinearSystem;
 pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};

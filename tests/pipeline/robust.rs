@@ -193,3 +193,107 @@ fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
     }
     assert!(ate_injected <= ate_clean + 0.005);
 }
+
+/// The indoor flight (seed 4) without odometry for 12 s, frames `gap` skipped (a sensor
+/// blackout, the stamp window off so the gap is taken as it is) and frames `inject` replaced by
+/// scans of the outdoor world: per frame after the first, `(k, outcome, error to the truth
+/// m / deg)` where outcome is the pose source or the refusal.
+fn lost_flight(
+    gap: std::ops::Range<usize>,
+    inject: &[usize],
+) -> (Vec<(usize, String, f64, f64)>, LocalMapper) {
+    let sim = mav("indoor", 4);
+    let mut config = Config::default();
+    config.pipeline.stamp_window_secs = None;
+    let mut mapper = LocalMapper::new(&config);
+    let mut first: Option<Pose> = None;
+    let mut out = Vec::new();
+    for (k, frame) in sim.frames(12.0).enumerate() {
+        if gap.contains(&k) {
+            continue;
+        }
+        let mut scan = frame.scan.clone();
+        if inject.contains(&k) {
+            let elsewhere = Simulation::new(
+                World::outdoor(),
+                ScannerModel::new(ScannerKind::Rotating2d),
+                Trajectory::stationary(frame.gt_world_from_sensor),
+                OdometryModel::perfect(50.0),
+                11 + k as u64,
+            );
+            scan = elsewhere.scan_at(0.0, frame.scan.seq).scan;
+            scan.stamp_secs = frame.scan.stamp_secs;
+        }
+        let truth =
+            first.get_or_insert(frame.gt_world_from_sensor).inverse() * frame.gt_world_from_sensor;
+        let before = map_points(&mapper);
+        match mapper.process(&scan, &[]) {
+            Ok(e) => {
+                let (dt, dr) = se3::magnitude(&(truth.inverse() * e.world_from_sensor));
+                out.push((k, e.source.name().to_owned(), dt, dr.to_degrees()));
+            }
+            Err(e) => {
+                assert_eq!(
+                    map_points(&mapper),
+                    before,
+                    "a refused scan changed the map"
+                );
+                out.push((k, format!("refused: {e}"), f64::NAN, f64::NAN));
+            }
+        }
+    }
+    for (k, outcome, dt, dr) in &out {
+        println!("  {k}: {dt:.3} m {dr:.2}° {outcome}");
+    }
+    (out, mapper)
+}
+
+/// Every accepted pose within 5 cm / 0.5° of the truth (nothing wrong entered the map), and
+/// after frame `from` the first accepted frame comes within `within` frames.
+fn tracked_again(out: &[(usize, String, f64, f64)], from: usize, within: usize) {
+    for (k, outcome, dt, dr) in out {
+        if !outcome.starts_with("refused") {
+            assert!(
+                *dt <= 0.05 && *dr <= 0.5,
+                "frame {k}: {dt} m {dr}° ({outcome})"
+            );
+        }
+    }
+    let after: Vec<_> = out.iter().filter(|o| o.0 >= from).collect();
+    let first_ok = after.iter().position(|o| !o.1.starts_with("refused"));
+    assert!(
+        first_ok.is_some_and(|p| p < within),
+        "not tracked within {within} frames of {from}"
+    );
+    assert!(
+        after[first_ok.unwrap_or(0)..]
+            .iter()
+            .all(|o| !o.1.starts_with("refused"))
+    );
+}
+
+/// Two scans from elsewhere in a row (1 s of garbage), no odometry: both refused, the map
+/// unchanged by them, and the flight tracked again within 3 scans.
+#[test]
+fn scans_from_elsewhere_are_refused_and_tracking_resumes_within_three() {
+    let (out, _) = lost_flight(0..0, &[8, 9]);
+    assert!(
+        out.iter()
+            .filter(|o| o.0 == 8 || o.0 == 9)
+            .all(|o| o.1.starts_with("refused"))
+    );
+    tracked_again(&out, 10, 3);
+}
+
+/// A blackout of 3 s (6 scans) without odometry: the constant-velocity prediction is lost,
+/// local registration fails, and global registration against the map re-localises within 3
+/// scans; nothing wrong is inserted.
+#[test]
+fn a_lost_flight_is_relocalised_within_three_scans() {
+    let (out, mapper) = lost_flight(8..14, &[]);
+    println!(
+        "relocalisations (run, accepted): {:?}",
+        mapper.relocalisations()
+    );
+    tracked_again(&out, 14, 3);
+}

@@ -50,6 +50,10 @@ pub struct AlignArgs {
     /// Initial T_target_source: 16 (or 12, row-major 3×4) numbers.
     #[arg(long)]
     init: Option<PathBuf>,
+    /// No initial guess: FPFH features, RANSAC, then the normal refinement, verified
+    /// (`[registration.global]`).
+    #[arg(long, conflicts_with = "init")]
+    global: bool,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -173,15 +177,15 @@ pub fn align(args: AlignArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
     let source = read_points(&args.source)?;
     let target = read_points(&args.target)?;
+    if args.global {
+        return align_global(&source, &target, &config, args.json);
+    }
     let init = match &args.init {
         Some(p) => read_matrix(p)?,
         None => Pose::identity(),
     };
     let a = egomap::registration::align(&source, &target, &init, &config.map, &config.registration);
-    let m = a.target_from_source.to_homogeneous();
-    let rows: Vec<[f64; 4]> = (0..4)
-        .map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)], m[(i, 3)]])
-        .collect();
+    let rows = matrix_rows(&a.target_from_source);
     let time_ms = (a.target_secs + a.register_secs) * 1e3;
     if args.json {
         let doc = serde_json::json!({
@@ -198,19 +202,77 @@ pub fn align(args: AlignArgs) -> anyhow::Result<()> {
         });
         println!("{doc}");
     } else {
-        println!("T_target_source (p_target = T · p_source):");
-        for r in &rows {
-            println!(
-                "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
-                r[0], r[1], r[2], r[3]
-            );
-        }
+        print_matrix(&rows);
         println!(
             "termination {}  iterations {}  time {time_ms:.1} ms (target {:.1} ms, register {:.1} ms)",
             a.result.termination.name(),
             a.result.iterations,
             a.target_secs * 1e3,
             a.register_secs * 1e3
+        );
+    }
+    Ok(())
+}
+
+fn matrix_rows(pose: &Pose) -> Vec<[f64; 4]> {
+    let m = pose.to_homogeneous();
+    (0..4)
+        .map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)], m[(i, 3)]])
+        .collect()
+}
+
+fn print_matrix(rows: &[[f64; 4]]) {
+    println!("T_target_source (p_target = T · p_source):");
+    for r in rows {
+        println!(
+            "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
+            r[0], r[1], r[2], r[3]
+        );
+    }
+}
+
+/// `egomap align --global`.
+fn align_global(
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    config: &Config,
+    json: bool,
+) -> anyhow::Result<()> {
+    let Some(a) =
+        egomap::registration::align_pair_global(source, target, &config.map, &config.registration)
+    else {
+        bail!("global registration found no hypothesis (too few keypoints or correspondences)");
+    };
+    let rows = matrix_rows(&a.target_from_source);
+    let time_ms = a.secs * 1e3;
+    let inlier_fraction = a.verification.inlier_fraction();
+    if json {
+        let doc = serde_json::json!({
+            "T_target_source": rows,
+            "termination": a.result.termination.name(),
+            "iterations": a.result.iterations,
+            "time_ms": time_ms,
+            "inlier_fraction": inlier_fraction,
+            "ransac_inliers": a.ransac_inliers,
+            "correspondences": a.correspondences,
+            "keypoints": [a.keypoints.0, a.keypoints.1],
+            "voxel_m": a.voxel_m,
+            "residual": a.result.residual,
+        });
+        println!("{doc}");
+    } else {
+        print_matrix(&rows);
+        println!(
+            "termination {}  iterations {}  time {time_ms:.1} ms  verified {:.2} of the points on \
+             the target's surfels  RANSAC {} of {} correspondences  keypoints {} / {} ({:.2} m voxel)",
+            a.result.termination.name(),
+            a.result.iterations,
+            inlier_fraction,
+            a.ransac_inliers,
+            a.correspondences,
+            a.keypoints.0,
+            a.keypoints.1,
+            a.voxel_m
         );
     }
     Ok(())

@@ -1,0 +1,270 @@
+//! The IMU prior: gyro samples integrated into the IMU's attitude over time, so that the
+//! rotation between any two instants they cover is known (DESIGN.md §8). The accelerometer is
+//! not integrated (a MEMS accelerometer's bias doubles into metres within seconds); translation
+//! comes from odometry or constant velocity.
+//!
+//! Bad samples never reach the track: a sample that is not finite or not after the last one is
+//! skipped and counted; a gap longer than [`ImuConfig::max_gap_secs`] ends the track (the
+//! prediction falls back to constant velocity until the samples cover a scan again) and is
+//! counted; a gyro that repeats bit-identical readings [`ImuConfig::stuck_samples`] times in a
+//! row is stuck: its samples are skipped and the track ends until the readings change.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+use crate::math::Pose;
+use crate::scan::ImuSample;
+
+/// Samples are extrapolated at most this far beyond the last one (s).
+const EXTRAPOLATE_SECS: f64 = 0.1;
+/// Samples older than this before the newest are forgotten (s).
+const KEEP_SECS: f64 = 4.0;
+
+/// IMU settings (`[pipeline.imu]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImuConfig {
+    /// Extrinsic: the IMU's position in the sensor frame (m), `p_sensor = sensor_from_imu · p_imu`.
+    pub sensor_from_imu_xyz_m: [f64; 3],
+    /// Extrinsic: the IMU's orientation in the sensor frame, roll, pitch, yaw (degrees, applied
+    /// about fixed x, y, z).
+    pub sensor_from_imu_rpy_deg: [f64; 3],
+    /// A longer gap between two samples ends the attitude track (s).
+    pub max_gap_secs: f64,
+    /// This many bit-identical gyro readings in a row: the gyro is stuck.
+    pub stuck_samples: u32,
+}
+
+impl Default for ImuConfig {
+    fn default() -> Self {
+        Self {
+            sensor_from_imu_xyz_m: [0.0; 3],
+            sensor_from_imu_rpy_deg: [0.0; 3],
+            max_gap_secs: 0.1,
+            stuck_samples: 20,
+        }
+    }
+}
+
+impl ImuConfig {
+    /// Rejects values the track cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let all = self
+            .sensor_from_imu_xyz_m
+            .iter()
+            .chain(&self.sensor_from_imu_rpy_deg);
+        if !all.into_iter().all(|v| v.is_finite()) {
+            return Err(ConfigError::invalid(
+                "pipeline.imu.sensor_from_imu_*",
+                "must be finite",
+            ));
+        }
+        if !(self.max_gap_secs.is_finite() && self.max_gap_secs > 0.0) {
+            return Err(ConfigError::invalid(
+                "pipeline.imu.max_gap_secs",
+                "must be finite and > 0",
+            ));
+        }
+        if self.stuck_samples < 2 {
+            return Err(ConfigError::invalid(
+                "pipeline.imu.stuck_samples",
+                "must be ≥ 2",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `sensor_from_imu`.
+    pub fn sensor_from_imu(&self) -> Pose {
+        let [x, y, z] = self.sensor_from_imu_xyz_m;
+        let [r, p, w] = self.sensor_from_imu_rpy_deg.map(f64::to_radians);
+        Pose::from_parts(
+            nalgebra::Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(r, p, w),
+        )
+    }
+}
+
+/// What became of the IMU samples handed to the mapper (cumulative).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ImuReport {
+    /// Samples integrated.
+    pub accepted: u64,
+    /// Samples with a non-finite value.
+    pub non_finite: u64,
+    /// Samples not after the previous one.
+    pub out_of_order: u64,
+    /// Samples skipped while the gyro was stuck.
+    pub stuck: u64,
+    /// Gaps longer than `max_gap_secs` (each ends the track).
+    pub gaps: u64,
+}
+
+/// The gyro integrated over time: `track_from_imu(t)` at each sample.
+#[derive(Clone, Debug)]
+pub struct AttitudeTrack {
+    config: ImuConfig,
+    sensor_from_imu: UnitQuaternion<f64>,
+    /// `(stamp, track_from_imu, ω)` per sample, increasing stamps.
+    samples: Vec<(f64, UnitQuaternion<f64>, Vector3<f64>)>,
+    last_stamp: Option<f64>,
+    repeats: (Vector3<f64>, u32),
+    report: ImuReport,
+}
+
+impl Default for AttitudeTrack {
+    fn default() -> Self {
+        Self::new(&ImuConfig::default())
+    }
+}
+
+impl AttitudeTrack {
+    /// An empty track with `config`'s extrinsic and limits.
+    pub fn new(config: &ImuConfig) -> Self {
+        Self {
+            sensor_from_imu: config.sensor_from_imu().rotation,
+            config: config.clone(),
+            samples: Vec::new(),
+            last_stamp: None,
+            repeats: (Vector3::from_element(f64::NAN), 0),
+            report: ImuReport::default(),
+        }
+    }
+
+    /// The counts so far.
+    pub fn report(&self) -> ImuReport {
+        self.report
+    }
+
+    /// `true` once any sample was integrated.
+    pub fn is_used(&self) -> bool {
+        self.report.accepted > 0
+    }
+
+    /// Integrates one sample, or skips and counts it.
+    pub fn add(&mut self, s: &ImuSample) {
+        if !s.is_finite() {
+            self.report.non_finite += 1;
+            return;
+        }
+        if self.last_stamp.is_some_and(|l| s.stamp_secs <= l) {
+            self.report.out_of_order += 1;
+            return;
+        }
+        self.last_stamp = Some(s.stamp_secs);
+        if s.angular_velocity == self.repeats.0 {
+            self.repeats.1 += 1;
+        } else {
+            self.repeats = (s.angular_velocity, 1);
+        }
+        if self.repeats.1 >= self.config.stuck_samples {
+            if self.repeats.1 == self.config.stuck_samples {
+                tracing::warn!(
+                    stamp = s.stamp_secs,
+                    "gyro stuck: {} identical readings; IMU ignored until they change",
+                    self.repeats.1
+                );
+            }
+            self.report.stuck += 1;
+            self.samples.clear();
+            return;
+        }
+        let next = match self.samples.last() {
+            Some(&(t, q, w)) if s.stamp_secs - t <= self.config.max_gap_secs => {
+                let dt = s.stamp_secs - t;
+                q * UnitQuaternion::from_scaled_axis((w + s.angular_velocity) * 0.5 * dt)
+            }
+            Some(&(t, _, _)) => {
+                tracing::warn!(
+                    gap_secs = s.stamp_secs - t,
+                    "IMU gap: the attitude track restarts (constant velocity meanwhile)"
+                );
+                self.report.gaps += 1;
+                self.samples.clear();
+                UnitQuaternion::identity()
+            }
+            None => UnitQuaternion::identity(),
+        };
+        self.samples.push((s.stamp_secs, next, s.angular_velocity));
+        self.report.accepted += 1;
+        let keep_from = s.stamp_secs - KEEP_SECS;
+        let first_kept = self.samples.partition_point(|x| x.0 < keep_from);
+        self.samples.drain(..first_kept);
+    }
+
+    /// `track_from_imu` at `t`: interpolated between samples, extrapolated a little beyond.
+    fn at(&self, t: f64) -> Option<UnitQuaternion<f64>> {
+        let (first, last) = (self.samples.first()?, self.samples.last()?);
+        if t < first.0 || t > last.0 + EXTRAPOLATE_SECS {
+            return None;
+        }
+        if t >= last.0 {
+            return Some(last.1 * UnitQuaternion::from_scaled_axis(last.2 * (t - last.0)));
+        }
+        let k = self.samples.partition_point(|x| x.0 <= t);
+        let (a, b) = (&self.samples[k - 1], &self.samples[k]);
+        let s = (t - a.0) / (b.0 - a.0);
+        Some(a.1.slerp(&b.1, s))
+    }
+
+    /// The sensor's rotation from `from` to `to` (`sensor(from)_from_sensor(to)`), when the
+    /// track covers both.
+    pub fn sensor_rotation(&self, from: f64, to: f64) -> Option<UnitQuaternion<f64>> {
+        let (a, b) = (self.at(from)?, self.at(to)?);
+        let imu = a.inverse() * b;
+        Some(self.sensor_from_imu * imu * self.sensor_from_imu.inverse())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t: f64, wz: f64) -> ImuSample {
+        ImuSample {
+            stamp_secs: t,
+            angular_velocity: Vector3::new(0.0, 0.0, wz),
+            linear_acceleration: Vector3::new(0.0, 0.0, 9.81),
+        }
+    }
+
+    #[test]
+    fn a_constant_rate_integrates_to_its_angle_in_the_sensor_frame() {
+        let config = ImuConfig {
+            sensor_from_imu_rpy_deg: [90.0, 0.0, 0.0],
+            ..ImuConfig::default()
+        };
+        let mut track = AttitudeTrack::new(&config);
+        (0..=200).for_each(|k| track.add(&sample(k as f64 * 0.005, 1.0 + 1e-9 * k as f64)));
+        let r = track.sensor_rotation(0.1, 0.6).unwrap();
+        // 0.5 rad about the IMU's z, which is the sensor's −y after a roll of 90°.
+        let axis = r.axis().unwrap();
+        assert!((r.angle() - 0.5).abs() < 1e-6, "{}", r.angle());
+        assert!((axis.into_inner() - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-9);
+        assert!(track.sensor_rotation(0.1, 1.2).is_none());
+    }
+
+    #[test]
+    fn bad_samples_are_counted_and_skipped() {
+        let mut track = AttitudeTrack::new(&ImuConfig::default());
+        track.add(&sample(0.0, 0.1));
+        track.add(&sample(f64::NAN, 0.1));
+        track.add(&sample(0.01, f64::INFINITY));
+        track.add(&sample(-1.0, 0.1));
+        track.add(&sample(0.01, 0.2));
+        track.add(&sample(3.0, 0.2));
+        let r = track.report();
+        assert_eq!(
+            (r.accepted, r.non_finite, r.out_of_order, r.gaps),
+            (3, 2, 1, 1)
+        );
+        // Across the gap the track knows nothing.
+        assert!(track.sensor_rotation(0.0, 3.0).is_none());
+        for k in 0..30 {
+            track.add(&sample(3.0 + 0.005 * f64::from(k + 1), 0.3));
+        }
+        assert_eq!(track.report().stuck, 11);
+        assert!(track.sensor_rotation(3.0, 3.1).is_none());
+    }
+}

@@ -1,0 +1,149 @@
+//! The IMU prior (issue 12 item 4) and no prior at all (item 5) on the simulated MAV flights:
+//! the scans with a MEMS-like 200 Hz IMU (`egomap::sim::ImuModel`) and no odometry, or with
+//! nothing.
+
+use egomap::Config;
+use egomap::pipeline::LocalMapper;
+use egomap::scan::ImuSample;
+use egomap::sim::{ImuModel, Simulation};
+
+use super::metrics::{ate_rmse, median, rpe};
+use super::sim_runs::{RunStats, mav};
+
+/// The pipeline configured for `model`'s extrinsic.
+pub fn imu_config(model: &ImuModel) -> Config {
+    let mut config = Config::default();
+    let t = model.sensor_from_imu.translation.vector;
+    let (r, p, y) = model.sensor_from_imu.rotation.euler_angles();
+    config.pipeline.imu.sensor_from_imu_xyz_m = [t.x, t.y, t.z];
+    config.pipeline.imu.sensor_from_imu_rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    config
+}
+
+/// Runs `sim` for `seconds` without odometry; with `imu`, its samples (from `tamper`) are
+/// handed over up to the end of each scan before it is processed.
+pub fn run_with_imu(
+    sim: &Simulation,
+    seconds: f64,
+    imu: Option<(&ImuModel, u64)>,
+    tamper: impl Fn(Vec<ImuSample>) -> Vec<ImuSample>,
+) -> (RunStats, LocalMapper) {
+    let config = imu.map_or_else(Config::default, |(m, _)| imu_config(m));
+    let samples = imu
+        .map(|(m, seed)| tamper(m.samples(sim.trajectory(), 0.0, seconds + 1.0, seed)))
+        .unwrap_or_default();
+    let mut mapper = LocalMapper::new(&config);
+    let (mut truth, mut estimate, mut failed, mut scans) = (Vec::new(), Vec::new(), 0, 0);
+    let mut fed = 0;
+    for frame in sim.frames(seconds) {
+        let end = frame.scan.stamp_secs + f64::from(frame.scan.duration_secs());
+        let upto = fed + samples[fed..].partition_point(|s| !(s.stamp_secs > end));
+        mapper.add_imu(&samples[fed..upto]);
+        fed = upto;
+        scans += 1;
+        match mapper.process(&frame.scan, &[]) {
+            Ok(e) => {
+                truth.push(frame.gt_world_from_sensor);
+                estimate.push(e.world_from_sensor);
+            }
+            Err(e) => {
+                eprintln!("{e}");
+                failed += 1;
+            }
+        }
+    }
+    let errors = rpe(&truth, &estimate);
+    let stats = RunStats {
+        scans,
+        failed,
+        ate_m: ate_rmse(&truth, &estimate),
+        rpe_trans_median_m: median(errors.iter().map(|e| e.0).collect()),
+        rpe_rot_median_deg: median(errors.iter().map(|e| e.1.to_degrees()).collect()),
+    };
+    (stats, mapper)
+}
+
+fn five_seeds_with_imu(world: &str, bounds: (f64, f64, f64)) {
+    let model = ImuModel::default();
+    let stats: Vec<RunStats> = (0..5)
+        .map(|seed| run_with_imu(&mav(world, seed), 60.0, Some((&model, seed)), |s| s).0)
+        .collect();
+    for (seed, s) in stats.iter().enumerate() {
+        println!(
+            "{world} IMU, no odometry, seed {seed}: scans {} failed {} ATE {:.4} m RPE median {:.4} m {:.3}°",
+            s.scans, s.failed, s.ate_m, s.rpe_trans_median_m, s.rpe_rot_median_deg
+        );
+    }
+    let (ate, rpe_t, rpe_r) = bounds;
+    for (seed, s) in stats.iter().enumerate() {
+        assert_eq!(s.failed, 0, "{world} seed {seed}");
+        assert!(s.ate_m <= ate, "{world} seed {seed}: ATE {}", s.ate_m);
+        assert!(s.rpe_trans_median_m <= rpe_t, "{world} seed {seed}");
+        assert!(s.rpe_rot_median_deg <= rpe_r, "{world} seed {seed}");
+    }
+}
+
+#[test]
+fn mav_indoor_imu_without_odometry() {
+    five_seeds_with_imu("indoor", (0.03, 0.01, 0.2));
+}
+
+#[test]
+fn mav_outdoor_imu_without_odometry() {
+    five_seeds_with_imu("outdoor", (0.03, 0.01, 0.2));
+}
+
+#[test]
+fn mav_mixed_imu_without_odometry() {
+    five_seeds_with_imu("mixed", (0.03, 0.01, 0.2));
+}
+
+/// Bad IMU input on the indoor flight: samples out of order, NaN, a stuck gyro, a gap of
+/// seconds. All reported, none integrated, and the flight tracked as well as the clean one.
+#[test]
+fn bad_imu_samples_are_skipped_and_the_flight_is_tracked() {
+    let model = ImuModel::default();
+    let sim = mav("indoor", 2);
+    let (clean, _) = run_with_imu(&sim, 20.0, Some((&model, 2)), |s| s);
+    let (bad, mapper) = run_with_imu(&sim, 20.0, Some((&model, 2)), |mut s| {
+        // NaN at 2 s, a sample out of order at 3 s, the gyro stuck from 5 to 6 s, nothing from
+        // 8 to 11 s.
+        s[400].angular_velocity.x = f64::NAN;
+        s.swap(600, 601);
+        let stuck = s[1000].angular_velocity;
+        s[1000..1200]
+            .iter_mut()
+            .for_each(|x| x.angular_velocity = stuck);
+        s.retain(|x| !(8.0..11.0).contains(&x.stamp_secs));
+        s
+    });
+    let r = mapper.imu_report();
+    println!("clean {clean:?}\nbad {bad:?}\nreport {r:?}");
+    assert_eq!(r.non_finite, 1);
+    assert_eq!(r.out_of_order, 1);
+    assert!(r.stuck >= 150, "{r:?}");
+    assert!(r.gaps >= 1, "{r:?}");
+    assert_eq!(bad.failed, 0);
+    assert!(
+        bad.ate_m <= clean.ate_m + 0.01,
+        "{} vs {}",
+        bad.ate_m,
+        clean.ate_m
+    );
+}
+
+/// No prior at all (item 5), measured: run with
+/// `cargo test --release --test tests no_prior -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn mav_no_prior_at_all_measured() {
+    for world in ["indoor", "outdoor", "mixed"] {
+        for seed in 0..5 {
+            let (s, _) = run_with_imu(&mav(world, seed), 60.0, None, |s| s);
+            println!(
+                "{world} no prior seed {seed}: scans {} failed {} ATE {:.4} m RPE median {:.4} m {:.3}°",
+                s.scans, s.failed, s.ate_m, s.rpe_trans_median_m, s.rpe_rot_median_deg
+            );
+        }
+    }
+}
