@@ -12,7 +12,7 @@ use crate::map::MapConfig;
 use crate::math::Pose;
 use crate::registration::{
     GlobalAlignment, Registration, RegistrationConfig, RegistrationResult, ScanGeometry,
-    SurfelGrid, align_global,
+    SurfelGrid, Termination, Verification, align_global, verify,
 };
 
 /// The outcome of one alignment.
@@ -83,4 +83,32 @@ pub fn align_pair_global(
         secs: start.elapsed().as_secs_f64(),
         ..found
     })
+}
+
+/// [`align`] from `init`, and when that is not confident (verified below `confident` of the
+/// source's points on the target's surfels, or not converged) [`align_pair_global`] too; the
+/// better verified of the two. Returns the pose, its verification and whether the global
+/// stage ran.
+pub fn align_robust(
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+    init: &Pose,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+    confident: f64,
+) -> (Pose, Verification, bool) {
+    let local = align(source, target, init, map, registration);
+    let grid = target_surfels(target, map);
+    let sigma = registration.sigma_cell_fraction;
+    let checked = verify(&grid, source, &local.target_from_source, sigma);
+    if local.result.termination == Termination::Converged && checked.inlier_fraction() >= confident
+    {
+        return (local.target_from_source, checked, false);
+    }
+    match align_pair_global(source, target, map, registration) {
+        Some(g) if g.verification.inlier_fraction() > checked.inlier_fraction() => {
+            (g.target_from_source, g.verification, true)
+        }
+        _ => (local.target_from_source, checked, true),
+    }
 }

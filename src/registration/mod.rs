@@ -21,7 +21,7 @@ mod surfel_grid;
 pub mod verify;
 
 pub use crate::math::grid::{CellKey, CellMap, FxHasher, cell_centre, cell_key};
-pub use align::{Alignment, align, align_pair_global, target_surfels};
+pub use align::{Alignment, align, align_pair_global, align_robust, target_surfels};
 pub use config::{GlobalConfig, Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
 pub use global::{GlobalAlignment, align_global};

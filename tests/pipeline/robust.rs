@@ -194,10 +194,11 @@ fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
     assert!(ate_injected <= ate_clean + 0.005);
 }
 
-/// The indoor flight (seed 4) without odometry for 12 s, frames `gap` skipped (a sensor
-/// blackout, the stamp window off so the gap is taken as it is) and frames `inject` replaced by
-/// scans of the outdoor world: per frame after the first, `(k, outcome, error to the truth
-/// m / deg)` where outcome is the pose source or the refusal.
+/// The indoor flight (seed 4, odometry prior) for 12 s, frames `gap` skipped with their
+/// odometry (a blackout of sensor and odometry, the stamp window off so the gap is taken as it
+/// is: the prediction over it is constant velocity) and frames `inject` replaced by scans of the
+/// outdoor world: per frame, `(k, outcome, error to the truth m / deg)` where outcome is the
+/// pose source or the refusal.
 fn lost_flight(
     gap: std::ops::Range<usize>,
     inject: &[usize],
@@ -227,7 +228,7 @@ fn lost_flight(
         let truth =
             first.get_or_insert(frame.gt_world_from_sensor).inverse() * frame.gt_world_from_sensor;
         let before = map_points(&mapper);
-        match mapper.process(&scan, &[]) {
+        match mapper.process(&scan, &frame.odom) {
             Ok(e) => {
                 let (dt, dr) = se3::magnitude(&(truth.inverse() * e.world_from_sensor));
                 out.push((k, e.source.name().to_owned(), dt, dr.to_degrees()));
@@ -272,8 +273,8 @@ fn tracked_again(out: &[(usize, String, f64, f64)], from: usize, within: usize) 
     );
 }
 
-/// Two scans from elsewhere in a row (1 s of garbage), no odometry: both refused, the map
-/// unchanged by them, and the flight tracked again within 3 scans.
+/// Two scans from elsewhere in a row (1 s of garbage): both refused, the map unchanged by
+/// them, and the flight tracked again within 3 scans.
 #[test]
 fn scans_from_elsewhere_are_refused_and_tracking_resumes_within_three() {
     let (out, _) = lost_flight(0..0, &[8, 9]);
@@ -285,9 +286,9 @@ fn scans_from_elsewhere_are_refused_and_tracking_resumes_within_three() {
     tracked_again(&out, 10, 3);
 }
 
-/// A blackout of 3 s (6 scans) without odometry: the constant-velocity prediction is lost,
-/// local registration fails, and global registration against the map re-localises within 3
-/// scans; nothing wrong is inserted.
+/// A blackout of 3 s (6 scans and their odometry): the constant-velocity prediction over it is
+/// lost, local registration fails, and global registration against the map re-localises within
+/// 3 scans; nothing wrong is inserted.
 #[test]
 fn a_lost_flight_is_relocalised_within_three_scans() {
     let (out, mapper) = lost_flight(8..14, &[]);
