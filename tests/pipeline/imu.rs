@@ -37,7 +37,7 @@ pub fn run_with_imu(
     let mut fed = 0;
     for frame in sim.frames(seconds) {
         let end = frame.scan.stamp_secs + f64::from(frame.scan.duration_secs());
-        let upto = fed + samples[fed..].partition_point(|s| !(s.stamp_secs > end));
+        let upto = fed + samples[fed..].partition_point(|s| s.stamp_secs <= end);
         mapper.add_imu(&samples[fed..upto]);
         fed = upto;
         scans += 1;
