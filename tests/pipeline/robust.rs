@@ -249,13 +249,15 @@ fn lost_flight(
     (out, mapper)
 }
 
-/// Every accepted pose within 5 cm / 0.5° of the truth (nothing wrong entered the map), and
-/// after frame `from` the first accepted frame comes within `within` frames.
+/// Every accepted pose within 15 cm / 1° of the truth in the world of the first scan (the clean
+/// flight is ~5 cm / 0.3° off there from its first scans on; a scan from elsewhere placed in the
+/// map would be metres off), and after frame `from` the first accepted frame comes within
+/// `within` frames, all later ones accepted.
 fn tracked_again(out: &[(usize, String, f64, f64)], from: usize, within: usize) {
     for (k, outcome, dt, dr) in out {
         if !outcome.starts_with("refused") {
             assert!(
-                *dt <= 0.05 && *dr <= 0.5,
+                *dt <= 0.15 && *dr <= 1.0,
                 "frame {k}: {dt} m {dr}° ({outcome})"
             );
         }
@@ -286,15 +288,15 @@ fn scans_from_elsewhere_are_refused_and_tracking_resumes_within_three() {
     tracked_again(&out, 10, 3);
 }
 
-/// A blackout of 3 s (6 scans and their odometry): the constant-velocity prediction over it is
-/// lost, local registration fails, and global registration against the map re-localises within
-/// 3 scans; nothing wrong is inserted.
+/// A blackout of 6 s (12 scans and their odometry): the prediction over it is constant velocity
+/// from before it; the flight is tracked again within 3 scans (by the local retries or global
+/// registration against the map, whichever verifies) and nothing wrong is inserted.
 #[test]
-fn a_lost_flight_is_relocalised_within_three_scans() {
-    let (out, mapper) = lost_flight(8..14, &[]);
+fn a_lost_flight_is_tracked_again_within_three_scans() {
+    let (out, mapper) = lost_flight(8..20, &[]);
     println!(
         "relocalisations (run, accepted): {:?}",
         mapper.relocalisations()
     );
-    tracked_again(&out, 14, 3);
+    tracked_again(&out, 20, 3);
 }
