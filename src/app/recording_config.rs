@@ -66,6 +66,20 @@ impl RecordingConfig {
             chunk_interval_secs: self.chunk_interval_secs,
             chunk_bytes: self.chunk_bytes,
             zstd_level: self.zstd_level,
+            ..Default::default()
         }
     }
+}
+
+/// The MCAP metadata record every recording of egomap starts with: `egomap` with the version
+/// and the whole configuration (TOML, every default filled in).
+#[cfg(feature = "mcap")]
+pub fn recording_metadata(
+    config: &crate::Config,
+) -> Vec<(String, std::collections::BTreeMap<String, String>)> {
+    let mut record = std::collections::BTreeMap::new();
+    record.insert("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned());
+    let toml = toml::to_string_pretty(config).unwrap_or_else(|e| format!("unprintable: {e}"));
+    record.insert("config".to_owned(), toml);
+    vec![("egomap".to_owned(), record)]
 }

@@ -40,6 +40,9 @@ pub struct RunOptions {
     pub sensor_frame: String,
     /// Playback rate (1 = recorded speed); `None`: as fast as the pipeline goes.
     pub rate: Option<f64>,
+    /// Also write the final map to this folder: `map.ply` and `map.pcd` (`egomap run
+    /// --save-map DIR`, see [`crate::io::map_export`]).
+    pub save_map: Option<PathBuf>,
 }
 
 impl RunOptions {
@@ -54,6 +57,7 @@ impl RunOptions {
             map_period_secs: 1.0,
             sensor_frame: "sensor".into(),
             rate: None,
+            save_map: None,
         }
     }
 }
@@ -181,7 +185,7 @@ pub fn run_offline<E: Into<RunError>>(
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
                 #[cfg(feature = "mcap")]
                 if recorder.is_none() {
-                    recorder = recording::RunRecorder::create(options)?;
+                    recorder = recording::RunRecorder::create(options, config)?;
                 }
                 #[cfg(feature = "mcap")]
                 if let Some(r) = recorder.as_mut() {
@@ -211,6 +215,9 @@ pub fn run_offline<E: Into<RunError>>(
         ground_truth,
         &map_cells(mapper.map()),
     )?;
+    if let Some(dir) = &options.save_map {
+        save_map(dir, mapper.map())?;
+    }
     Ok(RunSummary {
         sensor_secs: log.sensor_secs(),
         stage_medians_ms: [
@@ -231,6 +238,19 @@ pub fn run_offline<E: Into<RunError>>(
         skipped: log.skipped,
         warning: None,
     })
+}
+
+/// Writes `dir/map.ply` and `dir/map.pcd`: the occupied cells each level answers for, with the
+/// normals of their surfels.
+fn save_map(dir: &Path, map: &crate::map::MultiResMap) -> Result<(), RunError> {
+    use crate::io::map_export::{MapFormat, map_points, write_map};
+    std::fs::create_dir_all(dir).map_err(|e| RunError::io(dir, e))?;
+    let points = map_points(map);
+    for (name, format) in [("map.ply", MapFormat::Ply), ("map.pcd", MapFormat::Pcd)] {
+        let path = dir.join(name);
+        write_map(&path, &points, format, "occupied cells").map_err(|e| RunError::io(&path, e))?;
+    }
+    Ok(())
 }
 
 /// Lists up to [`LISTED`] errors under `label`, and how many more there are.

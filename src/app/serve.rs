@@ -21,6 +21,8 @@ pub struct ServeOptions {
     /// Who can reach the session (from its Zenoh config: [`server::Exposure::of_zenoh_config`]);
     /// decides whether `control/*` is served without `[server] allow_control`.
     pub exposure: server::Exposure,
+    /// A Foxglove live view (`egomap serve --foxglove`).
+    pub foxglove: Option<server::foxglove::LiveViewOptions>,
 }
 
 /// What a served session did, returned when it stops.
@@ -79,6 +81,7 @@ pub async fn serve(
     let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
         exposure: options.exposure.clone(),
+        foxglove: options.foxglove.clone(),
     };
     let mapper = if options.no_registration {
         PipelineMapper::odometry_only(config)
@@ -130,10 +133,10 @@ impl Recording {
         let Some(path) = &config.recording.path else {
             return Ok(Self(None));
         };
-        let recorder = crate::io::mcap::record::Recorder::create(
-            std::path::Path::new(path),
-            &config.recording.recorder(),
-        )
+        let mut recorder_config = config.recording.recorder();
+        recorder_config.metadata = super::recording_config::recording_metadata(config);
+        let recorder =
+            crate::io::mcap::record::Recorder::create(std::path::Path::new(path), &recorder_config)
         .map_err(|e| ServeError::Recording(e.to_string()))?;
         let dropped = recorder.dropped_counter();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();

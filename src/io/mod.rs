@@ -5,6 +5,7 @@
 pub mod cloud;
 pub mod frames;
 pub mod kitti;
+pub mod map_export;
 #[cfg(feature = "mcap")]
 pub mod mcap;
 pub mod pcd;

@@ -254,6 +254,32 @@ impl MapView {
         self.levels.get(level).map(|l| l.bounds())
     }
 
+    /// The cells `level` answers for that are occupied (not those inside the next finer
+    /// window, which answers for them), with their log-odds, sorted by key; empty for a level
+    /// out of range.
+    pub fn occupied_on_level(&self, level: usize) -> Vec<(CellKey, f32)> {
+        let Some(l) = self.levels.get(level) else {
+            return Vec::new();
+        };
+        let n = l.n as i32;
+        let [kx, ky, kz] = l.min_key;
+        let mut cells = Vec::new();
+        for x in kx..kx + n {
+            for y in ky..ky + n {
+                let word = l.occupied[l.column(x, y)];
+                if word == 0 {
+                    continue;
+                }
+                for z in kz..kz + n {
+                    if (word >> (z & (n - 1))) & 1 == 1 {
+                        cells.push(([x, y, z], l.log_odds[l.slot([x, y, z])]));
+                    }
+                }
+            }
+        }
+        cells
+    }
+
     /// Heap bytes of the snapshot.
     pub fn memory_bytes(&self) -> usize {
         self.levels

@@ -1,5 +1,6 @@
-//! The `map/delta` published after each scan: the occupied cells that changed or disappeared
-//! since the previous delta.
+//! The `map/delta` published after each scan: the occupied cells that changed since the previous
+//! delta, and those that left the occupied set, each saying whether it is now free (`freed`) or
+//! unknown (`removed`).
 
 use std::collections::HashMap;
 
@@ -62,10 +63,17 @@ pub fn delta(
         .copied()
         .collect();
     removed.sort_unstable();
+    let free_below = map.config().occupancy.free_below;
     for (level, key) in removed {
-        levels[level].removed.push(key.into());
+        let free = map.log_odds(level, key).is_some_and(|v| v < free_below);
+        let list = if free {
+            &mut levels[level].freed
+        } else {
+            &mut levels[level].removed
+        };
+        list.push(key.into());
     }
-    levels.retain(|l| !l.changed.is_empty() || !l.removed.is_empty());
+    levels.retain(|l| !l.changed.is_empty() || !l.removed.is_empty() || !l.freed.is_empty());
     let delta = proto::MapDelta {
         state: Some(after.into()),
         previous: Some(before.into()),

@@ -107,6 +107,14 @@ impl<M: Mapper> Mapping<M> {
             timings.queue_wait_ms = queue_wait_ms;
         }
         self.outputs.pose(&pose);
+        if let Some(viewer) = &ctx.viewer {
+            viewer.feed.offer(super::foxglove::feed::Frame {
+                state: ctx.state.load(),
+                stamp_secs: scan.stamp_secs,
+                covariance: estimate.covariance,
+                points: scan.points.iter().map(|p| p.position).collect(),
+            });
+        }
         if ctx.config.publish_deltas {
             self.publish_delta();
         }

@@ -33,6 +33,8 @@ pub mod telemetry;
 #[cfg(feature = "zenoh")]
 pub mod client;
 #[cfg(feature = "zenoh")]
+pub mod foxglove;
+#[cfg(feature = "zenoh")]
 mod mapping;
 #[cfg(feature = "zenoh")]
 mod run;

@@ -30,6 +30,8 @@ pub struct ServerOptions {
     /// Who can reach the session ([`Exposure::of_zenoh_config`]); decides whether `control/*`
     /// is served without `[server] allow_control = true`. Default: in-process or loopback.
     pub exposure: Exposure,
+    /// A Foxglove live view of the map (`egomap serve --foxglove`); none by default.
+    pub foxglove: Option<super::foxglove::LiveViewOptions>,
 }
 
 /// What the server did, returned when it stops.
@@ -54,6 +56,9 @@ pub enum ServerError {
     /// The mapping thread panicked (a bug).
     #[error("the mapping thread panicked")]
     MapperPanicked,
+    /// The Foxglove live view could not start.
+    #[error(transparent)]
+    LiveView(#[from] super::foxglove::LiveViewError),
 }
 
 /// Serves `mapper`'s map on `session` under `config`'s key space until `shutdown` resolves.
@@ -79,6 +84,7 @@ pub async fn run<M: Mapper>(
             }
         );
     }
+    let live_view = options.foxglove.clone();
     let ctx = Arc::new(context(&config, &mapper, options, control_allowed));
     let outputs = Outputs::declare(&session, &ctx.keys).await?;
     let status_key = ctx.keys.status();
@@ -91,9 +97,10 @@ pub async fn run<M: Mapper>(
     };
     let result = match transport::declare(&session, &ctx).await {
         Ok(declarations) => {
-            status_loop(&ctx, &status_publisher, shutdown).await;
+            let served = serve_with_view(&session, &ctx, live_view, &status_publisher, shutdown);
+            let served = served.await;
             drop(declarations);
-            Ok(())
+            served
         }
         Err(e) => Err(ServerError::from(e)),
     };
@@ -119,6 +126,7 @@ fn context<M: Mapper>(
         world_from_sensor: mapper.world_from_sensor(),
         cell_sizes: (0..map.num_levels()).map(|l| map.cell_size(l)).collect(),
     };
+    let viewer = options.foxglove.as_ref().map(|_| Arc::default());
     let telemetry = Telemetry::new(options.recorder_dropped);
     telemetry.set_map_bytes(map.memory_bytes());
     Context {
@@ -131,8 +139,31 @@ fn context<M: Mapper>(
         telemetry: Arc::new(telemetry),
         state: LatestState::new(first),
         control_allowed,
+        viewer,
         config: config.clone(),
     }
+}
+
+/// Publishes the status until `shutdown`, with the live view running when one is asked for.
+async fn serve_with_view(
+    session: &Session,
+    ctx: &Arc<Context>,
+    live_view: Option<super::foxglove::LiveViewOptions>,
+    status_publisher: &zenoh::pubsub::Publisher<'static>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), ServerError> {
+    let view = match (&live_view, &ctx.viewer) {
+        (Some(options), Some(counters)) => {
+            let counters = counters.clone();
+            Some(super::foxglove::LiveView::start(session, ctx.clone(), counters, options).await?)
+        }
+        _ => None,
+    };
+    status_loop(ctx, status_publisher, shutdown).await;
+    if let Some(view) = view {
+        view.stop().await;
+    }
+    Ok(())
 }
 
 async fn status_loop(

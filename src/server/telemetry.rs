@@ -149,6 +149,10 @@ impl Telemetry {
             odom_dropped: read(&c.odom_dropped),
             jobs_refused: read(&c.jobs_refused),
             snapshots_coalesced: read(&c.snapshots_coalesced),
+            // Filled in by the server when it runs a live view.
+            viewers_connected: 0,
+            viewer_frames_sent: 0,
+            viewer_frames_dropped: 0,
         }
     }
 }

@@ -52,6 +52,8 @@ pub(crate) struct Context {
     pub(crate) state: LatestState,
     /// Whether `control/*` is served (see [`super::run::ServerOptions`]).
     pub(crate) control_allowed: bool,
+    /// The live view's feed and counters, when `serve --foxglove` runs one.
+    pub(crate) viewer: Option<Arc<super::foxglove::ViewerCounters>>,
 }
 
 impl Context {
@@ -63,7 +65,14 @@ impl Context {
             scans_dropped: self.inbox.scans_dropped(),
         };
         let state = self.state.load().id.into();
-        self.telemetry.status(&self.config.robot, state, queue)
+        let mut status = self.telemetry.status(&self.config.robot, state, queue);
+        if let Some(viewer) = &self.viewer {
+            use std::sync::atomic::Ordering::Relaxed;
+            status.viewers_connected = viewer.connected.load(Relaxed) as u32;
+            status.viewer_frames_sent = viewer.frames_sent.load(Relaxed);
+            status.viewer_frames_dropped = viewer.feed.dropped();
+        }
+        status
     }
 }
 

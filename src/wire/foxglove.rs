@@ -1,24 +1,36 @@
-//! The map and the trajectory in Foxglove's own schemas, so Foxglove shows a recording with no
-//! setup: a `foxglove.PointCloud` per map level (occupied cells, coloured by height), a
-//! `foxglove.FrameTransform` world → sensor and a `foxglove.PoseInFrame` per pose. The
-//! recorder entries made of them are in `io::mcap::foxglove`.
+//! The map, the scan and the trajectory in Foxglove's own schemas (`foxglove::messages`), so
+//! Foxglove's 3D panel shows a recording or a live view with no setup: a `foxglove.VoxelGrid` per
+//! map level (the occupied cells the level answers for, coloured by height), the scan as a
+//! `foxglove.PointCloud` in the sensor frame, a `foxglove.FrameTransform` world → sensor, the
+//! pose as `foxglove.PoseInFrame` and as `foxglove.Odometry` with its covariance, and the path as
+//! `foxglove.PosesInFrame`. The recorder entries made of them are in `io::mcap::foxglove`; the
+//! live view is `server::foxglove`.
 
-use ::foxglove::schemas::{
-    FrameTransform, PackedElementField, PointCloud, PoseInFrame, Quaternion, Timestamp, Vector3,
-    packed_element_field::NumericType,
+use ::foxglove::messages::{
+    FrameTransform, Odometry, PackedElementField, PointCloud, PoseInFrame, PosesInFrame,
+    Quaternion, Timestamp, Vector3, VoxelGrid, packed_element_field::NumericType,
 };
+use nalgebra::Matrix6;
 
-use crate::map::MultiResMap;
+use crate::map::{CellKey, MultiResMap};
 use crate::math::Pose;
 
 /// Topic of the sensor transforms (`foxglove.FrameTransform`, world → sensor).
 pub const TOPIC_TF: &str = "/tf";
 /// Topic of the estimated sensor poses (`foxglove.PoseInFrame`, in the world frame).
 pub const TOPIC_FOXGLOVE_POSE: &str = "/foxglove/pose";
+/// Topic of the pose with its covariance (`foxglove.Odometry`).
+pub const TOPIC_ODOMETRY: &str = "/foxglove/odometry";
+/// Topic of the path so far (`foxglove.PosesInFrame`).
+pub const TOPIC_PATH: &str = "/foxglove/path";
+/// Topic of the deskewed scan (`foxglove.PointCloud`, sensor frame).
+pub const TOPIC_SCAN: &str = "/foxglove/scan";
 /// Name of the world frame in the Foxglove channels.
 pub const WORLD_FRAME: &str = "world";
+/// Name of the sensor frame (the child of `/tf`).
+pub const SENSOR_FRAME: &str = "sensor";
 
-/// Topic of the map cloud of `level` (`foxglove.PointCloud`).
+/// Topic of the map of `level` (`foxglove.VoxelGrid`).
 pub fn map_topic(level: usize) -> String {
     format!("/foxglove/map/level{level}")
 }
@@ -29,15 +41,14 @@ pub fn timestamp(secs: f64) -> Timestamp {
 }
 
 /// A pose in Foxglove's form.
-pub fn pose(p: &Pose) -> ::foxglove::schemas::Pose {
-    ::foxglove::schemas::Pose {
-        position: Some(translation(p)),
+pub fn pose(p: &Pose) -> ::foxglove::messages::Pose {
+    ::foxglove::messages::Pose {
+        position: Some(vector(&p.translation.vector)),
         orientation: Some(rotation(p)),
     }
 }
 
-fn translation(p: &Pose) -> Vector3 {
-    let t = &p.translation.vector;
+fn vector(t: &nalgebra::Vector3<f64>) -> Vector3 {
     Vector3 {
         x: t.x,
         y: t.y,
@@ -65,7 +76,7 @@ pub fn frame_transform(
         timestamp: Some(timestamp(stamp_secs)),
         parent_frame_id: WORLD_FRAME.into(),
         child_frame_id: sensor_frame.into(),
-        translation: Some(translation(world_from_sensor)),
+        translation: Some(vector(&world_from_sensor.translation.vector)),
         rotation: Some(rotation(world_from_sensor)),
     }
 }
@@ -79,8 +90,47 @@ pub fn pose_in_frame(stamp_secs: f64, world_from_sensor: &Pose) -> PoseInFrame {
     }
 }
 
-/// Bytes per point of [`level_cloud`]: x y z float32, red green blue alpha uint8.
-const POINT_STRIDE: u32 = 16;
+/// The path so far: every pose in the world frame, oldest first.
+pub fn path(stamp_secs: f64, poses: &[Pose]) -> PosesInFrame {
+    PosesInFrame {
+        timestamp: Some(timestamp(stamp_secs)),
+        frame_id: WORLD_FRAME.into(),
+        poses: poses.iter().map(pose).collect(),
+    }
+}
+
+/// The pose with its covariance as `foxglove.Odometry` (no velocities). egomap's covariance is
+/// over the left twist (ρ, φ): `exp(δ)·T` moves the position by `ρ + φ × t`, so it is mapped to
+/// Foxglove's (position, rotation about the world axes) by `A = [[I, −[t]×], [0, I]]`.
+pub fn odometry(
+    stamp_secs: f64,
+    world_from_sensor: &Pose,
+    covariance: &Matrix6<f64>,
+    sensor_frame: &str,
+) -> Odometry {
+    let t = world_from_sensor.translation.vector;
+    let mut a = Matrix6::<f64>::identity();
+    a.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-t.cross_matrix()));
+    let position_rotation = a * covariance * a.transpose();
+    let finite = position_rotation.iter().all(|v| v.is_finite());
+    Odometry {
+        timestamp: Some(timestamp(stamp_secs)),
+        frame_id: WORLD_FRAME.into(),
+        body_frame_id: sensor_frame.into(),
+        pose: Some(pose(world_from_sensor)),
+        linear_velocity: None,
+        angular_velocity: None,
+        // Row-major; the matrix is symmetric, so nalgebra's column order is the same.
+        pose_covariance: if finite {
+            position_rotation.iter().copied().collect()
+        } else {
+            vec![0.0; 36]
+        },
+        velocity_covariance: vec![0.0; 36],
+        metadata: Vec::new(),
+    }
+}
 
 fn field(name: &str, offset: u32, kind: NumericType) -> PackedElementField {
     PackedElementField {
@@ -90,40 +140,145 @@ fn field(name: &str, offset: u32, kind: NumericType) -> PackedElementField {
     }
 }
 
-/// The occupied cells of `level` as a point cloud in the world frame, one point per cell centre,
-/// coloured by height (turbo over the 2nd..98th height percentile).
-pub fn level_cloud(map: &MultiResMap, level: usize, stamp_secs: f64) -> PointCloud {
-    let centers: Vec<_> = map.occupied_cells(level).iter().map(|c| c.centre).collect();
-    centers_cloud(&centers, stamp_secs)
+/// Bytes per cell of [`voxel_grid`]: red green blue alpha uint8, log-odds float32.
+const CELL_STRIDE: u32 = 8;
+
+/// The occupied cells of one level (`(key, log-odds)`, any order) as a `foxglove.VoxelGrid` in
+/// the world frame over the cells' bounding box of keys: an occupied cell is opaque and
+/// coloured by the height of its centre (turbo, blue low to red high, over the 2nd..98th
+/// percentile of the level's occupied heights), every other cell fully transparent with NaN
+/// log-odds. No cells: an empty grid at the origin.
+pub fn voxel_grid(cells: &[(CellKey, f32)], cell_size: f64, stamp_secs: f64) -> VoxelGrid {
+    let (lo, hi) = key_bounds(cells);
+    let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1).max(0) as usize);
+    let heights: Vec<f64> = cells
+        .iter()
+        .map(|(k, _)| (f64::from(k[2]) + 0.5) * cell_size)
+        .collect();
+    let z_lo = crate::eval::percentile(&heights, 2.0).unwrap_or(0.0);
+    let z_hi = crate::eval::percentile(&heights, 98.0).unwrap_or(1.0);
+    let mut data = Vec::with_capacity(dims.iter().product::<usize>() * CELL_STRIDE as usize);
+    for _ in 0..dims.iter().product::<usize>() {
+        data.extend_from_slice(&[0, 0, 0, 0]);
+        data.extend_from_slice(&f32::NAN.to_le_bytes());
+    }
+    for ((key, log_odds), z) in cells.iter().zip(&heights) {
+        let [x, y, zk] = [0, 1, 2].map(|a| (key[a] - lo[a]) as usize);
+        let at = ((zk * dims[1] + y) * dims[0] + x) * CELL_STRIDE as usize;
+        let colour = crate::plot::turbo(*z, z_lo, z_hi.max(z_lo + 1e-6));
+        data[at..at + 4].copy_from_slice(&[colour.0, colour.1, colour.2, 255]);
+        data[at + 4..at + 8].copy_from_slice(&log_odds.to_le_bytes());
+    }
+    let corner = nalgebra::Vector3::new(f64::from(lo[0]), f64::from(lo[1]), f64::from(lo[2]));
+    let row_stride = dims[0] as u32 * CELL_STRIDE;
+    VoxelGrid {
+        timestamp: Some(timestamp(stamp_secs)),
+        frame_id: WORLD_FRAME.into(),
+        pose: Some(pose(&Pose::from_parts(
+            (corner * cell_size).into(),
+            nalgebra::UnitQuaternion::identity(),
+        ))),
+        row_count: dims[1] as u32,
+        column_count: dims[0] as u32,
+        cell_size: Some(vector(&nalgebra::Vector3::repeat(cell_size))),
+        slice_stride: row_stride * dims[1] as u32,
+        row_stride,
+        cell_stride: CELL_STRIDE,
+        fields: vec![
+            field("red", 0, NumericType::Uint8),
+            field("green", 1, NumericType::Uint8),
+            field("blue", 2, NumericType::Uint8),
+            field("alpha", 3, NumericType::Uint8),
+            field("log_odds", 4, NumericType::Float32),
+        ],
+        data: data.into(),
+    }
 }
 
-/// Cell centres (world frame) as a point cloud coloured by height.
-pub fn centers_cloud(centers: &[nalgebra::Vector3<f64>], stamp_secs: f64) -> PointCloud {
-    let heights: Vec<f64> = centers.iter().map(|c| c.z).collect();
-    let lo = crate::eval::percentile(&heights, 2.0).unwrap_or(0.0);
-    let hi = crate::eval::percentile(&heights, 98.0).unwrap_or(1.0);
-    let mut data = Vec::with_capacity(centers.len() * POINT_STRIDE as usize);
-    for center in centers {
-        for v in center.iter() {
-            data.extend_from_slice(&(*v as f32).to_le_bytes());
+/// The smallest and largest key per axis (`lo > hi` when there are no cells).
+fn key_bounds(cells: &[(CellKey, f32)]) -> (CellKey, CellKey) {
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for (key, _) in cells {
+        for a in 0..3 {
+            lo[a] = lo[a].min(key[a]);
+            hi[a] = hi[a].max(key[a]);
         }
-        let colour = crate::plot::turbo(center.z, lo, hi.max(lo + 1e-6));
-        data.extend_from_slice(&[colour.0, colour.1, colour.2, 255]);
+    }
+    if cells.is_empty() {
+        return ([0; 3], [-1; 3]);
+    }
+    (lo, hi)
+}
+
+/// The occupied cells `level` answers for (as queries do) as a [`voxel_grid`].
+pub fn level_grid(map: &MultiResMap, level: usize, stamp_secs: f64) -> VoxelGrid {
+    let view = map.view();
+    voxel_grid(
+        &view.occupied_on_level(level),
+        map.cell_size(level),
+        stamp_secs,
+    )
+}
+
+/// Bytes per point of [`scan_cloud`]: x y z float32.
+const POINT_STRIDE: u32 = 12;
+
+/// Points (in `frame`) as a `foxglove.PointCloud`.
+pub fn scan_cloud(points: &[nalgebra::Vector3<f32>], stamp_secs: f64, frame: &str) -> PointCloud {
+    let mut data = Vec::with_capacity(points.len() * POINT_STRIDE as usize);
+    for p in points {
+        for v in p.iter() {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
     }
     PointCloud {
         timestamp: Some(timestamp(stamp_secs)),
-        frame_id: WORLD_FRAME.into(),
+        frame_id: frame.into(),
         pose: Some(pose(&Pose::identity())),
         point_stride: POINT_STRIDE,
         fields: vec![
             field("x", 0, NumericType::Float32),
             field("y", 4, NumericType::Float32),
             field("z", 8, NumericType::Float32),
-            field("red", 12, NumericType::Uint8),
-            field("green", 13, NumericType::Uint8),
-            field("blue", 14, NumericType::Uint8),
-            field("alpha", 15, NumericType::Uint8),
         ],
         data: data.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn voxel_grid_places_each_cell_at_its_offset() {
+        let cells = [([-2, 3, 1], 1.5f32), ([0, 4, 1], 2.0), ([-1, 3, 2], 0.9)];
+        let grid = voxel_grid(&cells, 0.5, 1.0);
+        assert_eq!((grid.column_count, grid.row_count), (3, 2));
+        let slices = grid.data.len() as u32 / grid.slice_stride;
+        assert_eq!(slices, 2);
+        let corner = grid.pose.unwrap().position.unwrap();
+        assert_eq!((corner.x, corner.y, corner.z), (-1.0, 1.5, 0.5));
+        let mut opaque = Vec::new();
+        for i in (0..grid.data.len()).step_by(grid.cell_stride as usize) {
+            if grid.data[i + 3] == 255 {
+                let log_odds = f32::from_le_bytes(grid.data[i + 4..i + 8].try_into().unwrap());
+                let z = i as u32 / grid.slice_stride;
+                let y = (i as u32 % grid.slice_stride) / grid.row_stride;
+                let x = (i as u32 % grid.row_stride) / grid.cell_stride;
+                opaque.push(([x as i32 - 2, y as i32 + 3, z as i32 + 1], log_odds));
+            }
+        }
+        opaque.sort_by_key(|c| c.0);
+        let mut expected = cells.to_vec();
+        expected.sort_by_key(|c| c.0);
+        assert_eq!(opaque, expected);
+    }
+
+    #[test]
+    fn empty_level_is_an_empty_grid() {
+        let grid = voxel_grid(&[], 1.0, 0.0);
+        assert!(grid.data.is_empty());
+        assert_eq!((grid.column_count, grid.row_count), (0, 0));
     }
 }

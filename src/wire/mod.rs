@@ -6,7 +6,7 @@
 
 mod error;
 mod estimate;
-#[cfg(feature = "mcap")]
+#[cfg(any(feature = "mcap", feature = "zenoh"))]
 pub mod foxglove;
 mod map;
 mod pose;

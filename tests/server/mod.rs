@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod distribution;
+mod foxglove;
 mod hardening;
 mod pipeline;
 mod process;

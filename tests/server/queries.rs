@@ -369,3 +369,115 @@ async fn deltas_chain_their_states_and_list_the_changed_cells() {
     drop(session);
     server.stop().await;
 }
+
+/// The occupied set of a snapshot: (level, key) of every listed cell.
+fn snapshot_cells(snapshot: &proto::MapSnapshot) -> std::collections::BTreeSet<(u32, [i64; 3])> {
+    let mut cells = std::collections::BTreeSet::new();
+    for level in &snapshot.levels {
+        for cell in &level.occupied {
+            let i = cell.index.unwrap();
+            cells.insert((level.level, [i.x, i.y, i.z]));
+        }
+    }
+    cells
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_monitor_copy_from_snapshot_and_deltas_equals_a_fresh_snapshot() {
+    use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", 3).expect("indoor flight"),
+        OdometryModel::default(),
+        3,
+    );
+    let frames: Vec<_> = sim.frames(8.0).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "monitor");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let server = Running::start(session, server_config("m"), test_mapper());
+    let (session, client) = client(&endpoint, "egomap/m").await;
+    let deltas = within(
+        "subscribe deltas",
+        session.declare_subscriber("egomap/m/map/delta"),
+    )
+    .await
+    .unwrap();
+    let odom = within(
+        "odom publisher",
+        session
+            .declare_publisher("egomap/m/odom")
+            .congestion_control(zenoh::qos::CongestionControl::Block),
+    )
+    .await
+    .unwrap();
+    let scans = scan_publisher(&session, "egomap/m").await;
+    within("server sees the delta subscriber", async {
+        let probe = session
+            .declare_publisher("egomap/m/map/delta")
+            .await
+            .unwrap();
+        while !probe.matching_status().await.unwrap().matching() {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+    let all = proto::MapSnapshotRequest {
+        content: proto::SnapshotContent::OccupiedCells as u32,
+        ..Default::default()
+    };
+    let (mut copy, mut copy_state) = (None, 0);
+    let mut applied = 0;
+    let (mut freed, mut removed) = (0, 0);
+    for (i, frame) in frames.iter().enumerate() {
+        for sample in &frame.odom {
+            let msg = proto::OdometrySample::from(sample);
+            within("put odom", odom.put(msg.encode_to_vec()))
+                .await
+                .unwrap();
+        }
+        within("put scan", scans.scan(&frame.scan, "sensor"))
+            .await
+            .unwrap();
+        let sample = within("delta arrives", deltas.recv_async()).await.unwrap();
+        let delta = proto::MapDelta::decode(&*sample.payload().to_bytes()).unwrap();
+        if i == 2 {
+            // The monitor joins: a snapshot, then every delta after its state.
+            let snapshot = within("snapshot", client.snapshot(&all)).await.unwrap();
+            copy_state = snapshot.state.unwrap().scans_integrated;
+            copy = Some(snapshot_cells(&snapshot));
+            continue;
+        }
+        let Some(cells) = copy.as_mut() else {
+            continue;
+        };
+        if delta.state.unwrap().scans_integrated <= copy_state {
+            continue;
+        }
+        for level in &delta.levels {
+            let key = |i: &proto::CellIndex| (level.level, [i.x, i.y, i.z]);
+            for c in &level.changed {
+                cells.insert(key(c.index.as_ref().unwrap()));
+            }
+            for i in &level.freed {
+                assert!(cells.remove(&key(i)), "a freed cell was occupied");
+            }
+            for i in &level.removed {
+                assert!(cells.remove(&key(i)), "a removed cell was occupied");
+            }
+            freed += level.freed.len();
+            removed += level.removed.len();
+        }
+        applied += 1;
+    }
+    let fresh = within("fresh snapshot", client.snapshot(&all)).await.unwrap();
+    assert!(applied + 3 >= frames.len(), "{applied} deltas applied");
+    println!("{applied} deltas applied: {freed} cells freed, {removed} removed");
+    assert!(freed + removed > 0, "cells left the occupied set");
+    let copy = copy.expect("the monitor joined");
+    assert_eq!(copy.len(), snapshot_cells(&fresh).len());
+    assert_eq!(copy, snapshot_cells(&fresh));
+    drop(session);
+    server.stop().await;
+}

@@ -6,7 +6,9 @@ use std::sync::Arc;
 use super::RunOptions;
 use crate::app::RunError;
 use crate::app::source::ScanInput;
-use crate::io::mcap::foxglove::{map_entries, pose_entries};
+use crate::io::mcap::foxglove::{
+    map_entries, odometry_entry, path_entry, pose_entries, scan_entry,
+};
 use crate::io::mcap::record::{Entry, Recorder, RecorderStats};
 use crate::pipeline::{LocalMapper, PoseEstimate};
 
@@ -16,20 +18,28 @@ pub(super) struct RunRecorder {
     sensor_frame: String,
     map_period_secs: f64,
     last_map: f64,
+    /// Every accepted pose, for the Foxglove path.
+    path: Vec<crate::math::Pose>,
 }
 
 impl RunRecorder {
     /// `out_dir/recording.mcap` when `options.record`, else `None`.
-    pub(super) fn create(options: &RunOptions) -> Result<Option<Self>, RunError> {
+    pub(super) fn create(
+        options: &RunOptions,
+        config: &crate::Config,
+    ) -> Result<Option<Self>, RunError> {
         if !options.record {
             return Ok(None);
         }
         let path = options.out_dir.join("recording.mcap");
+        let mut recorder = options.recorder.clone();
+        recorder.metadata = crate::app::recording_config::recording_metadata(config);
         Ok(Some(Self {
-            recorder: Recorder::create(&path, &options.recorder)?,
+            recorder: Recorder::create(&path, &recorder)?,
             sensor_frame: options.sensor_frame.clone(),
             map_period_secs: options.map_period_secs,
             last_map: f64::NEG_INFINITY,
+            path: Vec::new(),
         }))
     }
 
@@ -44,6 +54,8 @@ impl RunRecorder {
             self.recorder
                 .record_blocking(Entry::Odometry(Box::new(sample.into())));
         }
+        self.recorder
+            .record_blocking(scan_entry(&input.scan, &self.sensor_frame));
         let scan = Arc::new(input.scan.clone());
         self.recorder.record_blocking(Entry::Scan {
             scan,
@@ -54,9 +66,13 @@ impl RunRecorder {
         wire.child_frame_id.clone_from(&self.sensor_frame);
         self.recorder.record_blocking(Entry::Pose(Box::new(wire)));
         let stamp = estimate.stamp_secs;
-        for entry in pose_entries(stamp, &estimate.world_from_sensor, &self.sensor_frame) {
+        let pose = &estimate.world_from_sensor;
+        for entry in pose_entries(stamp, pose, &self.sensor_frame) {
             self.recorder.record_blocking(entry);
         }
+        let odometry = odometry_entry(stamp, pose, &estimate.covariance, &self.sensor_frame);
+        self.recorder.record_blocking(odometry);
+        self.path.push(*pose);
         if stamp - self.last_map >= self.map_period_secs {
             self.map(mapper, stamp);
         }
@@ -66,6 +82,7 @@ impl RunRecorder {
         for entry in map_entries(mapper.map(), stamp) {
             self.recorder.record_blocking(entry);
         }
+        self.recorder.record_blocking(path_entry(stamp, &self.path));
         self.last_map = stamp;
     }
 

@@ -87,6 +87,14 @@ enum QueryKind {
         /// A single level.
         #[arg(long)]
         level: Option<u32>,
+        /// Write the map to this file instead of printing it: `.ply` (x y z, normals, level,
+        /// value) or `.pcd` (x y z, intensity = value, ring = level).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// With --out: the surfels (means and normals; value = points) instead of the occupied
+        /// cells (centres; value = log-odds).
+        #[arg(long, requires = "out")]
+        surfels: bool,
     },
     /// The server status.
     Status,
@@ -163,7 +171,12 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
             };
             out::path(&client.path(&request).await?, json)
         }
-        QueryKind::Snapshot { level } => {
+        QueryKind::Snapshot {
+            level,
+            out: Some(path),
+            surfels,
+        } => export(client, *level, path, *surfels).await?,
+        QueryKind::Snapshot { level, .. } => {
             let request = proto::MapSnapshotRequest {
                 level: *level,
                 ..Default::default()
@@ -179,6 +192,35 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
             out::control(&reply, json)
         }
     })
+}
+
+/// `query snapshot --out FILE`: the snapshot's cells or surfels written to FILE.
+async fn export(
+    client: &Client,
+    level: Option<u32>,
+    path: &std::path::Path,
+    surfels: bool,
+) -> Result<String> {
+    use egomap::io::map_export::{MapFormat, snapshot_points, write_map};
+    let Some(format) = MapFormat::of_path(path) else {
+        bail!("{}: the file name must end in .ply or .pcd", path.display());
+    };
+    let content = if surfels {
+        proto::SnapshotContent::Surfels
+    } else {
+        proto::SnapshotContent::OccupiedCells
+    };
+    let request = proto::MapSnapshotRequest {
+        level,
+        content: content as u32,
+        ..Default::default()
+    };
+    let snapshot = client.snapshot(&request).await?;
+    let points = snapshot_points(&snapshot, surfels);
+    let what = if surfels { "surfels" } else { "occupied cells" };
+    write_map(path, &points, format, what)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(format!("{} {what} written to {}", points.len(), path.display()))
 }
 
 fn xyz(values: &[f64]) -> Result<[f64; 3]> {

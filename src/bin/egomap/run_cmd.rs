@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// Do not write `recording.mcap` into the output folder.
     #[arg(long)]
     no_recording: bool,
+    /// Also write the final map into this folder: map.ply (cell centres, surfel normals, level,
+    /// log-odds) and map.pcd.
+    #[arg(long, value_name = "DIR")]
+    save_map: Option<PathBuf>,
 }
 
 /// Arguments of `egomap align`.
@@ -66,8 +70,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         ground_truth_format: args.gt_format,
         scan_topic: args.topic,
     };
-    #[cfg_attr(not(feature = "mcap"), allow(unused_mut))]
     let mut options = RunOptions::new(&args.out);
+    options.save_map = args.save_map;
     #[cfg(feature = "mcap")]
     {
         options.record = !args.no_recording;

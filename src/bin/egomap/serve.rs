@@ -22,6 +22,11 @@ pub struct ServeArgs {
     /// Insert scans at the odometry's poses instead of registering them (external localisation).
     #[arg(long)]
     no_registration: bool,
+    /// Serve a Foxglove live view (WebSocket, `foxglove.websocket.v1`) on ADDR; without ADDR on
+    /// 127.0.0.1:8765 (loopback: give an address explicitly to be reachable from elsewhere).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 /// `egomap serve`.
@@ -35,6 +40,12 @@ pub fn run(args: ServeArgs) -> Result<()> {
     let options = ServeOptions {
         no_registration: args.no_registration,
         exposure: Exposure::of_zenoh_config(&zenoh_config),
+        foxglove: args
+            .foxglove
+            .map(|addr| egomap::server::foxglove::LiveViewOptions {
+                addr,
+                ..Default::default()
+            }),
     };
     runtime()?.block_on(async {
         let session = zenoh::open(zenoh_config)

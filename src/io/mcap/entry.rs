@@ -38,6 +38,10 @@ pub struct RecorderConfig {
     pub chunk_bytes: u64,
     /// zstd level (1..=19; 3 is zstd's default: fast, ~3x on point clouds).
     pub zstd_level: u32,
+    /// MCAP metadata records written at the start (name, key → value), e.g. the egomap version
+    /// and the configuration. Not a configuration key: the application fills it in.
+    #[serde(skip)]
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
 }
 
 impl Default for RecorderConfig {
@@ -47,6 +51,7 @@ impl Default for RecorderConfig {
             chunk_interval_secs: 1.0,
             chunk_bytes: 8 << 20,
             zstd_level: 3,
+            metadata: Vec::new(),
         }
     }
 }

@@ -1,5 +1,5 @@
-//! Foxglove messages as recorder entries: the map clouds, the pose transforms and poses, and
-//! snapshot clouds (the messages themselves are made in [`crate::wire::foxglove`]).
+//! Foxglove messages as recorder entries: the map grids, the pose transforms and poses, and
+//! snapshot grids (the messages themselves are made in [`crate::wire::foxglove`]).
 
 use ::foxglove::Encode;
 use prost::Message;
@@ -8,8 +8,8 @@ use super::record::{EncodedMessage, Entry, nanos};
 use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::wire::foxglove::{
-    TOPIC_FOXGLOVE_POSE, TOPIC_TF, centers_cloud, frame_transform, level_cloud, map_topic,
-    pose_in_frame,
+    TOPIC_FOXGLOVE_POSE, TOPIC_TF, frame_transform, level_grid, map_topic, pose_in_frame,
+    voxel_grid,
 };
 
 /// A recorder entry for a Foxglove message on `topic` at `stamp_secs`.
@@ -42,34 +42,67 @@ pub fn pose_entries(stamp_secs: f64, world_from_sensor: &Pose, sensor_frame: &st
     ]
 }
 
-/// The Foxglove entries of the map: one cloud per level.
+/// The Foxglove entries of the map: one `VoxelGrid` per level.
 pub fn map_entries(map: &MultiResMap, stamp_secs: f64) -> Vec<Entry> {
     (0..map.num_levels())
         .map(|level| {
             entry(
                 &map_topic(level),
                 stamp_secs,
-                &level_cloud(map, level, stamp_secs),
+                &level_grid(map, level, stamp_secs),
             )
         })
         .collect()
 }
 
-/// The Foxglove clouds of a snapshot's occupied cells, one per level it holds.
+/// The Foxglove grids of a snapshot's occupied cells, one per level it holds.
 pub fn snapshot_entries(snapshot: &crate::wire::proto::MapSnapshot) -> Vec<Entry> {
     let stamp = snapshot.state.as_ref().map_or(0.0, |s| s.stamp_secs);
     snapshot
         .levels
         .iter()
         .map(|level| {
-            let centers: Vec<_> = level
+            let cells: Vec<_> = level
                 .occupied
                 .iter()
-                .filter_map(|c| c.center.as_ref())
-                .map(|c| nalgebra::Vector3::new(c.x, c.y, c.z))
+                .filter_map(|c| Some((key_of(c.index.as_ref()?)?, c.log_odds)))
                 .collect();
             let topic = map_topic(level.level as usize);
-            entry(&topic, stamp, &centers_cloud(&centers, stamp))
+            entry(&topic, stamp, &voxel_grid(&cells, level.cell_size_m, stamp))
         })
         .collect()
+}
+
+/// The key of a wire cell index (`None` beyond the `i32` keys of the map).
+fn key_of(index: &crate::wire::proto::CellIndex) -> Option<crate::map::CellKey> {
+    Some([
+        i32::try_from(index.x).ok()?,
+        i32::try_from(index.y).ok()?,
+        i32::try_from(index.z).ok()?,
+    ])
+}
+
+/// The scan's points in the sensor frame as a Foxglove `PointCloud`.
+pub fn scan_entry(scan: &crate::Scan, sensor_frame: &str) -> Entry {
+    let points: Vec<_> = scan.points.iter().map(|p| p.position).collect();
+    let cloud = crate::wire::foxglove::scan_cloud(&points, scan.stamp_secs, sensor_frame);
+    entry(crate::wire::foxglove::TOPIC_SCAN, scan.stamp_secs, &cloud)
+}
+
+/// The pose with its covariance as a Foxglove `Odometry`.
+pub fn odometry_entry(
+    stamp_secs: f64,
+    world_from_sensor: &Pose,
+    covariance: &nalgebra::Matrix6<f64>,
+    sensor_frame: &str,
+) -> Entry {
+    let odometry =
+        crate::wire::foxglove::odometry(stamp_secs, world_from_sensor, covariance, sensor_frame);
+    entry(crate::wire::foxglove::TOPIC_ODOMETRY, stamp_secs, &odometry)
+}
+
+/// The path so far as a Foxglove `PosesInFrame`.
+pub fn path_entry(stamp_secs: f64, poses: &[Pose]) -> Entry {
+    let path = crate::wire::foxglove::path(stamp_secs, poses);
+    entry(crate::wire::foxglove::TOPIC_PATH, stamp_secs, &path)
 }

@@ -5,7 +5,7 @@
 use std::io::Read;
 use std::path::Path;
 
-use ::foxglove::schemas::PoseInFrame;
+use ::foxglove::messages::PoseInFrame;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use prost::Message;
 

@@ -40,6 +40,19 @@ impl ChannelWriter {
                 path: path.to_owned(),
                 source,
             })?;
+        let mut writer = writer;
+        for (name, metadata) in &config.metadata {
+            let record = mcap::records::Metadata {
+                name: name.clone(),
+                metadata: metadata.clone(),
+            };
+            writer
+                .write_metadata(&record)
+                .map_err(|source| RecordError::Mcap {
+                    path: path.to_owned(),
+                    source,
+                })?;
+        }
         Ok(Self {
             writer,
             path: path.to_owned(),

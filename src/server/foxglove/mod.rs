@@ -1,0 +1,243 @@
+//! The live view: a Foxglove WebSocket server (the `foxglove` crate's, protocol
+//! `foxglove.websocket.v1`) that shows the map server's state as it maps.
+//!
+//! Channels (Foxglove's own schemas from [`crate::wire::foxglove`], protobuf encoded): the map
+//! per level (`/foxglove/map/level<i>`, `foxglove.VoxelGrid`), the scan
+//! (`/foxglove/scan`, `foxglove.PointCloud` in the sensor frame), `/tf` (world → sensor),
+//! the pose (`/foxglove/pose`), the pose with its covariance (`/foxglove/odometry`), the path
+//! (`/foxglove/path`) and the server's status (`/egomap/status`, `egomap.v1.Status`). A viewer
+//! that subscribes late gets each channel's newest message at once. Services `control/reset` and
+//! `control/clear` go to the server's own queryables over Zenoh, so they take the same path
+//! (job lane, permission, reply) as any other client's.
+//!
+//! Cost and isolation: the mapping thread only hands a frame (the published state, which it
+//! makes anyway, the scan's points and the covariance) to a keep-newest [`feed::Feed`]; the
+//! drawing runs on the view's own thread. A frame the view had no time to draw is replaced and
+//! counted (`status.viewer_frames_dropped`). The crate never blocks the drawing thread on a
+//! viewer either: each viewer has a bounded queue (`message_backlog` messages) that loses its
+//! oldest messages when the viewer does not read (the crate does not report how many).
+
+mod channels;
+pub mod feed;
+mod services;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use ::foxglove::messages::{FrameTransform, Odometry, PointCloud, PoseInFrame, PosesInFrame};
+use ::foxglove::{WebSocketServer, WebSocketServerHandle};
+
+use self::channels::{Channels, Listener};
+use self::feed::{Feed, Frame, Waited};
+use super::client::Client;
+use super::transport::Context;
+use crate::math::Pose;
+use crate::wire::foxglove as fox;
+
+/// Where and how the live view serves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveViewOptions {
+    /// The address to listen on (default `127.0.0.1:8765`: loopback, never a public address
+    /// unless asked; port 0 picks a free port).
+    pub addr: SocketAddr,
+    /// Messages queued per viewer before its oldest are dropped.
+    pub message_backlog: usize,
+    /// Poses kept in the path (the oldest go first).
+    pub path_capacity: usize,
+}
+
+/// The default address of the live view.
+pub const DEFAULT_ADDR: SocketAddr =
+    SocketAddr::new(std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST), 8765);
+
+impl Default for LiveViewOptions {
+    fn default() -> Self {
+        Self {
+            addr: DEFAULT_ADDR,
+            message_backlog: 256,
+            path_capacity: 10_000,
+        }
+    }
+}
+
+/// Why the live view could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveViewError {
+    /// The WebSocket server or a channel failed.
+    #[error("foxglove live view: {0}")]
+    Foxglove(#[from] ::foxglove::FoxgloveError),
+    /// The Zenoh client of the services failed.
+    #[error("foxglove live view services: {0}")]
+    Client(String),
+    /// The drawing thread could not be started.
+    #[error("cannot start the live view's thread: {0}")]
+    Thread(#[from] std::io::Error),
+}
+
+/// What the live view counts, reported in `status`.
+#[derive(Debug, Default)]
+pub struct ViewerCounters {
+    /// Viewers connected now.
+    pub connected: Arc<AtomicU64>,
+    /// Frames drawn and logged.
+    pub frames_sent: AtomicU64,
+    /// The feed, whose replaced frames are the drops.
+    pub feed: Arc<Feed>,
+}
+
+/// A running live view.
+pub(crate) struct LiveView {
+    handle: WebSocketServerHandle,
+    thread: std::thread::JoinHandle<()>,
+    feed: Arc<Feed>,
+}
+
+impl LiveView {
+    /// Starts the WebSocket server on `options.addr` and the drawing thread, fed by
+    /// `ctx.viewer`'s feed. Needs a running tokio runtime.
+    pub(crate) async fn start(
+        session: &zenoh::Session,
+        ctx: Arc<Context>,
+        counters: Arc<ViewerCounters>,
+        options: &LiveViewOptions,
+    ) -> Result<Self, LiveViewError> {
+        let context = ::foxglove::Context::new();
+        let channels = Arc::new(Channels::new(context.clone()));
+        let levels = ctx.state.load().view.num_levels();
+        declare_channels(&channels, levels)?;
+        let client = Client::new(session, &ctx.keys.prefix, Duration::from_secs(10))
+            .await
+            .map_err(|e| LiveViewError::Client(e.to_string()))?;
+        let listener = Listener {
+            channels: channels.clone(),
+            viewers: counters.connected.clone(),
+        };
+        let handle = WebSocketServer::new()
+            .name(format!("egomap {}", ctx.config.robot))
+            .bind(options.addr.ip().to_string(), options.addr.port())
+            .context(&context)
+            .message_backlog_size(options.message_backlog)
+            .listener(Arc::new(listener))
+            .services(services::services(Arc::new(client)))
+            .start()
+            .await?;
+        tracing::info!(
+            "foxglove live view on ws://{}:{}",
+            options.addr.ip(),
+            handle.port()
+        );
+        let feed = counters.feed.clone();
+        let drawing = Drawing {
+            ctx,
+            channels,
+            counters,
+            path: Path::new(options.path_capacity),
+        };
+        let thread = std::thread::Builder::new()
+            .name("egomap-foxglove".into())
+            .spawn(move || drawing.run())?;
+        Ok(Self {
+            handle,
+            thread,
+            feed,
+        })
+    }
+
+    /// Stops the server and the drawing thread.
+    pub(crate) async fn stop(self) {
+        self.feed.close();
+        let _ = self.handle.stop().wait().await;
+        if self.thread.join().is_err() {
+            tracing::error!("the live view's thread panicked");
+        }
+    }
+}
+
+fn declare_channels(channels: &Channels, levels: usize) -> Result<(), ::foxglove::FoxgloveError> {
+    for level in 0..levels {
+        channels.declare::<::foxglove::messages::VoxelGrid>(&fox::map_topic(level))?;
+    }
+    channels.declare::<PointCloud>(fox::TOPIC_SCAN)?;
+    channels.declare::<FrameTransform>(fox::TOPIC_TF)?;
+    channels.declare::<PoseInFrame>(fox::TOPIC_FOXGLOVE_POSE)?;
+    channels.declare::<Odometry>(fox::TOPIC_ODOMETRY)?;
+    channels.declare::<PosesInFrame>(fox::TOPIC_PATH)?;
+    channels.declare_egomap(TOPIC_STATUS, "egomap.v1.Status")
+}
+
+/// Topic of the server's status in the live view (`egomap.v1.Status`).
+pub const TOPIC_STATUS: &str = "/egomap/status";
+
+/// The path so far, bounded.
+struct Path {
+    poses: std::collections::VecDeque<Pose>,
+    capacity: usize,
+    /// `scans_integrated` of the last frame: a smaller one means the map was reset.
+    last_integrated: u64,
+}
+
+impl Path {
+    fn new(capacity: usize) -> Self {
+        Self {
+            poses: std::collections::VecDeque::new(),
+            capacity: capacity.max(1),
+            last_integrated: 0,
+        }
+    }
+
+    fn push(&mut self, scans_integrated: u64, pose: Pose) {
+        if scans_integrated <= self.last_integrated {
+            self.poses.clear();
+        }
+        self.last_integrated = scans_integrated;
+        if self.poses.len() == self.capacity {
+            self.poses.pop_front();
+        }
+        self.poses.push_back(pose);
+    }
+}
+
+/// The drawing thread's state.
+struct Drawing {
+    ctx: Arc<Context>,
+    channels: Arc<Channels>,
+    counters: Arc<ViewerCounters>,
+    path: Path,
+}
+
+impl Drawing {
+    fn run(mut self) {
+        let period = Duration::from_secs_f64(self.ctx.config.status_period_secs);
+        loop {
+            match self.counters.feed.wait(period) {
+                Waited::Frame(frame) => self.draw(&frame),
+                Waited::Idle => {}
+                Waited::Closed => break,
+            }
+            self.channels.log(TOPIC_STATUS, &self.ctx.status());
+        }
+    }
+
+    fn draw(&mut self, frame: &Frame) {
+        let state = &frame.state;
+        let stamp = frame.stamp_secs;
+        let pose = state.world_from_sensor;
+        self.path.push(state.id.scans_integrated, pose);
+        let channels = &self.channels;
+        for (level, size) in state.cell_sizes.iter().enumerate() {
+            let cells = state.view.occupied_on_level(level);
+            channels.log(&fox::map_topic(level), &fox::voxel_grid(&cells, *size, stamp));
+        }
+        let sensor = fox::SENSOR_FRAME;
+        channels.log(fox::TOPIC_TF, &fox::frame_transform(stamp, &pose, sensor));
+        channels.log(fox::TOPIC_SCAN, &fox::scan_cloud(&frame.points, stamp, sensor));
+        channels.log(fox::TOPIC_FOXGLOVE_POSE, &fox::pose_in_frame(stamp, &pose));
+        let odometry = fox::odometry(stamp, &pose, &frame.covariance, sensor);
+        channels.log(fox::TOPIC_ODOMETRY, &odometry);
+        let poses: Vec<Pose> = self.path.poses.iter().copied().collect();
+        channels.log(fox::TOPIC_PATH, &fox::path(stamp, &poses));
+        self.counters.frames_sent.fetch_add(1, Ordering::Relaxed);
+    }
+}

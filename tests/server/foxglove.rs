@@ -1,0 +1,312 @@
+//! The live view (`serve --foxglove`) seen by an independent Foxglove WebSocket client: plain
+//! `tokio-tungstenite` speaking the `foxglove.websocket.v1` subprotocol, parsed from the
+//! protocol's specification (JSON control messages, binary opcodes), with every payload decoded
+//! by `prost-reflect` from the schema the server advertises, not with egomap's or the crate's
+//! Rust types.
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+
+use base64::Engine;
+use egomap::server::foxglove::{LiveViewOptions, TOPIC_STATUS};
+use futures_util::{SinkExt, StreamExt};
+use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage, Value};
+use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
+
+use super::*;
+
+type Socket =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A free loopback port (bound and released: the server binds it right after).
+fn free_addr() -> SocketAddr {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    listener.local_addr().unwrap()
+}
+
+/// An advertised channel: its topic and the message descriptor of its schema.
+struct Advertised {
+    topic: String,
+    schema: MessageDescriptor,
+}
+
+/// A protobuf schema as advertised: the base64 FileDescriptorSet and the type name.
+fn descriptor(schema_b64: &str, name: &str) -> MessageDescriptor {
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(schema_b64)
+        .expect("schema is base64");
+    let pool = DescriptorPool::decode(bytes.as_slice()).expect("schema is a FileDescriptorSet");
+    pool.get_message_by_name(name)
+        .unwrap_or_else(|| panic!("{name} in its advertised schema"))
+}
+
+/// The client's view of the server after the handshake.
+struct Viewer {
+    socket: Socket,
+    channels: HashMap<u64, Advertised>,
+    services: HashMap<String, (u64, MessageDescriptor)>,
+}
+
+impl Viewer {
+    /// Connects with the Foxglove subprotocol and reads the advertisements.
+    async fn connect(addr: SocketAddr) -> Self {
+        let mut request = format!("ws://{addr}").into_client_request().unwrap();
+        request.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            "foxglove.websocket.v1".parse().unwrap(),
+        );
+        let (socket, response) = within("websocket connects", tokio_tungstenite::connect_async(request))
+            .await
+            .expect("websocket handshake");
+        assert_eq!(
+            response.headers().get("sec-websocket-protocol").unwrap(),
+            "foxglove.websocket.v1"
+        );
+        let mut viewer = Self {
+            socket,
+            channels: HashMap::new(),
+            services: HashMap::new(),
+        };
+        within("advertisements", async {
+            while viewer.channels.len() < 9 || viewer.services.len() < 2 {
+                let text = match viewer.next().await {
+                    Message::Text(text) => text,
+                    _ => continue,
+                };
+                viewer.advertised(&serde_json::from_str(&text).expect("JSON control message"));
+            }
+        })
+        .await;
+        viewer
+    }
+
+    async fn next(&mut self) -> Message {
+        self.socket
+            .next()
+            .await
+            .expect("the server keeps the connection")
+            .expect("a websocket message")
+    }
+
+    fn advertised(&mut self, msg: &serde_json::Value) {
+        match msg["op"].as_str() {
+            Some("advertise") => {
+                for c in msg["channels"].as_array().unwrap() {
+                    assert_eq!(c["encoding"], "protobuf", "{c}");
+                    assert_eq!(c["schemaEncoding"], "protobuf", "{c}");
+                    let name = c["schemaName"].as_str().unwrap();
+                    let schema = descriptor(c["schema"].as_str().unwrap(), name);
+                    let topic = c["topic"].as_str().unwrap().to_owned();
+                    self.channels
+                        .insert(c["id"].as_u64().unwrap(), Advertised { topic, schema });
+                }
+            }
+            Some("advertiseServices") => {
+                for s in msg["services"].as_array().unwrap() {
+                    let response = &s["response"];
+                    assert_eq!(response["encoding"], "protobuf", "{s}");
+                    let schema = descriptor(
+                        response["schema"].as_str().unwrap(),
+                        response["schemaName"].as_str().unwrap(),
+                    );
+                    let name = s["name"].as_str().unwrap().to_owned();
+                    self.services.insert(name, (s["id"].as_u64().unwrap(), schema));
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn channel_id(&self, topic: &str) -> u64 {
+        let found = self.channels.iter().find(|(_, c)| c.topic == topic);
+        *found.unwrap_or_else(|| panic!("{topic} advertised")).0
+    }
+
+    /// Subscribes to `topics`; subscription i is topic i.
+    async fn subscribe(&mut self, topics: &[&str]) {
+        let subscriptions: Vec<_> = topics
+            .iter()
+            .enumerate()
+            .map(|(i, t)| serde_json::json!({"id": i, "channelId": self.channel_id(t)}))
+            .collect();
+        let msg = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
+        self.socket
+            .send(Message::Text(msg.to_string().into()))
+            .await
+            .unwrap();
+    }
+
+    /// The next message data (opcode 1): its subscription and its payload decoded with the
+    /// schema of `topics[subscription]`.
+    async fn message(&mut self, topics: &[&str]) -> (usize, DynamicMessage) {
+        loop {
+            let Message::Binary(bytes) = self.next().await else {
+                continue;
+            };
+            if bytes[0] != 0x01 {
+                continue;
+            }
+            let subscription = u32::from_le_bytes(bytes[1..5].try_into().unwrap()) as usize;
+            let schema = self.channels[&self.channel_id(topics[subscription])]
+                .schema
+                .clone();
+            let decoded = DynamicMessage::decode(schema, &bytes[13..]).expect("payload decodes");
+            return (subscription, decoded);
+        }
+    }
+
+    /// Calls `service` with an empty protobuf request; the response decoded, or the failure.
+    async fn call(&mut self, service: &str, call_id: u32) -> Result<DynamicMessage, String> {
+        let (id, schema) = self.services[service].clone();
+        let mut request = vec![0x02];
+        request.extend_from_slice(&(id as u32).to_le_bytes());
+        request.extend_from_slice(&call_id.to_le_bytes());
+        request.extend_from_slice(&8u32.to_le_bytes());
+        request.extend_from_slice(b"protobuf");
+        self.socket.send(Message::Binary(request.into())).await.unwrap();
+        loop {
+            match self.next().await {
+                Message::Binary(bytes) if bytes[0] == 0x03 => {
+                    assert_eq!(u32::from_le_bytes(bytes[5..9].try_into().unwrap()), call_id);
+                    let len = u32::from_le_bytes(bytes[9..13].try_into().unwrap()) as usize;
+                    assert_eq!(&bytes[13..13 + len], b"protobuf");
+                    let payload = &bytes[13 + len..];
+                    return Ok(DynamicMessage::decode(schema, payload).expect("reply decodes"));
+                }
+                Message::Text(text) => {
+                    let msg: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    if msg["op"] == "serviceCallFailure" && msg["callId"] == call_id {
+                        return Err(msg["message"].to_string());
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+}
+
+fn field<'a>(msg: &'a DynamicMessage, path: &[&str]) -> std::borrow::Cow<'a, Value> {
+    let (first, rest) = path.split_first().unwrap();
+    let value = msg
+        .get_field_by_name(first)
+        .unwrap_or_else(|| panic!("{} has {first}", msg.descriptor().full_name()));
+    if rest.is_empty() {
+        return value;
+    }
+    match value.as_ref() {
+        Value::Message(inner) => std::borrow::Cow::Owned(field(inner, rest).into_owned()),
+        other => panic!("{first} is not a message: {other:?}"),
+    }
+}
+
+fn number(msg: &DynamicMessage, path: &[&str]) -> f64 {
+    match field(msg, path).as_ref() {
+        Value::F64(v) => *v,
+        Value::F32(v) => f64::from(*v),
+        Value::U32(v) => f64::from(*v),
+        Value::U64(v) => *v as f64,
+        Value::I32(v) => f64::from(*v),
+        other => panic!("{path:?} is not a number: {other:?}"),
+    }
+}
+
+/// Opaque cells of a decoded `foxglove.VoxelGrid` (alpha is the byte at offset 3 of a cell).
+fn opaque_cells(grid: &DynamicMessage) -> usize {
+    let stride = number(grid, &["cell_stride"]) as usize;
+    let Value::Bytes(data) = field(grid, &["data"]).into_owned() else {
+        panic!("data is bytes");
+    };
+    data.chunks_exact(stride).filter(|c| c[3] == 255).count()
+}
+
+/// A server with the live view on a free port, `scans` room scans processed.
+async fn served_room(
+    dir: &Path,
+    scans: u64,
+) -> (Running, zenoh::Session, Client, SocketAddr, ScanPublisher) {
+    let endpoint = socket(dir, "foxglove");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let addr = free_addr();
+    let options = ServerOptions {
+        foxglove: Some(LiveViewOptions {
+            addr,
+            ..LiveViewOptions::default()
+        }),
+        ..ServerOptions::default()
+    };
+    let server = Running::start_with(session, server_config("fox"), test_mapper(), options);
+    let (session, client) = client(&endpoint, "egomap/fox").await;
+    let scans_out = scan_publisher(&session, "egomap/fox").await;
+    for seq in 1..=scans {
+        within("put scan", scans_out.scan(&room_scan(seq), "sensor"))
+            .await
+            .unwrap();
+    }
+    wait_for_status(&client, |s| s.scans_processed >= scans).await;
+    (server, session, client, addr, scans_out)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let (server, _session, client, addr, scans) = served_room(dir.path(), 3).await;
+
+    // A viewer that connects after the scans still gets the map at once (late joiner).
+    let mut viewer = Viewer::connect(addr).await;
+    let topics = ["/foxglove/map/level0", "/foxglove/pose", TOPIC_STATUS];
+    for topic in ["/tf", "/foxglove/scan", "/foxglove/path", "/foxglove/odometry"] {
+        viewer.channel_id(topic);
+    }
+    viewer.subscribe(&topics).await;
+    let mut seen = HashMap::new();
+    within("the newest message of each channel", async {
+        while seen.len() < topics.len() {
+            let (sub, msg) = viewer.message(&topics).await;
+            seen.insert(sub, msg);
+        }
+    })
+    .await;
+    let grid = &seen[&0];
+    assert_eq!(grid.descriptor().full_name(), "foxglove.VoxelGrid");
+    assert_eq!(number(grid, &["cell_size", "x"]), 0.5);
+    let occupied = opaque_cells(grid);
+    assert!(occupied > 50, "{occupied} occupied cells on level 0");
+    let pose = &seen[&1];
+    assert_eq!(pose.descriptor().full_name(), "foxglove.PoseInFrame");
+    assert!(number(pose, &["pose", "orientation", "w"]).abs() > 0.99);
+    let status = &seen[&2];
+    assert_eq!(status.descriptor().full_name(), "egomap.v1.Status");
+    assert_eq!(number(status, &["scans_processed"]), 3.0);
+
+    // A new scan arrives on the subscribed channels as it is mapped.
+    within("put scan", scans.scan(&room_scan(4), "sensor"))
+        .await
+        .unwrap();
+    within("the pose of scan 4", async {
+        loop {
+            // Scan 4 is stamped 0.4 s; the replayed pose was scan 3's (0.3 s).
+            if let (1, pose) = viewer.message(&topics).await
+                && number(&pose, &["timestamp", "nsec"]) > 3.5e8
+            {
+                return;
+            }
+        }
+    })
+    .await;
+
+    // The reset service empties the map through the server's own control/reset.
+    let reply = within("reset service", viewer.call("control/reset", 7))
+        .await
+        .expect("reset succeeds");
+    assert_eq!(reply.descriptor().full_name(), "egomap.v1.ControlReply");
+    assert_eq!(number(&reply, &["state", "scans_integrated"]), 0.0);
+    let after = client.status().await.unwrap();
+    assert_eq!(after.state.unwrap().scans_integrated, 0);
+    assert_eq!(after.viewers_connected, 1);
+    assert!(after.viewer_frames_sent >= 4, "{after:?}");
+
+    // clear without a box is refused with the server's own message.
+    let refused = within("clear service", viewer.call("control/clear", 8)).await;
+    assert!(refused.is_err(), "{refused:?}");
+    server.stop().await;
+}
