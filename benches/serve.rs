@@ -4,7 +4,9 @@
 //! Measures: `query/nearest` round trip (p50, p99) while simulated scans are published at 10 Hz;
 //! throughput of 4 concurrent client sessions; a full snapshot's encode time (in process) and
 //! size, and its round trip; the server's ingest overhead over the pipeline's own time per scan.
-//! Prints one line per figure; `EGOMAP_BENCH_SECS` scales the durations (default 1).
+//! Prints one line per figure; `EGOMAP_BENCH_SECS` scales the durations (default 1). The live
+//! view's cost: the mapper's time per scan with and without a connected Foxglove viewer
+//! (`EGOMAP_BENCH_ONLY=live_view` runs only that).
 //!
 //! The baseline, run first in the same command: a bare Zenoh queryable in a child process (this
 //! binary again, a fixed reply, no map), measured with the same client settings; the last line
@@ -471,6 +473,117 @@ async fn over_the_wire(endpoint: String, frames: Vec<SimFrame>) -> Result<(f64, 
     Ok((p50, qps, qps4))
 }
 
+/// A Foxglove viewer that subscribes to every channel of the live view at `addr` and reads
+/// until `stop`; returns the messages it received.
+async fn foxglove_viewer(addr: String, stop: Arc<AtomicBool>) -> Result<u64> {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::{Message as Ws, client::IntoClientRequest};
+    let mut request = format!("ws://{addr}").into_client_request()?;
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse()?);
+    let (mut socket, _) = tokio_tungstenite::connect_async(request).await?;
+    let mut received = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let next = tokio::time::timeout(Duration::from_millis(100), socket.next()).await;
+        let Ok(Some(message)) = next else { continue };
+        match message? {
+            Ws::Text(text) => {
+                let msg: serde_json::Value = serde_json::from_str(&text)?;
+                if msg["op"] == "advertise" {
+                    let subscriptions: Vec<_> = msg["channels"]
+                        .as_array()
+                        .context("channels")?
+                        .iter()
+                        .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
+                        .collect();
+                    let subscribe =
+                        serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
+                    socket.send(Ws::Text(subscribe.to_string().into())).await?;
+                }
+            }
+            Ws::Binary(_) => received += 1,
+            _ => {}
+        }
+    }
+    Ok(received)
+}
+
+/// The mapper's time per scan in `egomap serve` with and without a connected Foxglove viewer:
+/// the same frames at 10 Hz, each waited for, then the server's own timing windows.
+async fn live_view_cost(frames: &[SimFrame]) -> Result<()> {
+    for viewer in [false, true] {
+        let port = free_port()?;
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let fox = format!("127.0.0.1:{}", free_port()?);
+        let mut args = vec!["serve", "--robot", "bench", "--listen", &endpoint];
+        if viewer {
+            args.extend(["--foxglove", &fox]);
+        }
+        let server = Reaper(
+            Command::new(env!("CARGO_BIN_EXE_egomap"))
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .args(&args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .context("start egomap serve")?,
+        );
+        let session = session(&endpoint).await?;
+        let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
+        client.wait_for_server(Duration::from_secs(20)).await?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let reader = viewer.then(|| tokio::spawn(foxglove_viewer(fox.clone(), stop.clone())));
+        let publisher = ScanPublisher::declare(
+            &session,
+            &egomap::server::Keys::new("egomap/bench"),
+            Duration::from_secs(10),
+        )
+        .await?;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        for (i, frame) in frames.iter().enumerate() {
+            let encoded = Encoded::of(frame);
+            for odom in encoded.odom {
+                publisher.put_odom(odom).await?;
+            }
+            publisher.put(encoded.scan).await?;
+            while client.status().await?.scans_processed < i as u64 + 1 {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            tokio::time::sleep(SCAN_PERIOD).await;
+        }
+        let status = client.status().await?;
+        stop.store(true, Ordering::Relaxed);
+        let received = match reader {
+            Some(task) => task.await??,
+            None => 0,
+        };
+        let (scan, reg) = (
+            status.scan_time.unwrap_or_default(),
+            status.registration_time.unwrap_or_default(),
+        );
+        println!(
+            "live view {}: {} scans, mapper dequeue-to-published median {:.2} ms (pipeline {:.2} ms, server {:.2} ms); viewer frames sent {} dropped {}, messages received {received}",
+            if viewer {
+                "with a connected Foxglove viewer"
+            } else {
+                "off"
+            },
+            status.scans_processed,
+            scan.median_ms,
+            reg.median_ms,
+            scan.median_ms - reg.median_ms,
+            status.viewer_frames_sent,
+            status.viewer_frames_dropped
+        );
+        drop(client);
+        session.close().await.map_err(anyhow::Error::msg)?;
+        drop(server);
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     if std::env::args().any(|a| a == "--list") {
         return Ok(()); // `cargo bench -- --list` (and cargo test on benches) probes for tests
@@ -479,8 +592,11 @@ fn main() -> Result<()> {
         return echo_server(&endpoint);
     }
     let frames = frames();
-    in_process(&frames)?;
     let runtime = egomap::server::client::runtime()?;
+    if std::env::var("EGOMAP_BENCH_ONLY").as_deref() == Ok("live_view") {
+        return runtime.block_on(live_view_cost(&frames));
+    }
+    in_process(&frames)?;
     let echo_endpoint = match std::env::var("EGOMAP_BENCH_UNIX") {
         Ok(path) => format!("unixsock-stream/{path}"),
         Err(_) => format!("tcp/127.0.0.1:{}", free_port()?),
@@ -513,8 +629,9 @@ fn main() -> Result<()> {
         .spawn()
         .context("start egomap serve")?;
     let server = Reaper(child);
-    let (p50, qps, qps4) = runtime.block_on(over_the_wire(endpoint, frames))?;
+    let (p50, qps, qps4) = runtime.block_on(over_the_wire(endpoint, frames.clone()))?;
     drop(server);
+    runtime.block_on(live_view_cost(&frames))?;
     println!(
         "against the bare Zenoh echo: nearest p50 {:.2}x its round trip; throughput {:.2}x its rate (1 in flight), {:.2}x (4 in flight)",
         p50 / echo_p50,

@@ -34,6 +34,18 @@ pub struct Outputs {
 /// level holds a cell at its centre (the finest level holding a place answers for it, as the
 /// queries do), coarsest first so that finer cells are drawn over them.
 pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
+    map_cells_in(map, None)
+}
+
+/// [`map_cells`] of a height slice: only the cells whose vertical extent overlaps
+/// `[z_min, z_max]` (m, world frame), e.g. between floor and ceiling so that walls show from
+/// above; `None`: every height.
+pub fn map_cells_in(map: &MultiResMap, slice: Option<(f64, f64)>) -> Vec<MapCell> {
+    let in_slice = |c: &crate::map::OccupiedCell| {
+        slice.is_none_or(|(lo, hi)| {
+            c.centre.z + 0.5 * c.size >= lo && c.centre.z - 0.5 * c.size <= hi
+        })
+    };
     let finer_holds = |level: usize, p: &nalgebra::Vector3<f64>| {
         (0..level).any(|finer| map.contains_key(finer, map.cell_key(finer, p)))
     };
@@ -44,7 +56,7 @@ pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
                 .into_iter()
                 .map(move |c| (level, c))
         })
-        .filter(|(level, c)| !finer_holds(*level, &c.centre))
+        .filter(|(level, c)| !finer_holds(*level, &c.centre) && in_slice(c))
         .map(|(_, c)| MapCell {
             center: c.centre,
             size: c.size,

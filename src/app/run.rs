@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::RunError;
-use super::outputs::{Outputs, RunLog, map_cells, write_outputs};
+use super::outputs::{Outputs, RunLog, map_cells_in, write_outputs};
 use super::source::{GroundTruth, ScanInput, ScanSource, SourceOptions};
 use crate::Config;
 use crate::eval::MAX_DT_SECS;
@@ -43,6 +43,9 @@ pub struct RunOptions {
     /// Also write the final map to this folder: `map.ply` and `map.pcd` (`egomap run
     /// --save-map DIR`, see [`crate::io::map_export`]).
     pub save_map: Option<PathBuf>,
+    /// Draw `map.png` from this height slice only (`[z_min, z_max]`, m, world frame): walls
+    /// under a ceiling show from above. `None`: every height.
+    pub map_slice: Option<(f64, f64)>,
 }
 
 impl RunOptions {
@@ -58,6 +61,7 @@ impl RunOptions {
             sensor_frame: "sensor".into(),
             rate: None,
             save_map: None,
+            map_slice: None,
         }
     }
 }
@@ -213,7 +217,7 @@ pub fn run_offline<E: Into<RunError>>(
         &options.out_dir,
         &log,
         ground_truth,
-        &map_cells(mapper.map()),
+        &map_cells_in(mapper.map(), options.map_slice),
     )?;
     if let Some(dir) = &options.save_map {
         save_map(dir, mapper.map())?;

@@ -137,7 +137,7 @@ impl Recording {
         recorder_config.metadata = super::recording_config::recording_metadata(config);
         let recorder =
             crate::io::mcap::record::Recorder::create(std::path::Path::new(path), &recorder_config)
-        .map_err(|e| ServeError::Recording(e.to_string()))?;
+                .map_err(|e| ServeError::Recording(e.to_string()))?;
         let dropped = recorder.dropped_counter();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let (session, prefix) = (session.clone(), config.server.key_prefix());

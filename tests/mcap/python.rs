@@ -193,3 +193,64 @@ fn ros2_pointcloud2_from_python_writer_is_read() {
         }
     }
 }
+
+/// Issue 16: every `egomap run` writes a `recording.mcap` with the Foxglove channels and the
+/// metadata record, whatever the input (a folder of frames, an MCAP file); with `--save-map`
+/// also `map.ply`, read back by `plyfile`.
+#[test]
+fn every_run_records_foxglove_channels_and_metadata_read_by_python() {
+    let Some(python) = python() else { return };
+    let dir = scratch("run-recording");
+    let options = egomap::sim::DatasetOptions {
+        seconds: 3.0,
+        ..Default::default()
+    };
+    let dataset = dir.join("dataset");
+    egomap::sim::write_dataset(&dataset, &options).unwrap();
+    let flight = dir.join("flight.mcap");
+    egomap::app::write_sim_mcap(&flight, &options, &Default::default()).unwrap();
+    let config = egomap::Config::default();
+    for (input, out) in [(dataset.join("frames"), "folder"), (flight, "mcap")] {
+        let mut run = egomap::app::RunOptions::new(&dir.join(out));
+        run.save_map = Some(dir.join(out).join("map"));
+        let source = egomap::app::SourceOptions::default();
+        let summary = egomap::app::run(&config, &input, &source, &run, |_| {}).unwrap();
+        assert!(summary.accepted() >= 4, "{summary}");
+        let recording = dir.join(out).join("recording.mcap");
+        let listing = self::run(
+            &python,
+            &[
+                script("check_recording.py").as_os_str(),
+                recording.as_os_str(),
+            ],
+        );
+        for line in [
+            "channel /foxglove/map/level0 foxglove.VoxelGrid",
+            "channel /foxglove/scan foxglove.PointCloud",
+            "channel /foxglove/odometry foxglove.Odometry",
+            "channel /foxglove/path foxglove.PosesInFrame",
+            "channel /tf foxglove.FrameTransform",
+            "metadata egomap config version",
+        ] {
+            assert!(listing.contains(line), "{out}: no `{line}` in\n{listing}");
+        }
+        assert!(
+            listing.contains(&format!("version {}", env!("CARGO_PKG_VERSION"))),
+            "{listing}"
+        );
+        let ply = dir.join(out).join("map").join("map.ply");
+        let read = self::run(
+            &python,
+            &[script("read_ply.py").as_os_str(), ply.as_os_str()],
+        );
+        let vertices = read
+            .lines()
+            .filter(|l| !l.starts_with("properties"))
+            .count();
+        assert!(vertices > 100, "{out}: {vertices} vertices");
+        assert!(
+            read.starts_with("properties x y z nx ny nz level value"),
+            "{read}"
+        );
+    }
+}

@@ -55,9 +55,12 @@ impl Viewer {
             "Sec-WebSocket-Protocol",
             "foxglove.websocket.v1".parse().unwrap(),
         );
-        let (socket, response) = within("websocket connects", tokio_tungstenite::connect_async(request))
-            .await
-            .expect("websocket handshake");
+        let (socket, response) = within(
+            "websocket connects",
+            tokio_tungstenite::connect_async(request),
+        )
+        .await
+        .expect("websocket handshake");
         assert_eq!(
             response.headers().get("sec-websocket-protocol").unwrap(),
             "foxglove.websocket.v1"
@@ -110,7 +113,8 @@ impl Viewer {
                         response["schemaName"].as_str().unwrap(),
                     );
                     let name = s["name"].as_str().unwrap().to_owned();
-                    self.services.insert(name, (s["id"].as_u64().unwrap(), schema));
+                    self.services
+                        .insert(name, (s["id"].as_u64().unwrap(), schema));
                 }
             }
             _ => {}
@@ -163,7 +167,10 @@ impl Viewer {
         request.extend_from_slice(&call_id.to_le_bytes());
         request.extend_from_slice(&8u32.to_le_bytes());
         request.extend_from_slice(b"protobuf");
-        self.socket.send(Message::Binary(request.into())).await.unwrap();
+        self.socket
+            .send(Message::Binary(request.into()))
+            .await
+            .unwrap();
         loop {
             match self.next().await {
                 Message::Binary(bytes) if bytes[0] == 0x03 => {
@@ -254,9 +261,29 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
     // A viewer that connects after the scans still gets the map at once (late joiner).
     let mut viewer = Viewer::connect(addr).await;
     let topics = ["/foxglove/map/level0", "/foxglove/pose", TOPIC_STATUS];
-    for topic in ["/tf", "/foxglove/scan", "/foxglove/path", "/foxglove/odometry"] {
+    for topic in [
+        "/tf",
+        "/foxglove/scan",
+        "/foxglove/path",
+        "/foxglove/odometry",
+    ] {
         viewer.channel_id(topic);
     }
+    // The shipped layout shows only what the live view advertises.
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/foxglove/egomap.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let panel = &layout["configById"]["3D!egomap"];
+    for topic in panel["topics"].as_object().unwrap().keys() {
+        viewer.channel_id(topic);
+    }
+    let service = &layout["configById"]["CallService!reset"]["serviceName"];
+    assert!(viewer.services.contains_key(service.as_str().unwrap()));
     viewer.subscribe(&topics).await;
     let mut seen = HashMap::new();
     within("the newest message of each channel", async {
@@ -308,5 +335,117 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
     // clear without a box is refused with the server's own message.
     let refused = within("clear service", viewer.call("control/clear", 8)).await;
     assert!(refused.is_err(), "{refused:?}");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_viewer_that_stops_reading_never_holds_up_the_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "stuck");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let addr = free_addr();
+    let options = ServerOptions {
+        foxglove: Some(LiveViewOptions {
+            addr,
+            message_backlog: 8,
+            ..LiveViewOptions::default()
+        }),
+        ..ServerOptions::default()
+    };
+    let server = Running::start_with(session, server_config("stuck"), test_mapper(), options);
+    let (session, client) = client(&endpoint, "egomap/stuck").await;
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber("egomap/stuck/pose"),
+    )
+    .await
+    .unwrap();
+    let scans = scan_publisher(&session, "egomap/stuck").await;
+
+    // A viewer with a 4 KiB receive buffer subscribes to everything, then reads nothing.
+    let tcp = tokio::net::TcpSocket::new_v4().unwrap();
+    tcp.set_recv_buffer_size(4096).unwrap();
+    let stream = within("tcp connect", tcp.connect(addr)).await.unwrap();
+    let mut request = format!("ws://{addr}").into_client_request().unwrap();
+    request.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        "foxglove.websocket.v1".parse().unwrap(),
+    );
+    let stream = tokio_tungstenite::MaybeTlsStream::Plain(stream);
+    let (socket, _) = within(
+        "handshake",
+        tokio_tungstenite::client_async(request, stream),
+    )
+    .await
+    .unwrap();
+    let mut viewer = Viewer {
+        socket,
+        channels: HashMap::new(),
+        services: HashMap::new(),
+    };
+    within("advertisements", async {
+        while viewer.channels.len() < 9 {
+            if let Message::Text(text) = viewer.next().await {
+                viewer.advertised(&serde_json::from_str(&text).unwrap());
+            }
+        }
+    })
+    .await;
+    let mut topics: Vec<String> = viewer.channels.values().map(|c| c.topic.clone()).collect();
+    topics.sort();
+    let topic_refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    viewer.subscribe(&topic_refs).await;
+
+    // Scans at 10 Hz for 3 s while the viewer reads nothing: every pose still comes out.
+    const SCANS: u64 = 30;
+    let mut latencies_ms = Vec::new();
+    for seq in 1..=SCANS {
+        let sent = std::time::Instant::now();
+        within("put scan", scans.scan(&room_scan(seq), "sensor"))
+            .await
+            .unwrap();
+        within("pose while the viewer is stuck", poses.recv_async())
+            .await
+            .unwrap();
+        latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    latencies_ms.sort_by(f64::total_cmp);
+    println!(
+        "scan put -> pose with a stuck viewer: median {:.1} ms, max {:.1} ms over {SCANS} scans",
+        latencies_ms[latencies_ms.len() / 2],
+        latencies_ms[latencies_ms.len() - 1]
+    );
+    let status = client.status().await.unwrap();
+    assert_eq!(status.scans_processed, SCANS);
+    assert_eq!(status.viewers_connected, 1);
+    assert_eq!(
+        status.viewer_frames_sent + status.viewer_frames_dropped,
+        SCANS,
+        "every frame drawn or counted as dropped: {status:?}"
+    );
+
+    // The viewer reads again: its backlog was bounded, and it catches up to the newest pose.
+    let pose_sub = topic_refs
+        .iter()
+        .position(|t| *t == "/foxglove/pose")
+        .unwrap();
+    let mut received = 0;
+    within("the newest pose after the stall", async {
+        loop {
+            let (sub, msg) = viewer.message(&topic_refs).await;
+            received += 1;
+            if sub == pose_sub && number(&msg, &["timestamp", "sec"]) >= 3.0 {
+                return;
+            }
+        }
+    })
+    .await;
+    let logged = 9 * SCANS;
+    println!("the stuck viewer received {received} of {logged} messages logged");
+    assert!(
+        received < logged,
+        "{received} of {logged}: nothing was dropped"
+    );
     server.stop().await;
 }

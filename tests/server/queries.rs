@@ -471,7 +471,9 @@ async fn a_monitor_copy_from_snapshot_and_deltas_equals_a_fresh_snapshot() {
         }
         applied += 1;
     }
-    let fresh = within("fresh snapshot", client.snapshot(&all)).await.unwrap();
+    let fresh = within("fresh snapshot", client.snapshot(&all))
+        .await
+        .unwrap();
     assert!(applied + 3 >= frames.len(), "{applied} deltas applied");
     println!("{applied} deltas applied: {freed} cells freed, {removed} removed");
     assert!(freed + removed > 0, "cells left the occupied set");

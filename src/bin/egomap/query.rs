@@ -220,7 +220,11 @@ async fn export(
     let what = if surfels { "surfels" } else { "occupied cells" };
     write_map(path, &points, format, what)
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-    Ok(format!("{} {what} written to {}", points.len(), path.display()))
+    Ok(format!(
+        "{} {what} written to {}",
+        points.len(),
+        path.display()
+    ))
 }
 
 fn xyz(values: &[f64]) -> Result<[f64; 3]> {

@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// log-odds) and map.pcd.
     #[arg(long, value_name = "DIR")]
     save_map: Option<PathBuf>,
+    /// Draw map.png from the cells between these heights only (m, world frame), e.g.
+    /// `--map-slice 0.3 2.2` for the walls of a storey under its ceiling.
+    #[arg(long, num_args = 2, value_names = ["Z_MIN", "Z_MAX"], allow_negative_numbers = true)]
+    map_slice: Option<Vec<f64>>,
 }
 
 /// Arguments of `egomap align`.
@@ -72,6 +76,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     };
     let mut options = RunOptions::new(&args.out);
     options.save_map = args.save_map;
+    options.map_slice = match args.map_slice.as_deref() {
+        Some(&[lo, hi]) if lo <= hi => Some((lo, hi)),
+        Some(z) => anyhow::bail!("--map-slice {z:?}: two heights, Z_MIN not above Z_MAX"),
+        None => None,
+    };
     #[cfg(feature = "mcap")]
     {
         options.record = !args.no_recording;

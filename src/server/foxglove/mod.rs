@@ -228,11 +228,17 @@ impl Drawing {
         let channels = &self.channels;
         for (level, size) in state.cell_sizes.iter().enumerate() {
             let cells = state.view.occupied_on_level(level);
-            channels.log(&fox::map_topic(level), &fox::voxel_grid(&cells, *size, stamp));
+            channels.log(
+                &fox::map_topic(level),
+                &fox::voxel_grid(&cells, *size, stamp),
+            );
         }
         let sensor = fox::SENSOR_FRAME;
         channels.log(fox::TOPIC_TF, &fox::frame_transform(stamp, &pose, sensor));
-        channels.log(fox::TOPIC_SCAN, &fox::scan_cloud(&frame.points, stamp, sensor));
+        channels.log(
+            fox::TOPIC_SCAN,
+            &fox::scan_cloud(&frame.points, stamp, sensor),
+        );
         channels.log(fox::TOPIC_FOXGLOVE_POSE, &fox::pose_in_frame(stamp, &pose));
         let odometry = fox::odometry(stamp, &pose, &frame.covariance, sensor);
         channels.log(fox::TOPIC_ODOMETRY, &odometry);
