@@ -481,7 +481,7 @@ async fn foxglove_viewer(addr: String, stop: Arc<AtomicBool>) -> Result<u64> {
     let mut request = format!("ws://{addr}").into_client_request()?;
     request
         .headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse()?);
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse()?);
     let (mut socket, _) = tokio_tungstenite::connect_async(request).await?;
     let mut received = 0;
     while !stop.load(Ordering::Relaxed) {

@@ -129,7 +129,7 @@ fn run_recording_carries_foxglove_map_trajectory_and_ground_truth() {
     };
     assert_eq!(schema("/tf"), Some("foxglove.FrameTransform"));
     assert_eq!(schema("/foxglove/pose"), Some("foxglove.PoseInFrame"));
-    assert_eq!(schema("/foxglove/map/level0"), Some("foxglove.PointCloud"));
+    assert_eq!(schema("/foxglove/map/level0"), Some("foxglove.VoxelGrid"));
     assert_eq!(schema("/egomap/pose"), Some("egomap.v1.PoseEstimate"));
     assert_eq!(schema("/egomap/scan"), Some("egomap.v1.Scan"));
     let poses = topics.iter().find(|t| t.topic == "/tf").unwrap().messages;

@@ -108,7 +108,7 @@ impl<M: Mapper> Mapping<M> {
         }
         self.outputs.pose(&pose);
         if let Some(viewer) = &ctx.viewer {
-            viewer.feed.offer(super::foxglove::feed::Frame {
+            viewer.feed.offer(super::feed::Frame {
                 state: ctx.state.load(),
                 stamp_secs: scan.stamp_secs,
                 covariance: estimate.covariance,

@@ -21,6 +21,8 @@
 mod config;
 mod delta;
 pub mod exposure;
+#[cfg(feature = "zenoh")]
+pub mod feed;
 pub mod inbox;
 mod keys;
 mod mapper;

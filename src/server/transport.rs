@@ -53,7 +53,7 @@ pub(crate) struct Context {
     /// Whether `control/*` is served (see [`super::run::ServerOptions`]).
     pub(crate) control_allowed: bool,
     /// The live view's feed and counters, when `serve --foxglove` runs one.
-    pub(crate) viewer: Option<Arc<super::foxglove::ViewerCounters>>,
+    pub(crate) viewer: Option<Arc<super::feed::ViewerCounters>>,
 }
 
 impl Context {

@@ -1,5 +1,5 @@
 //! The live view (`serve --foxglove`) seen by an independent Foxglove WebSocket client: plain
-//! `tokio-tungstenite` speaking the `foxglove.websocket.v1` subprotocol, parsed from the
+//! `tokio-tungstenite` speaking the `foxglove.sdk.v1` subprotocol, parsed from the
 //! protocol's specification (JSON control messages, binary opcodes), with every payload decoded
 //! by `prost-reflect` from the schema the server advertises, not with egomap's or the crate's
 //! Rust types.
@@ -51,10 +51,9 @@ impl Viewer {
     /// Connects with the Foxglove subprotocol and reads the advertisements.
     async fn connect(addr: SocketAddr) -> Self {
         let mut request = format!("ws://{addr}").into_client_request().unwrap();
-        request.headers_mut().insert(
-            "Sec-WebSocket-Protocol",
-            "foxglove.websocket.v1".parse().unwrap(),
-        );
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
         let (socket, response) = within(
             "websocket connects",
             tokio_tungstenite::connect_async(request),
@@ -63,7 +62,7 @@ impl Viewer {
         .expect("websocket handshake");
         assert_eq!(
             response.headers().get("sec-websocket-protocol").unwrap(),
-            "foxglove.websocket.v1"
+            "foxglove.sdk.v1"
         );
         let mut viewer = Self {
             socket,
@@ -367,10 +366,9 @@ async fn a_viewer_that_stops_reading_never_holds_up_the_poses() {
     tcp.set_recv_buffer_size(4096).unwrap();
     let stream = within("tcp connect", tcp.connect(addr)).await.unwrap();
     let mut request = format!("ws://{addr}").into_client_request().unwrap();
-    request.headers_mut().insert(
-        "Sec-WebSocket-Protocol",
-        "foxglove.websocket.v1".parse().unwrap(),
-    );
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
     let stream = tokio_tungstenite::MaybeTlsStream::Plain(stream);
     let (socket, _) = within(
         "handshake",

@@ -5,7 +5,12 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::Vector3;
 
-use crate::app::map_cells;
+use crate::app::map_cells_in;
+
+/// The height slice of the demo's `map.png` below and above the robot (m).
+const DEMO_SLICE_BELOW_M: f64 = 1.0;
+/// See [`DEMO_SLICE_BELOW_M`].
+const DEMO_SLICE_ABOVE_M: f64 = 2.0;
 use crate::io::mcap::foxglove::map_entries;
 use crate::io::mcap::record::Recorder;
 use crate::map::MultiResMap;
@@ -48,7 +53,11 @@ impl MapTap {
                 recorder.record(entry);
             }
         }
-        *self.cells.lock().unwrap_or_else(|p| p.into_inner()) = map_cells(map);
+        // The slice from 1 m below to 2 m above the robot: the floor under the MAV would
+        // otherwise cover the storey's walls in the picture from above.
+        let z = map.centre().z;
+        let cells = map_cells_in(map, Some((z - DEMO_SLICE_BELOW_M, z + DEMO_SLICE_ABOVE_M)));
+        *self.cells.lock().unwrap_or_else(|p| p.into_inner()) = cells;
     }
 }
 

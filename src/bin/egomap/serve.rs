@@ -22,7 +22,7 @@ pub struct ServeArgs {
     /// Insert scans at the odometry's poses instead of registering them (external localisation).
     #[arg(long)]
     no_registration: bool,
-    /// Serve a Foxglove live view (WebSocket, `foxglove.websocket.v1`) on ADDR; without ADDR on
+    /// Serve a Foxglove live view (WebSocket, `foxglove.sdk.v1`) on ADDR; without ADDR on
     /// 127.0.0.1:8765 (loopback: give an address explicitly to be reachable from elsewhere).
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = "127.0.0.1:8765")]

@@ -1,5 +1,5 @@
 //! The live view: a Foxglove WebSocket server (the `foxglove` crate's, protocol
-//! `foxglove.websocket.v1`) that shows the map server's state as it maps.
+//! `foxglove.sdk.v1`) that shows the map server's state as it maps.
 //!
 //! Channels (Foxglove's own schemas from [`crate::wire::foxglove`], protobuf encoded): the map
 //! per level (`/foxglove/map/level<i>`, `foxglove.VoxelGrid`), the scan
@@ -11,14 +11,13 @@
 //! (job lane, permission, reply) as any other client's.
 //!
 //! Cost and isolation: the mapping thread only hands a frame (the published state, which it
-//! makes anyway, the scan's points and the covariance) to a keep-newest [`feed::Feed`]; the
+//! makes anyway, the scan's points and the covariance) to a keep-newest [`super::feed::Feed`]; the
 //! drawing runs on the view's own thread. A frame the view had no time to draw is replaced and
 //! counted (`status.viewer_frames_dropped`). The crate never blocks the drawing thread on a
 //! viewer either: each viewer has a bounded queue (`message_backlog` messages) that loses its
 //! oldest messages when the viewer does not read (the crate does not report how many).
 
 mod channels;
-pub mod feed;
 mod services;
 
 use std::net::SocketAddr;
@@ -30,8 +29,8 @@ use ::foxglove::messages::{FrameTransform, Odometry, PointCloud, PoseInFrame, Po
 use ::foxglove::{WebSocketServer, WebSocketServerHandle};
 
 use self::channels::{Channels, Listener};
-use self::feed::{Feed, Frame, Waited};
 use super::client::Client;
+use super::feed::{Feed, Frame, ViewerCounters, Waited};
 use super::transport::Context;
 use crate::math::Pose;
 use crate::wire::foxglove as fox;
@@ -76,17 +75,6 @@ pub enum LiveViewError {
     Thread(#[from] std::io::Error),
 }
 
-/// What the live view counts, reported in `status`.
-#[derive(Debug, Default)]
-pub struct ViewerCounters {
-    /// Viewers connected now.
-    pub connected: Arc<AtomicU64>,
-    /// Frames drawn and logged.
-    pub frames_sent: AtomicU64,
-    /// The feed, whose replaced frames are the drops.
-    pub feed: Arc<Feed>,
-}
-
 /// A running live view.
 pub(crate) struct LiveView {
     handle: WebSocketServerHandle,
@@ -96,7 +84,7 @@ pub(crate) struct LiveView {
 
 impl LiveView {
     /// Starts the WebSocket server on `options.addr` and the drawing thread, fed by
-    /// `ctx.viewer`'s feed. Needs a running tokio runtime.
+    /// `counters.feed`. Needs a running tokio runtime.
     pub(crate) async fn start(
         session: &zenoh::Session,
         ctx: Arc<Context>,

@@ -1,6 +1,7 @@
-//! The hand-off from the mapping thread to the live view: one slot that keeps the newest frame.
-//! The mapping thread never waits on it; a frame the view had no time to draw is replaced by the
-//! next one and counted (`status.viewer_frames_dropped`).
+//! The hand-off from the mapping thread to the live view (`server::foxglove`): one slot that
+//! keeps the newest frame, and the view's counters. The mapping thread never waits on it; a frame
+//! the view had no time to draw is replaced by the next one and counted
+//! (`status.viewer_frames_dropped`).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -21,6 +22,17 @@ pub struct Frame {
     pub covariance: Matrix6<f64>,
     /// The scan's points in the sensor frame.
     pub points: Vec<Vector3<f32>>,
+}
+
+/// What the live view counts, reported in `status`.
+#[derive(Debug, Default)]
+pub struct ViewerCounters {
+    /// Viewers connected now.
+    pub connected: Arc<AtomicU64>,
+    /// Frames drawn and logged.
+    pub frames_sent: AtomicU64,
+    /// The feed, whose replaced frames are the drops.
+    pub feed: Arc<Feed>,
 }
 
 /// The newest frame and whether the feed is closed.
