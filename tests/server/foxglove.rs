@@ -212,6 +212,7 @@ fn number(msg: &DynamicMessage, path: &[&str]) -> f64 {
         Value::U32(v) => f64::from(*v),
         Value::U64(v) => *v as f64,
         Value::I32(v) => f64::from(*v),
+        Value::I64(v) => *v as f64,
         other => panic!("{path:?} is not a number: {other:?}"),
     }
 }
@@ -312,7 +313,7 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
         loop {
             // Scan 4 is stamped 0.4 s; the replayed pose was scan 3's (0.3 s).
             if let (1, pose) = viewer.message(&topics).await
-                && number(&pose, &["timestamp", "nsec"]) > 3.5e8
+                && number(&pose, &["timestamp", "nanos"]) > 3.5e8
             {
                 return;
             }
@@ -433,7 +434,7 @@ async fn a_viewer_that_stops_reading_never_holds_up_the_poses() {
         loop {
             let (sub, msg) = viewer.message(&topic_refs).await;
             received += 1;
-            if sub == pose_sub && number(&msg, &["timestamp", "sec"]) >= 3.0 {
+            if sub == pose_sub && number(&msg, &["timestamp", "seconds"]) >= 3.0 {
                 return;
             }
         }

@@ -22,7 +22,7 @@ mod services;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use ::foxglove::messages::{FrameTransform, Odometry, PointCloud, PoseInFrame, PosesInFrame};
