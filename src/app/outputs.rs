@@ -37,15 +37,12 @@ pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
     map_cells_in(map, None)
 }
 
-/// [`map_cells`] of a height slice: only the cells whose vertical extent overlaps
-/// `[z_min, z_max]` (m, world frame), e.g. between floor and ceiling so that walls show from
-/// above; `None`: every height.
+/// [`map_cells`] of a height slice: only the cells whose centre lies in `[z_min, z_max]` (m,
+/// world frame), e.g. between floor and ceiling so that walls show from above; `None`: every
+/// height.
 pub fn map_cells_in(map: &MultiResMap, slice: Option<(f64, f64)>) -> Vec<MapCell> {
-    let in_slice = |c: &crate::map::OccupiedCell| {
-        slice.is_none_or(|(lo, hi)| {
-            c.centre.z + 0.5 * c.size >= lo && c.centre.z - 0.5 * c.size <= hi
-        })
-    };
+    let in_slice =
+        |c: &crate::map::OccupiedCell| slice.is_none_or(|(lo, hi)| (lo..=hi).contains(&c.centre.z));
     let finer_holds = |level: usize, p: &nalgebra::Vector3<f64>| {
         (0..level).any(|finer| map.contains_key(finer, map.cell_key(finer, p)))
     };

@@ -330,7 +330,12 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
     let after = client.status().await.unwrap();
     assert_eq!(after.state.unwrap().scans_integrated, 0);
     assert_eq!(after.viewers_connected, 1);
-    assert!(after.viewer_frames_sent >= 4, "{after:?}");
+    // Scans that came faster than the view drew them are counted, not lost silently.
+    assert_eq!(
+        after.viewer_frames_sent + after.viewer_frames_dropped,
+        4,
+        "{after:?}"
+    );
 
     // clear without a box is refused with the server's own message.
     let refused = within("clear service", viewer.call("control/clear", 8)).await;

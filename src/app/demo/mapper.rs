@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use crate::app::map_cells_in;
 
 /// The height slice of the demo's `map.png` below and above the robot (m).
-const DEMO_SLICE_BELOW_M: f64 = 1.0;
+const DEMO_SLICE_BELOW_M: f64 = 0.8;
 /// See [`DEMO_SLICE_BELOW_M`].
 const DEMO_SLICE_ABOVE_M: f64 = 2.0;
 use crate::io::mcap::foxglove::map_entries;
@@ -53,7 +53,7 @@ impl MapTap {
                 recorder.record(entry);
             }
         }
-        // The slice from 1 m below to 2 m above the robot: the floor under the MAV would
+        // The slice from 0.8 m below to 2 m above the map's centre (the robot): the floor under the MAV would
         // otherwise cover the storey's walls in the picture from above.
         let z = map.centre().z;
         let cells = map_cells_in(map, Some((z - DEMO_SLICE_BELOW_M, z + DEMO_SLICE_ABOVE_M)));
