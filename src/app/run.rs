@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::RunError;
-use super::outputs::{Outputs, RunLog, map_cells, write_outputs};
+use super::outputs::{Outputs, RunLog, map_cells_in, write_outputs};
 use super::source::{GroundTruth, ScanInput, ScanSource, SourceOptions};
 use crate::Config;
 use crate::eval::MAX_DT_SECS;
@@ -40,6 +40,12 @@ pub struct RunOptions {
     pub sensor_frame: String,
     /// Playback rate (1 = recorded speed); `None`: as fast as the pipeline goes.
     pub rate: Option<f64>,
+    /// Also write the final map to this folder: `map.ply` and `map.pcd` (`egomap run
+    /// --save-map DIR`, see [`crate::io::map_export`]).
+    pub save_map: Option<PathBuf>,
+    /// Draw `map.png` from this height slice only (`[z_min, z_max]`, m, world frame): walls
+    /// under a ceiling show from above. `None`: every height.
+    pub map_slice: Option<(f64, f64)>,
 }
 
 impl RunOptions {
@@ -54,6 +60,8 @@ impl RunOptions {
             map_period_secs: 1.0,
             sensor_frame: "sensor".into(),
             rate: None,
+            save_map: None,
+            map_slice: None,
         }
     }
 }
@@ -188,7 +196,7 @@ pub fn run_offline<E: Into<RunError>>(
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
                 #[cfg(feature = "mcap")]
                 if recorder.is_none() {
-                    recorder = recording::RunRecorder::create(options)?;
+                    recorder = recording::RunRecorder::create(options, config)?;
                 }
                 #[cfg(feature = "mcap")]
                 if let Some(r) = recorder.as_mut() {
@@ -216,9 +224,12 @@ pub fn run_offline<E: Into<RunError>>(
         &options.out_dir,
         &log,
         ground_truth,
-        &map_cells(mapper.map()),
+        &map_cells_in(mapper.map(), options.map_slice),
     )?;
     super::outputs::write_run_files(&options.out_dir, &log, config)?;
+    if let Some(dir) = &options.save_map {
+        save_map(dir, mapper.map())?;
+    }
     Ok(RunSummary {
         sensor_secs: log.sensor_secs(),
         stage_medians_ms: [
@@ -239,6 +250,19 @@ pub fn run_offline<E: Into<RunError>>(
         skipped: log.skipped,
         warning: None,
     })
+}
+
+/// Writes `dir/map.ply` and `dir/map.pcd`: the occupied cells each level answers for, with the
+/// normals of their surfels.
+fn save_map(dir: &Path, map: &crate::map::MultiResMap) -> Result<(), RunError> {
+    use crate::io::map_export::{MapFormat, map_points, write_map};
+    std::fs::create_dir_all(dir).map_err(|e| RunError::io(dir, e))?;
+    let points = map_points(map);
+    for (name, format) in [("map.ply", MapFormat::Ply), ("map.pcd", MapFormat::Pcd)] {
+        let path = dir.join(name);
+        write_map(&path, &points, format, "occupied cells").map_err(|e| RunError::io(&path, e))?;
+    }
+    Ok(())
 }
 
 /// Lists up to [`LISTED`] errors under `label`, and how many more there are.

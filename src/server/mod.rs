@@ -21,6 +21,8 @@
 mod config;
 mod delta;
 pub mod exposure;
+#[cfg(feature = "zenoh")]
+pub mod feed;
 pub mod inbox;
 mod keys;
 mod mapper;
@@ -32,6 +34,8 @@ pub mod telemetry;
 
 #[cfg(feature = "zenoh")]
 pub mod client;
+#[cfg(feature = "zenoh")]
+pub mod foxglove;
 #[cfg(feature = "zenoh")]
 mod mapping;
 #[cfg(feature = "zenoh")]

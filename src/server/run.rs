@@ -35,6 +35,8 @@ pub struct ServerOptions {
     /// `base_from_sensor` of `[frames]` (identity by default): the `pose` messages also carry
     /// `world_from_base`.
     pub base_from_sensor: crate::math::Pose,
+    /// A Foxglove live view of the map (`egomap serve --foxglove`); none by default.
+    pub foxglove: Option<super::foxglove::LiveViewOptions>,
 }
 
 /// What the server did, returned when it stops.
@@ -59,6 +61,9 @@ pub enum ServerError {
     /// The mapping thread panicked (a bug).
     #[error("the mapping thread panicked")]
     MapperPanicked,
+    /// The Foxglove live view could not start.
+    #[error(transparent)]
+    LiveView(#[from] super::foxglove::LiveViewError),
 }
 
 /// Serves `mapper`'s map on `session` under `config`'s key space until `shutdown` resolves.
@@ -84,6 +89,7 @@ pub async fn run<M: Mapper>(
             }
         );
     }
+    let live_view = options.foxglove.clone();
     let ctx = Arc::new(context(&config, &mapper, options, control_allowed));
     let outputs = Outputs::declare(&session, &ctx.keys).await?;
     let status_key = ctx.keys.status();
@@ -96,9 +102,10 @@ pub async fn run<M: Mapper>(
     };
     let result = match transport::declare(&session, &ctx).await {
         Ok(declarations) => {
-            status_loop(&ctx, &status_publisher, shutdown).await;
+            let served = serve_with_view(&session, &ctx, live_view, &status_publisher, shutdown);
+            let served = served.await;
             drop(declarations);
-            Ok(())
+            served
         }
         Err(e) => Err(ServerError::from(e)),
     };
@@ -124,6 +131,7 @@ fn context<M: Mapper>(
         world_from_sensor: mapper.world_from_sensor(),
         cell_sizes: (0..map.num_levels()).map(|l| map.cell_size(l)).collect(),
     };
+    let viewer = options.foxglove.as_ref().map(|_| Arc::default());
     let mut telemetry = Telemetry::new(options.recorder_dropped);
     telemetry.ros2 = options.ros2;
     let base_from_sensor = options.base_from_sensor;
@@ -138,9 +146,32 @@ fn context<M: Mapper>(
         telemetry: Arc::new(telemetry),
         state: LatestState::new(first),
         control_allowed,
+        viewer,
         config: config.clone(),
         base_from_sensor,
     }
+}
+
+/// Publishes the status until `shutdown`, with the live view running when one is asked for.
+async fn serve_with_view(
+    session: &Session,
+    ctx: &Arc<Context>,
+    live_view: Option<super::foxglove::LiveViewOptions>,
+    status_publisher: &zenoh::pubsub::Publisher<'static>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), ServerError> {
+    let view = match (&live_view, &ctx.viewer) {
+        (Some(options), Some(counters)) => {
+            let counters = counters.clone();
+            Some(super::foxglove::LiveView::start(session, ctx.clone(), counters, options).await?)
+        }
+        _ => None,
+    };
+    status_loop(ctx, status_publisher, shutdown).await;
+    if let Some(view) = view {
+        view.stop().await;
+    }
+    Ok(())
 }
 
 async fn status_loop(

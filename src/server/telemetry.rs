@@ -196,6 +196,10 @@ impl Telemetry {
             ros2_rejected_type_hash: ros2(|r| &r.rejected_type_hash),
             ros2_rejected_cdr: ros2(|r| &r.rejected_cdr),
             ros2_rejected_frame: ros2(|r| &r.rejected_frame),
+            // Filled in by the server when it runs a live view.
+            viewers_connected: 0,
+            viewer_frames_sent: 0,
+            viewer_frames_dropped: 0,
         };
         std::sync::atomic::fence(Ordering::Acquire);
         status.state = Some(state());
