@@ -52,6 +52,7 @@ fn os1_64_scan(seq: u64, rng: &mut ChaCha8Rng) -> Scan {
                 time_offset_secs: (col as f64 / COLUMNS as f64 / RATE_HZ) as f32,
                 intensity: f32::from(rng.random_range(0u8..=255)),
                 ring: ring as u16,
+                beam: col as u16,
             });
         }
     }

@@ -20,6 +20,7 @@
 //! features and convert wire types at the edge.
 
 pub mod app;
+pub mod assembler;
 pub mod config;
 pub mod eval;
 pub mod io;

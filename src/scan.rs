@@ -13,6 +13,9 @@ pub struct ScanPoint {
     pub intensity: f32,
     /// Scan line: the ring of a multi-beam lidar, the line index of a rotating 2D scanner.
     pub ring: u16,
+    /// Beam within its line: the beam index of a rotating 2D scanner's line (with `ring`, the
+    /// point's place in the scan's topology); 0 when the source does not say.
+    pub beam: u16,
 }
 
 /// A beam that returned nothing (sky, or beyond range): its direction clears free space.
@@ -45,6 +48,7 @@ impl ScanPoint {
             time_offset_secs: 0.0,
             intensity: 0.0,
             ring: 0,
+            beam: 0,
         }
     }
 
@@ -68,6 +72,7 @@ impl Scan {
                 time_offset_secs: 0.0,
                 intensity: 0.0,
                 ring: 0,
+                beam: 0,
             })
             .collect();
         Self {

@@ -2,6 +2,7 @@
 
 mod bad_clocks;
 mod bad_input;
+mod lines;
 mod metrics;
 mod odometry_only;
 mod real_data;

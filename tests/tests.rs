@@ -3,6 +3,7 @@
 // there is a test failure, and a test ends.
 #![allow(clippy::unwrap_used, clippy::disallowed_methods)]
 
+mod assembler;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod demo;
 mod eval;

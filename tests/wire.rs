@@ -20,6 +20,7 @@ pub fn random_scan(seed: u64, n: usize) -> Scan {
             time_offset_secs: rng.random_range(0.0..0.1),
             intensity: rng.random_range(0.0..255.0),
             ring: rng.random_range(0..64),
+            beam: rng.random_range(0..1080),
         })
         .collect();
     let no_returns = (0..n / 10)

@@ -8,6 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::RecordingConfig;
+use crate::assembler::AssemblerConfig;
 use crate::config::ConfigError;
 use crate::map::MapConfig;
 use crate::pipeline::{MapperConfig, PipelineConfig};
@@ -31,6 +32,8 @@ pub struct Config {
     pub recording: RecordingConfig,
     /// ROS 2 point clouds as input (over rmw_zenoh).
     pub ros2: Ros2Config,
+    /// Scans assembled from a rotating 2D laser's lines and the rotator's angle.
+    pub assembler: AssemblerConfig,
 }
 
 impl Config {
@@ -57,6 +60,7 @@ impl Config {
         self.pipeline.validate()?;
         self.recording.validate()?;
         self.ros2.validate()?;
+        self.assembler.validate()?;
         self.server.validate()
     }
 }

@@ -32,7 +32,7 @@ pub(crate) use outputs::{RunLog, write_outputs};
 pub use record::{LiveReport, record_server};
 pub use run::{RunOptions, RunSummary, run, run_offline};
 #[cfg(feature = "mcap")]
-pub use sim::{SimMcapError, SimMcapSummary, write_sim_mcap};
+pub use sim::{SimMcapError, SimMcapSummary, write_sim_lines_mcap, write_sim_mcap};
 #[cfg(feature = "mcap")]
 pub use source::McapScans;
 pub use source::{
@@ -108,6 +108,9 @@ pub enum RunError {
     /// A Zenoh declaration or query failed.
     #[error("zenoh: {0}")]
     Transport(String),
+    /// A setting is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
 }
 
 impl RunError {

@@ -102,7 +102,7 @@ pub fn run(
     options: &RunOptions,
     on_scan: impl FnMut(Option<usize>),
 ) -> Result<RunSummary, RunError> {
-    let (mut scans, ground_truth) = ScanSource::open(input, source)?;
+    let (mut scans, ground_truth) = ScanSource::open(input, source, &config.assembler)?;
     let total = scans.len_hint();
     let mut on_scan = on_scan;
     let result = run_offline(

@@ -79,6 +79,7 @@ pub async fn serve(
     let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
         exposure: options.exposure.clone(),
+        assembler: config.assembler.clone(),
     };
     let mapper = if options.no_registration {
         PipelineMapper::odometry_only(config)

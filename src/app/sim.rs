@@ -8,8 +8,10 @@ use std::path::Path;
 use std::sync::Arc;
 
 use super::{RunError, gt_entry};
+use crate::assembler::LaserInput;
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig, RecorderStats};
-use crate::sim::{DatasetOptions, SimError};
+use crate::sim::{DatasetOptions, RotatorOptions, SimError};
+use crate::wire;
 
 /// What [`write_sim_mcap`] wrote.
 #[derive(Clone, Debug, PartialEq)]
@@ -41,6 +43,29 @@ pub fn write_sim_mcap(
     options: &DatasetOptions,
     recorder: &RecorderConfig,
 ) -> Result<SimMcapSummary, SimMcapError> {
+    write_sim(path, options, recorder, None)
+}
+
+/// Simulates `options` (its `format` is ignored; the scanner must be `rotating2d`) and writes
+/// the raw sensor output to `path`: the lines on
+/// [`TOPIC_LINE`](crate::io::mcap::record::TOPIC_LINE), the rotator's readings (made as
+/// `rotator` says) on [`TOPIC_ROTATOR`](crate::io::mcap::record::TOPIC_ROTATOR), each at its publication time, with the odometry
+/// and the ground truth as [`write_sim_mcap`] writes them. `egomap run` assembles it.
+pub fn write_sim_lines_mcap(
+    path: &Path,
+    options: &DatasetOptions,
+    rotator: &RotatorOptions,
+    recorder: &RecorderConfig,
+) -> Result<SimMcapSummary, SimMcapError> {
+    write_sim(path, options, recorder, Some(rotator))
+}
+
+fn write_sim(
+    path: &Path,
+    options: &DatasetOptions,
+    recorder: &RecorderConfig,
+    lines: Option<&RotatorOptions>,
+) -> Result<SimMcapSummary, SimMcapError> {
     let sim = options.simulation()?;
     let out = Recorder::create(path, recorder).map_err(RunError::from)?;
     let (mut frames, mut points, mut odom_samples) = (0, 0, 0);
@@ -56,11 +81,25 @@ pub fn write_sim_mcap(
         out.record_blocking(gt_entry(stamp, &frame.gt_world_from_sensor));
         points += frame.scan.points.len();
         frames += 1;
-        let scan = Arc::new(frame.scan);
-        out.record_blocking(Entry::Scan {
-            scan,
-            frame_id: "sensor".into(),
-        });
+        match lines {
+            None => {
+                let scan = Arc::new(frame.scan);
+                out.record_blocking(Entry::Scan {
+                    scan,
+                    frame_id: "sensor".into(),
+                });
+            }
+            Some(rotator) => {
+                for (_, input) in sim.laser_inputs(stamp, frame.scan.seq, rotator)? {
+                    out.record_blocking(match input {
+                        LaserInput::Line(line) => {
+                            Entry::Line(Box::new(wire::line_to_proto(&line, "laser")))
+                        }
+                        LaserInput::Angle(angle) => Entry::Rotator(Box::new((&angle).into())),
+                    });
+                }
+            }
+        }
     }
     let stats = out.finish().map_err(RunError::from)?;
     Ok(SimMcapSummary {

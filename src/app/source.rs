@@ -13,6 +13,7 @@ pub use frames::{DEFAULT_FRAME_PERIOD_SECS, FrameScans};
 pub use mcap::McapScans;
 
 use super::RunError;
+use crate::assembler::AssemblerConfig;
 use crate::io::IoError;
 use crate::io::poses::{PoseFormat, read_poses};
 use crate::scan::{OdomSample, Scan};
@@ -74,6 +75,7 @@ impl ScanSource {
     pub fn open(
         input: &Path,
         options: &SourceOptions,
+        assembler: &AssemblerConfig,
     ) -> Result<(Self, Option<GroundTruth>), RunError> {
         let file = options
             .ground_truth
@@ -81,7 +83,7 @@ impl ScanSource {
             .map(|p| pose_file(p, options.ground_truth_format))
             .transpose()?;
         if is_mcap(input) {
-            return open_mcap(input, options, file);
+            return open_mcap(input, options, assembler, file);
         }
         if input.is_file() {
             return Err(RunError::NotASequence(input.to_owned()));
@@ -151,6 +153,7 @@ fn pose_file(
 fn open_mcap(
     input: &Path,
     options: &SourceOptions,
+    assembler: &AssemblerConfig,
     file: Option<(PathBuf, PoseFormat, Vec<StampedPose>)>,
 ) -> Result<(ScanSource, Option<GroundTruth>), RunError> {
     use crate::io::mcap::read::ReadOptions;
@@ -158,7 +161,7 @@ fn open_mcap(
         scan_topic: options.scan_topic.clone(),
         ..ReadOptions::default()
     };
-    let scans = McapScans::open(input, read)?;
+    let scans = McapScans::open(input, read)?.assembling_with(assembler.clone())?;
     let truth = match file {
         Some((_, _, poses)) => Some(GroundTruth::from(poses)),
         None => recorded_truth(input)?,
@@ -170,6 +173,7 @@ fn open_mcap(
 fn open_mcap(
     input: &Path,
     _: &SourceOptions,
+    _: &AssemblerConfig,
     _: Option<(PathBuf, PoseFormat, Vec<StampedPose>)>,
 ) -> Result<(ScanSource, Option<GroundTruth>), RunError> {
     Err(RunError::McapDisabled(input.to_owned()))

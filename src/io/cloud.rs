@@ -77,6 +77,7 @@ impl PointCloud {
                 0.0
             },
             ring: self.ring.as_ref().map_or(0, |v| v[i]),
+            beam: 0,
         }
     }
 

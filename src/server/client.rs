@@ -16,6 +16,7 @@ use zenoh::query::{Querier, QueryTarget};
 use super::keys::{Endpoint, Keys};
 use super::query::request::Request;
 use super::transport::encoding_of;
+use crate::assembler::LaserInput;
 use crate::scan::{OdomSample, Scan};
 use crate::wire::{self, proto};
 
@@ -163,6 +164,73 @@ impl ScanPublisher {
     /// [`ScanPublisher::put_odom`] from a thread outside the runtime (blocks it).
     pub fn put_odom_blocking(&self, payload: Vec<u8>) -> Result<(), ClientError> {
         self.odom.put(payload).wait().map_err(zenoh)
+    }
+}
+
+/// Publishers of a rotating 2D laser's raw output: `line` and `rotator` (blocking under
+/// congestion: a lost line is a hole in a scan).
+pub struct LaserPublisher {
+    line: Publisher<'static>,
+    rotator: Publisher<'static>,
+}
+
+impl LaserPublisher {
+    /// Declares both publishers under `keys` and waits, up to `timeout`, until the server's
+    /// subscribers of both match.
+    pub async fn declare(
+        session: &Session,
+        keys: &Keys,
+        timeout: Duration,
+    ) -> Result<Self, ClientError> {
+        let declare = |key: String, encoding| {
+            session
+                .declare_publisher(key)
+                .encoding(encoding)
+                .congestion_control(CongestionControl::Block)
+        };
+        let line = declare(keys.line(), encoding_of::<proto::LaserLine>())
+            .await
+            .map_err(zenoh)?;
+        let rotator = declare(keys.rotator(), encoding_of::<proto::RotatorAngle>())
+            .await
+            .map_err(zenoh)?;
+        let deadline = Instant::now() + timeout;
+        for (publisher, key) in [(&line, keys.line()), (&rotator, keys.rotator())] {
+            while !publisher.matching_status().await.map_err(zenoh)?.matching() {
+                if Instant::now() > deadline {
+                    return Err(ClientError::NoSubscriber {
+                        key,
+                        timeout_ms: timeout.as_millis(),
+                    });
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        Ok(Self { line, rotator })
+    }
+
+    /// Publishes a line (its laser frame named `frame_id`) or a rotator reading.
+    pub async fn input(&self, input: &LaserInput, frame_id: &str) -> Result<(), ClientError> {
+        match input {
+            LaserInput::Line(line) => {
+                let payload = wire::line_to_proto(line, frame_id).encode_to_vec();
+                self.line.put(payload).await.map_err(zenoh)
+            }
+            LaserInput::Angle(angle) => {
+                let payload = proto::RotatorAngle::from(angle).encode_to_vec();
+                self.rotator.put(payload).await.map_err(zenoh)
+            }
+        }
+    }
+
+    /// Publishes raw bytes on `line` (the server judges them).
+    pub async fn put_line(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.line.put(payload).await.map_err(zenoh)
+    }
+
+    /// Publishes raw bytes on `rotator` (the server judges them).
+    pub async fn put_rotator(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.rotator.put(payload).await.map_err(zenoh)
     }
 }
 

@@ -92,6 +92,16 @@ impl Keys {
         self.key("odom")
     }
 
+    /// A rotating 2D laser's lines in (`egomap.v1.LaserLine`).
+    pub fn line(&self) -> String {
+        self.key("line")
+    }
+
+    /// The rotator's angle readings in (`egomap.v1.RotatorAngle`).
+    pub fn rotator(&self) -> String {
+        self.key("rotator")
+    }
+
     /// Poses out (`egomap.v1.PoseEstimate`).
     pub fn pose(&self) -> String {
         self.key("pose")

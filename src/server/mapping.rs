@@ -17,7 +17,7 @@ use super::query::request::{Encoded, Request};
 use super::query::snapshot;
 use super::state::{Published, StateId};
 use super::telemetry::Counters;
-use super::transport::{Context, Inbound, Job, Outputs};
+use super::transport::{Context, Inbound, Job, Outputs, Payload};
 use crate::wire::{self, proto};
 
 /// The mapping thread's own state.
@@ -66,7 +66,11 @@ impl<M: Mapper> Mapping<M> {
         let ctx = self.ctx.clone();
         let counters = &ctx.telemetry.counters;
         let limits = ctx.config.scan_limits();
-        let scan = match wire::decode_scan(&inbound.payload, &limits) {
+        let decoded = match inbound.payload {
+            Payload::Encoded(bytes) => wire::decode_scan(&bytes, &limits),
+            Payload::Assembled(scan) => Ok(*scan),
+        };
+        let scan = match decoded {
             Ok(scan) => scan,
             Err(e) => {
                 Counters::bump(&counters.messages_malformed);
@@ -74,7 +78,6 @@ impl<M: Mapper> Mapping<M> {
                 return;
             }
         };
-        drop(inbound);
         if self.id.scans_integrated > 0 && scan.seq == self.id.scan_seq {
             Counters::bump(&counters.messages_malformed);
             tracing::warn!(

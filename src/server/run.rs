@@ -19,6 +19,7 @@ use super::mapping::mapping_loop;
 use super::state::{LatestState, Published, StateId};
 use super::telemetry::Telemetry;
 use super::transport::{self, Context, DeclareError, Outputs};
+use crate::assembler::{Assembler, AssemblerConfig};
 use crate::config::ConfigError;
 use crate::wire::proto;
 
@@ -30,6 +31,8 @@ pub struct ServerOptions {
     /// Who can reach the session ([`Exposure::of_zenoh_config`]); decides whether `control/*`
     /// is served without `[server] allow_control = true`. Default: in-process or loopback.
     pub exposure: Exposure,
+    /// How lines and rotator readings on `line` and `rotator` become scans.
+    pub assembler: AssemblerConfig,
 }
 
 /// What the server did, returned when it stops.
@@ -67,6 +70,7 @@ pub async fn run<M: Mapper>(
     options: ServerOptions,
 ) -> Result<ServerReport, ServerError> {
     config.validate()?;
+    let assembler = Assembler::new(options.assembler.clone())?;
     let control_allowed = config.allow_control || options.exposure.is_local();
     if !options.exposure.is_local() {
         tracing::warn!(
@@ -79,7 +83,13 @@ pub async fn run<M: Mapper>(
             }
         );
     }
-    let ctx = Arc::new(context(&config, &mapper, options, control_allowed));
+    let ctx = Arc::new(context(
+        &config,
+        &mapper,
+        options,
+        control_allowed,
+        assembler,
+    ));
     let outputs = Outputs::declare(&session, &ctx.keys).await?;
     let status_key = ctx.keys.status();
     let status_publisher = transport::publisher::<proto::Status>(&session, status_key).await?;
@@ -111,6 +121,7 @@ fn context<M: Mapper>(
     mapper: &M,
     options: ServerOptions,
     control_allowed: bool,
+    assembler: Assembler,
 ) -> Context {
     let map = mapper.map();
     let first = Published {
@@ -132,6 +143,7 @@ fn context<M: Mapper>(
         state: LatestState::new(first),
         control_allowed,
         config: config.clone(),
+        assembler: std::sync::Mutex::new(assembler),
     }
 }
 

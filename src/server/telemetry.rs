@@ -32,12 +32,25 @@ pub struct Counters {
     pub jobs_refused: AtomicU64,
     /// Snapshot requests answered from the snapshot of an identical queued request.
     pub snapshots_coalesced: AtomicU64,
+    /// Lines received on `line` (the assembler's count).
+    pub lines_received: AtomicU64,
+    /// Lines the assembler dropped.
+    pub lines_dropped: AtomicU64,
+    /// Gaps and stops of the angle stream that cost lines.
+    pub angle_gaps: AtomicU64,
+    /// Lines that took an extrapolated angle.
+    pub lines_extrapolated: AtomicU64,
 }
 
 impl Counters {
     /// Adds one to `counter`.
     pub fn bump(counter: &AtomicU64) {
         counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Adds `n` to `counter`.
+    pub fn add(counter: &AtomicU64, n: u64) {
+        counter.fetch_add(n, Ordering::Relaxed);
     }
 
     /// Reads `counter`.
@@ -149,6 +162,10 @@ impl Telemetry {
             odom_dropped: read(&c.odom_dropped),
             jobs_refused: read(&c.jobs_refused),
             snapshots_coalesced: read(&c.snapshots_coalesced),
+            lines_received: read(&c.lines_received),
+            lines_dropped: read(&c.lines_dropped),
+            angle_gaps: read(&c.angle_gaps),
+            lines_extrapolated: read(&c.lines_extrapolated),
         }
     }
 }

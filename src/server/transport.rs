@@ -4,7 +4,8 @@
 //! network thread (lowest latency, never waits for the mapper) and hands snapshot and control
 //! requests to the mapping thread through the inbox's job lane.
 
-use std::sync::Arc;
+use std::sync::atomic::AtomicU64;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use prost::{Message, Name};
@@ -24,13 +25,23 @@ use super::query::request::{Encoded, Request};
 use super::query::{self, schema, status};
 use super::state::LatestState;
 use super::telemetry::{Counters, QueueLevels, Telemetry};
-use crate::scan::OdomSample;
+use crate::assembler::{Assembler, AssemblyError, LaserInput};
+use crate::scan::{OdomSample, Scan};
 use crate::wire::{self, proto};
 
-/// A scan as it arrived: raw bytes (decoded on the mapping thread, off the network threads).
+/// A scan as it arrived: raw bytes (decoded on the mapping thread, off the network threads),
+/// or a scan assembled from lines.
 pub(crate) struct Inbound {
-    pub(crate) payload: Vec<u8>,
+    pub(crate) payload: Payload,
     pub(crate) received: Instant,
+}
+
+/// What a queued scan is.
+pub(crate) enum Payload {
+    /// An `egomap.v1.Scan` as received on `scan`.
+    Encoded(Vec<u8>),
+    /// A scan the assembler closed from lines on `line` and readings on `rotator`.
+    Assembled(Box<Scan>),
 }
 
 /// A request for the mapping thread (snapshot, control) and where its answer goes.
@@ -52,6 +63,8 @@ pub(crate) struct Context {
     pub(crate) state: LatestState,
     /// Whether `control/*` is served (see [`super::run::ServerOptions`]).
     pub(crate) control_allowed: bool,
+    /// Lines and readings in, scans out (fed by the `line` and `rotator` callbacks).
+    pub(crate) assembler: Mutex<Assembler>,
 }
 
 impl Context {
@@ -184,6 +197,8 @@ pub(crate) async fn declare(
     let subscribers = vec![
         scan_subscriber(session, ctx).await?,
         odom_subscriber(session, ctx).await?,
+        laser_subscriber(session, ctx, ctx.keys.line()).await?,
+        laser_subscriber(session, ctx, ctx.keys.rotator()).await?,
     ];
     let mut queryables = Vec::new();
     for endpoint in Endpoint::ALL {
@@ -328,7 +343,7 @@ async fn scan_subscriber(
                 return;
             }
             let inbound = Inbound {
-                payload: sample.payload().to_bytes().into_owned(),
+                payload: Payload::Encoded(sample.payload().to_bytes().into_owned()),
                 received: Instant::now(),
             };
             if ctx.inbox.push_scan(inbound).is_some() {
@@ -364,4 +379,90 @@ async fn odom_subscriber(
         })
         .await
         .map_err(declare_error(format!("subscriber {key}")))
+}
+
+/// A subscriber on `line` or `rotator` (told by the key): decodes, feeds the assembler and
+/// queues the scans it closes like received scans.
+async fn laser_subscriber(
+    session: &Session,
+    ctx: &Arc<Context>,
+    key: String,
+) -> Result<Subscriber<()>, DeclareError> {
+    let ctx = ctx.clone();
+    let is_line = key == ctx.keys.line();
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let decoded = if is_line {
+                wire::decode_line(&bytes).map(LaserInput::Line)
+            } else {
+                wire::decode_rotator(&bytes).map(LaserInput::Angle)
+            };
+            let counters = &ctx.telemetry.counters;
+            let input = match decoded {
+                Ok(input) => input,
+                Err(e) => {
+                    Counters::bump(&counters.messages_malformed);
+                    if is_line {
+                        Counters::bump(&counters.lines_received);
+                        Counters::bump(&counters.lines_dropped);
+                    }
+                    tracing::warn!(
+                        "{} rejected: {e}",
+                        if is_line { "line" } else { "rotator reading" }
+                    );
+                    return;
+                }
+            };
+            assemble(&ctx, input);
+        })
+        .await
+        .map_err(declare_error(format!("subscriber {key}")))
+}
+
+/// Feeds one input to the assembler, adds to the server's counters what it counted, and queues
+/// the scans it closed.
+fn assemble(ctx: &Context, input: LaserInput) {
+    let counters = &ctx.telemetry.counters;
+    let mut assembler = ctx.assembler.lock().unwrap_or_else(|p| p.into_inner());
+    let before = *assembler.stats();
+    if let Err(e) = assembler.push(input) {
+        if matches!(e, AssemblyError::Input(_)) {
+            Counters::bump(&counters.messages_malformed);
+        }
+        tracing::warn!("{e}");
+    }
+    // Gaps were logged by the assembler when it found them; here they are counted.
+    drop(assembler.take_issues());
+    let after = *assembler.stats();
+    let scans: Vec<Scan> = std::iter::from_fn(|| assembler.pop_scan()).collect();
+    drop(assembler);
+    let add = |counter: &AtomicU64, now: u64, then: u64| Counters::add(counter, now - then);
+    add(
+        &counters.lines_received,
+        after.lines_received,
+        before.lines_received,
+    );
+    add(
+        &counters.lines_dropped,
+        after.lines_dropped,
+        before.lines_dropped,
+    );
+    add(&counters.angle_gaps, after.angle_gaps, before.angle_gaps);
+    add(
+        &counters.lines_extrapolated,
+        after.lines_extrapolated,
+        before.lines_extrapolated,
+    );
+    for scan in scans {
+        Counters::bump(&counters.scans_received);
+        let inbound = Inbound {
+            payload: Payload::Assembled(Box::new(scan)),
+            received: Instant::now(),
+        };
+        if ctx.inbox.push_scan(inbound).is_some() {
+            tracing::debug!("scan queue full: dropped the oldest scan");
+        }
+    }
 }

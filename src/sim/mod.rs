@@ -30,6 +30,7 @@
 mod dataset;
 mod flight;
 mod grid;
+mod lines;
 mod odometry;
 mod paths;
 mod sampler;
@@ -44,6 +45,7 @@ mod worlds;
 use std::path::{Path, PathBuf};
 
 pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
+pub use lines::{RotatorOptions, assembler_config};
 pub use odometry::OdometryModel;
 pub use scanner::{BeamPattern, Rotating2dPattern, ScannerKind, ScannerModel, SpinningPattern};
 pub use shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};

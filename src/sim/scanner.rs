@@ -186,6 +186,8 @@ pub(crate) struct Beam {
     pub time_offset_secs: f64,
     pub direction: Vector3<f64>,
     pub ring: u16,
+    /// Beam within its line (rotating 2D) or column (spinning).
+    pub index: u16,
 }
 
 /// The beams of a scan starting at time 0, in acquisition order. A scan starting at `stamp`
@@ -227,6 +229,7 @@ fn rotating_beams(p: &Rotating2dPattern) -> Vec<Beam> {
                 time_offset_secs: t,
                 direction: unit * (tilt * in_laser),
                 ring: line as u16,
+                index: j as u16,
             });
         }
     }
@@ -256,6 +259,7 @@ fn spinning_beams(p: &SpinningPattern) -> Vec<Beam> {
                 time_offset_secs: c as f64 * column_secs,
                 direction: Vector3::new(ce * ca, ce * sa, se),
                 ring: ring as u16,
+                index: c as u16,
             });
         }
     }

@@ -6,7 +6,7 @@
 
 use std::sync::Mutex;
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -23,6 +23,17 @@ use crate::scan::{NoReturn, OdomSample, Scan, ScanPoint};
 const FULL_INTENSITY: f64 = 255.0;
 /// Range jump (m) between a beam and its footprint's edge that makes a depth edge.
 const EDGE_JUMP_M: f64 = 0.1;
+
+/// What one beam measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Measured {
+    /// A return at `range` (m) of `intensity`.
+    Return { range: f64, intensity: f32 },
+    /// Nothing within the maximum range (or a dropout).
+    NoReturn,
+    /// A return closer than the minimum range (discarded).
+    TooClose,
+}
 
 /// One simulated scan with its ground truth and the odometry samples during it.
 #[derive(Clone, Debug, PartialEq)]
@@ -83,6 +94,11 @@ impl Simulation {
         &self.trajectory
     }
 
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
     /// The odometry model.
     pub fn odometry(&self) -> &OdometryModel {
         &self.odometry
@@ -106,14 +122,47 @@ impl Simulation {
     /// The scan starting at `stamp` (s), with sequence number `seq`. Its noise depends on the
     /// seed, `seq` and `stamp`, so it is the same however scans are requested.
     pub fn scan_at(&self, stamp: f64, seq: u64) -> SimFrame {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ stamp.to_bits().rotate_left(29));
-        rng.set_stream(seq);
         let mut scan = Scan {
             seq,
             stamp_secs: stamp,
             points: Vec::with_capacity(self.beams.len()),
             no_returns: Vec::new(),
         };
+        self.measure_scan(stamp, seq, |beam, in_sensor, measured| {
+            let time_offset_secs = beam.time_offset_secs as f32;
+            match measured {
+                Measured::Return { range, intensity } => scan.points.push(ScanPoint {
+                    position: (in_sensor * range).cast::<f32>(),
+                    time_offset_secs,
+                    intensity,
+                    ring: beam.ring,
+                    beam: beam.index,
+                }),
+                Measured::NoReturn => scan.no_returns.push(NoReturn {
+                    direction: in_sensor.cast::<f32>(),
+                    time_offset_secs,
+                }),
+                Measured::TooClose => {}
+            }
+        });
+        SimFrame {
+            gt_world_from_sensor: self.trajectory.pose_at(stamp),
+            odom: self.odom_samples(stamp, stamp + self.scan_duration_secs()),
+            scan,
+        }
+    }
+
+    /// Measures every beam of the scan starting at `stamp` in acquisition order, handing each
+    /// beam, its direction in the sensor frame and its measurement to `out`. The scans and the
+    /// 2D lines of the simulator are both made from it, so they hold the same measurements.
+    pub(crate) fn measure_scan(
+        &self,
+        stamp: f64,
+        seq: u64,
+        mut out: impl FnMut(&Beam, &Vector3<f64>, Measured),
+    ) {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ stamp.to_bits().rotate_left(29));
+        rng.set_stream(seq);
         let turn = scan_rotation(&self.scanner, stamp);
         let poses = PoseSampler::new(&self.trajectory, stamp, self.scan_duration_secs());
         let mut cached: Option<(f64, Pose)> = None;
@@ -126,25 +175,21 @@ impl Simulation {
                     pose
                 }
             };
-            self.measure(beam, &turn, &pose, stamp, &mut rng, &mut scan);
-        }
-        SimFrame {
-            gt_world_from_sensor: self.trajectory.pose_at(stamp),
-            odom: self.odom_samples(stamp, stamp + self.scan_duration_secs()),
-            scan,
+            let in_sensor = turn * beam.direction;
+            let measured = self.measure(beam, &in_sensor, &pose, stamp, &mut rng);
+            out(beam, &in_sensor, measured);
         }
     }
 
-    /// Casts one beam from `world_from_sensor` and records its point or no-return.
+    /// Casts one beam (direction `in_sensor`) from `world_from_sensor`.
     fn measure(
         &self,
         beam: &Beam,
-        turn: &Rotation3<f64>,
+        in_sensor: &Vector3<f64>,
         world_from_sensor: &Pose,
         stamp: f64,
         rng: &mut ChaCha8Rng,
-        scan: &mut Scan,
-    ) {
+    ) -> Measured {
         let s = &self.scanner;
         // Draw the same random numbers for every beam, so a change of geometry does not shift
         // the noise of later beams (effects that are off draw nothing).
@@ -158,20 +203,14 @@ impl Simulation {
         } else {
             (false, 0.0)
         };
-        let in_sensor = turn * beam.direction;
         let origin = world_from_sensor.translation.vector;
         let in_world = world_from_sensor.rotation * in_sensor;
         let time = stamp + beam.time_offset_secs;
         let hit = self
             .world
             .raycast_hit(&origin, &in_world, s.max_range_m, time);
-        let no_return = NoReturn {
-            direction: in_sensor.cast::<f32>(),
-            time_offset_secs: beam.time_offset_secs as f32,
-        };
         let Some(hit) = hit.filter(|_| !dropout) else {
-            scan.no_returns.push(no_return);
-            return;
+            return Measured::NoReturn;
         };
         let mut range = hit.distance;
         if mixed {
@@ -179,15 +218,15 @@ impl Simulation {
         }
         range += noise;
         if range > s.max_range_m {
-            scan.no_returns.push(no_return);
+            Measured::NoReturn
         } else if range >= s.min_range_m {
             let incidence = hit.normal.dot(&in_world).abs();
-            scan.points.push(ScanPoint {
-                position: (in_sensor * range).cast::<f32>(),
-                time_offset_secs: beam.time_offset_secs as f32,
+            Measured::Return {
+                range,
                 intensity: (FULL_INTENSITY * hit.reflectivity as f64 * incidence) as f32,
-                ring: beam.ring,
-            });
+            }
+        } else {
+            Measured::TooClose
         }
     }
 

@@ -8,6 +8,7 @@ mod error;
 mod estimate;
 #[cfg(feature = "mcap")]
 pub mod foxglove;
+mod line;
 mod map;
 mod pose;
 mod query;
@@ -16,6 +17,7 @@ mod status;
 
 pub use error::WireError;
 pub use estimate::pose_to_proto;
+pub use line::{MAX_LINE_BYTES, decode_line, decode_rotator, line_to_proto};
 pub use pose::{covariance_from_proto, covariance_to_proto, decode_odom, vec3_from_proto};
 pub use query::{cell_state, unknown_from_proto, unknown_to_proto};
 pub use scan::{

@@ -38,6 +38,7 @@ pub fn scan_to_proto(scan: &Scan, frame_id: &str) -> proto::Scan {
         time_offsets_secs: Vec::with_capacity(n),
         intensities: Vec::with_capacity(n),
         rings: Vec::with_capacity(n),
+        beams: Vec::new(),
         no_return_directions_xyz: Vec::with_capacity(3 * scan.no_returns.len()),
         no_return_time_offsets_secs: Vec::with_capacity(scan.no_returns.len()),
     };
@@ -46,6 +47,9 @@ pub fn scan_to_proto(scan: &Scan, frame_id: &str) -> proto::Scan {
         msg.time_offsets_secs.push(p.time_offset_secs);
         msg.intensities.push(p.intensity);
         msg.rings.push(u32::from(p.ring));
+    }
+    if scan.points.iter().any(|p| p.beam != 0) {
+        msg.beams = scan.points.iter().map(|p| u32::from(p.beam)).collect();
     }
     for b in &scan.no_returns {
         msg.no_return_directions_xyz
@@ -72,12 +76,12 @@ impl TryFrom<proto::Scan> for Scan {
 }
 
 /// Most bytes a wire scan within `limits` can take: per point 12 (xyz) + 4 (time) + 4
-/// (intensity) + 5 (ring varint), per no-return beam 12 + 4, and 64 KiB for the frame id, the
+/// (intensity) + 5 (ring varint) + 5 (beam varint), per no-return beam 12 + 4, and 64 KiB for the frame id, the
 /// stamps and the field headers. A larger payload is refused before it is decoded.
 pub fn max_scan_bytes(limits: &ScanLimits) -> usize {
     limits
         .max_points
-        .saturating_mul(25 + 16)
+        .saturating_mul(30 + 16)
         .saturating_add(64 << 10)
 }
 
@@ -112,6 +116,7 @@ pub fn scan_from_proto(msg: &proto::Scan, limits: &ScanLimits) -> Result<Scan, W
     let times = optional_column("time_offsets_secs", &msg.time_offsets_secs, n)?;
     let intensities = optional_column("intensities", &msg.intensities, n)?;
     let rings = optional_column("rings", &msg.rings, n)?;
+    let beams = optional_column("beams", &msg.beams, n)?;
     check_times("time_offsets_secs", times)?;
     check_finite("intensities", intensities)?;
     if let Some(index) = rings.iter().position(|&r| r > u32::from(u16::MAX)) {
@@ -119,6 +124,13 @@ pub fn scan_from_proto(msg: &proto::Scan, limits: &ScanLimits) -> Result<Scan, W
             field: "rings",
             index,
             reason: "ring must be < 65536",
+        });
+    }
+    if let Some(index) = beams.iter().position(|&b| b > u32::from(u16::MAX)) {
+        return Err(WireError::OutOfRange {
+            field: "beams",
+            index,
+            reason: "beam must be < 65536",
         });
     }
     let m = triples(
@@ -138,6 +150,7 @@ pub fn scan_from_proto(msg: &proto::Scan, limits: &ScanLimits) -> Result<Scan, W
             time_offset_secs: times.get(i).copied().unwrap_or(0.0),
             intensity: intensities.get(i).copied().unwrap_or(0.0),
             ring: rings.get(i).map_or(0, |&r| r as u16),
+            beam: beams.get(i).map_or(0, |&b| b as u16),
         })
         .collect();
     let no_returns = (0..m)

@@ -240,6 +240,7 @@ fn an_oversized_scan_is_refused_before_it_is_decoded() {
         time_offsets_secs: vec![1e30; 1000],
         intensities: vec![1e30; 1000],
         rings: vec![65535; 1000],
+        beams: vec![65535; 1000],
         no_return_directions_xyz: vec![1e30; 3000],
         no_return_time_offsets_secs: vec![1e30; 1000],
     };

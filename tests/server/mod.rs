@@ -4,6 +4,7 @@
 mod bad_input;
 mod distribution;
 mod hardening;
+mod lines;
 mod pipeline;
 mod process;
 mod python;

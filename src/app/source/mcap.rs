@@ -1,12 +1,17 @@
 //! Scans of an MCAP file as pipeline inputs: each scan with the odometry samples that came
-//! before it in the file (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`).
+//! before it in the file (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`), and the scans
+//! assembled from a rotating 2D laser's lines and rotator readings (`egomap.v1.LaserLine`,
+//! `egomap.v1.RotatorAngle`).
 
+use std::collections::VecDeque;
 use std::fs::File;
 use std::io::BufReader;
 use std::path::Path;
 
 use super::ScanInput;
 use crate::OdomSample;
+use crate::assembler::{Assembler, AssemblerConfig, LaserInput};
+use crate::config::ConfigError;
 use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader};
 
 /// The scans of an MCAP file in file order; a message that fails to decode is an `Err` item
@@ -14,15 +19,33 @@ use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader}
 pub struct McapScans {
     reader: RecordingReader<BufReader<File>>,
     odom: Vec<OdomSample>,
+    assembler: Assembler,
+    ready: VecDeque<Result<ScanInput, McapReadError>>,
+    finished: bool,
 }
 
 impl McapScans {
-    /// Opens `path`.
+    /// Opens `path`; lines are assembled with the default [`AssemblerConfig`].
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapReadError> {
         Ok(Self {
             reader: RecordingReader::open(path, options)?,
             odom: Vec::new(),
+            assembler: Assembler::new(AssemblerConfig::default())
+                .map_err(|e| McapReadError::Config(e.to_string()))?,
+            ready: VecDeque::new(),
+            finished: false,
         })
+    }
+
+    /// Assembles lines with `config` instead of the default.
+    pub fn assembling_with(mut self, config: AssemblerConfig) -> Result<Self, ConfigError> {
+        self.assembler = Assembler::new(config)?;
+        Ok(self)
+    }
+
+    /// The assembler (its counters).
+    pub fn assembler(&self) -> &Assembler {
+        &self.assembler
     }
 
     /// Why reading stopped before the end of the file, once the iteration is over.
@@ -34,6 +57,26 @@ impl McapScans {
     pub fn take_warning(&mut self) -> Option<McapReadError> {
         self.reader.take_warning()
     }
+
+    /// Feeds a line or reading to the assembler and queues what came out.
+    fn assemble(&mut self, input: LaserInput) {
+        if let Err(source) = self.assembler.push(input) {
+            self.ready.push_back(Err(McapReadError::Assembly(source)));
+        }
+        self.collect();
+    }
+
+    /// Queues the assembled scans (with the odometry read so far) and the assembler's issues.
+    fn collect(&mut self) {
+        for issue in self.assembler.take_issues() {
+            self.ready.push_back(Err(McapReadError::Assembly(issue)));
+        }
+        while let Some(scan) = self.assembler.pop_scan() {
+            let odom = std::mem::take(&mut self.odom);
+            let name = format!("assembled scan {}", scan.seq);
+            self.ready.push_back(Ok(ScanInput { scan, odom, name }));
+        }
+    }
 }
 
 impl Iterator for McapScans {
@@ -41,15 +84,30 @@ impl Iterator for McapScans {
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            match self.reader.next()? {
-                Ok(Record::Scan { scan, topic, .. }) => {
+            if let Some(item) = self.ready.pop_front() {
+                return Some(item);
+            }
+            if self.finished {
+                return None;
+            }
+            match self.reader.next() {
+                None => {
+                    self.finished = true;
+                    self.assembler.finish();
+                    self.collect();
+                }
+                Some(Ok(Record::Scan { scan, topic, .. })) => {
                     let odom = std::mem::take(&mut self.odom);
                     let name = format!("{topic} scan {}", scan.seq);
                     return Some(Ok(ScanInput { scan, odom, name }));
                 }
-                Ok(Record::Odometry { sample, .. }) => self.odom.push(sample),
-                Ok(Record::Pose { .. }) => {}
-                Err(e) => return Some(Err(e)),
+                Some(Ok(Record::Odometry { sample, .. })) => self.odom.push(sample),
+                Some(Ok(Record::Line { line, .. })) => self.assemble(LaserInput::Line(*line)),
+                Some(Ok(Record::Rotator { angle, .. })) => {
+                    self.assemble(LaserInput::Angle(angle));
+                }
+                Some(Ok(Record::Pose { .. })) => {}
+                Some(Err(e)) => return Some(Err(e)),
             }
         }
     }

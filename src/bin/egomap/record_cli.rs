@@ -61,15 +61,27 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
 }
 
 /// `egomap sim --format mcap --out FILE.mcap`.
-pub fn sim_mcap(out: &Path, options: &egomap::sim::DatasetOptions) -> Result<()> {
+pub fn sim_mcap(
+    out: &Path,
+    options: &egomap::sim::DatasetOptions,
+    lines: Option<&egomap::sim::RotatorOptions>,
+) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let started = std::time::Instant::now();
     let config = egomap::io::mcap::record::RecorderConfig::default();
-    let s = egomap::app::write_sim_mcap(out, options, &config)?;
+    let s = match lines {
+        Some(rotator) => egomap::app::write_sim_lines_mcap(out, options, rotator, &config)?,
+        None => egomap::app::write_sim_mcap(out, options, &config)?,
+    };
+    let what = if lines.is_some() {
+        "wrote the lines and rotator angles of"
+    } else {
+        "wrote"
+    };
     println!(
-        "wrote {} scans ({} points, {} odometry samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
+        "{what} {} scans ({} points, {} odometry samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
         s.frames,
         s.points,
         s.odom_samples,

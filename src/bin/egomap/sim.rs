@@ -26,6 +26,16 @@ pub struct SimArgs {
     /// Add two people walking through the storey (indoor and mixed worlds).
     #[arg(long)]
     walking_people: bool,
+    /// What an MCAP file holds: assembled 3D scans, or the rotating 2D laser's raw lines and
+    /// the rotator's angle readings (`egomap run` assembles them).
+    #[arg(long, default_value = "scans", value_parser = ["scans", "lines"])]
+    output: String,
+    /// With `--output lines`: rotator readings per second.
+    #[arg(long, default_value_t = 100.0)]
+    angle_rate_hz: f64,
+    /// With `--output lines`: each reading up to this late after its slot (ms).
+    #[arg(long, default_value_t = 1.0)]
+    angle_jitter_ms: f64,
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
@@ -43,9 +53,17 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         },
         walking_people: args.walking_people,
     };
+    let lines = (args.output == "lines").then(|| egomap::sim::RotatorOptions {
+        rate_hz: args.angle_rate_hz,
+        jitter_secs: args.angle_jitter_ms * 1e-3,
+        outages: Vec::new(),
+    });
+    if lines.is_some() && !mcap {
+        anyhow::bail!("--output lines needs --format mcap");
+    }
     #[cfg(feature = "mcap")]
     if mcap {
-        return crate::record_cli::sim_mcap(&args.out, &options);
+        return crate::record_cli::sim_mcap(&args.out, &options, lines.as_ref());
     }
     #[cfg(not(feature = "mcap"))]
     if mcap {

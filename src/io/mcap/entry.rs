@@ -25,6 +25,10 @@ pub const TOPIC_MAP_SNAPSHOT: &str = "/egomap/map/snapshot";
 pub const TOPIC_ODOM: &str = "/egomap/odom";
 /// Topic of the server status (`egomap.v1.Status`).
 pub const TOPIC_STATUS: &str = "/egomap/status";
+/// Topic of a rotating 2D laser's lines (`egomap.v1.LaserLine`).
+pub const TOPIC_LINE: &str = "/egomap/line";
+/// Topic of the rotator's angle readings (`egomap.v1.RotatorAngle`).
+pub const TOPIC_ROTATOR: &str = "/egomap/rotator";
 
 /// How a recording is written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -101,6 +105,10 @@ pub enum Entry {
     Odometry(Box<proto::OdometrySample>),
     /// A status message.
     Status(Box<proto::Status>),
+    /// A line of a rotating 2D laser (logged at its last beam's time, when it is published).
+    Line(Box<proto::LaserLine>),
+    /// A reading of the rotator's angle.
+    Rotator(Box<proto::RotatorAngle>),
     /// A message already encoded in its own schema (Foxglove's, for viewers).
     Encoded(Box<EncodedMessage>),
 }
@@ -187,6 +195,12 @@ pub(super) fn encode(entry: Entry) -> EncodedMessage {
         Entry::MapSnapshot(m) => pack(TOPIC_MAP_SNAPSHOT, state_stamp(&m.state), m.as_ref()),
         Entry::Odometry(m) => pack(TOPIC_ODOM, m.stamp_secs, m.as_ref()),
         Entry::Status(m) => pack(TOPIC_STATUS, state_stamp(&m.state), m.as_ref()),
+        Entry::Line(m) => {
+            let beams = m.echoes.first().map_or(0, |e| e.ranges.len());
+            let end = m.stamp_secs + beams.saturating_sub(1) as f64 * f64::from(m.time_increment);
+            pack(TOPIC_LINE, end, m.as_ref())
+        }
+        Entry::Rotator(m) => pack(TOPIC_ROTATOR, m.stamp_secs, m.as_ref()),
         Entry::Encoded(m) => *m,
     }
 }

@@ -16,6 +16,7 @@ use prost::{Message, Name};
 pub use super::stream::RecordLengthError;
 use super::stream::{Messages, RawMessage, StreamError};
 
+use crate::assembler::{LaserInput, LaserLine, RotatorAngle};
 use crate::io::pointcloud2::{self, PointCloud2Error, ScanConversion};
 use crate::wire::{self, ScanLimits, WireError, proto};
 use crate::{OdomSample, Scan};
@@ -112,6 +113,12 @@ pub enum McapReadError {
         /// What is wrong.
         source: PointCloud2Error,
     },
+    /// A line or rotator reading was refused, or lines were dropped, by the assembler.
+    #[error("rotating 2D laser: {0}")]
+    Assembly(#[from] crate::assembler::AssemblyError),
+    /// The reader's settings are invalid.
+    #[error("invalid reader settings: {0}")]
+    Config(String),
     /// The requested scan topic has a schema this reader does not understand.
     #[error("{topic}: unsupported schema `{schema}` (encoding `{encoding}`) for scans")]
     UnsupportedSchema {
@@ -153,6 +160,20 @@ pub enum Record {
         /// The pose message.
         pose: Box<proto::PoseEstimate>,
     },
+    /// A line of a rotating 2D laser (`egomap.v1.LaserLine`), unchecked: the assembler checks it.
+    Line {
+        /// MCAP log time (ns).
+        log_time_ns: u64,
+        /// The line.
+        line: Box<LaserLine>,
+    },
+    /// A reading of the rotator (`egomap.v1.RotatorAngle`).
+    Rotator {
+        /// MCAP log time (ns).
+        log_time_ns: u64,
+        /// The reading.
+        angle: RotatorAngle,
+    },
     /// An odometry sample from one of our recordings.
     Odometry {
         /// MCAP log time (ns).
@@ -179,6 +200,8 @@ enum Kind {
     Scan,
     Pose,
     Odometry,
+    Line,
+    Rotator,
     PointCloud2,
     Other,
 }
@@ -192,6 +215,10 @@ fn kind(channel: &mcap::Channel<'_>) -> Kind {
         ("protobuf", "protobuf") if schema.name == proto::PoseEstimate::full_name() => Kind::Pose,
         ("protobuf", "protobuf") if schema.name == proto::OdometrySample::full_name() => {
             Kind::Odometry
+        }
+        ("protobuf", "protobuf") if schema.name == proto::LaserLine::full_name() => Kind::Line,
+        ("protobuf", "protobuf") if schema.name == proto::RotatorAngle::full_name() => {
+            Kind::Rotator
         }
         ("ros2msg", "cdr") if schema.name == POINTCLOUD2_SCHEMA => Kind::PointCloud2,
         _ => Kind::Other,
@@ -378,6 +405,15 @@ impl Decoder {
                     pose: Box::new(pose),
                 })
                 .map_err(|e| wire_error(e.into())),
+            Kind::Line => wire::decode_line(data)
+                .map(|line| Record::Line {
+                    log_time_ns,
+                    line: Box::new(line),
+                })
+                .map_err(wire_error),
+            Kind::Rotator => wire::decode_rotator(data)
+                .map(|angle| Record::Rotator { log_time_ns, angle })
+                .map_err(wire_error),
             Kind::Odometry => proto::OdometrySample::decode(data)
                 .map_err(WireError::from)
                 .and_then(OdomSample::try_from)
@@ -438,6 +474,8 @@ pub struct Recording {
     pub poses: Vec<proto::PoseEstimate>,
     /// Odometry samples in file order.
     pub odometry: Vec<OdomSample>,
+    /// Lines and rotator readings in file order.
+    pub laser: Vec<LaserInput>,
     /// Messages that failed to decode (reading went on).
     pub errors: Vec<McapReadError>,
     /// Why reading stopped early (truncated or corrupt file), if it did.
@@ -463,6 +501,8 @@ pub fn read_recording(path: &Path, options: ReadOptions) -> Result<Recording, Mc
             Ok(scan @ Record::Scan { .. }) => out.scans.push(scan),
             Ok(Record::Pose { pose, .. }) => out.poses.push(*pose),
             Ok(Record::Odometry { sample, .. }) => out.odometry.push(sample),
+            Ok(Record::Line { line, .. }) => out.laser.push(LaserInput::Line(*line)),
+            Ok(Record::Rotator { angle, .. }) => out.laser.push(LaserInput::Angle(angle)),
             Err(e) => out.errors.push(e),
         }
     }

@@ -262,6 +262,7 @@ pub(super) fn to_scan(
             time_offset_secs: (r.time_secs - first) as f32,
             intensity: r.intensity,
             ring: r.ring,
+            beam: 0,
         })
         .collect();
     Ok(Scan {
