@@ -8,7 +8,7 @@ use std::hint::black_box;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use egomap::assembler::{Assembler, EchoSelection, LaserInput};
 use egomap::sim::{
-    OdometryModel, RotatorOptions, ScannerKind, ScannerModel, Simulation, Trajectory, World,
+    LaserOptions, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World,
     assembler_config,
 };
 
@@ -20,9 +20,7 @@ fn half_rotation(c: &mut Criterion) {
         OdometryModel::default(),
         1,
     );
-    let inputs = sim
-        .laser_inputs(5.0, 10, &RotatorOptions::default())
-        .unwrap();
+    let inputs = sim.laser_inputs(5.0, 10, &LaserOptions::default()).unwrap();
     let (lines, angles): (Vec<_>, Vec<_>) = inputs
         .into_iter()
         .map(|(_, i)| i)

@@ -10,7 +10,7 @@
 //! | floor | modules | what |
 //! |---|---|---|
 //! | vocabulary | [`math`], [`config`], [`scan`], [`trajectory`], [`surfel`] | SE(3), grid geometry and statistics, configuration errors, scans, stamped poses, surfel statistics |
-//! | core | [`map`] → [`registration`] → [`pipeline`] | the multi-resolution map; surfel registration and pairwise alignment; [`pipeline::LocalMapper`] with deskew and the motion model |
+//! | core | [`map`] → [`registration`] → [`pipeline`]; [`assembler`] | the multi-resolution map; surfel registration and pairwise alignment; [`pipeline::LocalMapper`] with deskew and the motion model; scans assembled from a rotating 2D laser's lines |
 //! | edges | [`wire`], [`io`], [`eval`], [`plot`], [`sim`] | protobuf and Foxglove conversions; PCD, KITTI, pose files, MCAP, PointCloud2; ATE/RPE; pictures; the simulator |
 //! | service | [`server`] | the Zenoh map server, its client and the ROS 2 input |
 //! | applications | [`app`] | the whole [`Config`], offline runs and their outputs, recording, sim datasets, demo, soak |

@@ -5,7 +5,7 @@ use egomap::assembler::{
     Assembler, AssemblerConfig, AssemblyError, Echo, LaserLine, Mount, RotatorAngle,
 };
 use egomap::sim::{
-    BeamPattern, OdometryModel, RotatorOptions, ScannerKind, ScannerModel, Simulation, Trajectory,
+    BeamPattern, LaserOptions, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory,
     World, assembler_config,
 };
 use egomap::{Scan, ScanPoint};
@@ -28,21 +28,21 @@ fn flight(seed: u64) -> Simulation {
 
 /// The simulator's scans of the first `seconds` and the scans assembled from its lines and
 /// readings, with the assembler at the end.
-fn both(
-    sim: &Simulation,
-    seconds: f64,
-    rotator: &RotatorOptions,
-) -> (Vec<Scan>, Vec<Scan>, Assembler) {
+fn both(sim: &Simulation, seconds: f64, laser: &LaserOptions) -> (Vec<Scan>, Vec<Scan>, Assembler) {
     let mut assembler = Assembler::new(assembler_config(sim.scanner()).unwrap()).unwrap();
     let mut expected = Vec::new();
     let mut assembled = Vec::new();
     for frame in sim.frames(seconds) {
         let (stamp, seq) = (frame.scan.stamp_secs, frame.scan.seq);
-        for (_, input) in sim.laser_inputs(stamp, seq, rotator).unwrap() {
+        for (_, input) in sim.laser_inputs(stamp, seq, laser).unwrap() {
             assembler.push(input).unwrap();
         }
         expected.push(frame.scan);
         assembled.extend(std::iter::from_fn(|| assembler.pop_scan()));
+    }
+    let end = expected.len() as f64 * sim.scanner().scan_period_secs();
+    for (_, input) in sim.laser_tail(end, laser).unwrap() {
+        assembler.push(input).unwrap();
     }
     assembler.finish();
     assembled.extend(std::iter::from_fn(|| assembler.pop_scan()));
@@ -56,7 +56,7 @@ fn distance(a: &ScanPoint, b: &ScanPoint) -> f32 {
 #[test]
 fn assembled_lines_give_the_simulators_own_scans() {
     let sim = flight(3);
-    let (expected, assembled, assembler) = both(&sim, 3.0, &RotatorOptions::default());
+    let (expected, assembled, assembler) = both(&sim, 3.0, &LaserOptions::default());
     assert_eq!(expected.len(), 6);
     assert_eq!(assembled.len(), expected.len());
     let mut worst = 0f32;
@@ -85,10 +85,10 @@ fn assembled_lines_give_the_simulators_own_scans() {
 #[test]
 fn angle_jitter_and_a_gap_keep_points_within_a_centimetre_and_report_the_gap() {
     let sim = flight(5);
-    let rotator = RotatorOptions {
-        jitter_secs: 0.005,
-        outages: vec![(1.20, 1.22)],
-        ..RotatorOptions::default()
+    let rotator = LaserOptions {
+        angle_jitter_secs: 0.005,
+        angle_outages: vec![(1.20, 1.22)],
+        ..LaserOptions::default()
     };
     let (expected, assembled, mut assembler) = both(&sim, 2.0, &rotator);
     let stats = *assembler.stats();
@@ -266,11 +266,15 @@ fn assemble(sim: &Simulation, seconds: f64, config: &AssemblerConfig) -> Vec<Sca
     let count = ((seconds - sim.scan_duration_secs()) / period + 1.0).floor() as u64;
     for k in 0..count {
         for (_, input) in sim
-            .laser_inputs(k as f64 * period, k, &RotatorOptions::default())
+            .laser_inputs(k as f64 * period, k, &LaserOptions::default())
             .unwrap()
         {
             assembler.push(input).unwrap();
         }
+    }
+    let end = count as f64 * period;
+    for (_, input) in sim.laser_tail(end, &LaserOptions::default()).unwrap() {
+        assembler.push(input).unwrap();
     }
     assembler.finish();
     std::iter::from_fn(|| assembler.pop_scan()).collect()
@@ -351,7 +355,11 @@ fn the_self_filter_removes_the_propeller_hits_and_nothing_farther_than_5_cm() {
     for (key, p) in &all {
         let position = p.position.cast::<f64>();
         let on_body = distance_to_discs(&position) < 1e-3;
-        if kept.contains_key(key) {
+        // A removed first echo may leave its beam's second echo (the surface behind).
+        let survived = kept
+            .get(key)
+            .is_some_and(|k| (k.position - p.position).norm() < 1e-4);
+        if survived {
             assert!(!on_body, "a propeller hit survived at {position:?}");
         } else {
             removed += 1;
@@ -379,39 +387,81 @@ fn the_shadow_filter_removes_mixed_pixels_and_little_else() {
         )
     };
     let (clean, mixed) = (sim_with(0.0), sim_with(1.0));
-    let config = AssemblerConfig::default();
-    assert!(config.shadow_filter.enabled);
     let truth = by_beam(&assemble(
         &clean,
         3.0,
         &assembler_config(clean.scanner()).unwrap(),
     ));
-    let mut off = config.clone();
+    let mut off = AssemblerConfig::default();
     off.shadow_filter.enabled = false;
     let raw = by_beam(&assemble(&mixed, 3.0, &off));
-    let kept = by_beam(&assemble(&mixed, 3.0, &config));
-    let (mut mixed_pixels, mut mixed_removed, mut others, mut others_removed) = (0, 0, 0, 0);
-    for (key, p) in &raw {
-        let Some(t) = truth.get(key) else { continue };
-        let is_mixed = (p.position - t.position).norm() > 0.05;
-        let removed = !kept.contains_key(key);
-        if is_mixed {
-            mixed_pixels += 1;
-            mixed_removed += usize::from(removed);
-        } else {
-            others += 1;
-            others_removed += usize::from(removed);
+    let default = AssemblerConfig::default();
+    assert!(default.shadow_filter.enabled);
+    let mut at_default = (0.0, 0.0);
+    for angle in [10.0, 20.0, 30.0, 45.0] {
+        let mut config = default.clone();
+        config.shadow_filter.min_angle_deg = angle;
+        let kept = by_beam(&assemble(&mixed, 3.0, &config));
+        let (mut mixed_pixels, mut mixed_removed, mut others, mut others_removed) = (0, 0, 0, 0);
+        for (key, p) in &raw {
+            let Some(t) = truth.get(key) else { continue };
+            let is_mixed = (p.position - t.position).norm() > 0.05;
+            // A removed first echo may leave its beam's second echo (the surface behind).
+            let removed = !kept
+                .get(key)
+                .is_some_and(|k| (k.position - p.position).norm() < 1e-4);
+            if is_mixed {
+                mixed_pixels += 1;
+                mixed_removed += usize::from(removed);
+            } else {
+                others += 1;
+                others_removed += usize::from(removed);
+            }
+        }
+        assert!(mixed_pixels > 100, "{mixed_pixels}");
+        let caught = mixed_removed as f64 / mixed_pixels as f64;
+        let lost = others_removed as f64 / others as f64;
+        println!(
+            "shadow filter at {angle}°: {mixed_removed} of {mixed_pixels} mixed pixels \
+             ({:.1} %), {others_removed} of {others} other points ({:.2} %)",
+            100.0 * caught,
+            100.0 * lost
+        );
+        if angle == default.shadow_filter.min_angle_deg {
+            at_default = (caught, lost);
         }
     }
-    let caught = mixed_removed as f64 / mixed_pixels as f64;
-    let lost = others_removed as f64 / others as f64;
-    println!(
-        "shadow filter: {mixed_removed} of {mixed_pixels} mixed pixels ({:.1} %), {others_removed} \
-         of {others} other points ({:.2} %)",
-        100.0 * caught,
-        100.0 * lost
-    );
-    assert!(mixed_pixels > 100, "{mixed_pixels}");
+    let (caught, lost) = at_default;
     assert!(caught >= 0.9, "{caught}");
     assert!(lost < 0.01, "{lost}");
+}
+
+/// `egomap run` on the simulator's lines MCAP: assembled, registered and mapped.
+#[cfg(feature = "mcap")]
+#[test]
+fn run_on_a_lines_mcap_assembles_registers_and_maps() {
+    use egomap::app::{RunOptions, SourceOptions};
+    use egomap::sim::DatasetOptions;
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("lines.mcap");
+    let options = DatasetOptions {
+        seconds: 10.0,
+        seed: 4,
+        ..DatasetOptions::default()
+    };
+    let laser = LaserOptions::default();
+    egomap::app::write_sim_lines_mcap(&input, &options, &laser, &Default::default()).unwrap();
+    let mut run = RunOptions::new(&dir.path().join("out"));
+    run.record = false;
+    let config = egomap::Config::default();
+    let summary =
+        egomap::app::run(&config, &input, &SourceOptions::default(), &run, |_| {}).unwrap();
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out/metrics.json")).unwrap())
+            .unwrap();
+    println!("{summary}\n{metrics}");
+    assert_eq!(summary.accepted(), 20);
+    assert!(summary.skipped.is_empty(), "{:?}", summary.skipped);
+    let ate = metrics["ate_rmse_m"].as_f64().unwrap();
+    assert!(ate <= 0.03, "ATE {ate}");
 }

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use super::{RunError, gt_entry};
 use crate::assembler::LaserInput;
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig, RecorderStats};
-use crate::sim::{DatasetOptions, RotatorOptions, SimError};
+use crate::sim::{DatasetOptions, LaserOptions, SimError};
 use crate::wire;
 
 /// What [`write_sim_mcap`] wrote.
@@ -47,24 +47,25 @@ pub fn write_sim_mcap(
 }
 
 /// Simulates `options` (its `format` is ignored; the scanner must be `rotating2d`) and writes
-/// the raw sensor output to `path`: the lines on
-/// [`TOPIC_LINE`](crate::io::mcap::record::TOPIC_LINE), the rotator's readings (made as
-/// `rotator` says) on [`TOPIC_ROTATOR`](crate::io::mcap::record::TOPIC_ROTATOR), each at its publication time, with the odometry
-/// and the ground truth as [`write_sim_mcap`] writes them. `egomap run` assembles it.
+/// the raw sensor output to `path` (made as `laser` says): the lines on
+/// [`TOPIC_LINE`](crate::io::mcap::record::TOPIC_LINE), the rotator's readings on
+/// [`TOPIC_ROTATOR`](crate::io::mcap::record::TOPIC_ROTATOR), each at its publication time,
+/// with the odometry and the ground truth as [`write_sim_mcap`] writes them. `egomap run`
+/// assembles it.
 pub fn write_sim_lines_mcap(
     path: &Path,
     options: &DatasetOptions,
-    rotator: &RotatorOptions,
+    laser: &LaserOptions,
     recorder: &RecorderConfig,
 ) -> Result<SimMcapSummary, SimMcapError> {
-    write_sim(path, options, recorder, Some(rotator))
+    write_sim(path, options, recorder, Some(laser))
 }
 
 fn write_sim(
     path: &Path,
     options: &DatasetOptions,
     recorder: &RecorderConfig,
-    lines: Option<&RotatorOptions>,
+    lines: Option<&LaserOptions>,
 ) -> Result<SimMcapSummary, SimMcapError> {
     let sim = options.simulation()?;
     let out = Recorder::create(path, recorder).map_err(RunError::from)?;
@@ -98,6 +99,14 @@ fn write_sim(
                         LaserInput::Angle(angle) => Entry::Rotator(Box::new((&angle).into())),
                     });
                 }
+            }
+        }
+    }
+    if let Some(laser) = lines {
+        let end = frames as f64 * sim.scanner().scan_period_secs();
+        for (_, input) in sim.laser_tail(end, laser)? {
+            if let LaserInput::Angle(angle) = input {
+                out.record_blocking(Entry::Rotator(Box::new((&angle).into())));
             }
         }
     }

@@ -1,8 +1,8 @@
 //! The seed's filters on a line: the self filter (points on the robot's own body and
 //! propellers, configured as boxes and cylinders in the base frame) and the shadow (veiling)
 //! filter for mixed pixels at jump edges (as ROS's laser shadow filter and the seed's
-//! `mod_laser_filters`): of two neighbouring returns whose connecting segment lies within
-//! `min_angle_deg` of the line of sight, the farther is dropped.
+//! `mod_laser_filters`): a return whose segments to its neighbours on both sides lie within
+//! `min_angle_deg` of the line of sight floats between two surfaces and is dropped.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -92,8 +92,8 @@ impl BodyPart {
 pub struct ShadowFilter {
     /// Whether the filter runs.
     pub enabled: bool,
-    /// A pair of neighbouring returns whose segment is closer than this to the line of sight
-    /// (degrees) is a jump edge: the farther of the two is dropped.
+    /// A return whose segments to a neighbour on each side are closer than this to the line
+    /// of sight (degrees) is a mixed pixel and dropped.
     pub min_angle_deg: f64,
     /// Neighbours on each side compared with a return.
     pub window: usize,
@@ -127,8 +127,12 @@ impl ShadowFilter {
         Ok(())
     }
 
-    /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) that are
-    /// the farther end of a jump edge; `increment_rad` is the angle between beams.
+    /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) that veil
+    /// a jump edge on both sides: the segment to a return within `window` beams before it and
+    /// to one after it both lie within `min_angle_deg` of the line of sight, and its range
+    /// steps are not those of a surface at grazing incidence. A mixed pixel floats between two
+    /// surfaces and jumps to both sides; the true points at either side of an edge jump to one
+    /// side only and stay. `increment_rad` is the angle between beams.
     pub(super) fn mark(
         &self,
         ranges: &[f32],
@@ -143,29 +147,42 @@ impl ShadowFilter {
         }
         let tan_min = self.min_angle_deg.to_radians().tan();
         let valid = |r: f32| r.is_finite() && r >= min && r <= max;
-        for i in 0..ranges.len() {
-            let r1 = f64::from(ranges[i]);
+        // Whether the segment between returns `a` and `b`, `k` beams apart, veils.
+        let veils = |a: f64, b: f64, k: usize| {
+            let gamma = k as f64 * increment_rad.abs();
+            let (near, far) = if a <= b { (a, b) } else { (b, a) };
+            let along = far * gamma.cos() - near;
+            along > 0.0 && far * gamma.sin() < tan_min * along
+        };
+        let n = ranges.len();
+        for i in 0..n {
             if !valid(ranges[i]) {
                 continue;
             }
-            for k in 1..=self.window {
-                let Some(&r2) = ranges.get(i + k) else {
-                    break;
-                };
-                if !valid(r2) {
-                    continue;
-                }
-                let r2 = f64::from(r2);
-                // The segment's angle to the line of sight of the nearer return: from its
-                // tangent, |opposite| / |adjacent| with the farther return seen at `gamma`.
-                let gamma = k as f64 * increment_rad.abs();
-                let (near, far) = if r1 <= r2 { (r1, r2) } else { (r2, r1) };
-                let across = far * gamma.sin();
-                let along = far * gamma.cos() - near;
-                if along > 0.0 && across < tan_min * along {
-                    shadowed[if r1 > r2 { i } else { i + k }] = true;
-                }
-            }
+            let r = f64::from(ranges[i]);
+            let jump = |j: usize, k: usize| valid(ranges[j]) && veils(r, f64::from(ranges[j]), k);
+            let before = (1..=self.window.min(i)).any(|k| jump(i - k, k));
+            let after = before && (1..=self.window).any(|k| i + k < n && jump(i + k, k));
+            shadowed[i] = before && after && !grazing(ranges, i, &valid);
         }
     }
+}
+
+/// `true` when return `i` lies on a surface seen at grazing incidence: its range steps to
+/// both neighbours and the next step on at least one side agree in sign and within a factor
+/// of two (a floor far ahead), unlike a mixed pixel, whose steps to the two surfaces it floats
+/// between differ from the surfaces' own.
+fn grazing(ranges: &[f32], i: usize, valid: &impl Fn(f32) -> bool) -> bool {
+    let step = |a: usize, b: usize| -> Option<f64> {
+        let (ra, rb) = (*ranges.get(a)?, *ranges.get(b)?);
+        (valid(ra) && valid(rb)).then(|| f64::from(rb) - f64::from(ra))
+    };
+    let agree = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => a * b > 0.0 && (0.5..=2.0).contains(&(a / b)),
+        _ => false,
+    };
+    let (d1, d2) = (i.checked_sub(1).and_then(|h| step(h, i)), step(i, i + 1));
+    let d0 = i.checked_sub(2).and_then(|g| step(g, g + 1));
+    let d3 = step(i + 1, i + 2);
+    agree(d1, d2) && (agree(d0, d1) || agree(d2, d3))
 }

@@ -1,7 +1,7 @@
 //! The Zenoh map server: scan ingest, poses, obstacle queries, snapshots, control.
 //!
 //! Key space below the prefix (default `egomap/<robot>`, see [`Keys`]): subscribers `scan`,
-//! `odom`; publishers `pose`, `map/delta`, `status`; liveliness token `alive`; queryables
+//! `odom`, `line` and `rotator` (a rotating 2D laser, assembled into scans); publishers `pose`, `map/delta`, `status`; liveliness token `alive`; queryables
 //! `map/snapshot`, `query/{nearest,occupancy,box,ray,path}`, `control/{reset,clear}`, `status`,
 //! `schema`; any other key below the prefix gets an `UNKNOWN_REQUEST` error. Payloads are
 //! `egomap.v1` protobuf with the type in the encoding's schema; errors are `egomap.v1.Error`

@@ -15,25 +15,30 @@ use crate::assembler::{
     AssemblerConfig, Echo, LaserInput, LaserLine, Mount, RotatorAngle, ShadowFilter,
 };
 
-/// How the rotator's readings are produced.
+/// How the raw output of the rotating laser is produced.
 #[derive(Clone, Debug, PartialEq)]
-pub struct RotatorOptions {
-    /// Readings per second (100).
-    pub rate_hz: f64,
+pub struct LaserOptions {
+    /// Rotator readings per second (100).
+    pub angle_rate_hz: f64,
     /// Each reading is taken up to this late after its slot (s, uniform in `[0, jitter)`, as a
     /// control loop's scheduling delays it; the stamp is the true time of the reading).
-    pub jitter_secs: f64,
+    pub angle_jitter_secs: f64,
     /// Intervals `[from, to)` (s) without readings: a lost stretch of the angle stream.
-    pub outages: Vec<(f64, f64)>,
+    pub angle_outages: Vec<(f64, f64)>,
+    /// A second echo where the beam's footprint grazes an edge (a thin pole, a cable, a
+    /// branch) and its rest hits a surface more than 10 cm behind: the first echo is what the
+    /// 3D scan has, the second the surface behind (+∞ where there is none).
+    pub second_echoes: bool,
 }
 
-impl Default for RotatorOptions {
-    /// 100 Hz with 1 ms of jitter, no outage.
+impl Default for LaserOptions {
+    /// Readings at 100 Hz with 1 ms of jitter, no outage, second echoes.
     fn default() -> Self {
         Self {
-            rate_hz: 100.0,
-            jitter_secs: 0.001,
-            outages: Vec::new(),
+            angle_rate_hz: 100.0,
+            angle_jitter_secs: 0.001,
+            angle_outages: Vec::new(),
+            second_echoes: true,
         }
     }
 }
@@ -69,9 +74,15 @@ pub fn assembler_config(model: &ScannerModel) -> Result<AssemblerConfig, SimErro
 
 impl Simulation {
     /// The lines of the scan that [`Simulation::scan_at`] gives for `stamp` and `seq`: the same
-    /// beams with the same noise, as ranges (+∞ without a return, −∞ too close). Line `i` has
+    /// beams with the same noise, as ranges (+∞ without a return, −∞ too close), and with
+    /// `options.second_echoes` a second echo per beam. Line `i` has
     /// sequence number `seq · lines_per_scan + i`.
-    pub fn lines_at(&self, stamp: f64, seq: u64) -> Result<Vec<LaserLine>, SimError> {
+    pub fn lines_at(
+        &self,
+        stamp: f64,
+        seq: u64,
+        options: &LaserOptions,
+    ) -> Result<Vec<LaserLine>, SimError> {
         let model = self.scanner();
         let p = rotating(model)?;
         let line_secs = 1.0 / p.line_rate_hz;
@@ -87,21 +98,23 @@ impl Simulation {
             echoes: Vec::new(),
         };
         let mut lines: Vec<LaserLine> = Vec::with_capacity(p.lines_per_scan);
-        self.measure_scan(stamp, seq, |beam, _, measured| {
+        let echoes = 1 + usize::from(options.second_echoes);
+        self.measure_scan(stamp, seq, |beam, in_sensor, pose, measured| {
             let ring = usize::from(beam.ring);
             if lines.len() <= ring {
                 let n = p.beams_per_line;
+                let echo = Echo {
+                    ranges: Vec::with_capacity(n),
+                    intensities: Vec::with_capacity(n),
+                };
                 lines.push(LaserLine {
                     seq: seq * p.lines_per_scan as u64 + ring as u64,
                     stamp_secs: stamp + ring as f64 * line_secs,
-                    echoes: vec![Echo {
-                        ranges: Vec::with_capacity(n),
-                        intensities: Vec::with_capacity(n),
-                    }],
+                    echoes: vec![echo; echoes],
                     ..template.clone()
                 });
             }
-            let Some(echo) = lines.last_mut().and_then(|l| l.echoes.first_mut()) else {
+            let Some(line) = lines.last_mut() else {
                 return;
             };
             let (range, intensity) = match measured {
@@ -109,8 +122,23 @@ impl Simulation {
                 Measured::NoReturn => (f32::INFINITY, 0.0),
                 Measured::TooClose => (f32::NEG_INFINITY, 0.0),
             };
-            echo.ranges.push(range);
-            echo.intensities.push(intensity);
+            line.echoes[0].ranges.push(range);
+            line.echoes[0].intensities.push(intensity);
+            if let Some(second) = line.echoes.get_mut(1) {
+                let behind = match measured {
+                    Measured::Return { range, .. } => {
+                        let time = stamp + beam.time_offset_secs;
+                        self.echo_behind(pose, in_sensor, range, time)
+                    }
+                    _ => None,
+                };
+                second
+                    .ranges
+                    .push(behind.map_or(f32::INFINITY, |r| r as f32));
+                second
+                    .intensities
+                    .push(if behind.is_some() { intensity } else { 0.0 });
+            }
         });
         Ok(lines)
     }
@@ -121,25 +149,25 @@ impl Simulation {
         &self,
         from: f64,
         to: f64,
-        options: &RotatorOptions,
+        options: &LaserOptions,
     ) -> Result<Vec<RotatorAngle>, SimError> {
         let p = rotating(self.scanner())?;
-        if !(options.rate_hz > 0.0 && options.jitter_secs >= 0.0) {
+        if !(options.angle_rate_hz > 0.0 && options.angle_jitter_secs >= 0.0) {
             return Err(SimError::InvalidOption {
                 option: "rotator",
                 reason: "the rate must be > 0 and the jitter >= 0".into(),
             });
         }
-        let period = 1.0 / options.rate_hz;
-        let first = (from * options.rate_hz).floor().max(0.0) as u64;
-        let last = (to * options.rate_hz).ceil().max(0.0) as u64;
+        let period = 1.0 / options.angle_rate_hz;
+        let first = (from * options.angle_rate_hz).floor() as i64;
+        let last = (to * options.angle_rate_hz).ceil() as i64;
         let mut out = Vec::new();
         for k in first..=last {
             let mut rng = ChaCha8Rng::seed_from_u64(self.seed() ^ 0x5EED_A9_61E);
-            rng.set_stream(k);
-            let delay = options.jitter_secs * rng.random::<f64>();
+            rng.set_stream(k as u64);
+            let delay = options.angle_jitter_secs * rng.random::<f64>();
             let t = k as f64 * period + delay.min(0.999 * period);
-            let lost = options.outages.iter().any(|&(a, b)| t >= a && t < b);
+            let lost = options.angle_outages.iter().any(|&(a, b)| t >= a && t < b);
             if t < from || t >= to || lost {
                 continue;
             }
@@ -154,21 +182,23 @@ impl Simulation {
     }
 
     /// What the sensor publishes during scan `seq` (starting at `stamp`): its lines, each at
-    /// its last beam's time, and the readings in `[stamp, stamp + scan period)`, merged in
-    /// time order, each with its publication time (s).
+    /// its last beam's time, and the readings in `[stamp, stamp + scan period)` shifted one
+    /// reading period earlier (so that the first line of a stream has a reading before it),
+    /// merged in time order, each with its publication time (s).
     pub fn laser_inputs(
         &self,
         stamp: f64,
         seq: u64,
-        rotator: &RotatorOptions,
+        laser: &LaserOptions,
     ) -> Result<Vec<(f64, LaserInput)>, SimError> {
         let period = self.scanner().scan_period_secs();
         let mut inputs: Vec<(f64, LaserInput)> = self
-            .lines_at(stamp, seq)?
+            .lines_at(stamp, seq, laser)?
             .into_iter()
             .map(|line| (line.end_secs(), LaserInput::Line(line)))
             .collect();
-        let readings = self.rotator_readings(stamp, stamp + period, rotator)?;
+        let early = 1.0 / laser.angle_rate_hz;
+        let readings = self.rotator_readings(stamp - early, stamp + period - early, laser)?;
         inputs.extend(
             readings
                 .into_iter()
@@ -176,5 +206,21 @@ impl Simulation {
         );
         inputs.sort_by(|a, b| a.0.total_cmp(&b.0));
         Ok(inputs)
+    }
+
+    /// The readings after the last scan of a stream whose next scan would start at `stamp`:
+    /// those [`Self::laser_inputs`] would give that scan before its start, and as many after
+    /// it, so that the last line is covered.
+    pub fn laser_tail(
+        &self,
+        stamp: f64,
+        laser: &LaserOptions,
+    ) -> Result<Vec<(f64, LaserInput)>, SimError> {
+        let early = 1.0 / laser.angle_rate_hz;
+        let readings = self.rotator_readings(stamp - early, stamp + early, laser)?;
+        Ok(readings
+            .into_iter()
+            .map(|a| (a.stamp_secs, LaserInput::Angle(a)))
+            .collect())
     }
 }

@@ -45,7 +45,7 @@ mod worlds;
 use std::path::{Path, PathBuf};
 
 pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
-pub use lines::{RotatorOptions, assembler_config};
+pub use lines::{LaserOptions, assembler_config};
 pub use odometry::OdometryModel;
 pub use scanner::{BeamPattern, Rotating2dPattern, ScannerKind, ScannerModel, SpinningPattern};
 pub use shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};

@@ -128,7 +128,7 @@ impl Simulation {
             points: Vec::with_capacity(self.beams.len()),
             no_returns: Vec::new(),
         };
-        self.measure_scan(stamp, seq, |beam, in_sensor, measured| {
+        self.measure_scan(stamp, seq, |beam, in_sensor, _, measured| {
             let time_offset_secs = beam.time_offset_secs as f32;
             match measured {
                 Measured::Return { range, intensity } => scan.points.push(ScanPoint {
@@ -159,7 +159,7 @@ impl Simulation {
         &self,
         stamp: f64,
         seq: u64,
-        mut out: impl FnMut(&Beam, &Vector3<f64>, Measured),
+        mut out: impl FnMut(&Beam, &Vector3<f64>, &Pose, Measured),
     ) {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ stamp.to_bits().rotate_left(29));
         rng.set_stream(seq);
@@ -177,7 +177,7 @@ impl Simulation {
             };
             let in_sensor = turn * beam.direction;
             let measured = self.measure(beam, &in_sensor, &pose, stamp, &mut rng);
-            out(beam, &in_sensor, measured);
+            out(beam, &in_sensor, &pose, measured);
         }
     }
 
@@ -228,6 +228,33 @@ impl Simulation {
         } else {
             Measured::TooClose
         }
+    }
+
+    /// The range of the surface behind a depth edge inside the footprint of the beam from
+    /// `world_from_sensor` along `in_sensor` that returned at `range`, if one is more than
+    /// 10 cm behind it (the second echo of a multi-echo laser).
+    pub(crate) fn echo_behind(
+        &self,
+        world_from_sensor: &Pose,
+        in_sensor: &Vector3<f64>,
+        range: f64,
+        time: f64,
+    ) -> Option<f64> {
+        let origin = world_from_sensor.translation.vector;
+        let dir = world_from_sensor.rotation * in_sensor;
+        let side = dir
+            .cross(&Vector3::z())
+            .try_normalize(1e-9)
+            .unwrap_or_else(Vector3::x);
+        let max = self.scanner.max_range_m;
+        [1.0, -1.0]
+            .iter()
+            .filter_map(|s| {
+                let edge = dir + side * (s * self.scanner.beam_divergence_rad);
+                self.world.raycast(&origin, &edge, max, time)
+            })
+            .filter(|&behind| behind - range > EDGE_JUMP_M)
+            .reduce(f64::max)
     }
 
     /// At a depth edge inside the beam footprint, a range between the two surfaces.

@@ -8,7 +8,7 @@ use egomap::io::mcap::read::{ReadOptions, Record, RecordingReader};
 use egomap::pipeline::LocalMapper;
 use egomap::server::client::LaserPublisher;
 use egomap::server::{Keys, PipelineMapper, pose_to_proto};
-use egomap::sim::{DatasetOptions, RotatorOptions};
+use egomap::sim::{DatasetOptions, LaserOptions};
 use egomap::wire::proto;
 use prost::Message;
 
@@ -28,9 +28,9 @@ async fn served_lines_give_the_offline_runs_poses_to_the_bit() {
         seed: 7,
         ..DatasetOptions::default()
     };
-    let rotator = RotatorOptions {
-        jitter_secs: 0.005,
-        ..RotatorOptions::default()
+    let rotator = LaserOptions {
+        angle_jitter_secs: 0.005,
+        ..LaserOptions::default()
     };
     egomap::app::write_sim_lines_mcap(&input, &options, &rotator, &Default::default()).unwrap();
     let config = egomap::Config::default();
@@ -42,7 +42,7 @@ async fn served_lines_give_the_offline_runs_poses_to_the_bit() {
             pose_to_proto(&offline.process(&i.scan, &i.odom).unwrap())
         })
         .collect();
-    assert_eq!(expected.len(), 5);
+    assert_eq!(expected.len(), 6);
 
     let endpoint = socket(dir.path(), "lines");
     let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;

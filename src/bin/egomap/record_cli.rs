@@ -64,7 +64,7 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
 pub fn sim_mcap(
     out: &Path,
     options: &egomap::sim::DatasetOptions,
-    lines: Option<&egomap::sim::RotatorOptions>,
+    lines: Option<&egomap::sim::LaserOptions>,
 ) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -36,6 +36,9 @@ pub struct SimArgs {
     /// With `--output lines`: each reading up to this late after its slot (ms).
     #[arg(long, default_value_t = 1.0)]
     angle_jitter_ms: f64,
+    /// With `--output lines`: one echo per beam only (no second echo at edges).
+    #[arg(long)]
+    no_second_echoes: bool,
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
@@ -53,10 +56,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         },
         walking_people: args.walking_people,
     };
-    let lines = (args.output == "lines").then(|| egomap::sim::RotatorOptions {
-        rate_hz: args.angle_rate_hz,
-        jitter_secs: args.angle_jitter_ms * 1e-3,
-        outages: Vec::new(),
+    let lines = (args.output == "lines").then(|| egomap::sim::LaserOptions {
+        angle_rate_hz: args.angle_rate_hz,
+        angle_jitter_secs: args.angle_jitter_ms * 1e-3,
+        angle_outages: Vec::new(),
+        second_echoes: !args.no_second_echoes,
     });
     if lines.is_some() && !mcap {
         anyhow::bail!("--output lines needs --format mcap");
