@@ -1,8 +1,9 @@
 //! The seed's filters on a line: the self filter (points on the robot's own body and
 //! propellers, configured as boxes and cylinders in the base frame) and the shadow (veiling)
 //! filter for mixed pixels at jump edges (as ROS's laser shadow filter and the seed's
-//! `mod_laser_filters`): a return whose segments to its neighbours on both sides lie within
-//! `min_angle_deg` of the line of sight floats between two surfaces and is dropped.
+//! `mod_laser_filters`): neighbouring returns whose segment lies within `min_angle_deg` of the
+//! line of sight are a jump edge and both dropped, unless they lie on a surface seen at
+//! grazing incidence (a floor far ahead: steady range steps).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -92,8 +93,8 @@ impl BodyPart {
 pub struct ShadowFilter {
     /// Whether the filter runs.
     pub enabled: bool,
-    /// A return whose segments to a neighbour on each side are closer than this to the line
-    /// of sight (degrees) is a mixed pixel and dropped.
+    /// Neighbouring returns whose segment is closer than this to the line of sight (degrees)
+    /// are a jump edge and dropped.
     pub min_angle_deg: f64,
     /// Neighbours on each side compared with a return.
     pub window: usize,
@@ -127,12 +128,11 @@ impl ShadowFilter {
         Ok(())
     }
 
-    /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) that veil
-    /// a jump edge on both sides: the segment to a return within `window` beams before it and
-    /// to one after it both lie within `min_angle_deg` of the line of sight, and its range
-    /// steps are not those of a surface at grazing incidence. A mixed pixel floats between two
-    /// surfaces and jumps to both sides; the true points at either side of an edge jump to one
-    /// side only and stay. `increment_rad` is the angle between beams.
+    /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) at a jump
+    /// edge: both ends of every pair within `window` beams whose segment lies within
+    /// `min_angle_deg` of the line of sight (the mixed pixels and the edge's own last returns,
+    /// as ROS's shadow filter), except returns whose range steps are those of a surface seen at
+    /// grazing incidence. `increment_rad` is the angle between beams.
     pub(super) fn mark(
         &self,
         ranges: &[f32],
@@ -160,10 +160,16 @@ impl ShadowFilter {
                 continue;
             }
             let r = f64::from(ranges[i]);
-            let jump = |j: usize, k: usize| valid(ranges[j]) && veils(r, f64::from(ranges[j]), k);
-            let before = (1..=self.window.min(i)).any(|k| jump(i - k, k));
-            let after = before && (1..=self.window).any(|k| i + k < n && jump(i + k, k));
-            shadowed[i] = before && after && !grazing(ranges, i, &valid);
+            for k in (1..=self.window).filter(|k| i + k < n) {
+                let j = i + k;
+                if valid(ranges[j]) && veils(r, f64::from(ranges[j]), k) {
+                    for end in [i, j] {
+                        if !grazing(ranges, end, &valid) {
+                            shadowed[end] = true;
+                        }
+                    }
+                }
+            }
         }
     }
 }

@@ -163,7 +163,7 @@ impl Simulation {
         let last = (to * options.angle_rate_hz).ceil() as i64;
         let mut out = Vec::new();
         for k in first..=last {
-            let mut rng = ChaCha8Rng::seed_from_u64(self.seed() ^ 0x5EED_A9_61E);
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed() ^ 0x0005_EEDA_961E);
             rng.set_stream(k as u64);
             let delay = options.angle_jitter_secs * rng.random::<f64>();
             let t = k as f64 * period + delay.min(0.999 * period);
