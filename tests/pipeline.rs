@@ -4,6 +4,7 @@ mod bad_clocks;
 mod bad_input;
 mod global;
 mod imu;
+mod lines;
 mod metrics;
 mod odometry_only;
 mod real_data;

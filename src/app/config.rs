@@ -8,6 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::RecordingConfig;
+use crate::assembler::AssemblerConfig;
 use crate::config::ConfigError;
 use crate::frames::FramesConfig;
 use crate::map::MapConfig;
@@ -34,6 +35,8 @@ pub struct Config {
     pub ros2: Ros2Config,
     /// Frame names and the sensor's mounting on the base.
     pub frames: FramesConfig,
+    /// Scans assembled from a rotating 2D laser's lines and the rotator's angle.
+    pub assembler: AssemblerConfig,
 }
 
 impl Config {
@@ -61,6 +64,7 @@ impl Config {
         self.recording.validate()?;
         self.ros2.validate()?;
         self.frames.validate()?;
+        self.assembler.validate()?;
         self.server.validate()
     }
 }

@@ -32,7 +32,7 @@ pub(crate) use outputs::{RunLog, write_outputs};
 pub use record::{LiveReport, record_server};
 pub use run::{RunOptions, RunSummary, run, run_offline};
 #[cfg(feature = "mcap")]
-pub use sim::{SimMcapError, SimMcapSummary, write_sim_mcap};
+pub use sim::{SimMcapError, SimMcapSummary, write_sim_lines_mcap, write_sim_mcap};
 #[cfg(feature = "mcap")]
 pub use source::McapScans;
 pub use source::{
@@ -111,6 +111,9 @@ pub enum RunError {
     /// An option or an auxiliary file of the run is wrong (what, and why).
     #[error("{0}")]
     BadInput(String),
+    /// A setting is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
 }
 
 impl RunError {

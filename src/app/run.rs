@@ -110,7 +110,7 @@ pub fn run(
     options: &RunOptions,
     on_scan: impl FnMut(Option<usize>),
 ) -> Result<RunSummary, RunError> {
-    let (scans, ground_truth) = ScanSource::open(input, source)?;
+    let (scans, ground_truth) = ScanSource::open(input, source, &config.assembler)?;
     let mut scans = scans.window(source);
     let total = scans.len_hint();
     tracing::debug!(

@@ -92,6 +92,7 @@ pub async fn serve(
         ros2: bridge.as_ref().map(|b| b.counters.clone()),
         base_from_sensor: config.frames.base_from_sensor(),
         foxglove: options.foxglove.clone(),
+        assembler: config.assembler.clone(),
     };
     let mapper = if options.no_registration {
         PipelineMapper::odometry_only(config)

@@ -19,6 +19,7 @@ use super::mapping::mapping_loop;
 use super::state::{LatestState, Published, StateId};
 use super::telemetry::Telemetry;
 use super::transport::{self, Context, DeclareError, Outputs};
+use crate::assembler::{Assembler, AssemblerConfig};
 use crate::config::ConfigError;
 use crate::wire::proto;
 
@@ -37,6 +38,8 @@ pub struct ServerOptions {
     pub base_from_sensor: crate::math::Pose,
     /// A Foxglove live view of the map (`egomap serve --foxglove`); none by default.
     pub foxglove: Option<super::foxglove::LiveViewOptions>,
+    /// How lines and rotator readings on `line` and `rotator` become scans.
+    pub assembler: AssemblerConfig,
 }
 
 /// What the server did, returned when it stops.
@@ -77,6 +80,7 @@ pub async fn run<M: Mapper>(
     options: ServerOptions,
 ) -> Result<ServerReport, ServerError> {
     config.validate()?;
+    let assembler = Assembler::new(options.assembler.clone())?;
     let control_allowed = config.allow_control || options.exposure.is_local();
     if !options.exposure.is_local() {
         tracing::warn!(
@@ -90,7 +94,13 @@ pub async fn run<M: Mapper>(
         );
     }
     let live_view = options.foxglove.clone();
-    let ctx = Arc::new(context(&config, &mapper, options, control_allowed));
+    let ctx = Arc::new(context(
+        &config,
+        &mapper,
+        options,
+        control_allowed,
+        assembler,
+    ));
     let outputs = Outputs::declare(&session, &ctx.keys).await?;
     let status_key = ctx.keys.status();
     let status_publisher = transport::publisher::<proto::Status>(&session, status_key).await?;
@@ -123,6 +133,7 @@ fn context<M: Mapper>(
     mapper: &M,
     options: ServerOptions,
     control_allowed: bool,
+    assembler: Assembler,
 ) -> Context {
     let map = mapper.map();
     let first = Published {
@@ -149,6 +160,7 @@ fn context<M: Mapper>(
         viewer,
         config: config.clone(),
         base_from_sensor,
+        assembler: std::sync::Mutex::new(assembler),
     }
 }
 

@@ -31,6 +31,7 @@ mod dataset;
 mod flight;
 mod grid;
 mod imu;
+mod lines;
 mod odometry;
 mod paths;
 mod sampler;
@@ -46,6 +47,7 @@ use std::path::{Path, PathBuf};
 
 pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
 pub use imu::{GRAVITY, ImuModel};
+pub use lines::{LaserOptions, assembler_config};
 pub use odometry::OdometryModel;
 pub use scanner::{BeamPattern, Rotating2dPattern, ScannerKind, ScannerModel, SpinningPattern};
 pub use shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};

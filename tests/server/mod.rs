@@ -5,6 +5,7 @@ mod bad_input;
 mod distribution;
 mod foxglove;
 mod hardening;
+mod lines;
 mod pipeline;
 mod process;
 mod python;

@@ -28,6 +28,19 @@ pub struct SimArgs {
     /// Add two people walking through the storey (indoor and mixed worlds).
     #[arg(long)]
     walking_people: bool,
+    /// What an MCAP file holds: assembled 3D scans, or the rotating 2D laser's raw lines and
+    /// the rotator's angle readings (`egomap run` assembles them).
+    #[arg(long, default_value = "scans", value_parser = ["scans", "lines"])]
+    output: String,
+    /// With `--output lines`: rotator readings per second.
+    #[arg(long, default_value_t = 100.0)]
+    angle_rate_hz: f64,
+    /// With `--output lines`: each reading up to this late after its slot (ms).
+    #[arg(long, default_value_t = 1.0)]
+    angle_jitter_ms: f64,
+    /// With `--output lines`: one echo per beam only (no second echo at edges).
+    #[arg(long)]
+    no_second_echoes: bool,
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
@@ -41,9 +54,18 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         format: egomap::sim::DatasetFormat::Pcd,
         walking_people: args.walking_people,
     };
+    let lines = (args.output == "lines").then(|| egomap::sim::LaserOptions {
+        angle_rate_hz: args.angle_rate_hz,
+        angle_jitter_secs: args.angle_jitter_ms * 1e-3,
+        angle_outages: Vec::new(),
+        second_echoes: !args.no_second_echoes,
+    });
+    if lines.is_some() && !mcap {
+        anyhow::bail!("--output lines needs --format mcap");
+    }
     #[cfg(feature = "mcap")]
     if mcap {
-        return crate::record_cli::sim_mcap(&args.out, &options);
+        return crate::record_cli::sim_mcap(&args.out, &options, lines.as_ref());
     }
     #[cfg(not(feature = "mcap"))]
     if mcap {

@@ -1,0 +1,194 @@
+//! The seed's filters on a line: the self filter (points on the robot's own body and
+//! propellers, configured as boxes and cylinders in the base frame) and the shadow (veiling)
+//! filter for mixed pixels at jump edges (as ROS's laser shadow filter and the seed's
+//! `mod_laser_filters`): neighbouring returns whose segment lies within `min_angle_deg` of the
+//! line of sight are a jump edge and both dropped, unless they lie on a surface seen at
+//! grazing incidence (a floor far ahead: steady range steps).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// One part of the robot's body, in the base frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case")]
+pub enum BodyPart {
+    /// An axis-aligned box.
+    Box {
+        /// Lower corner (m).
+        min_m: [f64; 3],
+        /// Upper corner (m).
+        max_m: [f64; 3],
+    },
+    /// A cylinder (a propeller disc, an arm).
+    Cylinder {
+        /// Centre (m).
+        centre_m: [f64; 3],
+        /// Direction of the axis (normalised here).
+        axis: [f64; 3],
+        /// Radius (m).
+        radius_m: f64,
+        /// Length along the axis (m), centred on `centre_m`.
+        length_m: f64,
+    },
+}
+
+impl BodyPart {
+    /// `true` when `p` (base frame) is inside the part (its surface included).
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        match self {
+            Self::Box { min_m, max_m } => (0..3).all(|i| p[i] >= min_m[i] && p[i] <= max_m[i]),
+            Self::Cylinder {
+                centre_m,
+                axis,
+                radius_m,
+                length_m,
+            } => {
+                let axis = Vector3::from(*axis).normalize();
+                let d = p - Vector3::from(*centre_m);
+                let along = d.dot(&axis);
+                along.abs() <= length_m / 2.0 && (d - axis * along).norm() <= *radius_m
+            }
+        }
+    }
+
+    /// Rejects empty, inverted or non-finite parts.
+    pub fn validate(&self, key: &str) -> Result<(), ConfigError> {
+        let ok = match self {
+            Self::Box { min_m, max_m } => {
+                (0..3).all(|i| min_m[i].is_finite() && max_m[i].is_finite() && min_m[i] <= max_m[i])
+            }
+            Self::Cylinder {
+                centre_m,
+                axis,
+                radius_m,
+                length_m,
+            } => {
+                let axis = Vector3::from(*axis);
+                centre_m.iter().all(|v| v.is_finite())
+                    && axis.iter().all(|v| v.is_finite())
+                    && axis.norm() > 1e-9
+                    && *radius_m > 0.0
+                    && radius_m.is_finite()
+                    && *length_m > 0.0
+                    && length_m.is_finite()
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(ConfigError::invalid(
+                key,
+                "a box needs finite min_m <= max_m; a cylinder a finite centre, a non-zero axis, \
+                 radius_m > 0 and length_m > 0",
+            ))
+        }
+    }
+}
+
+/// The shadow filter's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShadowFilter {
+    /// Whether the filter runs.
+    pub enabled: bool,
+    /// Neighbouring returns whose segment is closer than this to the line of sight (degrees)
+    /// are a jump edge and dropped.
+    pub min_angle_deg: f64,
+    /// Neighbours on each side compared with a return.
+    pub window: usize,
+}
+
+impl Default for ShadowFilter {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            min_angle_deg: 10.0,
+            window: 1,
+        }
+    }
+}
+
+impl ShadowFilter {
+    /// Rejects angles outside (0, 90) degrees and windows outside 1..=16.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.min_angle_deg > 0.0 && self.min_angle_deg < 90.0) {
+            return Err(ConfigError::invalid(
+                "assembler.shadow_filter.min_angle_deg",
+                "must be in (0, 90) degrees",
+            ));
+        }
+        if !(1..=16).contains(&self.window) {
+            return Err(ConfigError::invalid(
+                "assembler.shadow_filter.window",
+                "must be in 1..=16",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) at a jump
+    /// edge: both ends of every pair within `window` beams whose segment lies within
+    /// `min_angle_deg` of the line of sight (the mixed pixels and the edge's own last returns,
+    /// as ROS's shadow filter), except returns whose range steps are those of a surface seen at
+    /// grazing incidence. `increment_rad` is the angle between beams.
+    pub(super) fn mark(
+        &self,
+        ranges: &[f32],
+        (min, max): (f32, f32),
+        increment_rad: f64,
+        shadowed: &mut Vec<bool>,
+    ) {
+        shadowed.clear();
+        shadowed.resize(ranges.len(), false);
+        if !self.enabled {
+            return;
+        }
+        let tan_min = self.min_angle_deg.to_radians().tan();
+        let valid = |r: f32| r.is_finite() && r >= min && r <= max;
+        // Whether the segment between returns `a` and `b`, `k` beams apart, veils.
+        let veils = |a: f64, b: f64, k: usize| {
+            let gamma = k as f64 * increment_rad.abs();
+            let (near, far) = if a <= b { (a, b) } else { (b, a) };
+            let along = far * gamma.cos() - near;
+            along > 0.0 && far * gamma.sin() < tan_min * along
+        };
+        let n = ranges.len();
+        for i in 0..n {
+            if !valid(ranges[i]) {
+                continue;
+            }
+            let r = f64::from(ranges[i]);
+            for k in (1..=self.window).filter(|k| i + k < n) {
+                let j = i + k;
+                if valid(ranges[j]) && veils(r, f64::from(ranges[j]), k) {
+                    for end in [i, j] {
+                        if !grazing(ranges, end, &valid) {
+                            shadowed[end] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `true` when return `i` lies on a surface seen at grazing incidence: its range steps to
+/// both neighbours and the next step on at least one side agree in sign and within a factor
+/// of two (a floor far ahead), unlike a mixed pixel, whose steps to the two surfaces it floats
+/// between differ from the surfaces' own.
+fn grazing(ranges: &[f32], i: usize, valid: &impl Fn(f32) -> bool) -> bool {
+    let step = |a: usize, b: usize| -> Option<f64> {
+        let (ra, rb) = (*ranges.get(a)?, *ranges.get(b)?);
+        (valid(ra) && valid(rb)).then(|| f64::from(rb) - f64::from(ra))
+    };
+    let agree = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => a * b > 0.0 && (0.5..=2.0).contains(&(a / b)),
+        _ => false,
+    };
+    let (d1, d2) = (i.checked_sub(1).and_then(|h| step(h, i)), step(i, i + 1));
+    let d0 = i.checked_sub(2).and_then(|g| step(g, g + 1));
+    let d3 = step(i + 1, i + 2);
+    agree(d1, d2) && (agree(d0, d1) || agree(d2, d3))
+}
