@@ -94,6 +94,40 @@ pub fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
         .build()
 }
 
+/// A publisher on `key` that blocks under congestion (a driver's data is never dropped on the
+/// way; only the server's bounded queues drop, and count).
+async fn blocking_publisher(
+    session: &Session,
+    key: String,
+    encoding: zenoh::bytes::Encoding,
+) -> Result<Publisher<'static>, ClientError> {
+    session
+        .declare_publisher(key)
+        .encoding(encoding)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(zenoh)
+}
+
+/// Waits until a subscriber matches `publisher` (on `key`), or fails at `deadline`.
+async fn until_matched(
+    publisher: &Publisher<'static>,
+    key: String,
+    deadline: Instant,
+    timeout: Duration,
+) -> Result<(), ClientError> {
+    while !publisher.matching_status().await.map_err(zenoh)?.matching() {
+        if Instant::now() > deadline {
+            return Err(ClientError::NoSubscriber {
+                key,
+                timeout_ms: timeout.as_millis(),
+            });
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    Ok(())
+}
+
 /// The publishers of a sensor driver: scans and odometry, blocking under congestion (a scan is
 /// never dropped on the way, only by the server's keep-newest queue, where it is counted).
 pub struct ScanPublisher {
@@ -109,28 +143,11 @@ impl ScanPublisher {
         keys: &Keys,
         timeout: Duration,
     ) -> Result<Self, ClientError> {
-        let declare = |key: String, encoding| {
-            session
-                .declare_publisher(key)
-                .encoding(encoding)
-                .congestion_control(CongestionControl::Block)
-        };
-        let scan = declare(keys.scan(), encoding_of::<proto::Scan>())
-            .await
-            .map_err(zenoh)?;
-        let odom = declare(keys.odom(), encoding_of::<proto::OdometrySample>())
-            .await
-            .map_err(zenoh)?;
+        let scan = blocking_publisher(session, keys.scan(), encoding_of::<proto::Scan>()).await?;
+        let odom = blocking_publisher(session, keys.odom(), encoding_of::<proto::OdometrySample>())
+            .await?;
         let deadline = Instant::now() + timeout;
-        while !scan.matching_status().await.map_err(zenoh)?.matching() {
-            if Instant::now() > deadline {
-                return Err(ClientError::NoSubscriber {
-                    key: keys.scan(),
-                    timeout_ms: timeout.as_millis(),
-                });
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
+        until_matched(&scan, keys.scan(), deadline, timeout).await?;
         Ok(Self { scan, odom })
     }
 
@@ -182,30 +199,17 @@ impl LaserPublisher {
         keys: &Keys,
         timeout: Duration,
     ) -> Result<Self, ClientError> {
-        let declare = |key: String, encoding| {
-            session
-                .declare_publisher(key)
-                .encoding(encoding)
-                .congestion_control(CongestionControl::Block)
-        };
-        let line = declare(keys.line(), encoding_of::<proto::LaserLine>())
-            .await
-            .map_err(zenoh)?;
-        let rotator = declare(keys.rotator(), encoding_of::<proto::RotatorAngle>())
-            .await
-            .map_err(zenoh)?;
+        let line =
+            blocking_publisher(session, keys.line(), encoding_of::<proto::LaserLine>()).await?;
+        let rotator = blocking_publisher(
+            session,
+            keys.rotator(),
+            encoding_of::<proto::RotatorAngle>(),
+        )
+        .await?;
         let deadline = Instant::now() + timeout;
-        for (publisher, key) in [(&line, keys.line()), (&rotator, keys.rotator())] {
-            while !publisher.matching_status().await.map_err(zenoh)?.matching() {
-                if Instant::now() > deadline {
-                    return Err(ClientError::NoSubscriber {
-                        key,
-                        timeout_ms: timeout.as_millis(),
-                    });
-                }
-                tokio::time::sleep(Duration::from_millis(5)).await;
-            }
-        }
+        until_matched(&line, keys.line(), deadline, timeout).await?;
+        until_matched(&rotator, keys.rotator(), deadline, timeout).await?;
         Ok(Self { line, rotator })
     }
 
