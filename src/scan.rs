@@ -90,6 +90,28 @@ impl Scan {
             .map(|p| p.time_offset_secs)
             .fold(0.0, f32::max)
     }
+
+    /// Moves the stamp to the first return, so that the earliest point has offset 0: the
+    /// convention of every scan egomap makes (simulated or assembled from lines) and of files
+    /// whose points carry absolute times. Clearing rays measured before the first return keep
+    /// offset 0. A scan without returns, or already stamped so, is left as it is.
+    pub fn rebase_on_first_return(&mut self) {
+        let first = self
+            .points
+            .iter()
+            .map(|p| p.time_offset_secs)
+            .fold(f32::INFINITY, f32::min);
+        if !(first.is_finite() && first > 0.0) {
+            return;
+        }
+        self.stamp_secs += f64::from(first);
+        for p in &mut self.points {
+            p.time_offset_secs -= first;
+        }
+        for n in &mut self.no_returns {
+            n.time_offset_secs = (n.time_offset_secs - first).max(0.0);
+        }
+    }
 }
 
 /// One sample of an odometry source (visual odometry, wheel odometry, IMU integration): the

@@ -33,8 +33,10 @@ fn both(sim: &Simulation, seconds: f64, laser: &LaserOptions) -> (Vec<Scan>, Vec
     let mut expected = Vec::new();
     let mut assembled = Vec::new();
     for frame in sim.frames(seconds) {
-        let (stamp, seq) = (frame.scan.stamp_secs, frame.scan.seq);
-        for (_, input) in sim.laser_inputs(stamp, seq, laser).unwrap() {
+        for (_, input) in sim
+            .laser_inputs(frame.start_secs, frame.scan.seq, laser)
+            .unwrap()
+        {
             assembler.push(input).unwrap();
         }
         expected.push(frame.scan);
@@ -54,7 +56,6 @@ fn distance(a: &ScanPoint, b: &ScanPoint) -> f32 {
 }
 
 #[test]
-#[ignore = "open: fails on main since the merge of issue 14 with the simulator stamping scans at their first return (the assembler stamps at the first beam); to be reconciled"]
 fn assembled_lines_give_the_simulators_own_scans() {
     let sim = flight(3);
     let (expected, assembled, assembler) = both(&sim, 3.0, &LaserOptions::default());
@@ -84,7 +85,6 @@ fn assembled_lines_give_the_simulators_own_scans() {
 }
 
 #[test]
-#[ignore = "open: fails on main since the merge of issue 14 with the simulator stamping scans at their first return (the assembler stamps at the first beam); to be reconciled"]
 fn angle_jitter_and_a_gap_keep_points_within_a_centimetre_and_report_the_gap() {
     let sim = flight(5);
     let rotator = LaserOptions {

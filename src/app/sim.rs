@@ -91,7 +91,7 @@ fn write_sim(
                 });
             }
             Some(rotator) => {
-                for (_, input) in sim.laser_inputs(stamp, frame.scan.seq, rotator)? {
+                for (_, input) in sim.laser_inputs(frame.start_secs, frame.scan.seq, rotator)? {
                     out.record_blocking(match input {
                         LaserInput::Line(line) => {
                             Entry::Line(Box::new(wire::line_to_proto(&line, "laser")))

@@ -549,7 +549,8 @@ impl Assembler {
 
     /// Closes the open scan (if any) into the output.
     fn close(&mut self) {
-        if let Some(open) = self.open.take() {
+        if let Some(mut open) = self.open.take() {
+            open.scan.rebase_on_first_return();
             self.closed.push_back(open.scan);
             self.next_scan_seq += 1;
             self.stats.scans += 1;

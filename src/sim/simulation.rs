@@ -40,8 +40,11 @@ pub(crate) enum Measured {
 pub struct SimFrame {
     /// The scan, points in the sensor frame at their own instants.
     pub scan: Scan,
-    /// True `world_from_sensor` at `scan.stamp_secs` (the first beam).
+    /// True `world_from_sensor` at `scan.stamp_secs` (the first return).
     pub gt_world_from_sensor: Pose,
+    /// When the scan's first beam fired (s): its stamp when the first beams return nothing is
+    /// later. The lines of the same scan ([`Simulation::laser_inputs`]) start here.
+    pub start_secs: f64,
     /// Odometry samples from the last one at or before the stamp to the first one at or after
     /// the scan's last beam.
     pub odom: Vec<OdomSample>,
@@ -149,8 +152,9 @@ impl Simulation {
                 Measured::TooClose => {}
             }
         });
-        rebase_on_first_return(&mut scan);
+        scan.rebase_on_first_return();
         SimFrame {
+            start_secs: stamp,
             gt_world_from_sensor: self.trajectory.pose_at(scan.stamp_secs),
             odom: self.odom_samples(stamp, stamp + self.scan_duration_secs()),
             scan,
@@ -306,26 +310,5 @@ fn gaussian(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     match Normal::new(0.0, sigma) {
         Ok(n) if sigma > 0.0 => n.sample(rng),
         _ => 0.0,
-    }
-}
-
-/// Moves `scan.stamp_secs` to its earliest point and makes every time offset relative to it.
-/// No-returns fired before the first return keep their direction but get offset 0: the clearing
-/// ray of a beam a few microseconds earlier is drawn from the pose at the first return.
-fn rebase_on_first_return(scan: &mut Scan) {
-    let first = scan
-        .points
-        .iter()
-        .map(|p| p.time_offset_secs)
-        .fold(f32::INFINITY, f32::min);
-    if !(first.is_finite() && first > 0.0) {
-        return;
-    }
-    scan.stamp_secs += f64::from(first);
-    for p in &mut scan.points {
-        p.time_offset_secs -= first;
-    }
-    for n in &mut scan.no_returns {
-        n.time_offset_secs = (n.time_offset_secs - first).max(0.0);
     }
 }

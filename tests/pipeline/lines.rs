@@ -69,7 +69,6 @@ fn track_from_lines(sim: &Simulation, seconds: f64) -> (usize, usize, f64, f64, 
 }
 
 #[test]
-#[ignore = "open: fails on main after the merge of issues 12 and 14 (first-return stamps of the simulator); to be reconciled"]
 fn mav_flights_tracked_from_lines_within_three_centimetres() {
     // The same flights from the simulator's own 3D scans, for comparison: the assembled scans
     // equal them within micrometres, so the two runs should reach the same accuracy.

@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod align;
 mod choices;
 mod common;
 mod config;
@@ -18,8 +19,8 @@ mod query_output;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod record;
 #[cfg(feature = "mcap")]
-mod record_cli;
-mod run_cmd;
+mod replay;
+mod run;
 #[cfg(feature = "zenoh")]
 mod serve;
 mod sim;
@@ -51,9 +52,9 @@ enum Command {
     /// Writes a simulated dataset: PCD frames with per-point time, gt.tum and odom.tum.
     Sim(sim::SimArgs),
     /// Offline odometry over a folder of frames (PCD/KITTI, or an `egomap sim` dataset).
-    Run(run_cmd::RunArgs),
+    Run(run::RunArgs),
     /// Pairwise registration: prints T_target_source (p_target = T · p_source).
-    Align(run_cmd::AlignArgs),
+    Align(align::AlignArgs),
     /// A simulated MAV flight mapped live by the server on loopback: progress, summary, pictures.
     #[cfg(all(feature = "zenoh", feature = "mcap"))]
     Demo(demo::DemoArgs),
@@ -62,7 +63,7 @@ enum Command {
     Record(record::RecordArgs),
     /// Replays a recording through the pipeline (offline, optionally paced) or over Zenoh.
     #[cfg(feature = "mcap")]
-    Replay(record_cli::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// Compares an estimated trajectory with ground truth: ATE, RPE, KITTI drift.
     Eval(eval::EvalArgs),
     /// Prints a shell completion script (e.g. `egomap completions bash > ~/.local/share/bash-completion/completions/egomap`).
@@ -88,14 +89,14 @@ fn main() -> anyhow::Result<()> {
         #[cfg(feature = "zenoh")]
         Command::Query(args) => query::run(args),
         Command::Sim(args) => sim::run(args),
-        Command::Run(args) => run_cmd::run(args),
-        Command::Align(args) => run_cmd::align(args),
+        Command::Run(args) => run::run(args),
+        Command::Align(args) => align::align(args),
         Command::Eval(args) => eval::run(&args),
         #[cfg(all(feature = "zenoh", feature = "mcap"))]
         Command::Demo(args) => demo::run(args),
         #[cfg(all(feature = "zenoh", feature = "mcap"))]
         Command::Record(args) => record::run(args),
         #[cfg(feature = "mcap")]
-        Command::Replay(args) => record_cli::replay(args),
+        Command::Replay(args) => replay::replay(args),
     }
 }

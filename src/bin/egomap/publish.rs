@@ -8,7 +8,7 @@ use egomap::app::publish::{PublishOptions, publish_recording};
 use crate::common::{ZenohDefault, runtime};
 
 /// `egomap replay --publish`.
-pub fn publish(args: &crate::record_cli::ReplayArgs) -> Result<()> {
+pub fn publish(args: &crate::replay::ReplayArgs) -> Result<()> {
     let options = PublishOptions {
         prefix: args.prefix.clone(),
         topic: args.topic.clone(),

@@ -65,7 +65,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     }
     #[cfg(feature = "mcap")]
     if mcap {
-        return crate::record_cli::sim_mcap(&args.out, &options, lines.as_ref());
+        return sim_mcap(&args.out, &options, lines.as_ref());
     }
     #[cfg(not(feature = "mcap"))]
     if mcap {
@@ -79,6 +79,41 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         summary.points,
         summary.odom_samples,
         summary.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `egomap sim --format mcap --out FILE.mcap`.
+#[cfg(feature = "mcap")]
+fn sim_mcap(
+    out: &std::path::Path,
+    options: &egomap::sim::DatasetOptions,
+    lines: Option<&egomap::sim::LaserOptions>,
+) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let started = std::time::Instant::now();
+    let config = egomap::io::mcap::record::RecorderConfig::default();
+    let s = match lines {
+        Some(rotator) => egomap::app::write_sim_lines_mcap(out, options, rotator, &config)?,
+        None => egomap::app::write_sim_mcap(out, options, &config)?,
+    };
+    let what = if lines.is_some() {
+        "wrote the lines and rotator angles of"
+    } else {
+        "wrote"
+    };
+    println!(
+        "{what} {} scans ({} points, {} odometry samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
+        s.frames,
+        s.points,
+        s.odom_samples,
+        egomap::app::TOPIC_GT_POSE,
+        out.display(),
+        s.stats.file_bytes as f64 / 1e6,
         started.elapsed().as_secs_f64()
     );
     Ok(())

@@ -1,9 +1,9 @@
-//! `egomap replay` (offline: the runner of `egomap run`, paced) and `egomap sim --format mcap`:
-//! arguments and output.
+//! `egomap replay FILE.mcap`: offline through the runner of `egomap run` (paced), or published
+//! over Zenoh to a server with `--publish` (`publish.rs`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use egomap::app::{RunOptions, SourceOptions};
 
 /// `egomap replay FILE.mcap`.
@@ -57,38 +57,5 @@ pub fn replay(args: ReplayArgs) -> Result<()> {
     };
     let mut options = RunOptions::new(&args.out);
     options.rate = if args.max_speed { None } else { args.rate };
-    crate::run_cmd::run_and_print(&config, &args.input, &source, &options)
-}
-
-/// `egomap sim --format mcap --out FILE.mcap`.
-pub fn sim_mcap(
-    out: &Path,
-    options: &egomap::sim::DatasetOptions,
-    lines: Option<&egomap::sim::LaserOptions>,
-) -> Result<()> {
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let started = std::time::Instant::now();
-    let config = egomap::io::mcap::record::RecorderConfig::default();
-    let s = match lines {
-        Some(rotator) => egomap::app::write_sim_lines_mcap(out, options, rotator, &config)?,
-        None => egomap::app::write_sim_mcap(out, options, &config)?,
-    };
-    let what = if lines.is_some() {
-        "wrote the lines and rotator angles of"
-    } else {
-        "wrote"
-    };
-    println!(
-        "{what} {} scans ({} points, {} odometry samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
-        s.frames,
-        s.points,
-        s.odom_samples,
-        egomap::app::TOPIC_GT_POSE,
-        out.display(),
-        s.stats.file_bytes as f64 / 1e6,
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
+    crate::run::run_and_print(&config, &args.input, &source, &options)
 }
