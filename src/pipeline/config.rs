@@ -81,7 +81,9 @@ pub struct PipelineConfig {
     /// Re-localisation: when a scan fails registration or verification right after a refused
     /// scan, it is registered globally against the map (features, RANSAC, refinement:
     /// [`crate::registration::align_global`]) and accepted when that verifies above
-    /// `retry_inlier_fraction` (pose source `relocalised`; the velocity is forgotten).
+    /// `retry_inlier_fraction` (pose source `relocalised`; the velocity is forgotten). After a
+    /// blind step (more than 1 s without odometry or IMU since the last accepted scan) the
+    /// global registration runs beside the local search and the better verified one wins.
     pub relocalise: bool,
     /// The IMU prior (`[pipeline.imu]`): extrinsic and limits.
     pub imu: ImuConfig,

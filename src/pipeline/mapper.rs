@@ -13,7 +13,9 @@ use super::{
 };
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::{Pose, se3};
-use crate::registration::{Registration, RegistrationResult, ScanGeometry, align_global};
+use crate::registration::{
+    GlobalAlignment, Registration, RegistrationResult, ScanGeometry, align_global,
+};
 use crate::scan::{ImuSample, OdomSample, Scan};
 
 /// Verification refuses scans only once the map holds this many: against one or two sparse
@@ -44,6 +46,15 @@ struct Accepted {
     pose: Pose,
     covariance: Matrix6<f64>,
     source: PoseSource,
+}
+
+/// The pose a verified global registration gives.
+fn relocalised(found: &GlobalAlignment) -> Accepted {
+    Accepted {
+        pose: found.target_from_source,
+        covariance: found.result.covariance,
+        source: PoseSource::Relocalised,
+    }
 }
 
 impl LocalMapper {
@@ -126,12 +137,26 @@ impl LocalMapper {
         let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
         let (points, motion) = clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
         self.check_points(scan.seq, &points)?;
-        let verified = clock.time(
+        let (verified, global) = clock.time(
             |t| &mut t.register_secs,
-            || self.register(&points, &prediction),
+            || {
+                let mut verified = self.register(&points, &prediction);
+                let global = match verified.as_mut() {
+                    Some(v) if prediction.blind => self.blind_search(&points, v),
+                    _ => false,
+                };
+                (verified, global)
+            },
         );
         let mut registration = verified.map(|v| v.best.result);
         let accepted = match self.accept(scan.seq, &prediction, verified.as_ref()) {
+            Ok(accepted) if global => {
+                self.history.forget_velocity();
+                Accepted {
+                    source: PoseSource::Relocalised,
+                    ..accepted
+                }
+            }
             Ok(accepted) => accepted,
             Err(error) => {
                 let found = clock.time(
@@ -244,10 +269,12 @@ impl LocalMapper {
             Some(pose) => Prediction {
                 pose,
                 from_odometry: true,
+                blind: false,
             },
             None => Prediction {
                 pose: last,
                 from_odometry: false,
+                blind: false,
             },
         }
     }
@@ -372,7 +399,38 @@ impl LocalMapper {
         points: &[Vector3<f64>],
         error: &ProcessError,
     ) -> Option<(Accepted, RegistrationResult)> {
-        if !self.config.relocalise || self.refused_in_row == 0 || error.termination().is_none() {
+        if self.refused_in_row == 0 || error.termination().is_none() {
+            return None;
+        }
+        let found = self.search_globally(points)?;
+        Some((relocalised(&found), found.result))
+    }
+
+    /// After a blind step ([`Prediction::blind`]) the local search from the last pose may lock
+    /// onto a wrong but plausible pose (a turn of 160° in a room that looks alike both ways): the
+    /// global registration runs too, and the better verified of the two wins.
+    fn blind_search(&mut self, points: &[Vector3<f64>], verified: &mut Verified) -> bool {
+        let Some(found) = self.search_globally(points) else {
+            return false;
+        };
+        let local = &verified.best;
+        let better = !local.passes(&self.config)
+            || found.verification.inlier_fraction() > local.verification.inlier_fraction();
+        if better {
+            verified.best = robust::Attempt {
+                result: found.result,
+                verification: found.verification,
+                disagreement: (0.0, 0.0),
+            };
+        }
+        better
+    }
+
+    /// Global registration of `points` against the map's finest points, kept when it verifies
+    /// above [`PipelineConfig::retry_inlier_fraction`]; counted in
+    /// [`LocalMapper::relocalisations`].
+    fn search_globally(&mut self, points: &[Vector3<f64>]) -> Option<GlobalAlignment> {
+        if !self.config.relocalise || self.map.is_empty() {
             return None;
         }
         let map_points: Vec<Vector3<f64>> = self
@@ -413,12 +471,7 @@ impl LocalMapper {
             ms = found.secs * 1e3,
             "re-localised against the map"
         );
-        let accepted = Accepted {
-            pose: found.target_from_source,
-            covariance: found.result.covariance,
-            source: PoseSource::Relocalised,
-        };
-        Some((accepted, found.result))
+        Some(found)
     }
 
     /// The odometry gate (see [`PipelineConfig::odometry_gate_m`]): when `registered` left the

@@ -14,6 +14,16 @@ use crate::scan::OdomSample;
 /// stale or broken prior would be extrapolated blindly, so constant velocity takes over.
 const ODOM_EXTRAPOLATE_SECS: f64 = 0.1;
 
+/// Odometry whose samples are further apart than this (s) inside a step does not cover it:
+/// interpolating over a blackout of the odometry (the sensor and its prior lost together, then
+/// back) would be as blind as extrapolating, and the odometry gate would hold the robot to it.
+const ODOM_MAX_GAP_SECS: f64 = 0.5;
+
+/// Constant velocity is extrapolated over at most this many seconds since the last accepted
+/// scan; a longer step (a blackout of the sensor, scans refused in a row) is *blind*: the
+/// prediction is the last pose, and the mapper searches for the pose globally as well.
+pub const MAX_BLIND_STEP_SECS: f64 = 1.0;
+
 /// Odometry older than this before the last accepted scan is forgotten (s).
 const ODOM_KEEP_SECS: f64 = 2.0;
 
@@ -25,6 +35,9 @@ pub struct Prediction {
     /// `true` when the odometry prior gave it (else constant velocity, the last pose or the
     /// identity).
     pub from_odometry: bool,
+    /// `true` when neither odometry nor an IMU covered a step longer than
+    /// [`MAX_BLIND_STEP_SECS`]: the pose is the last one, and no better than a guess.
+    pub blind: bool,
 }
 
 impl Prediction {
@@ -32,6 +45,7 @@ impl Prediction {
         Self {
             pose,
             from_odometry: false,
+            blind: false,
         }
     }
 }
@@ -101,6 +115,7 @@ impl MotionHistory {
             return Prediction {
                 pose: Pose::from_parts(pose.translation, rotation),
                 from_odometry: true,
+                blind: false,
             };
         }
         if let Some(r) = gyro {
@@ -108,8 +123,15 @@ impl MotionHistory {
             let t = last_pose.translation.vector + v * (stamp_secs - last_stamp);
             return Prediction::other(Pose::from_parts(t.into(), last_pose.rotation * r));
         }
+        let step_secs = stamp_secs - last_stamp;
+        if step_secs > MAX_BLIND_STEP_SECS {
+            return Prediction {
+                blind: true,
+                ..Prediction::other(last_pose)
+            };
+        }
         Prediction::other(match self.velocity() {
-            Some(xi) => last_pose * se3::exp(&(xi * (stamp_secs - last_stamp))),
+            Some(xi) => last_pose * se3::exp(&(xi * step_secs)),
             None => last_pose,
         })
     }
@@ -178,15 +200,26 @@ impl MotionHistory {
         }
     }
 
-    /// `true` when the odometry samples span `[from, to]` (up to the extrapolation margin).
+    /// `true` when the odometry samples span `[from, to]` (up to the extrapolation margin) with
+    /// no gap longer than [`ODOM_MAX_GAP_SECS`] between the samples around it.
     fn odometry_covers(&self, from: f64, to: f64) -> bool {
-        match (self.odom.first(), self.odom.last()) {
+        let spans = match (self.odom.first(), self.odom.last()) {
             (Some(a), Some(b)) => {
                 a.stamp_secs - ODOM_EXTRAPOLATE_SECS <= from
                     && to <= b.stamp_secs + ODOM_EXTRAPOLATE_SECS
             }
             _ => false,
-        }
+        };
+        // The samples from the last one at or before `from` to the first one at or after `to`.
+        let start = self
+            .odom
+            .partition_point(|s| s.stamp_secs <= from)
+            .saturating_sub(1);
+        let end = (self.odom.partition_point(|s| s.stamp_secs < to) + 1).min(self.odom.len());
+        spans
+            && self.odom[start..end]
+                .windows(2)
+                .all(|w| w[1].stamp_secs - w[0].stamp_secs <= ODOM_MAX_GAP_SECS)
     }
 
     /// World-frame translational velocity between the last two accepted estimates (m/s).

@@ -292,7 +292,6 @@ fn scans_from_elsewhere_are_refused_and_tracking_resumes_within_three() {
 /// from before it; the flight is tracked again within 3 scans (by the local retries or global
 /// registration against the map, whichever verifies) and nothing wrong is inserted.
 #[test]
-#[ignore = "open: re-localisation after a 6 s blackout does not yet recover within three scans (issue 12)"]
 fn a_lost_flight_is_tracked_again_within_three_scans() {
     let (out, mapper) = lost_flight(8..20, &[]);
     println!(
