@@ -37,7 +37,8 @@ def key(topic, name):
 
 
 def room_scan(x):
-    """Rays from (x, 0, 1.5) to the walls of the room [-5, 5] x [-4, 4] x [0, 3] with a pillar."""
+    """Rays from (x, 0, 1.5) to the walls of the room [-5, 5] x [-4, 4] x [0, 3] with a pillar, in
+    the sensor's frame (as a lidar driver publishes them)."""
     az = np.radians(np.arange(0, 360, 1.0))
     el = np.radians(np.linspace(-40, 40, 24))
     a, e = np.meshgrid(az, el)
@@ -55,7 +56,7 @@ def room_scan(x):
     tf = np.nanmin(np.maximum(t1, t2), axis=1)
     hit = (tn <= tf) & (tn > 0)
     r = np.where(hit & (tn < r), tn, r)
-    return (o + d * r[:, None]).astype(np.float32)
+    return (d * r[:, None]).astype(np.float32)
 
 
 def cloud(points, stamp):

@@ -59,7 +59,6 @@ fn peer_of(endpoint: &str) -> zenoh::Config {
 const SCANS: usize = 10;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "open: fails on main after the merges (issue 15 router acceptance, not yet verified)"]
 async fn serve_joins_a_router_and_a_ros2_client_gets_odometry_and_tf_per_scan() {
     let Some(python) = std::env::var_os("EGOMAP_PYTHON") else {
         eprintln!("SKIPPED: set EGOMAP_PYTHON to a Python with eclipse-zenoh and rosbags");
