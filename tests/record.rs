@@ -392,11 +392,17 @@ fn ground_truth_that_cannot_be_used_is_reported_in_the_metrics_and_the_summary()
     );
 }
 
-/// Runs `egomap` with its whole address space limited to `bytes` (`RLIMIT_AS`).
+/// Runs `egomap` with its whole address space limited to `bytes` (`RLIMIT_AS`), killed after
+/// 60 s (a process short of memory can deadlock in its allocation-error hook: it did, when
+/// `main` returned the error and anyhow symbolised a backtrace under `RUST_BACKTRACE=1`).
 fn egomap_within(bytes: u64, program: &str, args: &[&std::ffi::OsStr]) -> std::process::Output {
     use std::os::unix::process::CommandExt;
     let mut command = Command::new(program);
-    command.args(args);
+    command
+        .args(args)
+        .env("RUST_BACKTRACE", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
     // SAFETY: only async-signal-safe `setrlimit` runs between fork and exec.
     unsafe {
         command.pre_exec(move || {
@@ -410,11 +416,19 @@ fn egomap_within(bytes: u64, program: &str, args: &[&std::ffi::OsStr]) -> std::p
             }
         });
     }
-    command.output().unwrap()
+    let mut child = command.spawn().unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > std::time::Duration::from_secs(60) {
+            child.kill().unwrap();
+            panic!("{program} {args:?} hung for 60 s within {bytes} bytes");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
 }
 
 #[test]
-#[ignore = "open: after the merges of issues 14-16 the binary runs out of its 64 MiB address space on these files and deadlocks in the allocation-error hook (seen with gdb); to be found"]
 fn regression_issue18_damaged_mcap_files_warn_within_64_mib_in_run_and_replay() {
     // Issue 18 item 1: the ground-truth pre-pass of `run` and offline `replay` panicked or
     // aborted on these files. Now: a clean error that says where reading stopped, in a process

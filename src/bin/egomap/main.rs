@@ -74,10 +74,27 @@ enum Command {
     },
 }
 
-fn main() -> anyhow::Result<()> {
+/// Runs the verb; an error is printed as its chain of causes, one line each, and exits with 1.
+/// (Returning it from `main` would print anyhow's backtrace under `RUST_BACKTRACE=1`: a user's
+/// mistake needs no stack, and symbolising one reads the binary's debug info, tens of MiB, the
+/// very memory a damaged input may have left short.)
+fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     common::init_logging(cli.verbosity);
-    match cli.command {
+    match run(cli.command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("Error: {error}");
+            for cause in error.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Completions { shell } => {
             let mut command = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(shell, &mut command, "egomap", &mut std::io::stdout());
