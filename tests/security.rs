@@ -301,3 +301,48 @@ async fn only_permitted_clients_publish_scans_and_reset_the_map() {
     drop((lidar, viewer, operator));
     server.stop().await;
 }
+
+/// Issue 18 item 8: in the secure config every role could declare the `alive` liveliness
+/// token, so a client could pretend to be the server. Now only the server's token is seen: a
+/// viewer declares one, and an operator's liveliness query finds exactly one (the server's)
+/// before and after.
+#[tokio::test(flavor = "multi_thread")]
+async fn regression_issue18_only_the_server_declares_the_alive_token() {
+    let pki = Pki::new();
+    let (server, port) = start_server(&pki).await;
+    let viewer = session_as(&pki, port, "viewer").await;
+    let operator = session_as(&pki, port, "operator").await;
+    client_of(&operator, TIMEOUT).await;
+    let alive = format!("{PREFIX}/alive");
+    let tokens = |session: &zenoh::Session| {
+        let (session, alive) = (session.clone(), alive.clone());
+        async move {
+            let replies = within("liveliness get", session.liveliness().get(&alive))
+                .await
+                .expect("liveliness get");
+            let mut keys = Vec::new();
+            while let Ok(reply) = within("liveliness reply", replies.recv_async()).await {
+                if let Ok(sample) = reply.result() {
+                    keys.push(sample.key_expr().to_string());
+                }
+            }
+            keys
+        }
+    };
+    assert_eq!(
+        tokens(&operator).await,
+        [alive.clone()],
+        "the server's token"
+    );
+    // The viewer may declare a token in its own session; the server does not take it in.
+    let _fake = within("declare a token", viewer.liveliness().declare_token(&alive))
+        .await
+        .expect("a local declaration");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        tokens(&operator).await,
+        [alive.clone()],
+        "the viewer's token reached the operator"
+    );
+    server.stop().await;
+}

@@ -9,7 +9,7 @@ use zenoh::Session;
 use super::{McapScans, RunError};
 use crate::io::mcap::read::ReadOptions;
 use crate::server::Keys;
-use crate::server::client::ScanPublisher;
+use crate::server::client::{Client, ScanPublisher};
 
 /// What to send and how fast.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,7 +20,8 @@ pub struct PublishOptions {
     pub topic: Option<String>,
     /// Playback rate (1 = recorded speed); `None`: as fast as the server takes them.
     pub rate: Option<f64>,
-    /// How long to wait for the server's scan subscriber.
+    /// How long to wait for the server's scan subscriber, and at the end for its `status` to
+    /// count every scan sent.
     pub wait_for_server: Duration,
 }
 
@@ -35,6 +36,10 @@ pub struct PublishReport {
     pub unreadable: usize,
     /// Why reading stopped early (a damaged file), if it did.
     pub warning: Option<String>,
+    /// Scans the server's `status` counted as received while this ran (`scans_received`, its
+    /// rise from before the first scan): equal to `scans` when all arrived; `None` when the
+    /// server's `status` did not answer.
+    pub server_received: Option<u64>,
     /// The scan key.
     pub key: String,
     /// Wall-clock seconds.
@@ -57,6 +62,12 @@ pub async fn publish_recording(
     let publisher = ScanPublisher::declare(session, &keys, options.wait_for_server)
         .await
         .map_err(transport)?;
+    // The server's count before and after: a put returns once Zenoh has queued it, and a
+    // session closed right after the last one can lose it; the end waits for the count.
+    let client = Client::new(session, &options.prefix, options.wait_for_server)
+        .await
+        .map_err(transport)?;
+    let received_before = client.status().await.ok().map(|s| s.scans_received);
     let started = Instant::now();
     let mut report = PublishReport {
         key: keys.scan(),
@@ -84,6 +95,35 @@ pub async fn publish_recording(
         report.scans += 1;
     }
     report.warning = scans.warning().map(|w| w.to_string());
+    if let Some(before) = received_before {
+        report.server_received = server_count(
+            &client,
+            before,
+            report.scans as u64,
+            options.wait_for_server,
+        )
+        .await;
+    }
     report.wall_secs = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// Polls the server's `status` until `scans_received` rose from `before` by `sent`, or
+/// `timeout`: the rise last seen.
+async fn server_count(client: &Client, before: u64, sent: u64, timeout: Duration) -> Option<u64> {
+    let deadline = Instant::now() + timeout;
+    let mut seen = None;
+    loop {
+        if let Ok(status) = client.status().await {
+            let rise = status.scans_received.saturating_sub(before);
+            seen = Some(rise);
+            if rise >= sent {
+                return seen;
+            }
+        }
+        if Instant::now() >= deadline {
+            return seen;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
 }

@@ -446,3 +446,94 @@ async fn dropped_odometry_samples_are_counted() {
     drop(session);
     server.stop().await;
 }
+
+/// Peak and current resident memory of process `pid` (KiB): `VmHWM`, `VmRSS`.
+fn resident_kib(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap_or_else(|| panic!("{name} in /proc/{pid}/status"))
+    };
+    (field("VmHWM:"), field("VmRSS:"))
+}
+
+/// Issue 18 item 5: one 480 MB scan took the server's RSS to 1461 MiB. Now the shipped
+/// config's `max_message_size` (16 MiB) drops it in Zenoh's defragmentation, before egomap
+/// sees a byte: the peak RSS of `egomap serve` (the binary, its default config) grows by less
+/// than twice that limit, and the next scan is mapped.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn regression_issue18_a_480_mb_scan_keeps_serve_under_twice_the_message_limit() {
+    const LIMIT_BYTES: u64 = 16 << 20;
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "huge");
+    let mut serve = std::process::Command::new(env!("CARGO_BIN_EXE_egomap"))
+        .args(["serve", "--robot", "huge", "--listen", &endpoint])
+        .env_remove("ZENOH_CONFIG")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start egomap serve");
+    let pid = serve.id();
+    let path = dir.path().join("huge.sock");
+    within("serve listens", async {
+        while !path.exists() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    let session = open(zenoh_config("client", &[], &[endpoint.as_str()])).await;
+    let (tx, mut poses) = tokio::sync::mpsc::channel(64);
+    let _poses = session
+        .declare_subscriber("egomap/huge/pose")
+        .callback(move |s| {
+            let _ = tx.try_send(proto::PoseEstimate::decode(&*s.payload().to_bytes()).unwrap());
+        })
+        .await
+        .unwrap();
+    let scans = scan_publisher(&session, "egomap/huge").await;
+    within("scan 1", scans.scan(&room_scan(1), "lidar"))
+        .await
+        .unwrap();
+    let first = within("pose 1", poses.recv()).await.unwrap();
+    assert_eq!(first.scan_seq, 1);
+    let (before_peak, before) = resident_kib(pid);
+
+    // 480 MB: a valid header and then filler, as the reproducer sent.
+    let huge = vec![0x55_u8; 480_000_000];
+    let publisher = session
+        .declare_publisher("egomap/huge/scan")
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .await
+        .unwrap();
+    tokio::time::timeout(Duration::from_secs(120), publisher.put(huge))
+        .await
+        .expect("the 480 MB put ends")
+        .unwrap();
+    drop(publisher);
+    within("scan 2", scans.scan(&room_scan(2), "lidar"))
+        .await
+        .unwrap();
+    let second = within("pose 2", poses.recv()).await.unwrap();
+    let (after_peak, after) = resident_kib(pid);
+    let _ = serve.kill();
+    let _ = serve.wait();
+    println!(
+        "serve RSS before {} MiB (peak {} MiB), after the 480 MB scan {} MiB (peak {} MiB); \
+         growth of the peak {:.1} MiB against a limit of {} MiB",
+        before / 1024,
+        before_peak / 1024,
+        after / 1024,
+        after_peak / 1024,
+        (after_peak - before_peak) as f64 / 1024.0,
+        LIMIT_BYTES >> 20
+    );
+    assert_eq!(second.scan_seq, 2, "the scan after the huge one is mapped");
+    assert!(
+        (after_peak - before_peak) * 1024 < 2 * LIMIT_BYTES,
+        "peak RSS grew by {} KiB",
+        after_peak - before_peak
+    );
+}

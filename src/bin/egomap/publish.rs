@@ -23,6 +23,14 @@ pub fn publish(args: &crate::replay::ReplayArgs) -> Result<()> {
         if let Some(w) = &report.warning {
             eprintln!("warning: {w}");
         }
+        match report.server_received {
+            Some(n) if n as usize >= report.scans => {}
+            Some(n) => eprintln!(
+                "warning: the server's status counts {n} of the {} scans as received",
+                report.scans
+            ),
+            None => eprintln!("warning: the server's status did not answer: delivery unconfirmed"),
+        }
         println!(
             "published {} scans and {} odometry samples ({} unreadable) on {} in {:.1} s",
             report.scans, report.odometry, report.unreadable, report.key, report.wall_secs
