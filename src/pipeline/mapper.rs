@@ -13,7 +13,7 @@ use super::{
 };
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::{Pose, se3};
-use crate::registration::{Registration, RegistrationResult, ScanGeometry, align_global};
+use crate::registration::{LineBeam, Registration, RegistrationResult, ScanGeometry, align_global};
 use crate::scan::{ImuSample, OdomSample, Scan};
 
 /// Verification refuses scans only once the map holds this many: against one or two sparse
@@ -128,7 +128,7 @@ impl LocalMapper {
         self.check_points(scan.seq, &points)?;
         let verified = clock.time(
             |t| &mut t.register_secs,
-            || self.register(&points, &prediction),
+            || self.register(&points, &line_beams(&cropped.points), &prediction),
         );
         let mut registration = verified.map(|v| v.best.result);
         let accepted = match self.accept(scan.seq, &prediction, verified.as_ref()) {
@@ -284,13 +284,19 @@ impl LocalMapper {
 
     /// Register against the map from the prediction (on the empty map: `EmptyMap`, at once),
     /// verified, with more attempts when the first is doubtful ([`robust`]).
-    fn register(&self, points: &[Vector3<f64>], prediction: &Prediction) -> Option<Verified> {
+    fn register(
+        &self,
+        points: &[Vector3<f64>],
+        lines: &[LineBeam],
+        prediction: &Prediction,
+    ) -> Option<Verified> {
         self.registering.then(|| {
             let last = self.history.last().map(|l| &l.1);
             robust::register(
                 &self.registration,
                 &self.map,
                 points,
+                Some(lines),
                 prediction,
                 last,
                 &self.config,
@@ -466,4 +472,15 @@ impl LocalMapper {
             None => Ok(report),
         }
     }
+}
+
+/// The topology of the deskewed points (the preprocessed points' rings and beams, in order).
+fn line_beams(points: &[crate::scan::ScanPoint]) -> Vec<LineBeam> {
+    points
+        .iter()
+        .map(|p| LineBeam {
+            ring: p.ring,
+            beam: p.beam,
+        })
+        .collect()
 }

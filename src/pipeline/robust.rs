@@ -16,7 +16,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::{PipelineConfig, Prediction};
 use crate::map::MultiResMap;
 use crate::math::{Pose, se3};
-use crate::registration::{Registration, RegistrationResult, Termination, Verification, verify};
+use crate::registration::{
+    LineBeam, Registration, RegistrationResult, Termination, Verification, verify,
+};
 
 /// One verified registration attempt.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,13 +74,14 @@ pub(super) fn register(
     registration: &Registration,
     map: &MultiResMap,
     points: &[Vector3<f64>],
+    lines: Option<&[LineBeam]>,
     prediction: &Prediction,
     last: Option<&Pose>,
     config: &PipelineConfig,
 ) -> Verified {
     let sigma = registration.config().sigma_cell_fraction;
     let attempt = |r: &Registration, guess: &Pose| {
-        let (mixture, result) = r.register_staged(map, points, guess);
+        let (mixture, result) = r.register_scan_staged(map, points, lines, guess);
         let disagreement = mixture.map_or((0.0, 0.0), |m| {
             se3::magnitude(&(m.inverse() * result.world_from_sensor))
         });

@@ -11,8 +11,8 @@ use nalgebra::Vector3;
 use crate::map::MapConfig;
 use crate::math::Pose;
 use crate::registration::{
-    GlobalAlignment, Registration, RegistrationConfig, RegistrationResult, ScanGeometry,
-    SurfelGrid, Termination, Verification, align_global, verify,
+    GlobalAlignment, LineBeam, Method, Registration, RegistrationConfig, RegistrationResult,
+    ScanGeometry, SurfelGrid, Termination, Verification, align_global, verify,
 };
 
 /// The outcome of one alignment.
@@ -43,6 +43,41 @@ pub fn align(
     map: &MapConfig,
     registration: &RegistrationConfig,
 ) -> Alignment {
+    align_with_topology(source, None, target, None, init, map, registration)
+}
+
+/// [`align`] with each cloud's topology (one [`LineBeam`] per point, or `None`): topological
+/// GICP registers the source's points against the target's points, each with covariances from
+/// its own cloud's mesh (k nearest neighbours without one); the other methods ignore it and
+/// register against the target's surfels.
+pub fn align_with_topology(
+    source: &[Vector3<f64>],
+    source_lines: Option<&[LineBeam]>,
+    target: &[Vector3<f64>],
+    target_lines: Option<&[LineBeam]>,
+    init: &Pose,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Alignment {
+    if registration.method == Method::TopologicalGicp {
+        let registration =
+            Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
+        let t = Instant::now();
+        let (target_points, _) = registration.covariant_subset(target, target_lines);
+        let target_secs = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let (source_points, neighbourhoods) = registration.covariant_subset(source, source_lines);
+        let result = RegistrationResult {
+            neighbourhoods,
+            ..registration.register_gicp_pair(&source_points, &target_points, init)
+        };
+        return Alignment {
+            target_from_source: result.world_from_sensor,
+            result,
+            target_secs,
+            register_secs: t.elapsed().as_secs_f64(),
+        };
+    }
     let t = Instant::now();
     let grid = target_surfels(target, map);
     let target_secs = t.elapsed().as_secs_f64();

@@ -13,6 +13,9 @@ pub enum Method {
     SurfelGmm,
     /// Point-to-plane ICP of subsampled scan points against the map surfels (the baseline).
     PointToPlane,
+    /// Plane-to-plane GICP (Segal et al.) with per-point covariances from the scan's topology
+    /// (Holz & Behnke), k-nearest neighbours when the scan has none (`[registration.gicp]`).
+    TopologicalGicp,
 }
 
 /// Registration settings.
@@ -58,6 +61,8 @@ pub struct RegistrationConfig {
     /// Global registration without a guess (`[registration.global]`): `align --global` and
     /// re-localisation.
     pub global: GlobalConfig,
+    /// Topological GICP (`[registration.gicp]`).
+    pub gicp: GicpConfig,
 }
 
 impl Default for RegistrationConfig {
@@ -79,6 +84,7 @@ impl Default for RegistrationConfig {
             hold_unconstrained: false,
             degeneracy_ratio: 5e-3,
             global: GlobalConfig::default(),
+            gicp: GicpConfig::default(),
         }
     }
 }
@@ -142,7 +148,71 @@ impl RegistrationConfig {
                 "must be ≥ 1",
             ));
         }
-        self.global.validate()
+        self.global.validate()?;
+        self.gicp.validate()
+    }
+}
+
+/// Settings of topological GICP (`[registration.gicp]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GicpConfig {
+    /// The plane prior `diag(ε, 1, 1)` in the normal frame: ε (m², relative to the in-plane 1).
+    pub epsilon: f64,
+    /// Beams on each side along a line that form a point's along-line mesh neighbours.
+    pub line_step_beams: u16,
+    /// Two points are connected in the mesh only when the larger range over the smaller is at
+    /// most this (the jump-edge test).
+    pub jump_range_ratio: f64,
+    /// Neighbours of the k-NN fallback for scans without topology.
+    pub knn: usize,
+    /// Pair-wise (`egomap align`): the largest distance of a correspondence (m).
+    pub max_correspondence_m: f64,
+}
+
+impl Default for GicpConfig {
+    fn default() -> Self {
+        Self {
+            epsilon: 1e-3,
+            line_step_beams: 8,
+            jump_range_ratio: 1.3,
+            knn: 10,
+            max_correspondence_m: 1.0,
+        }
+    }
+}
+
+impl GicpConfig {
+    /// Rejects values GICP cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0 && self.epsilon < 1.0) {
+            return Err(ConfigError::invalid(
+                "registration.gicp.epsilon",
+                "must be in (0, 1)",
+            ));
+        }
+        if self.line_step_beams == 0 {
+            return Err(ConfigError::invalid(
+                "registration.gicp.line_step_beams",
+                "must be ≥ 1",
+            ));
+        }
+        if !(self.jump_range_ratio.is_finite() && self.jump_range_ratio >= 1.0) {
+            return Err(ConfigError::invalid(
+                "registration.gicp.jump_range_ratio",
+                "must be finite and ≥ 1",
+            ));
+        }
+        if self.knn < 3 {
+            return Err(ConfigError::invalid("registration.gicp.knn", "must be ≥ 3"));
+        }
+        if !(self.max_correspondence_m.is_finite() && self.max_correspondence_m > 0.0) {
+            return Err(ConfigError::invalid(
+                "registration.gicp.max_correspondence_m",
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
     }
 }
 

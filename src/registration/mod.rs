@@ -5,32 +5,41 @@
 //! level, softly (a Gaussian mixture with an outlier term), and the pose is found with
 //! Levenberg–Marquardt on SE(3) with the left update of [`crate::math::se3`]. The second method,
 //! point-to-plane ICP of (subsampled) scan points against the same map surfels, shares the
-//! association, the optimiser and the result.
+//! association, the optimiser and the result; so does the third, topological GICP
+//! ([`topology`], `gicp`: plane-to-plane GICP with covariances from the scan's line/beam mesh).
 
 pub mod align;
 mod config;
 mod degeneracy;
 pub mod features;
+mod gicp;
 pub mod global;
 mod gmm;
+mod kdtree;
 mod linear_system;
 mod lm;
 mod point_to_plane;
 mod register;
 mod surfel_grid;
+pub mod topology;
 pub mod verify;
 
 pub use crate::math::grid::{CellKey, CellMap, FxHasher, cell_centre, cell_key};
-pub use align::{Alignment, align, align_pair_global, align_robust, target_surfels};
-pub use config::{GlobalConfig, Method, RegistrationConfig};
+pub use align::{
+    Alignment, align, align_pair_global, align_robust, align_with_topology, target_surfels,
+};
+pub use config::{GicpConfig, GlobalConfig, Method, RegistrationConfig};
 pub use degeneracy::{Information, information_of};
+pub use gicp::{CovariantPoints, GicpCloudObjective, GicpFactor, GicpMapObjective};
 pub use global::{GlobalAlignment, align_global};
 pub use gmm::{GmmObjective, plane_variance};
+pub use kdtree::KdTree;
 pub use linear_system::LinearSystem;
 pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
 pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{ScanSurfel, SurfelGrid};
+pub use topology::{LineBeam, Neighbourhoods, PointCovariances, point_covariances};
 pub use verify::{Verification, verify};
 
 use crate::map::MultiResMap;

@@ -132,7 +132,7 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
         let plane = match self.cache[i] {
             Some(c) if c.level == level && c.key == key => c.plane,
             _ => {
-                let plane = self.search(level, key, &q);
+                let plane = nearest_plane(self.map, level, key, &q);
                 self.cache[i] = Some(CachedPlane { level, key, plane });
                 plane
             }
@@ -148,40 +148,42 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
             weight,
         })
     }
+}
 
-    /// The surfel of the point's own cell, else the neighbour whose plane is closest.
-    fn search(
-        &self,
-        level: usize,
-        key: CellKey,
-        q: &Vector3<f64>,
-    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-        let size_sq = self.map.cell_size(level).powi(2);
-        let plane_of = |s: &Surfel| {
-            let d = q - s.mean;
-            (d.norm_squared() < size_sq).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
-        };
-        if let Some((_, mean, normal)) = self.map.surfel(level, key).and_then(plane_of) {
-            return Some((mean, normal));
-        }
-        let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
-        for_each_neighbour(self.map, level, key, |s| {
-            if let Some(c) = plane_of(s)
-                && best.is_none_or(|b| c.0 < b.0)
-            {
-                best = Some(c);
-            }
-        });
-        best.map(|(_, mean, normal)| (mean, normal))
+/// The plane point-to-plane and GICP associate `q` (world frame) with at `level`, `key`: the
+/// surfel of its own cell, else the neighbour whose plane is closest; means within one cell.
+/// `(mean, normal)`.
+pub(super) fn nearest_plane<M: SurfelMap + ?Sized>(
+    map: &M,
+    level: usize,
+    key: CellKey,
+    q: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let size_sq = map.cell_size(level).powi(2);
+    let plane_of = |s: &Surfel| {
+        let d = q - s.mean;
+        (d.norm_squared() < size_sq).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
+    };
+    if let Some((_, mean, normal)) = map.surfel(level, key).and_then(plane_of) {
+        return Some((mean, normal));
     }
+    let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
+    for_each_neighbour(map, level, key, |s| {
+        if let Some(c) = plane_of(s)
+            && best.is_none_or(|b| c.0 < b.0)
+        {
+            best = Some(c);
+        }
+    });
+    best.map(|(_, mean, normal)| (mean, normal))
 }
 
 /// The plane a point was associated with, valid while it stays in the same cell.
 #[derive(Clone, Copy, Debug)]
-struct CachedPlane {
-    level: usize,
-    key: CellKey,
-    plane: Option<(Vector3<f64>, Vector3<f64>)>,
+pub(super) struct CachedPlane {
+    pub(super) level: usize,
+    pub(super) key: CellKey,
+    pub(super) plane: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 impl<M: SurfelMap + ?Sized> Objective for PointToPlaneObjective<'_, M> {

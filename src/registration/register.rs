@@ -3,7 +3,10 @@
 use nalgebra::{Matrix6, Vector3};
 use serde::Serialize;
 
-use super::surfel_grid::voxel_subsample;
+use super::gicp::{CovariantPoints, GicpCloudObjective, GicpMapObjective};
+use super::kdtree::KdTree;
+use super::surfel_grid::voxel_representatives;
+use super::topology::{LineBeam, Neighbourhoods, point_covariances};
 use super::{
     GmmObjective, Information, LmSettings, Method, Objective, PointToPlaneObjective,
     RegistrationConfig, Remap, ScanSurfel, SurfelGrid, SurfelMap, information_of, linearize_all,
@@ -72,6 +75,9 @@ pub struct RegistrationResult {
     pub residual: f64,
     /// Smallest / largest eigenvalue of the lever-scaled information (observability).
     pub condition: f64,
+    /// Where per-point covariances came from (topological GICP: the scan's topology, or the
+    /// k-NN fallback when it had none).
+    pub neighbourhoods: Neighbourhoods,
 }
 
 /// The scan side of the map geometry: cell edges and the range each level is used up to.
@@ -167,6 +173,19 @@ impl Registration {
         points_in_sensor: &[Vector3<f64>],
         guess: &Pose,
     ) -> (Option<Pose>, RegistrationResult) {
+        self.register_scan_staged(map, points_in_sensor, None, guess)
+    }
+
+    /// [`Registration::register_staged`] with the points' topology (`lines`, one per point):
+    /// topological GICP builds its covariances from it (without it, or when every point is at
+    /// ring 0, beam 0: k nearest neighbours); the other methods ignore it.
+    pub fn register_scan_staged<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        points_in_sensor: &[Vector3<f64>],
+        lines: Option<&[LineBeam]>,
+        guess: &Pose,
+    ) -> (Option<Pose>, RegistrationResult) {
         let result = match self.config.method {
             Method::SurfelGmm => {
                 let (geometry, min_points) = (&self.geometry, self.config.min_surfel_points);
@@ -190,26 +209,124 @@ impl Registration {
             Method::PointToPlane => {
                 self.register_points(map, &self.point_subset(points_in_sensor), guess)
             }
+            Method::TopologicalGicp => {
+                let (source, neighbourhoods) = self.covariant_subset(points_in_sensor, lines);
+                RegistrationResult {
+                    neighbourhoods,
+                    ..self.register_gicp(map, &source, guess)
+                }
+            }
         };
         (None, result)
+    }
+
+    /// The subset point-to-plane would see, with topological (or k-NN) covariances; points
+    /// without a surface are left out.
+    pub fn covariant_subset(
+        &self,
+        points: &[Vector3<f64>],
+        lines: Option<&[LineBeam]>,
+    ) -> (CovariantPoints, Neighbourhoods) {
+        let selected = self.point_subset_indices(points);
+        let found = point_covariances(points, lines, &selected, &self.config.gicp);
+        let source = CovariantPoints::new(selected.iter().map(|&i| points[i]), &found.covariances);
+        (source, found.source)
+    }
+
+    /// GICP of covariant points (sensor frame) against the map's surfels.
+    pub fn register_gicp<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        source: &CovariantPoints,
+        guess: &Pose,
+    ) -> RegistrationResult {
+        if let Some(early) = self.precheck(map, source.len(), guess) {
+            return early;
+        }
+        let c = &self.config;
+        let mut objective =
+            GicpMapObjective::new(map, source, c.sigma_cell_fraction, c.gicp.epsilon);
+        let lever = rms_norm(source.points.iter().copied());
+        let settings = self.settings(c.max_iterations, lever);
+        let out = optimize(&mut objective, guess, &settings);
+        let sys = objective.linearize(&out.pose);
+        let info = information_of(&sys.h, lever);
+        let matched = objective.matched();
+        self.finish(
+            out.pose,
+            out.iterations,
+            out.converged,
+            sys.error,
+            sys.inliers,
+            matched,
+            source.len(),
+            &info,
+        )
+    }
+
+    /// Pair-wise GICP of covariant `source` points against covariant `target` points (their
+    /// own frames), from `guess` (`target_from_source`).
+    pub fn register_gicp_pair(
+        &self,
+        source: &CovariantPoints,
+        target: &CovariantPoints,
+        guess: &Pose,
+    ) -> RegistrationResult {
+        let c = &self.config;
+        if target.is_empty() {
+            return self.failure(guess, Termination::EmptyMap, source.len());
+        }
+        if source.len() < c.min_scan_candidates {
+            return self.failure(guess, Termination::TooFewPoints, source.len());
+        }
+        let tree = KdTree::new(&target.points);
+        let mut objective =
+            GicpCloudObjective::new(source, target, &tree, c.gicp.max_correspondence_m);
+        let lever = rms_norm(source.points.iter().copied());
+        let out = optimize(
+            &mut objective,
+            guess,
+            &self.settings(c.max_iterations, lever),
+        );
+        let sys = objective.linearize(&out.pose);
+        let info = information_of(&sys.h, lever);
+        let matched = objective.matched();
+        self.finish(
+            out.pose,
+            out.iterations,
+            out.converged,
+            sys.error,
+            sys.inliers,
+            matched,
+            source.len(),
+            &info,
+        )
     }
 
     /// The points point-to-plane sees: one per `point_voxel_m` voxel (or all), thinned to an
     /// even stride when more than `max_refine_points` remain.
     fn point_subset<'p>(&self, points: &'p [Vector3<f64>]) -> std::borrow::Cow<'p, [Vector3<f64>]> {
+        if self.config.point_voxel_m.is_none() && points.len() <= self.config.max_refine_points {
+            return std::borrow::Cow::Borrowed(points);
+        }
+        let indices = self.point_subset_indices(points);
+        std::borrow::Cow::Owned(indices.iter().map(|&i| points[i]).collect())
+    }
+
+    /// The indices of [`Registration::point_subset`]'s points, in input order.
+    pub fn point_subset_indices(&self, points: &[Vector3<f64>]) -> Vec<usize> {
         let subset = match self.config.point_voxel_m {
-            Some(voxel) => std::borrow::Cow::Owned(voxel_subsample(points, voxel)),
-            None => std::borrow::Cow::Borrowed(points),
+            Some(voxel) => voxel_representatives(points, voxel),
+            None => (0..points.len()).collect(),
         };
         let budget = self.config.max_refine_points;
         if subset.len() <= budget {
             return subset;
         }
         let stride = subset.len() as f64 / budget as f64;
-        let thinned = (0..budget)
+        (0..budget)
             .map(|k| subset[((k as f64 * stride) as usize).min(subset.len() - 1)])
-            .collect();
-        std::borrow::Cow::Owned(thinned)
+            .collect()
     }
 
     /// The GMM on precomputed scan surfels (sensor frame), coarse to fine.
@@ -350,6 +467,7 @@ impl Registration {
             candidates,
             residual: f64::NAN,
             condition: 0.0,
+            neighbourhoods: Neighbourhoods::NotUsed,
         }
     }
 
@@ -388,6 +506,7 @@ impl Registration {
                 f64::NAN
             },
             condition: info.condition,
+            neighbourhoods: Neighbourhoods::NotUsed,
         }
     }
 }

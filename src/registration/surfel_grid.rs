@@ -8,14 +8,12 @@ use super::SurfelMap;
 use crate::math::grid::{CellKey, CellMap, cell_centre, cell_key};
 use crate::surfel::{Surfel, SurfelStats};
 
-/// The first point of every voxel of edge `voxel_m`, in input order.
-pub fn voxel_subsample(points: &[Vector3<f64>], voxel_m: f64) -> Vec<Vector3<f64>> {
+/// The first point of every voxel of edge `voxel_m` (its index), in input order.
+pub fn voxel_representatives(points: &[Vector3<f64>], voxel_m: f64) -> Vec<usize> {
     let mut seen: CellMap<()> = CellMap::default();
     seen.reserve(points.len() / 4);
-    points
-        .iter()
-        .filter(|p| seen.insert(cell_key(p, voxel_m), ()).is_none())
-        .copied()
+    (0..points.len())
+        .filter(|&i| seen.insert(cell_key(&points[i], voxel_m), ()).is_none())
         .collect()
 }
 
@@ -160,14 +158,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn voxel_subsample_keeps_the_first_point_of_each_voxel() {
+    fn voxel_representatives_are_the_first_point_of_each_voxel() {
         let points: Vec<_> = (0..100)
             .map(|i| Vector3::new(i as f64 * 0.01, 0.0, 0.0))
             .collect();
-        let kept = voxel_subsample(&points, 0.1);
+        let kept = voxel_representatives(&points, 0.1);
         assert_eq!(kept.len(), 10);
-        assert_eq!(kept[0], points[0]);
-        assert_eq!(kept[1], points[10]);
+        assert_eq!(kept[0], 0);
+        assert_eq!(kept[1], 10);
     }
 
     #[test]

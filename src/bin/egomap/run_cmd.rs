@@ -228,16 +228,19 @@ pub fn align(args: AlignArgs) -> anyhow::Result<()> {
             "candidates": a.result.candidates,
             "residual": a.result.residual,
             "condition": a.result.condition,
+            "neighbourhoods": a.result.neighbourhoods.name(),
         });
         println!("{doc}");
     } else {
         print_matrix(&rows);
         println!(
-            "termination {}  iterations {}  time {time_ms:.1} ms (target {:.1} ms, register {:.1} ms)",
+            "termination {}  iterations {}  time {time_ms:.1} ms (target {:.1} ms, register {:.1} ms)  \
+             neighbourhoods {}",
             a.result.termination.name(),
             a.result.iterations,
             a.target_secs * 1e3,
-            a.register_secs * 1e3
+            a.register_secs * 1e3,
+            a.result.neighbourhoods.name()
         );
     }
     Ok(())

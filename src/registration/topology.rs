@@ -1,0 +1,399 @@
+//! Topological neighbourhoods of a scan (Holz & Behnke): an approximate surface reconstruction
+//! over the scan's range image, and from it GICP's per-point covariances.
+//!
+//! Every point has its place `(ring, beam)` in the scan: the line and the beam within it for a
+//! rotating 2D scanner, the laser ring and azimuth column for a multi-beam lidar. The range
+//! image connects a point with its neighbours along its line (the `line_step_beams` beams on
+//! each side) and across the neighbouring lines (the beams of lines `ring ± 1` in the same
+//! window); an edge whose two ranges differ by more than `jump_range_ratio` is a jump edge and
+//! is cut. The four sides (along +, across +, along −, across −), each the mean of its connected
+//! points, span a fan of triangles around the point; the normal is their area-weighted sum, and
+//! the covariance GICP's plane prior `R diag(ε, 1, 1) Rᵀ` in the normal's frame
+//! (`I − (1 − ε) n nᵀ`). A point whose neighbourhood spans no triangle (the end of a line, a
+//! lonely line, every edge cut) has no covariance and is not registered.
+//!
+//! A scan without topology (every `ring` and `beam` zero: KITTI `.bin`, most PCD files) falls
+//! back to the `knn` nearest neighbours of each point among the registered points (small_gicp's
+//! way): the normal is the smallest eigenvector of their covariance.
+
+use std::collections::HashMap;
+use std::hash::BuildHasherDefault;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+use super::FxHasher;
+use super::config::GicpConfig;
+use super::kdtree::KdTree;
+
+/// A point's place in its scan's topology: its line (ring) and its beam within the line.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct LineBeam {
+    /// Line of a rotating 2D scanner, ring of a multi-beam lidar.
+    pub ring: u16,
+    /// Beam within the line, azimuth column of a multi-beam lidar.
+    pub beam: u16,
+}
+
+/// Where a registration's per-point covariances came from (reported in its result).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Neighbourhoods {
+    /// The method uses no per-point neighbourhoods (surfel GMM, point-to-plane).
+    #[default]
+    NotUsed,
+    /// The scan's own topology: the range-image mesh.
+    Topology,
+    /// k nearest neighbours: the scan had no topology.
+    KnnFallback,
+}
+
+impl Neighbourhoods {
+    /// Lower-case name, as in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NotUsed => "not-used",
+            Self::Topology => "topology",
+            Self::KnnFallback => "knn-fallback",
+        }
+    }
+}
+
+/// `true` when `lines` carries a topology: not every point at ring 0, beam 0.
+pub fn has_topology(lines: &[LineBeam]) -> bool {
+    lines.iter().any(|l| l.ring != 0 || l.beam != 0)
+}
+
+/// GICP's plane prior `R diag(ε, 1, 1) Rᵀ` for unit normal `n`: `I − (1 − ε) n nᵀ`.
+pub fn plane_covariance(normal: &Vector3<f64>, epsilon: f64) -> Matrix3<f64> {
+    Matrix3::identity() - (1.0 - epsilon) * normal * normal.transpose()
+}
+
+/// Beyond this many cells per point the range image is a hash map instead of a dense array
+/// (a scan whose ring and beam numbers are sparse, or hostile).
+const DENSE_CELLS_PER_POINT: usize = 8;
+
+/// The range image of one scan: the point at each `(ring, beam)`, and every point's range.
+#[derive(Debug)]
+pub struct RangeImage<'p> {
+    points: &'p [Vector3<f64>],
+    lines: &'p [LineBeam],
+    ranges: Vec<f64>,
+    lookup: Lookup,
+}
+
+#[derive(Debug)]
+enum Lookup {
+    /// `cells[ring · beams + beam]`: point index + 1, 0 for none.
+    Dense {
+        beams: usize,
+        cells: Vec<u32>,
+    },
+    Sparse(HashMap<LineBeam, u32, BuildHasherDefault<FxHasher>>),
+}
+
+impl<'p> RangeImage<'p> {
+    /// The range image of `points` (sensor frame) at `lines` (the same length); `None` when
+    /// the lengths differ or the scan has no topology. A second point at an occupied place (a
+    /// second echo) is not in the image; it still gets its own neighbourhood.
+    pub fn new(points: &'p [Vector3<f64>], lines: &'p [LineBeam]) -> Option<Self> {
+        if points.len() != lines.len() || !has_topology(lines) || points.len() >= u32::MAX as usize
+        {
+            return None;
+        }
+        let rings = lines.iter().map(|l| usize::from(l.ring)).max()? + 1;
+        let beams = lines.iter().map(|l| usize::from(l.beam)).max()? + 1;
+        let lookup = if rings * beams <= DENSE_CELLS_PER_POINT * points.len() + 1024 {
+            let mut cells = vec![0u32; rings * beams];
+            for (i, l) in lines.iter().enumerate() {
+                let cell = &mut cells[usize::from(l.ring) * beams + usize::from(l.beam)];
+                if *cell == 0 {
+                    *cell = i as u32 + 1;
+                }
+            }
+            Lookup::Dense { beams, cells }
+        } else {
+            let mut map = HashMap::with_capacity_and_hasher(points.len(), Default::default());
+            for (i, l) in lines.iter().enumerate() {
+                map.entry(*l).or_insert(i as u32 + 1);
+            }
+            Lookup::Sparse(map)
+        };
+        Some(Self {
+            points,
+            lines,
+            ranges: points.iter().map(|p| p.norm()).collect(),
+            lookup,
+        })
+    }
+
+    /// The point at `(ring, beam)`, if any.
+    pub fn at(&self, ring: i32, beam: i32) -> Option<usize> {
+        let (Ok(ring), Ok(beam)) = (u16::try_from(ring), u16::try_from(beam)) else {
+            return None;
+        };
+        let slot = match &self.lookup {
+            Lookup::Dense { beams, cells } => {
+                if usize::from(beam) >= *beams {
+                    return None;
+                }
+                *cells.get(usize::from(ring) * beams + usize::from(beam))?
+            }
+            Lookup::Sparse(map) => *map.get(&LineBeam { ring, beam })?,
+        };
+        (slot > 0).then(|| slot as usize - 1)
+    }
+
+    /// `true` when the mesh edge between points `i` and `j` survives the jump-edge test: the
+    /// larger range over the smaller is at most `jump_range_ratio`.
+    pub fn connected(&self, i: usize, j: usize, jump_range_ratio: f64) -> bool {
+        let (a, b) = (self.ranges[i], self.ranges[j]);
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        lo > 0.0 && hi <= jump_range_ratio * lo
+    }
+
+    /// The mean of the points connected to `i` at `ring` and beams `beams` (offsets from
+    /// `i`'s own beam), relative to point `i`.
+    fn side(
+        &self,
+        i: usize,
+        ring_offset: i32,
+        beams: impl Iterator<Item = i32>,
+        ratio: f64,
+    ) -> Option<Vector3<f64>> {
+        let l = self.lines[i];
+        let ring = i32::from(l.ring) + ring_offset;
+        let (mut sum, mut n) = (Vector3::zeros(), 0u32);
+        for offset in beams {
+            if let Some(j) = self.at(ring, i32::from(l.beam) + offset)
+                && j != i
+                && self.connected(i, j, ratio)
+            {
+                sum += self.points[j];
+                n += 1;
+            }
+        }
+        (n > 0).then(|| sum / f64::from(n) - self.points[i])
+    }
+
+    /// The unit normal of point `i`'s mesh neighbourhood (see the module), `None` when its
+    /// connected neighbours span no triangle.
+    pub fn normal(&self, i: usize, config: &GicpConfig) -> Option<Vector3<f64>> {
+        let k = i32::from(config.line_step_beams);
+        let ratio = config.jump_range_ratio;
+        // Counter-clockwise in the range image: along +, across +, along −, across −.
+        let sides = [
+            self.side(i, 0, 1..=k, ratio),
+            self.side(i, 1, -k..=k, ratio),
+            self.side(i, 0, -k..=-1, ratio),
+            self.side(i, -1, -k..=k, ratio),
+        ];
+        let mut sum = Vector3::zeros();
+        for s in 0..4 {
+            if let (Some(a), Some(b)) = (sides[s], sides[(s + 1) % 4]) {
+                let c = a.cross(&b);
+                // A sliver (sides within ~3° of each other) says nothing about the surface.
+                if c.norm() > 0.05 * a.norm() * b.norm() {
+                    sum += c;
+                }
+            }
+        }
+        let norm = sum.norm();
+        (norm > 0.0).then(|| sum / norm)
+    }
+}
+
+/// The per-point covariances GICP registers with, and where they came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointCovariances {
+    /// Per selected point: its plane-prior covariance (sensor frame), `None` without a surface.
+    pub covariances: Vec<Option<Matrix3<f64>>>,
+    /// Topology, or the k-NN fallback.
+    pub source: Neighbourhoods,
+}
+
+/// The covariances of the `selected` points of a scan (`points` in the sensor frame, `lines`
+/// their topology, or `None`): from the range image when the scan has a topology, else from
+/// the `knn` nearest selected points.
+pub fn point_covariances(
+    points: &[Vector3<f64>],
+    lines: Option<&[LineBeam]>,
+    selected: &[usize],
+    config: &GicpConfig,
+) -> PointCovariances {
+    if let Some(image) = lines.and_then(|l| RangeImage::new(points, l)) {
+        let covariances = selected
+            .iter()
+            .map(|&i| {
+                image
+                    .normal(i, config)
+                    .map(|n| plane_covariance(&n, config.epsilon))
+            })
+            .collect();
+        return PointCovariances {
+            covariances,
+            source: Neighbourhoods::Topology,
+        };
+    }
+    let subset: Vec<Vector3<f64>> = selected.iter().map(|&i| points[i]).collect();
+    PointCovariances {
+        covariances: knn_covariances(&subset, config),
+        source: Neighbourhoods::KnnFallback,
+    }
+}
+
+/// The k-NN plane-prior covariances of every point of `points` among `points`.
+pub fn knn_covariances(points: &[Vector3<f64>], config: &GicpConfig) -> Vec<Option<Matrix3<f64>>> {
+    let tree = KdTree::new(points);
+    let mut found = Vec::new();
+    points
+        .iter()
+        .map(|p| {
+            tree.knn(p, config.knn, &mut found);
+            if found.len() < 3 {
+                return None;
+            }
+            let n = found.len() as f64;
+            let mean = found.iter().map(|&(j, _)| points[j]).sum::<Vector3<f64>>() / n;
+            let spread = found.iter().fold(Matrix3::zeros(), |acc, &(j, _)| {
+                let d = points[j] - mean;
+                acc + d * d.transpose()
+            }) / n;
+            let eigen = spread.symmetric_eigen();
+            let normal = eigen
+                .eigenvectors
+                .column(eigen.eigenvalues.imin())
+                .into_owned();
+            Some(plane_covariance(&normal, config.epsilon))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic rotating-2D-like range image: `rings` lines of `beams` beams, line r at
+    /// angle r·`line_step` about x, beam b at angle b·0.25° in the line, each ray cut by
+    /// `surface` (a range along a direction).
+    fn image(
+        rings: u16,
+        beams: u16,
+        line_step_rad: f64,
+        surface: impl Fn(&Vector3<f64>) -> Option<f64>,
+    ) -> (Vec<Vector3<f64>>, Vec<LineBeam>) {
+        let (mut points, mut lines) = (Vec::new(), Vec::new());
+        for ring in 0..rings {
+            let phi = f64::from(ring) * line_step_rad;
+            for beam in 0..beams {
+                let theta = (-45.0 + 0.25 * f64::from(beam)).to_radians();
+                let in_line = Vector3::new(theta.cos(), theta.sin(), 0.0);
+                let d = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), phi) * in_line;
+                if let Some(range) = surface(&d) {
+                    points.push(d * range);
+                    lines.push(LineBeam { ring, beam });
+                }
+            }
+        }
+        (points, lines)
+    }
+
+    /// The range along `d` to the plane `nᵀx = c` (in front of the sensor only).
+    fn plane(n: Vector3<f64>, c: f64) -> impl Fn(&Vector3<f64>) -> Option<f64> {
+        move |d| {
+            let t = c / n.dot(d);
+            (t > 0.1 && t < 30.0).then_some(t)
+        }
+    }
+
+    #[test]
+    fn a_plane_has_its_normal_at_every_interior_point() {
+        let config = GicpConfig::default();
+        let n = Vector3::new(1.0, 0.3, 0.2).normalize();
+        let (points, lines) = image(8, 360, 9f64.to_radians(), plane(n, 3.0));
+        let image = RangeImage::new(&points, &lines).unwrap();
+        let k = config.line_step_beams;
+        let mut interior = 0;
+        for (i, l) in lines.iter().enumerate() {
+            if l.ring == 0 || l.ring == 7 || l.beam < k || l.beam >= 360 - k {
+                continue;
+            }
+            // Interior: every mesh neighbour exists (the plane is seen by all of them).
+            let normal = image
+                .normal(i, &config)
+                .expect("an interior point has a normal");
+            assert!(normal.dot(&n).abs() > 1.0 - 1e-9, "point {i}: {normal}");
+            interior += 1;
+        }
+        assert!(interior > 1500, "{interior} interior points");
+        let cov = plane_covariance(&n, config.epsilon);
+        assert!((cov * n - config.epsilon * n).norm() < 1e-12);
+    }
+
+    #[test]
+    fn jump_edges_are_not_connected() {
+        let config = GicpConfig::default();
+        // A wall at x = 6 m with a box face at x = 2 m in front of it where y > 1.2 z: the
+        // boundary runs along the lines (within each line, at its middle beam) and across them
+        // (between the lines at 36° and 45°).
+        let surface = |d: &Vector3<f64>| {
+            let near = 2.0 / d.x;
+            let far = 6.0 / d.x;
+            (d.x > 0.1).then(|| if d.y > 1.2 * d.z { near } else { far })
+        };
+        let (points, lines) = image(8, 360, 9f64.to_radians(), surface);
+        let image = RangeImage::new(&points, &lines).unwrap();
+        let mut jumps = 0;
+        for i in 0..points.len() {
+            let l = lines[i];
+            for (dr, db) in [(0, 1), (1, 0)] {
+                let Some(j) = image.at(i32::from(l.ring) + dr, i32::from(l.beam) + db) else {
+                    continue;
+                };
+                let across = (points[i].x - points[j].x).abs() > 1.0;
+                assert_eq!(image.connected(i, j, config.jump_range_ratio), !across);
+                jumps += usize::from(across);
+            }
+            // Every point's normal is its own surface's (x), never bent over the jump.
+            if let Some(normal) = image.normal(i, &config) {
+                assert!(normal.x.abs() > 1.0 - 1e-9, "point {i} ({l:?}): {normal}");
+            }
+        }
+        assert!(jumps > 200, "{jumps} jump edges");
+    }
+
+    #[test]
+    fn a_scan_without_topology_uses_the_fallback_and_says_so() {
+        let config = GicpConfig::default();
+        let n = Vector3::new(0.0, 0.0, 1.0);
+        let (points, lines) = image(8, 200, 9f64.to_radians(), plane(n, -1.0));
+        let selected: Vec<usize> = (0..points.len()).step_by(7).collect();
+        let with = point_covariances(&points, Some(&lines), &selected, &config);
+        assert_eq!(with.source, Neighbourhoods::Topology);
+        let zero = vec![LineBeam::default(); points.len()];
+        for lines in [None, Some(zero.as_slice())] {
+            let without = point_covariances(&points, lines, &selected, &config);
+            assert_eq!(without.source, Neighbourhoods::KnnFallback);
+            assert_eq!(without.covariances.len(), selected.len());
+            assert!(without.covariances.iter().all(Option::is_some));
+        }
+    }
+
+    #[test]
+    fn hostile_indices_neither_panic_nor_allocate_the_whole_image() {
+        let points = vec![Vector3::new(1.0, 0.0, 0.0), Vector3::new(1.0, 0.1, 0.0)];
+        let lines = [
+            LineBeam {
+                ring: u16::MAX,
+                beam: u16::MAX,
+            },
+            LineBeam { ring: 0, beam: 0 },
+        ];
+        let image = RangeImage::new(&points, &lines).unwrap();
+        assert!(matches!(image.lookup, Lookup::Sparse(_)));
+        assert_eq!(image.at(i32::from(u16::MAX), i32::from(u16::MAX)), Some(0));
+        assert_eq!(image.at(-1, 0), None);
+        assert!(image.normal(0, &GicpConfig::default()).is_none());
+        assert!(RangeImage::new(&points, &lines[..1]).is_none());
+    }
+}
