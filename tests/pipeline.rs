@@ -2,6 +2,7 @@
 
 mod bad_clocks;
 mod bad_input;
+mod gicp;
 mod global;
 mod imu;
 mod lines;

@@ -1,0 +1,173 @@
+//! Topological GICP (issue 13): pair-wise on simulated rotating-2D scans, scan to map on
+//! simulated flights, and the real fast_gicp pair.
+
+use egomap::Config;
+use egomap::map::MapConfig;
+use egomap::math::{Pose, Twist, se3};
+use egomap::registration::{
+    LineBeam, Method, Neighbourhoods, RegistrationConfig, Termination, align, align_with_topology,
+};
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use nalgebra::Vector3;
+
+use super::real_data::{fast_gicp_pair, pair_config};
+use super::sim_runs::{mav, run};
+
+fn gicp() -> RegistrationConfig {
+    RegistrationConfig {
+        method: Method::TopologicalGicp,
+        ..RegistrationConfig::default()
+    }
+}
+
+/// One scan of the rotating 2D scanner standing still at `world_from_sensor`, starting at
+/// `stamp` (the rotation continues, so stamps give different line angles): points and topology.
+fn still_scan(
+    world: &str,
+    world_from_sensor: Pose,
+    stamp: f64,
+) -> (Vec<Vector3<f64>>, Vec<LineBeam>) {
+    let sim = Simulation::new(
+        World::by_name(world).expect("world"),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::stationary(world_from_sensor),
+        OdometryModel::default(),
+        (stamp * 100.0) as u64,
+    );
+    let scan = sim.scan_at(stamp, 0).scan;
+    let points = scan.points.iter().map(|p| p.position.cast()).collect();
+    let lines = scan
+        .points
+        .iter()
+        .map(|p| LineBeam {
+            ring: p.ring,
+            beam: p.beam,
+        })
+        .collect();
+    (points, lines)
+}
+
+#[test]
+fn gicp_pair_recovers_offsets_on_rotating_2d_scans() {
+    let map = MapConfig::default();
+    for (world, t) in [("indoor", 12.0), ("outdoor", 20.0)] {
+        let at = Trajectory::mav_flight(world, 1).expect("world").pose_at(t);
+        let offset = se3::exp(&Twist::new(0.3, -0.2, 0.1, 0.02, -0.03, 0.08));
+        let (target, target_lines) = still_scan(world, at, 0.0);
+        let (source, source_lines) = still_scan(world, at * offset, 0.25);
+        // p_target = at⁻¹ · (at · offset) · p_source.
+        let a = align_with_topology(
+            &source,
+            Some(&source_lines),
+            &target,
+            Some(&target_lines),
+            &Pose::identity(),
+            &map,
+            &gicp(),
+        );
+        let (dt, dr) = se3::magnitude(&(offset.inverse() * a.target_from_source));
+        println!(
+            "{world}: {dt:.4} m {:.3}° {:?} it {} {:.1} ms + {:.1} ms",
+            dr.to_degrees(),
+            a.result.termination,
+            a.result.iterations,
+            a.target_secs * 1e3,
+            a.register_secs * 1e3
+        );
+        assert_eq!(a.result.neighbourhoods, Neighbourhoods::Topology);
+        assert!(a.result.termination.is_usable(), "{world}");
+        assert!(
+            dt <= 0.02 && dr.to_degrees() <= 0.2,
+            "{world}: {dt} m {}°",
+            dr.to_degrees()
+        );
+    }
+}
+
+#[test]
+fn gicp_pair_without_topology_says_it_fell_back() {
+    let at = Trajectory::mav_flight("indoor", 1)
+        .expect("world")
+        .pose_at(12.0);
+    let (target, _) = still_scan("indoor", at, 0.0);
+    let (source, _) = still_scan("indoor", at, 0.25);
+    let a = align(
+        &source,
+        &target,
+        &Pose::identity(),
+        &MapConfig::default(),
+        &gicp(),
+    );
+    assert_eq!(a.result.neighbourhoods, Neighbourhoods::KnnFallback);
+    let surfels = align(
+        &source,
+        &target,
+        &Pose::identity(),
+        &MapConfig::default(),
+        &RegistrationConfig::default(),
+    );
+    assert_eq!(surfels.result.neighbourhoods, Neighbourhoods::NotUsed);
+}
+
+#[test]
+fn gicp_scan_to_map_flights() {
+    // The issue's bounds: ATE ≤ 3 cm, RPE median ≤ 1 cm / 0.2° on 60 s flights with the
+    // odometry prior.
+    let config = pair_config(Method::TopologicalGicp);
+    let mut all = Vec::new();
+    for world in ["indoor", "outdoor", "mixed"] {
+        let s = run(&mav(world, 1), 60.0, &config);
+        println!(
+            "{world} seed 1: scans {} failed {} ATE {:.4} m RPE median {:.4} m {:.3}°",
+            s.scans, s.failed, s.ate_m, s.rpe_trans_median_m, s.rpe_rot_median_deg
+        );
+        all.push((world, s));
+    }
+    for (world, s) in all {
+        assert_eq!(s.failed, 0, "{world}");
+        assert!(s.ate_m <= 0.03, "{world}: ATE {}", s.ate_m);
+        assert!(
+            s.rpe_trans_median_m <= 0.01,
+            "{world}: RPE {}",
+            s.rpe_trans_median_m
+        );
+        assert!(
+            s.rpe_rot_median_deg <= 0.2,
+            "{world}: RPE {}°",
+            s.rpe_rot_median_deg
+        );
+    }
+}
+
+#[test]
+fn gicp_fast_gicp_pair_from_identity() {
+    let Some((source, target, reference)) = fast_gicp_pair() else {
+        println!("skipped: no fast_gicp_pair in EGOMAP_TEST_DATA");
+        return;
+    };
+    let config: Config = pair_config(Method::TopologicalGicp);
+    let a = align(
+        &source,
+        &target,
+        &Pose::identity(),
+        &config.map,
+        &config.registration,
+    );
+    let (dt, dr) = se3::magnitude(&(reference.inverse() * a.target_from_source));
+    println!(
+        "fast_gicp pair: {dt:.4} m {:.3}° {:?} it {} {:?} target {:.1} ms register {:.1} ms",
+        dr.to_degrees(),
+        a.result.termination,
+        a.result.iterations,
+        a.result.neighbourhoods,
+        a.target_secs * 1e3,
+        a.register_secs * 1e3
+    );
+    assert_eq!(a.result.neighbourhoods, Neighbourhoods::KnnFallback);
+    assert_eq!(a.result.termination, Termination::Converged);
+    assert!(
+        dt <= 0.03 && dr.to_degrees() <= 0.3,
+        "{dt} m {}°",
+        dr.to_degrees()
+    );
+}
