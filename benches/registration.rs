@@ -2,6 +2,7 @@
 //! - `sim_rotating2d`: one 21,600-point rotating-2D scan of the simulated indoor MAV flight,
 //!   `LocalMapper::process` (deskew, register, insert with ray casting, recentre) on a map of
 //!   the 20 scans before it;
+//! - `sim_rotating2d_topological_gicp`: the same with `method = "topological-gicp"`;
 //! - `balm`: one 76–90k-point BALM keyframe (frame 31) on a map of the 7 before it;
 //! - `balm_sequence_per_frame`: the 17 frames after the first, in order, from the map of the
 //!   first; criterion's time is per sequence, this bench prints it per frame;
@@ -20,7 +21,7 @@ use egomap::io::frames::read_frame;
 use egomap::io::poses::{PoseFormat, read_poses};
 use egomap::math::Pose;
 use egomap::pipeline::LocalMapper;
-use egomap::registration::align;
+use egomap::registration::{Method, align};
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use nalgebra::Vector3;
 
@@ -33,6 +34,21 @@ fn data(subdir: &str) -> Option<PathBuf> {
 }
 
 fn sim_rotating2d(c: &mut Criterion) {
+    sim_rotating2d_with(c, "sim_rotating2d", Method::SurfelGmm);
+}
+
+/// The same scan with `method = "topological-gicp"` (issue 13: ≤ 10 ms median).
+fn sim_rotating2d_topological_gicp(c: &mut Criterion) {
+    sim_rotating2d_with(
+        c,
+        "sim_rotating2d_topological_gicp",
+        Method::TopologicalGicp,
+    );
+}
+
+fn sim_rotating2d_with(c: &mut Criterion, name: &str, method: Method) {
+    let mut config = Config::default();
+    config.registration.method = method;
     let sim = Simulation::new(
         World::indoor(),
         ScannerModel::new(ScannerKind::Rotating2d),
@@ -41,12 +57,12 @@ fn sim_rotating2d(c: &mut Criterion) {
         0,
     );
     let frames: Vec<_> = sim.frames(11.0).collect();
-    let mut mapper = LocalMapper::new(&Config::default());
+    let mut mapper = LocalMapper::new(&config);
     for f in &frames[..20] {
         mapper.process(&f.scan, &f.odom).expect("warm-up scan");
     }
     let next = &frames[20];
-    c.bench_function("sim_rotating2d", |b| {
+    c.bench_function(name, |b| {
         b.iter_batched(
             || mapper.clone(),
             |mut m| m.process(&next.scan, &next.odom).expect("scan"),
@@ -134,6 +150,6 @@ fn fast_gicp_pair(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).without_plots();
-    targets = sim_rotating2d, balm, fast_gicp_pair
+    targets = sim_rotating2d, sim_rotating2d_topological_gicp, balm, fast_gicp_pair
 }
 criterion_main!(benches);

@@ -7,8 +7,9 @@
 //! over the left twist is `[I, −[T p]×]` ([`se3::point_jacobian`]).
 //!
 //! **Scan to map**, the target is the map surfel point-to-plane associates (the surfel of the
-//! point's cell, else the neighbour with the closest plane), with the plane prior on the surfel's
-//! normal as `C_t`. Surfels rather than the map's raw points: they are the map's own, incrementally
+//! point's cell, else the neighbour with the closest plane): the point of its plane nearest to
+//! `T p` (GICP's nearest target point, on the surfel's plane), with the plane prior on the
+//! surfel's normal as `C_t`. Surfels rather than the map's raw points: they are the map's own, incrementally
 //! maintained plane estimates over every scan that saw the cell (a raw map point would need a
 //! nearest-neighbour structure rebuilt over the changing ring buffers every scan, and its
 //! covariance a neighbourhood search the map's points have no topology for); the association and
@@ -25,7 +26,6 @@ use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
 use super::kdtree::KdTree;
 use super::point_to_plane::{CachedPlane, nearest_plane};
-use super::topology::plane_covariance;
 use super::{LinearSystem, Objective, SurfelMap, association_level};
 use crate::math::{Pose, se3};
 
@@ -67,13 +67,18 @@ impl GicpFactor {
     }
 }
 
-/// `(C_t + R C_s Rᵀ)⁻¹` for the source covariance `c_source` in the sensor frame.
-pub fn combined_information(
-    c_target: &Matrix3<f64>,
-    c_source: &Matrix3<f64>,
-    rotation: &Matrix3<f64>,
+/// `(C_t + R C_s Rᵀ)⁻¹` of two plane priors (GICP's combined information), from the target's normal `n_target` and the
+/// source's normal already rotated into the target frame, `m = R n_s`:
+/// `(2 I − (1 − ε)(n nᵀ + m mᵀ))⁻¹` (no matrix products).
+pub fn combined_plane_information(
+    n_target: &Vector3<f64>,
+    m_source: &Vector3<f64>,
+    epsilon: f64,
 ) -> Option<Matrix3<f64>> {
-    (c_target + rotation * c_source * rotation.transpose()).try_inverse()
+    let a = 1.0 - epsilon;
+    let s = Matrix3::from_diagonal_element(2.0)
+        - a * (n_target * n_target.transpose() + m_source * m_source.transpose());
+    s.try_inverse()
 }
 
 /// The sum of [`GicpFactor::linearize`] over `factors`, with the rotation formed once.
@@ -123,26 +128,27 @@ pub fn error_all(factors: &[GicpFactor], pose: &Pose) -> f64 {
         .sum()
 }
 
-/// Source points with their covariances (sensor frame); points without one are left out.
+/// Points with the normals of their plane-prior covariances (`I − (1 − ε) n nᵀ`, see
+/// [`super::topology::plane_covariance`]), their own frame; points without one are left out.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CovariantPoints {
-    /// Points, sensor frame.
+    /// Points.
     pub points: Vec<Vector3<f64>>,
-    /// Their plane-prior covariances, sensor frame.
-    pub covariances: Vec<Matrix3<f64>>,
+    /// Their unit normals.
+    pub normals: Vec<Vector3<f64>>,
 }
 
 impl CovariantPoints {
-    /// The points of `points` that have a covariance in `covariances` (same length).
+    /// The points of `points` that have a normal in `normals` (same length).
     pub fn new(
         points: impl IntoIterator<Item = Vector3<f64>>,
-        covariances: &[Option<Matrix3<f64>>],
+        normals: &[Option<Vector3<f64>>],
     ) -> Self {
         let mut out = Self::default();
-        for (p, c) in points.into_iter().zip(covariances) {
-            if let Some(c) = c {
+        for (p, n) in points.into_iter().zip(normals) {
+            if let Some(n) = n {
                 out.points.push(p);
-                out.covariances.push(*c);
+                out.normals.push(*n);
             }
         }
         out
@@ -206,9 +212,12 @@ impl<'a, M: SurfelMap + ?Sized> GicpMapObjective<'a, M> {
             }
         };
         let (mean, normal) = plane?;
-        let c_target = plane_covariance(&normal, self.epsilon);
-        let omega = combined_information(&c_target, &self.source.covariances[i], rot)?;
-        let r = q - mean;
+        // The nearest point of the surfel's plane is the correspondence (GICP's nearest target
+        // point on a continuous surface); the surfel mean itself would pull in the plane.
+        let target = q - normal * normal.dot(&(q - mean));
+        let omega =
+            combined_plane_information(&normal, &(rot * self.source.normals[i]), self.epsilon)?;
+        let r = q - target;
         let e = r.dot(&(omega * r));
         let k = self.kernel_cell_fraction * self.map.cell_size(level);
         // The Mahalanobis error of an offset k along agreeing normals: k² / (2ε).
@@ -216,7 +225,7 @@ impl<'a, M: SurfelMap + ?Sized> GicpMapObjective<'a, M> {
         let w = (kappa / (kappa + e)).powi(2);
         Some(GicpFactor {
             point: p,
-            target: mean,
+            target,
             information: w * omega,
         })
     }
@@ -246,23 +255,26 @@ pub struct GicpCloudObjective<'a> {
     tree: &'a KdTree<'a>,
     source: &'a CovariantPoints,
     max_dist_sq: f64,
+    epsilon: f64,
     factors: Vec<GicpFactor>,
 }
 
 impl<'a> GicpCloudObjective<'a> {
     /// `source` against `target` (whose points `tree` indexes), correspondences within
-    /// `max_correspondence_m`.
+    /// `max_correspondence_m`, plane priors `epsilon`.
     pub fn new(
         source: &'a CovariantPoints,
         target: &'a CovariantPoints,
         tree: &'a KdTree<'a>,
         max_correspondence_m: f64,
+        epsilon: f64,
     ) -> Self {
         Self {
             target,
             tree,
             source,
             max_dist_sq: max_correspondence_m * max_correspondence_m,
+            epsilon,
             factors: Vec::new(),
         }
     }
@@ -278,12 +290,15 @@ impl Objective for GicpCloudObjective<'_> {
         let rot = pose.rotation.to_rotation_matrix().into_inner();
         let t = pose.translation.vector;
         self.factors.clear();
-        for (p, c) in self.source.points.iter().zip(&self.source.covariances) {
+        for (p, n) in self.source.points.iter().zip(&self.source.normals) {
             let q = rot * p + t;
             let Some((j, _)) = self.tree.nearest(&q, self.max_dist_sq) else {
                 continue;
             };
-            if let Some(omega) = combined_information(&self.target.covariances[j], c, &rot) {
+            let m = rot * n;
+            if let Some(omega) =
+                combined_plane_information(&self.target.normals[j], &m, self.epsilon)
+            {
                 self.factors.push(GicpFactor {
                     point: *p,
                     target: self.target.points[j],
@@ -303,6 +318,16 @@ impl Objective for GicpCloudObjective<'_> {
 mod tests {
     use super::*;
     use crate::math::Twist;
+    use crate::registration::topology::plane_covariance;
+
+    /// `(C_t + R C_s Rᵀ)⁻¹` for the source covariance `c_source` in the sensor frame.
+    fn combined_information(
+        c_target: &Matrix3<f64>,
+        c_source: &Matrix3<f64>,
+        rotation: &Matrix3<f64>,
+    ) -> Option<Matrix3<f64>> {
+        (c_target + rotation * c_source * rotation.transpose()).try_inverse()
+    }
 
     fn factor(x: f64) -> GicpFactor {
         let n_t = Vector3::new(x.cos(), 0.5, x.sin()).normalize();
@@ -346,6 +371,24 @@ mod tests {
             let tol = 1e-5 * (1.0 + sys.b[k].abs());
             assert!((numeric_error - 2.0 * sys.b[k]).abs() < tol, "gradient {k}");
         }
+    }
+
+    #[test]
+    fn plane_information_equals_the_general_form() {
+        let rot = se3::exp(&Twist::new(0.0, 0.0, 0.0, 0.4, -0.2, 0.9))
+            .rotation
+            .to_rotation_matrix()
+            .into_inner();
+        let n_t = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let n_s = Vector3::new(-0.6, 0.1, 0.7).normalize();
+        let general = combined_information(
+            &plane_covariance(&n_t, 1e-3),
+            &plane_covariance(&n_s, 1e-3),
+            &rot,
+        )
+        .unwrap();
+        let normal_form = combined_plane_information(&n_t, &(rot * n_s), 1e-3).unwrap();
+        assert!((general - normal_form).norm() < 1e-9 * general.norm());
     }
 
     #[test]

@@ -229,7 +229,7 @@ impl Registration {
     ) -> (CovariantPoints, Neighbourhoods) {
         let selected = self.point_subset_indices(points);
         let found = point_covariances(points, lines, &selected, &self.config.gicp);
-        let source = CovariantPoints::new(selected.iter().map(|&i| points[i]), &found.covariances);
+        let source = CovariantPoints::new(selected.iter().map(|&i| points[i]), &found.normals);
         (source, found.source)
     }
 
@@ -280,8 +280,13 @@ impl Registration {
             return self.failure(guess, Termination::TooFewPoints, source.len());
         }
         let tree = KdTree::new(&target.points);
-        let mut objective =
-            GicpCloudObjective::new(source, target, &tree, c.gicp.max_correspondence_m);
+        let mut objective = GicpCloudObjective::new(
+            source,
+            target,
+            &tree,
+            c.gicp.max_correspondence_m,
+            c.gicp.epsilon,
+        );
         let lever = rms_norm(source.points.iter().copied());
         let out = optimize(
             &mut objective,

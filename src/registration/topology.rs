@@ -152,28 +152,61 @@ impl<'p> RangeImage<'p> {
         lo > 0.0 && hi <= jump_range_ratio * lo
     }
 
-    /// The mean of the points connected to `i` at `ring` and beams `beams` (offsets from
-    /// `i`'s own beam), relative to point `i`.
+    /// The mean of the points connected to `i` on line `ring + ring_offset` at beams
+    /// `beam + lo ..= beam + hi` (clipped to the image), relative to point `i`.
     fn side(
         &self,
         i: usize,
         ring_offset: i32,
-        beams: impl Iterator<Item = i32>,
+        lo: i32,
+        hi: i32,
         ratio: f64,
     ) -> Option<Vector3<f64>> {
         let l = self.lines[i];
         let ring = i32::from(l.ring) + ring_offset;
+        let (first, last) = (
+            (i32::from(l.beam) + lo).max(0),
+            (i32::from(l.beam) + hi).min(i32::from(u16::MAX)),
+        );
+        if last < first {
+            return None;
+        }
         let (mut sum, mut n) = (Vector3::zeros(), 0u32);
-        for offset in beams {
-            if let Some(j) = self.at(ring, i32::from(l.beam) + offset)
-                && j != i
-                && self.connected(i, j, ratio)
-            {
+        let (centre, range) = (self.points[i], self.ranges[i]);
+        let (near, far) = (range / ratio, range * ratio);
+        let mut take = |slot: u32| {
+            if slot == 0 || slot as usize - 1 == i {
+                return;
+            }
+            let j = slot as usize - 1;
+            // `connected(i, j)`: the larger range over the smaller at most `ratio`.
+            let r = self.ranges[j];
+            if r >= near && r <= far && r > 0.0 {
                 sum += self.points[j];
                 n += 1;
             }
+        };
+        match &self.lookup {
+            Lookup::Dense { beams, cells } => {
+                let rings = cells.len() / beams;
+                if ring < 0 || ring as usize >= rings || first as usize >= *beams {
+                    return None;
+                }
+                let row = &cells[ring as usize * beams..(ring as usize + 1) * beams];
+                let last = (last as usize).min(beams - 1);
+                row[first as usize..=last]
+                    .iter()
+                    .for_each(|&slot| take(slot));
+            }
+            Lookup::Sparse(_) => {
+                for beam in first..=last {
+                    if let Some(j) = self.at(ring, beam) {
+                        take(j as u32 + 1);
+                    }
+                }
+            }
         }
-        (n > 0).then(|| sum / f64::from(n) - self.points[i])
+        (n > 0).then(|| sum / f64::from(n) - centre)
     }
 
     /// The unit normal of point `i`'s mesh neighbourhood (see the module), `None` when its
@@ -183,10 +216,10 @@ impl<'p> RangeImage<'p> {
         let ratio = config.jump_range_ratio;
         // Counter-clockwise in the range image: along +, across +, along −, across −.
         let sides = [
-            self.side(i, 0, 1..=k, ratio),
-            self.side(i, 1, -k..=k, ratio),
-            self.side(i, 0, -k..=-1, ratio),
-            self.side(i, -1, -k..=k, ratio),
+            self.side(i, 0, 1, k, ratio),
+            self.side(i, 1, -k, k, ratio),
+            self.side(i, 0, -k, -1, ratio),
+            self.side(i, -1, -k, k, ratio),
         ];
         let mut sum = Vector3::zeros();
         for s in 0..4 {
@@ -203,13 +236,21 @@ impl<'p> RangeImage<'p> {
     }
 }
 
-/// The per-point covariances GICP registers with, and where they came from.
+/// The per-point surface normals GICP's covariances come from, and where they came from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointCovariances {
-    /// Per selected point: its plane-prior covariance (sensor frame), `None` without a surface.
-    pub covariances: Vec<Option<Matrix3<f64>>>,
+    /// Per selected point: its unit normal (sensor frame), `None` without a surface; its
+    /// covariance is [`plane_covariance`] of it.
+    pub normals: Vec<Option<Vector3<f64>>>,
     /// Topology, or the k-NN fallback.
     pub source: Neighbourhoods,
+}
+
+impl PointCovariances {
+    /// The plane-prior covariance of selected point `k`, `None` without a surface.
+    pub fn covariance(&self, k: usize, epsilon: f64) -> Option<Matrix3<f64>> {
+        self.normals[k].map(|n| plane_covariance(&n, epsilon))
+    }
 }
 
 /// The covariances of the `selected` points of a scan (`points` in the sensor frame, `lines`
@@ -222,34 +263,28 @@ pub fn point_covariances(
     config: &GicpConfig,
 ) -> PointCovariances {
     if let Some(image) = lines.and_then(|l| RangeImage::new(points, l)) {
-        let covariances = selected
-            .iter()
-            .map(|&i| {
-                image
-                    .normal(i, config)
-                    .map(|n| plane_covariance(&n, config.epsilon))
-            })
-            .collect();
+        let normals = selected.iter().map(|&i| image.normal(i, config)).collect();
         return PointCovariances {
-            covariances,
+            normals,
             source: Neighbourhoods::Topology,
         };
     }
     let subset: Vec<Vector3<f64>> = selected.iter().map(|&i| points[i]).collect();
     PointCovariances {
-        covariances: knn_covariances(&subset, config),
+        normals: knn_normals(&subset, config.knn),
         source: Neighbourhoods::KnnFallback,
     }
 }
 
-/// The k-NN plane-prior covariances of every point of `points` among `points`.
-pub fn knn_covariances(points: &[Vector3<f64>], config: &GicpConfig) -> Vec<Option<Matrix3<f64>>> {
+/// The k-NN normal (smallest eigenvector of the `knn` nearest points' covariance) of every point
+/// of `points` among `points`.
+pub fn knn_normals(points: &[Vector3<f64>], knn: usize) -> Vec<Option<Vector3<f64>>> {
     let tree = KdTree::new(points);
     let mut found = Vec::new();
     points
         .iter()
         .map(|p| {
-            tree.knn(p, config.knn, &mut found);
+            tree.knn(p, knn, &mut found);
             if found.len() < 3 {
                 return None;
             }
@@ -260,11 +295,12 @@ pub fn knn_covariances(points: &[Vector3<f64>], config: &GicpConfig) -> Vec<Opti
                 acc + d * d.transpose()
             }) / n;
             let eigen = spread.symmetric_eigen();
-            let normal = eigen
-                .eigenvectors
-                .column(eigen.eigenvalues.imin())
-                .into_owned();
-            Some(plane_covariance(&normal, config.epsilon))
+            Some(
+                eigen
+                    .eigenvectors
+                    .column(eigen.eigenvalues.imin())
+                    .into_owned(),
+            )
         })
         .collect()
 }
@@ -374,8 +410,8 @@ mod tests {
         for lines in [None, Some(zero.as_slice())] {
             let without = point_covariances(&points, lines, &selected, &config);
             assert_eq!(without.source, Neighbourhoods::KnnFallback);
-            assert_eq!(without.covariances.len(), selected.len());
-            assert!(without.covariances.iter().all(Option::is_some));
+            assert_eq!(without.normals.len(), selected.len());
+            assert!(without.normals.iter().all(Option::is_some));
         }
     }
 
