@@ -71,7 +71,7 @@ pub fn mav(world: &str, seed: u64) -> Simulation {
     )
 }
 
-fn car(seed: u64) -> Simulation {
+pub fn car(seed: u64) -> Simulation {
     Simulation::new(
         World::outdoor(),
         ScannerModel::new(ScannerKind::Vlp16),
@@ -81,7 +81,7 @@ fn car(seed: u64) -> Simulation {
     )
 }
 
-fn car_config() -> Config {
+pub fn car_config() -> Config {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/car.toml"));
     Config::from_toml_str(&text.expect("car.toml")).expect("valid car profile")
 }
