@@ -11,8 +11,8 @@
 //! and (b) scan to map, source against a map made of the target scan, with topological GICP,
 //! k-NN GICP (ours: the same code without topology), surfel GMM, point-to-plane, and
 //! small_gicp's GICP (pair-wise only, same 0.1 m subsampling, 10 neighbours). Success: within
-//! 5 cm and 0.5° of the truth. Writes `density/table.md` and `density/trials.csv` under the
-//! target directory and prints the table.
+//! 5 cm and 0.5° of the truth. Writes `density/table.md`, `density/trials.csv` and
+//! `density/success.png` under the target directory and prints the table.
 #![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 #![allow(missing_docs)]
 
@@ -101,12 +101,13 @@ fn random_offset(rng: &mut impl Rng, t_m: f64, r_deg: f64) -> Pose {
 }
 
 fn config(method: Method) -> Config {
-    let mut c = Config::default();
-    c.registration = RegistrationConfig {
-        method,
-        ..RegistrationConfig::default()
-    };
-    c
+    Config {
+        registration: RegistrationConfig {
+            method,
+            ..RegistrationConfig::default()
+        },
+        ..Config::default()
+    }
 }
 
 fn out_dir() -> PathBuf {
@@ -393,5 +394,83 @@ fn report(trials: &[Trial], dir: &Path) {
         }
     }
     std::fs::write(dir.join("table.md"), &md).unwrap();
+    let rate = |mode: &str, method: &str, step: f64| {
+        let sel: Vec<&Trial> = trials
+            .iter()
+            .filter(|t| t.mode == mode && t.method == method && t.step_deg == step)
+            .collect();
+        (!sel.is_empty())
+            .then(|| 100.0 * sel.iter().filter(|t| ok(t)).count() as f64 / sel.len() as f64)
+    };
+    if let Err(e) = png(&dir.join("success.png"), &rate) {
+        eprintln!("no picture: {e}");
+    }
     println!("{md}\n(written to {})", dir.display());
+}
+
+/// `success.png`: success rate over the angular step, pair-wise (left) and scan to map (right),
+/// one line per method.
+fn png(
+    path: &Path,
+    rate: &dyn Fn(&str, &str, f64) -> Option<f64>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    let labels = egomap::plot::labels_available();
+    let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let colours = [RED, BLUE, GREEN, MAGENTA, BLACK];
+    for (area, mode) in root.split_evenly((1, 2)).iter().zip(["pair", "map"]) {
+        let mut builder = ChartBuilder::on(area);
+        builder.margin(15);
+        if labels {
+            builder
+                .caption(
+                    format!("{mode}: success (≤ 5 cm, ≤ 0.5°)"),
+                    ("egomap-sans", 20),
+                )
+                .x_label_area_size(35)
+                .y_label_area_size(45);
+        }
+        let mut chart = builder.build_cartesian_2d(-0.2f64..5.2, 0.0f64..105.0)?;
+        if labels {
+            chart
+                .configure_mesh()
+                .x_labels(6)
+                .x_label_formatter(&|x| {
+                    let k = x.round() as usize;
+                    STEPS_DEG.get(k).map_or(String::new(), |s| format!("{s}°"))
+                })
+                .y_desc("%")
+                .label_style(("egomap-sans", 14))
+                .draw()?;
+        }
+        for (m, colour) in METHODS.iter().zip(colours) {
+            let line: Vec<(f64, f64)> = STEPS_DEG
+                .iter()
+                .enumerate()
+                .filter_map(|(k, &s)| rate(mode, m, s).map(|r| (k as f64, r)))
+                .collect();
+            if line.is_empty() {
+                continue;
+            }
+            let series =
+                chart.draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))?;
+            if labels {
+                series
+                    .label(*m)
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+            }
+            chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+        }
+        if labels {
+            chart
+                .configure_series_labels()
+                .label_font(("egomap-sans", 14))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+        }
+    }
+    root.present()?;
+    Ok(())
 }

@@ -80,8 +80,9 @@ pub(super) fn register(
     config: &PipelineConfig,
 ) -> Verified {
     let sigma = registration.config().sigma_cell_fraction;
+    let prepared = registration.prepare(points, lines);
     let attempt = |r: &Registration, guess: &Pose| {
-        let (mixture, result) = r.register_scan_staged(map, points, lines, guess);
+        let (mixture, result) = r.register_prepared(map, &prepared, guess);
         let disagreement = mixture.map_or((0.0, 0.0), |m| {
             se3::magnitude(&(m.inverse() * result.world_from_sensor))
         });

@@ -37,7 +37,7 @@ pub use kdtree::KdTree;
 pub use linear_system::LinearSystem;
 pub use lm::{LmOutcome, LmSettings, Objective, Remap, optimize};
 pub use point_to_plane::{PointPlaneFactor, PointToPlaneObjective, error_all, linearize_all};
-pub use register::{Registration, RegistrationResult, ScanGeometry, Termination};
+pub use register::{PreparedScan, Registration, RegistrationResult, ScanGeometry, Termination};
 pub use surfel_grid::{ScanSurfel, SurfelGrid};
 pub use topology::{LineBeam, Neighbourhoods, PointCovariances, point_covariances};
 pub use verify::{Verification, verify};

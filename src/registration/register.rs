@@ -132,6 +132,14 @@ impl ScanGeometry {
     }
 }
 
+/// A scan prepared for registration attempts ([`Registration::prepare`]).
+#[derive(Clone, Debug)]
+pub struct PreparedScan<'p> {
+    points: &'p [Vector3<f64>],
+    lines: Option<&'p [LineBeam]>,
+    gicp: Option<(CovariantPoints, Neighbourhoods)>,
+}
+
 /// A configured registration method on one scan geometry.
 #[derive(Clone, Debug)]
 pub struct Registration {
@@ -210,14 +218,50 @@ impl Registration {
                 self.register_points(map, &self.point_subset(points_in_sensor), guess)
             }
             Method::TopologicalGicp => {
-                let (source, neighbourhoods) = self.covariant_subset(points_in_sensor, lines);
-                RegistrationResult {
-                    neighbourhoods,
-                    ..self.register_gicp(map, &source, guess)
-                }
+                let prepared = self.prepare(points_in_sensor, lines);
+                return self.register_prepared(map, &prepared, guess);
             }
         };
         (None, result)
+    }
+
+    /// `points_in_sensor` (with their topology) prepared once for several attempts: topological
+    /// GICP's covariant subset is computed here, not again per attempt; the other methods keep
+    /// the points.
+    pub fn prepare<'p>(
+        &self,
+        points_in_sensor: &'p [Vector3<f64>],
+        lines: Option<&'p [LineBeam]>,
+    ) -> PreparedScan<'p> {
+        PreparedScan {
+            points: points_in_sensor,
+            lines,
+            gicp: (self.config.method == Method::TopologicalGicp)
+                .then(|| self.covariant_subset(points_in_sensor, lines)),
+        }
+    }
+
+    /// [`Registration::register_scan_staged`] of a prepared scan.
+    pub fn register_prepared<M: SurfelMap + ?Sized>(
+        &self,
+        map: &M,
+        scan: &PreparedScan<'_>,
+        guess: &Pose,
+    ) -> (Option<Pose>, RegistrationResult) {
+        match (&scan.gicp, self.config.method) {
+            (Some((source, neighbourhoods)), Method::TopologicalGicp) => {
+                let result = RegistrationResult {
+                    neighbourhoods: *neighbourhoods,
+                    ..self.register_gicp(map, source, guess)
+                };
+                (None, result)
+            }
+            (_, Method::TopologicalGicp) => {
+                let prepared = self.prepare(scan.points, scan.lines);
+                self.register_prepared(map, &prepared, guess)
+            }
+            _ => self.register_scan_staged(map, scan.points, scan.lines, guess),
+        }
     }
 
     /// The subset point-to-plane would see, with topological (or k-NN) covariances; points
