@@ -14,7 +14,7 @@ use super::{
 use crate::map::{IntegrateReport, MultiResMap, ScanUpdate};
 use crate::math::{Pose, se3};
 use crate::registration::{
-    GlobalAlignment, Registration, RegistrationResult, ScanGeometry, align_global,
+    GlobalAlignment, LineBeam, Registration, RegistrationResult, ScanGeometry, align_global,
 };
 use crate::scan::{ImuSample, OdomSample, Scan};
 
@@ -140,7 +140,8 @@ impl LocalMapper {
         let (verified, global) = clock.time(
             |t| &mut t.register_secs,
             || {
-                let mut verified = self.register(&points, &prediction);
+                let lines = line_beams(&cropped.points);
+                let mut verified = self.register(&points, &lines, &prediction);
                 let global = match verified.as_mut() {
                     Some(v) if prediction.blind => self.blind_search(&points, v),
                     _ => false,
@@ -311,13 +312,19 @@ impl LocalMapper {
 
     /// Register against the map from the prediction (on the empty map: `EmptyMap`, at once),
     /// verified, with more attempts when the first is doubtful ([`robust`]).
-    fn register(&self, points: &[Vector3<f64>], prediction: &Prediction) -> Option<Verified> {
+    fn register(
+        &self,
+        points: &[Vector3<f64>],
+        lines: &[LineBeam],
+        prediction: &Prediction,
+    ) -> Option<Verified> {
         self.registering.then(|| {
             let last = self.history.last().map(|l| &l.1);
             robust::register(
                 &self.registration,
                 &self.map,
                 points,
+                Some(lines),
                 prediction,
                 last,
                 &self.config,
@@ -519,4 +526,15 @@ impl LocalMapper {
             None => Ok(report),
         }
     }
+}
+
+/// The topology of the deskewed points (the preprocessed points' rings and beams, in order).
+fn line_beams(points: &[crate::scan::ScanPoint]) -> Vec<LineBeam> {
+    points
+        .iter()
+        .map(|p| LineBeam {
+            ring: p.ring,
+            beam: p.beam,
+        })
+        .collect()
 }
