@@ -33,6 +33,7 @@ pub mod registration;
 pub mod scan;
 pub mod server;
 pub mod sim;
+pub mod slam;
 pub mod surfel;
 pub mod trajectory;
 pub mod wire;

@@ -28,6 +28,7 @@ mod security;
 #[cfg(feature = "zenoh")]
 mod server;
 mod sim;
+mod slam;
 #[allow(dead_code)] // not every test module uses every helper
 mod support;
 mod wire;

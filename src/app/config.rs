@@ -16,6 +16,7 @@ use crate::pipeline::{MapperConfig, PipelineConfig};
 use crate::registration::RegistrationConfig;
 use crate::server::ServerConfig;
 use crate::server::ros2::Ros2Config;
+use crate::slam::SlamConfig;
 
 /// The whole configuration of egomap.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -37,6 +38,8 @@ pub struct Config {
     pub frames: FramesConfig,
     /// Scans assembled from a rotating 2D laser's lines and the rotator's angle.
     pub assembler: AssemblerConfig,
+    /// The allocentric layer: keyframes, pose graph, loop closure (`egomap run --slam`).
+    pub slam: SlamConfig,
 }
 
 impl Config {
@@ -65,6 +68,7 @@ impl Config {
         self.ros2.validate()?;
         self.frames.validate()?;
         self.assembler.validate()?;
+        self.slam.validate()?;
         self.server.validate()
     }
 }

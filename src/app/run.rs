@@ -5,6 +5,9 @@
 
 #[cfg(feature = "mcap")]
 mod recording;
+mod slam;
+
+pub use slam::SlamMetrics;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -46,6 +49,12 @@ pub struct RunOptions {
     /// Draw `map.png` from this height slice only (`[z_min, z_max]`, m, world frame): walls
     /// under a ceiling show from above. `None`: every height.
     pub map_slice: Option<(f64, f64)>,
+    /// Run the allocentric layer too (`--slam`, or `slam.enabled` in the config): writes
+    /// `trajectory_slam.tum` and the `slam` section of `metrics.json`.
+    pub slam: bool,
+    /// Insert scans at the odometry prior's poses without registration (`--no-registration`,
+    /// as `egomap serve`).
+    pub no_registration: bool,
 }
 
 impl RunOptions {
@@ -62,6 +71,8 @@ impl RunOptions {
             rate: None,
             save_map: None,
             map_slice: None,
+            slam: false,
+            no_registration: false,
         }
     }
 }
@@ -92,6 +103,8 @@ pub struct RunSummary {
     pub skipped: Vec<RunError>,
     /// Why reading stopped before the end of a damaged input.
     pub warning: Option<RunError>,
+    /// The allocentric layer's section of `metrics.json`, when it ran.
+    pub slam: Option<SlamMetrics>,
 }
 
 impl RunSummary {
@@ -183,7 +196,14 @@ pub fn run_offline<E: Into<RunError>>(
     // The recording starts with the first scan: an input without any leaves none behind.
     #[cfg(feature = "mcap")]
     let mut recorder: Option<recording::RunRecorder> = None;
-    let mut mapper = LocalMapper::new(config);
+    let mut mapper = if options.no_registration {
+        LocalMapper::odometry_only(config)
+    } else {
+        LocalMapper::new(config)
+    };
+    let mut slam = (options.slam || config.slam.enabled)
+        .then(|| slam::RunSlam::new(config))
+        .transpose()?;
     let mut log = RunLog::default();
     let start = Instant::now();
     let mut first_input_stamp = None;
@@ -194,6 +214,9 @@ pub fn run_offline<E: Into<RunError>>(
                 pace(options.rate, start, first, input.scan.stamp_secs);
                 let result = mapper.process(&input.scan, &input.odom);
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
+                if let (Some(s), Ok(estimate)) = (slam.as_mut(), result.as_ref()) {
+                    s.scan(&mapper, estimate);
+                }
                 #[cfg(feature = "mcap")]
                 if recorder.is_none() {
                     recorder = recording::RunRecorder::create(options, config)?;
@@ -227,6 +250,10 @@ pub fn run_offline<E: Into<RunError>>(
         &map_cells_in(mapper.map(), options.map_slice),
     )?;
     super::outputs::write_run_files(&options.out_dir, &log, config)?;
+    let slam = match slam {
+        Some(s) => Some(s.finish(&options.out_dir, &log, ground_truth)?),
+        None => None,
+    };
     if let Some(dir) = &options.save_map {
         save_map(dir, mapper.map())?;
     }
@@ -249,6 +276,7 @@ pub fn run_offline<E: Into<RunError>>(
         failures: log.failures,
         skipped: log.skipped,
         warning: None,
+        slam,
     })
 }
 
@@ -331,6 +359,22 @@ impl fmt::Display for RunSummary {
                 "  ATE (aligned) {ate:.4} m   RPE median {rt:.4} m {rr:.3}°"
             )?;
         }
+        if let Some(s) = &self.slam {
+            writeln!(
+                f,
+                "  slam: {} keyframes, {} edges, loops {} accepted {} rejected {} switched off, optimisation {:.1} ms total{}",
+                s.stats.keyframes,
+                s.stats.edges,
+                s.stats.loop_closures_accepted,
+                s.stats.loop_closures_rejected,
+                s.stats.loop_closures_switched_off,
+                s.stats.optimisation_ms_total,
+                s.accuracy
+                    .ate_rmse_m
+                    .map(|a| format!(", ATE (aligned) {a:.4} m"))
+                    .unwrap_or_default()
+            )?;
+        }
         list(f, "failed", &self.failures)?;
         list(f, "unreadable", &self.skipped)?;
         if let Some(w) = &self.warning {
@@ -341,7 +385,12 @@ impl fmt::Display for RunSummary {
         } else {
             " (no pictures: no scan got a pose)"
         };
-        write!(f, "  wrote trajectory.tum, metrics.json{pictures}")?;
+        let slam = if self.slam.is_some() {
+            ", trajectory_slam.tum"
+        } else {
+            ""
+        };
+        write!(f, "  wrote trajectory.tum{slam}, metrics.json{pictures}")?;
         #[cfg(feature = "mcap")]
         if let Some(r) = &self.recording {
             write!(f, ", recording.mcap ({:.1} MB)", r.file_bytes as f64 / 1e6)?;

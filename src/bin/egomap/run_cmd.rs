@@ -58,6 +58,14 @@ pub struct RunArgs {
     /// `--map-slice 0.3 2.2` for the walls of a storey under its ceiling.
     #[arg(long, num_args = 2, value_names = ["Z_MIN", "Z_MAX"], allow_negative_numbers = true)]
     map_slice: Option<Vec<f64>>,
+    /// Also run the allocentric layer (keyframes, loop closures, pose graph, `[slam]`): writes
+    /// trajectory_slam.tum and a `slam` section in metrics.json.
+    #[arg(long)]
+    slam: bool,
+    /// Insert scans at the odometry prior's poses, without registration (as `egomap serve
+    /// --no-registration`).
+    #[arg(long)]
+    no_registration: bool,
 }
 
 /// Arguments of `egomap align`.
@@ -96,6 +104,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     };
     let mut options = RunOptions::new(&args.out);
     options.save_map = args.save_map;
+    options.slam = args.slam;
+    options.no_registration = args.no_registration;
     options.map_slice = match args.map_slice.as_deref() {
         Some(&[lo, hi]) if lo <= hi => Some((lo, hi)),
         Some(z) => anyhow::bail!("--map-slice {z:?}: two heights, Z_MIN not above Z_MAX"),

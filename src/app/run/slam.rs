@@ -1,0 +1,128 @@
+//! `egomap run --slam`: the allocentric layer beside the offline runner. Each accepted scan may
+//! become a keyframe; each keyframe looks for loop closures and the graph is optimised when one
+//! is added; at the end the graph is optimised once more, `trajectory_slam.tum` is written next
+//! to `trajectory.tum` and `metrics.json` gets a `slam` section.
+
+use std::io::Write;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::super::RunError;
+use super::super::outputs::RunLog;
+use super::super::source::GroundTruth;
+use crate::eval::{Accuracy, MAX_DT_SECS, match_poses};
+use crate::pipeline::{LocalMapper, PoseEstimate};
+use crate::slam::{Keyframe, Slam, SlamStats};
+use crate::trajectory::StampedPose;
+
+/// The `slam` section of `metrics.json`: the counters, and with ground truth the accuracy of
+/// the optimised trajectory under the top-level keys' names.
+#[derive(Clone, Debug, Serialize)]
+pub struct SlamMetrics {
+    /// Counters and times.
+    #[serde(flatten)]
+    pub stats: SlamStats,
+    /// Optimisations that failed (the estimate kept what it had).
+    pub optimisation_failures: usize,
+    /// Accuracy of `trajectory_slam.tum` (all `null` without ground truth).
+    #[serde(flatten)]
+    pub accuracy: Accuracy,
+}
+
+/// The layer during a run.
+pub(super) struct RunSlam {
+    slam: Slam,
+    failures: usize,
+}
+
+impl RunSlam {
+    pub(super) fn new(config: &crate::Config) -> Result<Self, RunError> {
+        let slam = Slam::new(&config.slam, &config.map, &config.registration)?;
+        Ok(Self { slam, failures: 0 })
+    }
+
+    /// After an accepted scan: a keyframe when due, its loop closures, an optimisation when
+    /// one was added.
+    pub(super) fn scan(&mut self, mapper: &LocalMapper, estimate: &PoseEstimate) {
+        if !self.slam.wants_keyframe(&estimate.world_from_sensor) {
+            return;
+        }
+        let captured = Keyframe::capture(
+            mapper.map(),
+            estimate.stamp_secs,
+            &estimate.world_from_sensor,
+            &estimate.covariance,
+            self.slam.config(),
+        );
+        let added = match captured {
+            Ok(k) => self.slam.add_keyframe(k).map_err(|e| e.to_string()),
+            Err(e) => {
+                self.slam.count_rejected();
+                Err(e.to_string())
+            }
+        };
+        if let Err(e) = added {
+            tracing::debug!("slam: scan {} gives no keyframe: {e}", estimate.seq);
+            return;
+        }
+        if self.slam.close_loops() > 0 {
+            self.optimise();
+        }
+    }
+
+    fn optimise(&mut self) {
+        if let Err(e) = self.slam.optimise() {
+            tracing::warn!("slam: optimisation failed: {e}");
+            self.failures += 1;
+        }
+    }
+
+    /// The last optimisation, `trajectory_slam.tum` and the `slam` section of `metrics.json`.
+    pub(super) fn finish(
+        mut self,
+        dir: &Path,
+        log: &RunLog,
+        ground_truth: Option<&GroundTruth>,
+    ) -> Result<SlamMetrics, RunError> {
+        self.optimise();
+        let corrected = self.slam.correct(&log.trajectory);
+        let path = dir.join("trajectory_slam.tum");
+        let text = format!(
+            "# world_from_sensor after pose-graph optimisation (egomap run --slam), per scan\n{}",
+            crate::io::poses::format_tum(&corrected)
+        );
+        std::fs::write(&path, text).map_err(|e| RunError::io(&path, e))?;
+        let metrics = SlamMetrics {
+            stats: self.slam.stats(),
+            optimisation_failures: self.failures,
+            accuracy: accuracy(&corrected, ground_truth),
+        };
+        add_to_metrics(&dir.join("metrics.json"), &metrics)?;
+        Ok(metrics)
+    }
+}
+
+fn accuracy(trajectory: &[StampedPose], ground_truth: Option<&GroundTruth>) -> Accuracy {
+    let Some(gt) = ground_truth else {
+        return Accuracy::default();
+    };
+    match match_poses(trajectory, &gt.poses, MAX_DT_SECS) {
+        Ok(matched) => Accuracy::of(&matched),
+        Err(_) => Accuracy::default(),
+    }
+}
+
+/// Adds `"slam": metrics` to the JSON object in `path`.
+fn add_to_metrics(path: &Path, metrics: &SlamMetrics) -> Result<(), RunError> {
+    let io = |e: std::io::Error| RunError::io(path, e);
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    let mut json: serde_json::Value = serde_json::from_str(&text).map_err(|e| io(e.into()))?;
+    let section = serde_json::to_value(metrics).map_err(|e| io(e.into()))?;
+    if let Some(object) = json.as_object_mut() {
+        object.insert("slam".into(), section);
+    }
+    let text = serde_json::to_string_pretty(&json).map_err(|e| io(e.into()))?;
+    let mut file = std::fs::File::create(path).map_err(io)?;
+    writeln!(file, "{text}").map_err(io)
+}

@@ -1,0 +1,403 @@
+//! [`Slam`]: keyframes in, loop closures found and verified, the pose graph optimised on
+//! demand, the corrected trajectory out.
+//!
+//! The mapping thread only decides ([`Slam::wants_keyframe`]) and copies
+//! ([`Keyframe::capture`]); [`Slam::add_keyframe`], [`Slam::close_loops`] and
+//! [`Slam::optimise`] take `&mut self` and own all their data, so a `Slam` can live on its own
+//! thread fed keyframes through a bounded channel (the server's job, not done here).
+
+use nalgebra::Matrix6;
+use serde::Serialize;
+
+use super::edge::{Edge, EdgeKind, information_of, isotropic_covariance, right_covariance};
+use super::graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};
+use super::loops::{LoopRejection, check_match, register_keyframes};
+use super::{Keyframe, KeyframeError, SlamConfig};
+use crate::config::ConfigError;
+use crate::map::MapConfig;
+use crate::math::{Pose, se3};
+use crate::registration::RegistrationConfig;
+use crate::trajectory::StampedPose;
+
+/// Why a keyframe or an optimisation failed; the graph is unchanged by it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SlamError {
+    /// The keyframe was refused.
+    #[error("keyframe refused: {0}")]
+    Keyframe(#[from] KeyframeError),
+    /// The graph refused an input or could not be optimised.
+    #[error("pose graph: {0}")]
+    Graph(#[from] GraphError),
+}
+
+/// Counters and times of the layer (the `slam` section of `metrics.json`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SlamStats {
+    /// Keyframes in the graph.
+    pub keyframes: usize,
+    /// Keyframes refused (too few points, NaN covariance, non-finite pose).
+    pub keyframes_rejected: usize,
+    /// Keyframes thinned for the memory bound (a keyframe may count more than once).
+    pub keyframes_thinned: usize,
+    /// Points held over all keyframes.
+    pub points_in_memory: usize,
+    /// Edges in the graph (odometry and loops, active or not).
+    pub edges: usize,
+    /// Loop candidates registered.
+    pub loop_candidates: usize,
+    /// Loop closures verified and added.
+    pub loop_closures_accepted: usize,
+    /// Candidates refused by verification (registration, inliers, consistency, covariance).
+    pub loop_closures_rejected: usize,
+    /// Added loops the graph later switched off as inconsistent (χ² above the limit).
+    pub loop_closures_switched_off: usize,
+    /// Optimisations run.
+    pub optimisations: usize,
+    /// Total optimisation time (ms).
+    pub optimisation_ms_total: f64,
+    /// The longest optimisation (ms).
+    pub optimisation_ms_max: f64,
+    /// Total time of loop-candidate registrations (ms).
+    pub loop_registration_ms_total: f64,
+}
+
+/// The allocentric layer: keyframes, pose graph, loop closure.
+#[derive(Clone, Debug)]
+pub struct Slam {
+    config: SlamConfig,
+    map: MapConfig,
+    registration: RegistrationConfig,
+    keyframes: Vec<Keyframe>,
+    graph: PoseGraph,
+    /// Path length (m) of the egocentric trajectory up to each keyframe.
+    path_m: Vec<f64>,
+    /// Path length at the last accepted closure.
+    closure_path_m: f64,
+    stats: SlamStats,
+}
+
+impl Slam {
+    /// An empty layer; keyframes are registered with `map`'s geometry and `registration`.
+    pub fn new(
+        config: &SlamConfig,
+        map: &MapConfig,
+        registration: &RegistrationConfig,
+    ) -> Result<Self, ConfigError> {
+        config.validate()?;
+        Ok(Self {
+            config: config.clone(),
+            map: map.clone(),
+            registration: registration.clone(),
+            keyframes: Vec::new(),
+            graph: PoseGraph::new(),
+            path_m: Vec::new(),
+            closure_path_m: 0.0,
+            stats: SlamStats::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SlamConfig {
+        &self.config
+    }
+
+    /// `true` when the robot at `world_from_sensor` (egocentric estimate) moved or turned
+    /// enough since the last keyframe, or there is none yet.
+    pub fn wants_keyframe(&self, world_from_sensor: &Pose) -> bool {
+        let Some(last) = self.keyframes.last() else {
+            return true;
+        };
+        let (dist, angle) =
+            se3::magnitude(&(last.world_from_keyframe.inverse() * world_from_sensor));
+        dist >= self.config.keyframe_distance_m
+            || angle.to_degrees() >= self.config.keyframe_angle_deg
+    }
+
+    /// The keyframes, in the order added.
+    pub fn keyframes(&self) -> &[Keyframe] {
+        &self.keyframes
+    }
+
+    /// The pose graph.
+    pub fn graph(&self) -> &PoseGraph {
+        &self.graph
+    }
+
+    /// Counters and times so far.
+    pub fn stats(&self) -> SlamStats {
+        SlamStats {
+            keyframes: self.keyframes.len(),
+            edges: self.graph.edges().len(),
+            points_in_memory: self.points_in_memory(),
+            ..self.stats.clone()
+        }
+    }
+
+    fn points_in_memory(&self) -> usize {
+        self.keyframes
+            .iter()
+            .map(|k| k.points_in_keyframe.len())
+            .sum()
+    }
+
+    /// Counts a keyframe that could not be captured ([`Keyframe::capture`] failed).
+    pub fn count_rejected(&mut self) {
+        self.stats.keyframes_rejected += 1;
+    }
+
+    /// Adds a keyframe as a node, with an odometry edge from the previous one; its index.
+    /// A keyframe whose input is bad is refused and counted, the graph unchanged.
+    pub fn add_keyframe(&mut self, keyframe: Keyframe) -> Result<usize, SlamError> {
+        let checked = Keyframe::from_points(
+            keyframe.stamp_secs,
+            keyframe.world_from_keyframe,
+            keyframe.covariance,
+            keyframe.points_in_keyframe,
+            self.config.min_keyframe_points,
+        );
+        let keyframe = match checked {
+            Ok(k) => k,
+            Err(e) => {
+                self.stats.keyframes_rejected += 1;
+                return Err(e.into());
+            }
+        };
+        let world_from_new = match self.keyframes.last() {
+            None => keyframe.world_from_keyframe,
+            // The graph's estimate of the previous keyframe, moved by the odometry.
+            Some(last) => {
+                let prev = self.graph.poses()[self.keyframes.len() - 1];
+                prev * (last.world_from_keyframe.inverse() * keyframe.world_from_keyframe)
+            }
+        };
+        let edge = match self.keyframes.last() {
+            None => None,
+            Some(last) => match self.odometry_edge(last, &keyframe) {
+                Ok(edge) => Some(edge),
+                Err(e) => {
+                    self.stats.keyframes_rejected += 1;
+                    return Err(e.into());
+                }
+            },
+        };
+        let index = match self.graph.add_node_with_edge(world_from_new, edge) {
+            Ok(index) => index,
+            Err(e) => {
+                self.stats.keyframes_rejected += 1;
+                return Err(e.into());
+            }
+        };
+        let travelled = self.keyframes.last().map_or(0.0, |last| {
+            (last.world_from_keyframe.inverse() * keyframe.world_from_keyframe)
+                .translation
+                .vector
+                .norm()
+        });
+        self.path_m
+            .push(self.path_m.last().copied().unwrap_or(0.0) + travelled);
+        self.keyframes.push(keyframe);
+        self.enforce_memory_bound();
+        Ok(index)
+    }
+
+    /// The odometry edge `last → new`: the egocentric relative motion, its covariance the
+    /// drift model over the distance plus the registrations' (where finite).
+    fn odometry_edge(&self, last: &Keyframe, new: &Keyframe) -> Result<Edge, GraphError> {
+        let z = last.world_from_keyframe.inverse() * new.world_from_keyframe;
+        let c = &self.config;
+        let d = z.translation.vector.norm();
+        let mut covariance = isotropic_covariance(
+            c.odometry_sigma_floor_m + c.odometry_sigma_fraction * d,
+            (c.odometry_sigma_floor_deg + c.odometry_sigma_deg_per_m * d).to_radians(),
+        );
+        let (ca, cb) = (&last.covariance, &new.covariance);
+        if ca.iter().chain(cb.iter()).all(|v| v.is_finite()) {
+            let inv_b = new.world_from_keyframe.inverse();
+            let ad = super::edge::adjoint(&inv_b);
+            covariance += ad * (ca + cb) * ad.transpose();
+        }
+        let information = information_of(&covariance).ok_or(GraphError::BadInformation)?;
+        Ok(Edge {
+            from: self.keyframes.len() - 1,
+            to: self.keyframes.len(),
+            from_from_to: z,
+            information,
+            kind: EdgeKind::Odometry,
+            active: true,
+        })
+    }
+
+    /// Thins the keyframe with the most points (never the newest) until the bound holds.
+    fn enforce_memory_bound(&mut self) {
+        while self.points_in_memory() > self.config.max_points_total {
+            let newest = self.keyframes.len() - 1;
+            let Some(fattest) = (0..newest)
+                .filter(|&i| !self.keyframes[i].points_in_keyframe.is_empty())
+                .max_by_key(|&i| self.keyframes[i].points_in_keyframe.len())
+            else {
+                self.keyframes[newest].thin(self.config.min_keyframe_points);
+                self.stats.keyframes_thinned += 1;
+                continue;
+            };
+            self.keyframes[fattest].thin(self.config.min_keyframe_points);
+            self.stats.keyframes_thinned += 1;
+        }
+    }
+
+    /// The loop search radius now (m): grows with the path since the last closure.
+    pub fn search_radius_m(&self) -> f64 {
+        let path = self.path_m.last().copied().unwrap_or(0.0) - self.closure_path_m;
+        self.config.loop_search_radius_m + self.config.loop_radius_growth * path
+    }
+
+    /// Looks for loop closures of the newest keyframe: candidates near it in the current
+    /// estimate and far enough back along the path, nearest first, each registered, checked and
+    /// added. Returns how many were added.
+    pub fn close_loops(&mut self) -> usize {
+        let Some(newest) = self.keyframes.len().checked_sub(1) else {
+            return 0;
+        };
+        let radius = self.search_radius_m();
+        let poses = self.graph.poses();
+        let here = poses[newest].translation.vector;
+        let mut candidates: Vec<(f64, usize)> = (0..newest)
+            .filter(|&i| self.path_m[newest] - self.path_m[i] >= self.config.loop_min_path_m)
+            .filter(|&i| !self.keyframes[i].points_in_keyframe.is_empty())
+            .map(|i| ((poses[i].translation.vector - here).norm(), i))
+            .filter(|&(d, _)| d <= radius)
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        candidates.truncate(self.config.loop_max_candidates);
+        let mut added = 0;
+        for (_, i) in candidates {
+            if self.try_loop(i, newest).is_ok() {
+                added += 1;
+            }
+        }
+        added
+    }
+
+    /// Registers keyframe `to` against keyframe `from` from the current estimate and adds the
+    /// loop edge when it passes the checks (counted either way).
+    pub fn try_loop(&mut self, from: usize, to: usize) -> Result<usize, LoopRejection> {
+        let n = self.keyframes.len();
+        if from >= n || to >= n || from == to {
+            return Err(LoopRejection::NoPoints);
+        }
+        self.stats.loop_candidates += 1;
+        let result = self.register_and_check(from, to);
+        let edge = result.and_then(|(z, covariance)| {
+            let c = &self.config;
+            let floor =
+                isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
+            let information = information_of(&(right_covariance(&z, &covariance) + floor))
+                .ok_or(LoopRejection::BadCovariance)?;
+            let edge = Edge {
+                from,
+                to,
+                from_from_to: z,
+                information,
+                kind: EdgeKind::Loop,
+                active: true,
+            };
+            self.graph
+                .add_edge(edge)
+                .map_err(|_| LoopRejection::BadCovariance)
+        });
+        match edge {
+            Ok(index) => {
+                self.stats.loop_closures_accepted += 1;
+                self.closure_path_m = self.path_m[to.max(from)];
+                Ok(index)
+            }
+            Err(e) => {
+                tracing::debug!("slam: loop {from} → {to} refused: {e}");
+                self.stats.loop_closures_rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    fn register_and_check(
+        &mut self,
+        from: usize,
+        to: usize,
+    ) -> Result<(Pose, Matrix6<f64>), LoopRejection> {
+        let poses = self.graph.poses();
+        let guess = poses[from].inverse() * poses[to];
+        let found = register_keyframes(
+            &self.keyframes[from],
+            &self.keyframes[to],
+            &guess,
+            &self.map,
+            &self.registration,
+        )?;
+        self.stats.loop_registration_ms_total += found.secs * 1e3;
+        let c = &self.config;
+        check_match(
+            &found,
+            &guess,
+            c.loop_min_inlier_fraction,
+            self.search_radius_m(),
+            c.loop_max_correction_deg,
+        )?;
+        Ok((found.target_from_source, found.covariance))
+    }
+
+    /// Optimises the graph; then switches off the loop edge of largest χ² while one exceeds
+    /// `loop_reject_chi2`, optimising again each time.
+    pub fn optimise(&mut self) -> Result<OptimiseReport, SlamError> {
+        let settings = OptimiseSettings {
+            max_iterations: self.config.max_iterations,
+            loop_kernel_scale: self.config.loop_kernel_scale,
+        };
+        let (report, switched) = self
+            .graph
+            .optimise_switching(&settings, self.config.loop_reject_chi2)?;
+        self.stats.optimisations += 1;
+        self.stats.loop_closures_switched_off += switched.len();
+        let ms = report.secs * 1e3;
+        self.stats.optimisation_ms_total += ms;
+        self.stats.optimisation_ms_max = self.stats.optimisation_ms_max.max(ms);
+        Ok(report)
+    }
+
+    /// `world_from_keyframe` of every keyframe in the current estimate.
+    pub fn keyframe_poses(&self) -> &[Pose] {
+        self.graph.poses()
+    }
+
+    /// The egocentric `trajectory` corrected by the graph: each pose moved by the correction
+    /// `C = T_graph · T_ego⁻¹` of its keyframes, interpolated by stamp between the keyframe
+    /// before and after it (the first or last keyframe's outside them).
+    pub fn correct(&self, trajectory: &[StampedPose]) -> Vec<StampedPose> {
+        let corrections: Vec<(f64, Pose)> = (self.keyframes.iter().zip(self.graph.poses()))
+            .map(|(k, p)| (k.stamp_secs, p * k.world_from_keyframe.inverse()))
+            .collect();
+        trajectory
+            .iter()
+            .map(|p| StampedPose {
+                stamp_secs: p.stamp_secs,
+                world_from_sensor: correction_at(&corrections, p.stamp_secs) * p.world_from_sensor,
+            })
+            .collect()
+    }
+}
+
+/// The correction at `stamp` between the keyframes around it.
+fn correction_at(corrections: &[(f64, Pose)], stamp: Option<f64>) -> Pose {
+    let (Some(first), Some(last)) = (corrections.first(), corrections.last()) else {
+        return Pose::identity();
+    };
+    let Some(t) = stamp else { return last.1 };
+    let after = corrections.partition_point(|(s, _)| *s <= t);
+    if after == 0 {
+        return first.1;
+    }
+    if after == corrections.len() {
+        return last.1;
+    }
+    let ((t0, c0), (t1, c1)) = (corrections[after - 1], corrections[after]);
+    let s = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
+    se3::interpolate(&c0, &c1, s)
+}

@@ -1,0 +1,158 @@
+//! Settings of the allocentric layer (`[slam]` in the config file).
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// Keyframes, pose-graph edges, loop closure and optimisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SlamConfig {
+    /// Run the allocentric layer (`egomap run --slam` turns it on for one run).
+    pub enabled: bool,
+    /// A keyframe is taken when the robot moved this far since the last one (m)...
+    pub keyframe_distance_m: f64,
+    /// ...or turned this much (degrees).
+    pub keyframe_angle_deg: f64,
+    /// The keyframe keeps the points of the local map's finest `keyframe_levels` levels.
+    pub keyframe_levels: usize,
+    /// ...inserted at most this long before the keyframe's stamp (s): older points were placed
+    /// with older (more drifted) poses.
+    pub keyframe_window_secs: f64,
+    /// ...voxel-subsampled to one point per voxel of this edge (m), stored as f32.
+    pub keyframe_voxel_m: f64,
+    /// A keyframe with fewer points is refused (and counted).
+    pub min_keyframe_points: usize,
+    /// Memory bound: points kept over all keyframes. Beyond it the keyframe holding the most
+    /// points is thinned to every second point (its pose stays in the graph); one thinned below
+    /// `min_keyframe_points` loses its points and is no longer a loop candidate.
+    pub max_points_total: usize,
+    /// Odometry edge: translation σ per metre travelled between the keyframes.
+    pub odometry_sigma_fraction: f64,
+    /// Odometry edge: translation σ floor (m).
+    pub odometry_sigma_floor_m: f64,
+    /// Odometry edge: rotation σ per metre travelled (degrees).
+    pub odometry_sigma_deg_per_m: f64,
+    /// Odometry edge: rotation σ floor (degrees).
+    pub odometry_sigma_floor_deg: f64,
+    /// Loop candidates: keyframes within this distance of the newest in the current estimate
+    /// (m)...
+    pub loop_search_radius_m: f64,
+    /// ...plus this fraction of the path travelled since the last accepted closure.
+    pub loop_radius_growth: f64,
+    /// A candidate must lie at least this far back along the path (m).
+    pub loop_min_path_m: f64,
+    /// At most this many candidates (nearest first) are registered per keyframe.
+    pub loop_max_candidates: usize,
+    /// Verification: fraction of the newest keyframe's points on the candidate's surfels.
+    pub loop_min_inlier_fraction: f64,
+    /// A registration that turns the estimate by more than this is refused (degrees).
+    pub loop_max_correction_deg: f64,
+    /// Loop edge: translation σ added to the registration's covariance (m).
+    pub loop_sigma_floor_m: f64,
+    /// Loop edge: rotation σ added to the registration's covariance (degrees).
+    pub loop_sigma_floor_deg: f64,
+    /// Cauchy kernel scale of loop edges (in units of their σ).
+    pub loop_kernel_scale: f64,
+    /// After optimisation, a loop edge with χ² above this is switched off and the graph
+    /// optimised again without it.
+    pub loop_reject_chi2: f64,
+    /// Levenberg–Marquardt iterations per optimisation.
+    pub max_iterations: usize,
+}
+
+impl Default for SlamConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            keyframe_distance_m: 1.0,
+            keyframe_angle_deg: 20.0,
+            keyframe_levels: 2,
+            keyframe_window_secs: 10.0,
+            keyframe_voxel_m: 0.1,
+            min_keyframe_points: 1000,
+            max_points_total: 4_000_000,
+            odometry_sigma_fraction: 0.02,
+            odometry_sigma_floor_m: 0.01,
+            odometry_sigma_deg_per_m: 0.2,
+            odometry_sigma_floor_deg: 0.1,
+            loop_search_radius_m: 3.0,
+            loop_radius_growth: 0.05,
+            loop_min_path_m: 10.0,
+            loop_max_candidates: 2,
+            loop_min_inlier_fraction: 0.5,
+            loop_max_correction_deg: 15.0,
+            loop_sigma_floor_m: 0.02,
+            loop_sigma_floor_deg: 0.2,
+            loop_kernel_scale: 3.0,
+            loop_reject_chi2: 100.0,
+            max_iterations: 50,
+        }
+    }
+}
+
+impl SlamConfig {
+    /// Rejects values the layer cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(
+                    format!("slam.{key}"),
+                    "must be finite and > 0",
+                ))
+            }
+        };
+        let non_negative = |key: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(
+                    format!("slam.{key}"),
+                    "must be finite and ≥ 0",
+                ))
+            }
+        };
+        positive("keyframe_distance_m", self.keyframe_distance_m)?;
+        positive("keyframe_angle_deg", self.keyframe_angle_deg)?;
+        positive("keyframe_window_secs", self.keyframe_window_secs)?;
+        positive("keyframe_voxel_m", self.keyframe_voxel_m)?;
+        non_negative("odometry_sigma_fraction", self.odometry_sigma_fraction)?;
+        positive("odometry_sigma_floor_m", self.odometry_sigma_floor_m)?;
+        non_negative("odometry_sigma_deg_per_m", self.odometry_sigma_deg_per_m)?;
+        positive("odometry_sigma_floor_deg", self.odometry_sigma_floor_deg)?;
+        positive("loop_search_radius_m", self.loop_search_radius_m)?;
+        non_negative("loop_radius_growth", self.loop_radius_growth)?;
+        non_negative("loop_min_path_m", self.loop_min_path_m)?;
+        positive("loop_max_correction_deg", self.loop_max_correction_deg)?;
+        positive("loop_sigma_floor_m", self.loop_sigma_floor_m)?;
+        positive("loop_sigma_floor_deg", self.loop_sigma_floor_deg)?;
+        positive("loop_kernel_scale", self.loop_kernel_scale)?;
+        positive("loop_reject_chi2", self.loop_reject_chi2)?;
+        let count = |key: &str, v: usize| {
+            if v >= 1 {
+                Ok(())
+            } else {
+                Err(ConfigError::invalid(format!("slam.{key}"), "must be ≥ 1"))
+            }
+        };
+        count("keyframe_levels", self.keyframe_levels)?;
+        count("min_keyframe_points", self.min_keyframe_points)?;
+        count("loop_max_candidates", self.loop_max_candidates)?;
+        count("max_iterations", self.max_iterations)?;
+        if !(self.loop_min_inlier_fraction > 0.0 && self.loop_min_inlier_fraction <= 1.0) {
+            return Err(ConfigError::invalid(
+                "slam.loop_min_inlier_fraction",
+                "must be in (0, 1]",
+            ));
+        }
+        if self.max_points_total < self.min_keyframe_points {
+            return Err(ConfigError::invalid(
+                "slam.max_points_total",
+                "must be ≥ slam.min_keyframe_points (room for one keyframe)",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,276 @@
+//! The allocentric layer (issue 17): keyframes, loop closures and the pose graph through the
+//! offline runner, on simulated flights that return through the rooms they started in.
+
+use std::f64::consts::PI;
+
+use egomap::Config;
+use egomap::app::{GroundTruth, RunOptions, RunSummary, ScanInput, run_offline};
+use egomap::math::Pose;
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::slam::{Keyframe, KeyframeError, Slam, SlamError};
+use egomap::trajectory::StampedPose;
+use nalgebra::{Matrix6, Vector3};
+
+/// The indoor flight for `loops` periods, scans with the odometry prior of `odometry`.
+fn indoor_run(
+    odometry: OdometryModel,
+    loops: f64,
+    options: &RunOptions,
+    config: &Config,
+) -> RunSummary {
+    let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
+    let seconds = trajectory.period_secs().unwrap() * loops;
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        trajectory,
+        odometry,
+        3,
+    );
+    let mut truth = Vec::new();
+    let inputs: Vec<Result<ScanInput, egomap::app::RunError>> = sim
+        .frames(seconds)
+        .enumerate()
+        .map(|(i, f)| {
+            truth.push(StampedPose {
+                stamp_secs: Some(f.scan.stamp_secs),
+                world_from_sensor: f.gt_world_from_sensor,
+            });
+            Ok(ScanInput {
+                scan: f.scan,
+                odom: f.odom,
+                name: format!("scan {i}"),
+            })
+        })
+        .collect();
+    let gt = GroundTruth::from(truth);
+    run_offline(config, inputs.into_iter(), Some(&gt), options, |_| {}).unwrap()
+}
+
+fn options(dir: &std::path::Path) -> RunOptions {
+    let mut options = RunOptions::new(dir);
+    options.slam = true;
+    #[cfg(feature = "mcap")]
+    {
+        options.record = false;
+    }
+    options
+}
+
+/// Mapping at a drifting odometry prior (2 % scale, 0.1°/s yaw) drifts by decimetres over a
+/// flight that returns through its rooms; the loop closures of the allocentric layer pull the
+/// optimised trajectory back: its ATE is lower than the egocentric one's.
+#[test]
+fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.no_registration = true;
+    let odometry = OdometryModel {
+        yaw_drift_rad_per_s: 0.1 * PI / 180.0,
+        ..OdometryModel::default()
+    };
+    let summary = indoor_run(odometry, 1.3, &options, &Config::default());
+    let ego = summary.outputs.metrics.ate_rmse_m.unwrap();
+    let slam = summary.slam.as_ref().unwrap();
+    println!("ego ATE {ego:.3} m, slam {slam:?}");
+    let slam_ate = slam.accuracy.ate_rmse_m.unwrap();
+    assert!(slam.stats.loop_closures_accepted >= 1, "{slam:?}");
+    assert!(
+        slam_ate < ego,
+        "slam ATE {slam_ate:.3} m ≥ egocentric {ego:.3} m"
+    );
+    let text = std::fs::read_to_string(dir.path().join("trajectory_slam.tum")).unwrap();
+    let poses = text.lines().filter(|l| !l.starts_with('#')).count();
+    assert_eq!(poses, summary.trajectory.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("metrics.json")).unwrap())
+            .unwrap();
+    let section = &json["slam"];
+    for key in [
+        "keyframes",
+        "edges",
+        "loop_closures_accepted",
+        "loop_closures_rejected",
+        "optimisation_ms_total",
+        "ate_rmse_m",
+        "rpe_trans_median_m",
+        "rpe_rot_median_deg",
+        "rpe_trans_rmse_m",
+    ] {
+        assert!(
+            !section[key].is_null(),
+            "metrics.json slam.{key} missing: {section}"
+        );
+    }
+}
+
+/// With registration (the normal egocentric pipeline, which hardly drifts indoors) the layer
+/// must not make the trajectory worse.
+#[test]
+fn slam_keeps_an_accurate_egocentric_trajectory_accurate() {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = indoor_run(
+        OdometryModel::default(),
+        1.2,
+        &options(dir.path()),
+        &Config::default(),
+    );
+    let ego = summary.outputs.metrics.ate_rmse_m.unwrap();
+    let slam = summary.slam.as_ref().unwrap();
+    println!("ego ATE {ego:.3} m, slam {slam:?}");
+    let slam_ate = slam.accuracy.ate_rmse_m.unwrap();
+    assert!(slam.stats.keyframes > 10, "{slam:?}");
+    assert!(
+        slam_ate < ego + 0.02,
+        "slam ATE {slam_ate:.3} m vs egocentric {ego:.3} m"
+    );
+}
+
+/// Points on the walls, floor and ceiling of a box room `[0, size]` (its frame), every 5 cm.
+fn room(size: [f64; 3]) -> Vec<Vector3<f32>> {
+    let mut points = Vec::new();
+    let step = 0.05;
+    let n = |l: f64| (l / step) as usize;
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        for side in [0.0, size[axis]] {
+            for i in 0..=n(size[u]) {
+                for j in 0..=n(size[v]) {
+                    let mut p = [0.0; 3];
+                    p[axis] = side;
+                    p[u] = i as f64 * step;
+                    p[v] = j as f64 * step;
+                    points.push(Vector3::new(p[0] as f32, p[1] as f32, p[2] as f32));
+                }
+            }
+        }
+    }
+    points
+}
+
+fn slam() -> Slam {
+    let config = Config::default();
+    Slam::new(&config.slam, &config.map, &config.registration).unwrap()
+}
+
+fn at(x: f64, y: f64) -> Pose {
+    Pose::translation(x, y, 0.0)
+}
+
+/// Shifts points (a keyframe at `-offset` sees the room at `+offset`).
+fn shifted(points: &[Vector3<f32>], offset: Vector3<f32>) -> Vec<Vector3<f32>> {
+    points.iter().map(|p| p + offset).collect()
+}
+
+#[test]
+fn bad_keyframes_are_rejected_and_counted_and_leave_the_graph_alone() {
+    let mut slam = slam();
+    let points = room([6.0, 4.0, 3.0]);
+    let cov = Matrix6::identity() * 1e-4;
+    let good = Keyframe::from_points(0.0, at(0.0, 0.0), cov, points.clone(), 1).unwrap();
+    slam.add_keyframe(good).unwrap();
+    let few = Keyframe {
+        points_in_keyframe: points[..10].to_vec(),
+        ..slam.keyframes()[0].clone()
+    };
+    assert!(matches!(
+        slam.add_keyframe(few),
+        Err(SlamError::Keyframe(KeyframeError::TooFewPoints { .. }))
+    ));
+    let mut nan_cov = cov;
+    nan_cov[(4, 2)] = f64::NAN;
+    let nan = Keyframe {
+        covariance: nan_cov,
+        stamp_secs: 1.0,
+        ..slam.keyframes()[0].clone()
+    };
+    assert!(matches!(
+        slam.add_keyframe(nan),
+        Err(SlamError::Keyframe(KeyframeError::NanCovariance))
+    ));
+    let mut bad_pose = slam.keyframes()[0].clone();
+    bad_pose.world_from_keyframe.translation.vector.y = f64::INFINITY;
+    assert!(slam.add_keyframe(bad_pose).is_err());
+    let stats = slam.stats();
+    assert_eq!(
+        (stats.keyframes, stats.keyframes_rejected, stats.edges),
+        (1, 3, 0)
+    );
+    slam.graph().assert_well_formed();
+    // An infinite covariance ("unknown", as for odometry poses) is not bad input.
+    let unknown = Keyframe {
+        covariance: Matrix6::from_element(f64::INFINITY),
+        world_from_keyframe: at(0.5, 0.0),
+        stamp_secs: 2.0,
+        ..slam.keyframes()[0].clone()
+    };
+    slam.add_keyframe(unknown).unwrap();
+    assert_eq!(slam.stats().edges, 1);
+    slam.graph().assert_well_formed();
+}
+
+#[test]
+fn loop_candidate_from_a_different_place_is_rejected_and_counted() {
+    let mut slam = slam();
+    let cov = Matrix6::identity() * 1e-4;
+    let a = room([6.0, 4.0, 3.0]);
+    let b = room([3.0, 9.0, 2.4]);
+    let centre = Vector3::new(-1.5f32, -1.5, -1.2);
+    slam.add_keyframe(
+        Keyframe::from_points(0.0, at(0.0, 0.0), cov, shifted(&a, centre), 1).unwrap(),
+    )
+    .unwrap();
+    slam.add_keyframe(
+        Keyframe::from_points(1.0, at(0.5, 0.0), cov, shifted(&b, centre), 1).unwrap(),
+    )
+    .unwrap();
+    let edges = slam.stats().edges;
+    assert!(slam.try_loop(0, 1).is_err());
+    let stats = slam.stats();
+    assert_eq!(
+        (stats.loop_candidates, stats.loop_closures_rejected),
+        (1, 1)
+    );
+    assert_eq!(stats.edges, edges);
+    // The same room seen from nearby closes.
+    slam.add_keyframe(
+        Keyframe::from_points(
+            2.0,
+            at(0.5, 0.3),
+            cov,
+            shifted(&a, centre - Vector3::new(0.5f32, 0.3, 0.0)),
+            1,
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    slam.try_loop(0, 2).unwrap();
+    assert_eq!(slam.stats().loop_closures_accepted, 1);
+}
+
+#[test]
+fn memory_stays_within_the_configured_budget() {
+    let mut config = Config::default().slam;
+    config.max_points_total = 60_000;
+    config.min_keyframe_points = 1000;
+    let c = Config::default();
+    let mut slam = Slam::new(&config, &c.map, &c.registration).unwrap();
+    let points = room([6.0, 4.0, 3.0]);
+    assert!(points.len() > 20_000);
+    for k in 0..12 {
+        let kf = Keyframe::from_points(
+            k as f64,
+            at(k as f64, 0.0),
+            Matrix6::identity(),
+            points.clone(),
+            1000,
+        )
+        .unwrap();
+        slam.add_keyframe(kf).unwrap();
+        assert!(slam.stats().points_in_memory <= config.max_points_total);
+    }
+    let stats = slam.stats();
+    assert_eq!(stats.keyframes, 12);
+    assert!(stats.keyframes_thinned > 0);
+    assert_eq!(slam.keyframes()[11].points_in_keyframe.len(), points.len());
+}
