@@ -31,6 +31,13 @@ fn car_profile_has_four_levels_and_decay() {
 fn nonsense_values_are_rejected_with_their_key() {
     let cases = [
         ("[map]\nlevels = 0", "map.levels"),
+        ("[slam]\nkeyframe_voxel_m = 0.0", "slam.keyframe_voxel_m"),
+        (
+            "[slam]\nloop_min_inlier_fraction = 1.5",
+            "slam.loop_min_inlier_fraction",
+        ),
+        ("[slam]\nmax_points_total = 10", "slam.max_points_total"),
+        ("[slam]\nloop_kernel_scale = nan", "slam.loop_kernel_scale"),
         ("[map]\nlevels = 12", "map.levels"),
         ("[map]\ncells_per_axis = 30", "map.cells_per_axis"),
         ("[map]\ncells_per_axis = 8", "map.cells_per_axis"),
