@@ -75,6 +75,9 @@ fn finite_pose(p: &Pose) -> bool {
         && p.rotation.coords.iter().all(|v| v.is_finite())
 }
 
+/// The upper blocks `(row, column)` of the normal matrix, over nodes 1..
+type Blocks = BTreeMap<(usize, usize), Matrix6<f64>>;
+
 /// A step below these (m, rad) on every node ends the optimisation.
 const STEP_TRANSLATION_M: f64 = 1e-6;
 const STEP_ROTATION_RAD: f64 = 1e-7;
@@ -194,9 +197,9 @@ impl PoseGraph {
     fn normal_equations(
         &self,
         scale: f64,
-    ) -> (BTreeMap<(usize, usize), Matrix6<f64>>, DVector<f64>) {
+    ) -> (Blocks, DVector<f64>) {
         let n = self.poses.len() - 1;
-        let mut blocks: BTreeMap<(usize, usize), Matrix6<f64>> = BTreeMap::new();
+        let mut blocks = Blocks::new();
         let mut b = DVector::zeros(6 * n);
         for i in 1..self.poses.len() {
             blocks.insert((i - 1, i - 1), Matrix6::zeros());
@@ -337,7 +340,7 @@ fn small_step(step: &DVector<f64>) -> bool {
 /// computed once per optimisation: the structure does not change). `Ok(None)` when the damped
 /// matrix is not positive definite (more damping may help).
 fn solve(
-    blocks: &BTreeMap<(usize, usize), Matrix6<f64>>,
+    blocks: &Blocks,
     b: &DVector<f64>,
     lambda: f64,
     symbolic: &mut Option<SymbolicLlt<usize>>,
