@@ -79,6 +79,14 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
         slam_ate < ego,
         "slam ATE {slam_ate:.3} m ≥ egocentric {ego:.3} m"
     );
+    let (map, odometry_map) = (
+        slam.map_quality.unwrap(),
+        slam.odometry_map_quality.unwrap(),
+    );
+    assert!(
+        map.mean_map_entropy < odometry_map.mean_map_entropy,
+        "mean map entropy {map:?} vs without the graph {odometry_map:?}"
+    );
     let text = std::fs::read_to_string(dir.path().join("trajectory_slam.tum")).unwrap();
     let poses = text.lines().filter(|l| !l.starts_with('#')).count();
     assert_eq!(poses, summary.trajectory.len());
@@ -96,6 +104,7 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
         "rpe_trans_median_m",
         "rpe_rot_median_deg",
         "rpe_trans_rmse_m",
+        "map_quality",
     ] {
         assert!(
             !section[key].is_null(),

@@ -362,6 +362,23 @@ impl Slam {
         Ok(report)
     }
 
+    /// The global map: every keyframe's points in the world frame, at the graph's estimate
+    /// (`optimised`) or at the egocentric poses they were taken at.
+    pub fn global_points(&self, optimised: bool) -> Vec<nalgebra::Vector3<f64>> {
+        (self.keyframes.iter().zip(self.graph.poses()))
+            .flat_map(|(k, graph_pose)| {
+                let pose = if optimised {
+                    *graph_pose
+                } else {
+                    k.world_from_keyframe
+                };
+                k.points_in_keyframe
+                    .iter()
+                    .map(move |p| (pose * nalgebra::Point3::from(p.cast::<f64>())).coords)
+            })
+            .collect()
+    }
+
     /// `world_from_keyframe` of every keyframe in the current estimate.
     pub fn keyframe_poses(&self) -> &[Pose] {
         self.graph.poses()

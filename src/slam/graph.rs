@@ -194,10 +194,7 @@ impl PoseGraph {
     }
 
     /// The normal equations `H δ = −b` (upper blocks of H) over nodes 1.., weights at `poses`.
-    fn normal_equations(
-        &self,
-        scale: f64,
-    ) -> (Blocks, DVector<f64>) {
+    fn normal_equations(&self, scale: f64) -> (Blocks, DVector<f64>) {
         let n = self.poses.len() - 1;
         let mut blocks = Blocks::new();
         let mut b = DVector::zeros(6 * n);

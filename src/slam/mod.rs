@@ -11,6 +11,7 @@
 //! - [`edge`]: error, Jacobians and covariance algebra of a relative-pose edge.
 //! - [`PoseGraph`]: nodes, edges, the optimiser.
 //! - [`loops`]: keyframe-to-keyframe registration and the checks of a loop closure.
+//! - [`quality`]: mean map entropy and mean plane variance of the fused global map.
 //! - [`Slam`]: the object a runner (or a thread of the server) feeds keyframes and asks to
 //!   close loops and optimise.
 //!
@@ -23,9 +24,11 @@ pub mod edge;
 mod graph;
 mod keyframe;
 pub mod loops;
+pub mod quality;
 
 pub use allocentric::{Slam, SlamError, SlamStats};
 pub use config::SlamConfig;
 pub use edge::{Edge, EdgeKind};
 pub use graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};
 pub use keyframe::{Keyframe, KeyframeError};
+pub use quality::{MapQuality, map_quality};

@@ -13,7 +13,7 @@ use super::super::outputs::RunLog;
 use super::super::source::GroundTruth;
 use crate::eval::{Accuracy, MAX_DT_SECS, match_poses};
 use crate::pipeline::{LocalMapper, PoseEstimate};
-use crate::slam::{Keyframe, Slam, SlamStats};
+use crate::slam::{Keyframe, MapQuality, Slam, SlamStats, map_quality};
 use crate::trajectory::StampedPose;
 
 /// The `slam` section of `metrics.json`: the counters, and with ground truth the accuracy of
@@ -25,10 +25,18 @@ pub struct SlamMetrics {
     pub stats: SlamStats,
     /// Optimisations that failed (the estimate kept what it had).
     pub optimisation_failures: usize,
+    /// Mean map entropy and plane variance of the global map (keyframes at the optimised
+    /// poses), `null` when no point had enough neighbours.
+    pub map_quality: Option<MapQuality>,
+    /// The same of the keyframes at their egocentric poses (the map without the graph).
+    pub odometry_map_quality: Option<MapQuality>,
     /// Accuracy of `trajectory_slam.tum` (all `null` without ground truth).
     #[serde(flatten)]
     pub accuracy: Accuracy,
 }
+
+/// Points of the global map at which its quality is evaluated (an even stride).
+const QUALITY_POINTS: usize = 20_000;
 
 /// The layer during a run.
 pub(super) struct RunSlam {
@@ -96,6 +104,8 @@ impl RunSlam {
         let metrics = SlamMetrics {
             stats: self.slam.stats(),
             optimisation_failures: self.failures,
+            map_quality: map_quality(&self.slam.global_points(true), QUALITY_POINTS),
+            odometry_map_quality: map_quality(&self.slam.global_points(false), QUALITY_POINTS),
             accuracy: accuracy(&corrected, ground_truth),
         };
         add_to_metrics(&dir.join("metrics.json"), &metrics)?;
