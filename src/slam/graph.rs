@@ -612,10 +612,19 @@ mod tests {
     fn an_unconstrained_node_is_an_error_not_a_panic() {
         let mut graph = PoseGraph::new();
         graph.add_node(Pose::identity()).unwrap();
-        graph.add_node(Pose::identity()).unwrap();
         // Node 1 has no edge: the damped system is still solvable (damping), but the step is
-        // zero; the optimiser must not panic either way.
+        // zero; the optimiser must neither panic nor move it.
+        graph.add_node(Pose::translation(1.0, 0.0, 0.0)).unwrap();
+        let before = graph.poses().to_vec();
         let result = graph.optimise(&settings());
-        assert!(result.is_ok() || result == Err(GraphError::Singular));
+        assert!(
+            result.is_ok() || result == Err(GraphError::Singular),
+            "{result:?}"
+        );
+        assert_eq!(
+            graph.poses(),
+            &before[..],
+            "an unconstrained node must not move"
+        );
     }
 }
