@@ -6,7 +6,9 @@
 //! size, and its round trip; the server's ingest overhead over the pipeline's own time per scan.
 //! Prints one line per figure; `EGOMAP_BENCH_SECS` scales the durations (default 1). The live
 //! view's cost: the mapper's time per scan with and without a connected Foxglove viewer
-//! (`EGOMAP_BENCH_ONLY=live_view` runs only that).
+//! (`EGOMAP_BENCH_ONLY=live_view` runs only that). The snapshot flood of issue 18: 30 scans at
+//! 10 Hz to a fresh `egomap serve`, without and then with 20,000 snapshot requests in flight;
+//! scans processed, requests answered and refused, time to drain (`EGOMAP_BENCH_ONLY=flood`).
 //!
 //! The baseline, run first in the same command: a bare Zenoh queryable in a child process (this
 //! binary again, a fixed reply, no map), measured with the same client settings; the last line
@@ -584,6 +586,107 @@ async fn live_view_cost(frames: &[SimFrame]) -> Result<()> {
     Ok(())
 }
 
+/// One round of the snapshot flood against a fresh `egomap serve`: 30 scans at 10 Hz, with
+/// `requests` snapshot requests sent meanwhile without waiting for replies. Prints and returns
+/// the fraction of the scans processed.
+async fn flood_round(frames: &[Encoded], requests: usize) -> Result<f64> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let _server = Reaper(
+        Command::new(env!("CARGO_BIN_EXE_egomap"))
+            .args(["serve", "--robot", "bench", "--listen", &endpoint])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("start egomap serve")?,
+    );
+    let session = connect_when_up(&endpoint).await?;
+    let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
+    client.wait_for_server(Duration::from_secs(20)).await?;
+    let keys = egomap::server::Keys::new("egomap/bench");
+    let publisher = ScanPublisher::declare(&session, &keys, Duration::from_secs(10)).await?;
+    let scans: Vec<Vec<u8>> = frames.iter().take(30).map(|f| f.scan.clone()).collect();
+    let sent = scans.len() as u64;
+    let ingest = tokio::spawn(async move {
+        let mut ticks = tokio::time::interval(SCAN_PERIOD);
+        for scan in scans {
+            ticks.tick().await;
+            publisher.put(scan).await?;
+        }
+        anyhow::Ok(())
+    });
+    let payload = proto::MapSnapshotRequest::default().encode_to_vec();
+    let mut pending = Vec::with_capacity(requests);
+    for _ in 0..requests {
+        let get = session
+            .get("egomap/bench/map/snapshot")
+            .payload(payload.clone())
+            .encoding(egomap::server::encoding_of::<proto::MapSnapshotRequest>())
+            .timeout(Duration::from_secs(30));
+        pending.push(get.await.map_err(anyhow::Error::msg)?);
+        tokio::task::yield_now().await;
+    }
+    ingest.await??;
+    let sending_done = Instant::now();
+    let (mut answered, mut refused, mut unanswered) = (0u64, 0u64, 0u64);
+    for replies in pending {
+        match replies.recv_async().await {
+            Ok(reply) => match reply.result() {
+                Ok(_) => answered += 1,
+                Err(_) => refused += 1,
+            },
+            Err(_) => unanswered += 1,
+        }
+    }
+    let status = loop {
+        let status = client.status().await?;
+        if status.scans_received >= sent && status.queue_depth == 0 {
+            break status;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let drained = sending_done.elapsed().as_secs_f64();
+    let fraction = status.scans_processed as f64 / sent as f64;
+    println!(
+        "snapshot flood of {requests}: scans processed {} of {sent} ({:.0} %), dropped {}; \
+         {answered} snapshots answered, {refused} refused ({} counted BUSY, {} coalesced), \
+         {unanswered} unanswered; drained {drained:.2} s after the last scan",
+        status.scans_processed,
+        fraction * 100.0,
+        status.scans_dropped,
+        status.scans_failed,
+        status.jobs_refused,
+        status.snapshots_coalesced,
+    );
+    drop(client);
+    session.close().await.map_err(anyhow::Error::msg)?;
+    Ok(fraction)
+}
+
+/// A session of `endpoint`, retried while the server starts.
+async fn connect_when_up(endpoint: &str) -> Result<zenoh::Session> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        match session(endpoint).await {
+            Ok(s) => return Ok(s),
+            Err(e) if Instant::now() > deadline => return Err(e),
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    }
+}
+
+/// The flood against the same ingest without it (the baseline, run first).
+async fn flood_cost(frames: &[SimFrame]) -> Result<()> {
+    let encoded: Vec<Encoded> = frames.iter().map(Encoded::of).collect();
+    let calm = flood_round(&encoded, 0).await?;
+    let flooded = flood_round(&encoded, 20_000).await?;
+    println!(
+        "snapshot flood: scans processed {:.2}x of the same ingest without it",
+        flooded / calm
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     if std::env::args().any(|a| a == "--list") {
         return Ok(()); // `cargo bench -- --list` (and cargo test on benches) probes for tests
@@ -593,8 +696,10 @@ fn main() -> Result<()> {
     }
     let frames = frames();
     let runtime = egomap::server::client::runtime()?;
-    if std::env::var("EGOMAP_BENCH_ONLY").as_deref() == Ok("live_view") {
-        return runtime.block_on(live_view_cost(&frames));
+    match std::env::var("EGOMAP_BENCH_ONLY").as_deref() {
+        Ok("live_view") => return runtime.block_on(live_view_cost(&frames)),
+        Ok("flood") => return runtime.block_on(flood_cost(&frames)),
+        _ => {}
     }
     in_process(&frames)?;
     let echo_endpoint = match std::env::var("EGOMAP_BENCH_UNIX") {
@@ -632,6 +737,7 @@ fn main() -> Result<()> {
     let (p50, qps, qps4) = runtime.block_on(over_the_wire(endpoint, frames.clone()))?;
     drop(server);
     runtime.block_on(live_view_cost(&frames))?;
+    runtime.block_on(flood_cost(&frames))?;
     println!(
         "against the bare Zenoh echo: nearest p50 {:.2}x its round trip; throughput {:.2}x its rate (1 in flight), {:.2}x (4 in flight)",
         p50 / echo_p50,

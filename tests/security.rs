@@ -331,7 +331,7 @@ async fn regression_issue18_only_the_server_declares_the_alive_token() {
     };
     assert_eq!(
         tokens(&operator).await,
-        [alive.clone()],
+        vec![alive.clone()],
         "the server's token"
     );
     // The viewer may declare a token in its own session; the server does not take it in.
@@ -341,7 +341,7 @@ async fn regression_issue18_only_the_server_declares_the_alive_token() {
     tokio::time::sleep(Duration::from_millis(500)).await;
     assert_eq!(
         tokens(&operator).await,
-        [alive.clone()],
+        vec![alive.clone()],
         "the viewer's token reached the operator"
     );
     server.stop().await;

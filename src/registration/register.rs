@@ -291,20 +291,12 @@ impl Registration {
         let mut objective =
             GicpMapObjective::new(map, source, c.sigma_cell_fraction, c.gicp.epsilon);
         let lever = rms_norm(source.points.iter().copied());
-        let settings = self.settings(c.max_iterations, lever);
-        let out = optimize(&mut objective, guess, &settings);
-        let sys = objective.linearize(&out.pose);
-        let info = information_of(&sys.h, lever);
-        let matched = objective.matched();
-        self.finish(
-            out.pose,
-            out.iterations,
-            out.converged,
-            sys.error,
-            sys.inliers,
-            matched,
+        self.solve(
+            &mut objective,
+            guess,
+            lever,
             source.len(),
-            &info,
+            GicpMapObjective::matched,
         )
     }
 
@@ -332,23 +324,12 @@ impl Registration {
             c.gicp.epsilon,
         );
         let lever = rms_norm(source.points.iter().copied());
-        let out = optimize(
+        self.solve(
             &mut objective,
             guess,
-            &self.settings(c.max_iterations, lever),
-        );
-        let sys = objective.linearize(&out.pose);
-        let info = information_of(&sys.h, lever);
-        let matched = objective.matched();
-        self.finish(
-            out.pose,
-            out.iterations,
-            out.converged,
-            sys.error,
-            sys.inliers,
-            matched,
+            lever,
             source.len(),
-            &info,
+            GicpCloudObjective::matched,
         )
     }
 
@@ -454,23 +435,12 @@ impl Registration {
         let c = &self.config;
         let mut objective = PointToPlaneObjective::new(map, points, c.sigma_cell_fraction);
         let lever = rms_norm(points.iter().copied());
-        let out = optimize(
+        self.solve(
             &mut objective,
             guess,
-            &self.settings(c.max_iterations, lever),
-        );
-        let sys = objective.linearize(&out.pose);
-        let info = information_of(&sys.h, lever);
-        let matched = objective.matched();
-        self.finish(
-            out.pose,
-            out.iterations,
-            out.converged,
-            sys.error,
-            sys.inliers,
-            matched,
+            lever,
             points.len(),
-            &info,
+            PointToPlaneObjective::matched,
         )
     }
 
@@ -518,6 +488,32 @@ impl Registration {
             condition: 0.0,
             neighbourhoods: Neighbourhoods::NotUsed,
         }
+    }
+    /// Runs LM on `objective` from `guess` and the result at its end: the final linearisation
+    /// gives the error, inliers and information (`lever`: the points' RMS norm), `matched` the
+    /// points that found a target, of `points`.
+    fn solve<O: Objective>(
+        &self,
+        objective: &mut O,
+        guess: &Pose,
+        lever: f64,
+        points: usize,
+        matched: impl FnOnce(&O) -> usize,
+    ) -> RegistrationResult {
+        let settings = self.settings(self.config.max_iterations, lever);
+        let out = optimize(objective, guess, &settings);
+        let sys = objective.linearize(&out.pose);
+        let info = information_of(&sys.h, lever);
+        self.finish(
+            out.pose,
+            out.iterations,
+            out.converged,
+            sys.error,
+            sys.inliers,
+            matched(objective),
+            points,
+            &info,
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
