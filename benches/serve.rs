@@ -648,7 +648,7 @@ async fn flood_round(frames: &[Encoded], requests: usize) -> Result<f64> {
     let drained = sending_done.elapsed().as_secs_f64();
     let fraction = status.scans_processed as f64 / sent as f64;
     println!(
-        "snapshot flood of {requests}: scans processed {} of {sent} ({:.0} %), dropped {}; \
+        "snapshot flood of {requests}: scans processed {} of {sent} ({:.0} %), dropped {}, failed {}; \
          {answered} snapshots answered, {refused} refused ({} counted BUSY, {} coalesced), \
          {unanswered} unanswered; drained {drained:.2} s after the last scan",
         status.scans_processed,
