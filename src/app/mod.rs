@@ -27,6 +27,7 @@ pub use recording_config::RecordingConfig;
 #[cfg(feature = "mcap")]
 pub use crate::io::mcap::{TOPIC_GT_POSE, gt_entry, read_ground_truth};
 pub use outputs::{Outputs, map_cells, map_cells_in};
+#[cfg(all(feature = "zenoh", feature = "mcap"))]
 pub(crate) use outputs::{RunLog, write_outputs};
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 pub use record::{LiveReport, record_server};
