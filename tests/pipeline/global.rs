@@ -166,7 +166,7 @@ fn global_simulated_pairs_20_trials() {
 
 /// The issue's 100 trials on the real pair (about a minute in release).
 #[test]
-#[ignore]
+#[ignore = "issue 12, open: 85 of 100 within 5 cm / 0.5 deg (all 100 within 10 cm), 446 ms a call (session 5); the issue asks 90"]
 fn global_100_fast_gicp_pair() {
     if let Some((ok, _)) = fast_gicp_trials(100) {
         assert!(ok >= 90, "{ok} of 100");
@@ -175,7 +175,7 @@ fn global_100_fast_gicp_pair() {
 
 /// The issue's 100 trials on simulated pairs.
 #[test]
-#[ignore]
+#[ignore = "issue 12, open: 84 of 100 within 5 cm / 0.5 deg (87 within 10 cm), 242 ms a call (session 5); the issue asks 90"]
 fn global_100_simulated_pairs() {
     let (ok, _) = sim_trials(100);
     assert!(ok >= 90, "{ok} of 100");
