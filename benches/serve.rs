@@ -49,6 +49,19 @@ impl Drop for Reaper {
     }
 }
 
+/// `egomap ARGS` (the binary of this build) from the repository, quiet, killed when dropped.
+fn spawn_egomap(args: &[&str]) -> Result<Reaper> {
+    let child = Command::new(env!("CARGO_BIN_EXE_egomap"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("start egomap serve")?;
+    Ok(Reaper(child))
+}
+
 fn scale() -> f64 {
     std::env::var("EGOMAP_BENCH_SECS")
         .ok()
@@ -522,16 +535,7 @@ async fn live_view_cost(frames: &[SimFrame]) -> Result<()> {
         if viewer {
             args.extend(["--foxglove", &fox]);
         }
-        let server = Reaper(
-            Command::new(env!("CARGO_BIN_EXE_egomap"))
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .args(&args)
-                .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .context("start egomap serve")?,
-        );
+        let server = spawn_egomap(&args)?;
         let session = session(&endpoint).await?;
         let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
         client.wait_for_server(Duration::from_secs(20)).await?;
@@ -591,15 +595,7 @@ async fn live_view_cost(frames: &[SimFrame]) -> Result<()> {
 /// the fraction of the scans processed.
 async fn flood_round(frames: &[Encoded], requests: usize) -> Result<f64> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-    let _server = Reaper(
-        Command::new(env!("CARGO_BIN_EXE_egomap"))
-            .args(["serve", "--robot", "bench", "--listen", &endpoint])
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("start egomap serve")?,
-    );
+    let _server = spawn_egomap(&["serve", "--robot", "bench", "--listen", &endpoint])?;
     let session = connect_when_up(&endpoint).await?;
     let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
     client.wait_for_server(Duration::from_secs(20)).await?;
@@ -725,15 +721,7 @@ fn main() -> Result<()> {
     drop(echo);
     let port = free_port()?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let child = Command::new(env!("CARGO_BIN_EXE_egomap"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["serve", "--robot", "bench", "--listen", &endpoint])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .context("start egomap serve")?;
-    let server = Reaper(child);
+    let server = spawn_egomap(&["serve", "--robot", "bench", "--listen", &endpoint])?;
     let (p50, qps, qps4) = runtime.block_on(over_the_wire(endpoint, frames.clone()))?;
     drop(server);
     runtime.block_on(live_view_cost(&frames))?;

@@ -10,7 +10,7 @@ use egomap::registration::{
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use nalgebra::Vector3;
 
-use super::real_data::{fast_gicp_pair, pair_config};
+use super::real_data::{balm_run, fast_gicp_pair, pair_config};
 use super::sim_runs::{car, car_config, mav, run};
 
 fn gicp() -> RegistrationConfig {
@@ -199,49 +199,16 @@ fn gicp_fast_gicp_pair_from_identity() {
 
 #[test]
 fn gicp_balm_sequence_uses_the_knn_fallback() {
-    use egomap::io::frames::read_frame;
-    use egomap::io::poses::{PoseFormat, read_poses};
-    use egomap::pipeline::LocalMapper;
-
-    use super::metrics::{median, rpe};
-    use crate::support::test_data;
-
-    let Some(dir) = test_data("balm_realworld") else {
-        println!("skipped: no balm_realworld in EGOMAP_TEST_DATA");
+    let run = balm_run(Method::TopologicalGicp, |i, e| {
+        if let Some(r) = e.registration {
+            assert_eq!(r.neighbourhoods, Neighbourhoods::KnnFallback, "frame {i}");
+        }
+    });
+    let Some((failed, t, r, _)) = run else {
         return;
     };
-    let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
-    let mut mapper = LocalMapper::new(&pair_config(Method::TopologicalGicp));
-    let (mut truth, mut est, mut failed, mut times) = (Vec::new(), Vec::new(), 0, Vec::new());
-    for i in 24..=41u64 {
-        let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
-        let stamp = poses[i as usize].stamp_secs.unwrap_or(i as f64 * 0.5);
-        match mapper.process(&cloud.into_scan(i, stamp), &[]) {
-            Ok(e) => {
-                if let Some(r) = e.registration {
-                    assert_eq!(r.neighbourhoods, Neighbourhoods::KnnFallback, "frame {i}");
-                }
-                truth.push(poses[i as usize].world_from_sensor);
-                est.push(e.world_from_sensor);
-                times.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
-            }
-            Err(e) => {
-                println!("  {i}: {e}");
-                failed += 1;
-            }
-        }
-    }
-    let errors = rpe(&truth, &est);
-    let (t, r) = (
-        median(errors.iter().map(|e| e.0).collect()),
-        median(errors.iter().map(|e| e.1.to_degrees()).collect()),
-    );
-    println!(
-        "BALM topological-gicp (k-NN fallback): failed {failed} RPE median {t:.4} m {r:.3}° time median {:.1} ms",
-        median(times)
-    );
-    // Today's bounds (the surfel GMM's, tests/pipeline/real_data.rs): no failed frame, RPE
-    // median ≤ 1.5 cm / 0.15°.
+    // Today's bounds (the surfel GMM's, `balm_sequence`): no failed frame, RPE median
+    // ≤ 1.5 cm / 0.15°.
     assert_eq!(failed, 0);
     assert!(t <= 0.015 && r <= 0.15, "BALM RPE {t} m {r}°");
 }

@@ -88,52 +88,63 @@ fn fast_gicp_pair_from_identity() {
     );
 }
 
-#[test]
-fn balm_sequence() {
+/// BALM frames 24–41 through a mapper with `method`, no prior; `each` sees every estimate.
+/// `(failed, RPE median m, RPE median deg, register + update median ms)`, printed; `None`
+/// (with a notice) without the data.
+pub fn balm_run(
+    method: Method,
+    mut each: impl FnMut(u64, &egomap::pipeline::PoseEstimate),
+) -> Option<(usize, f64, f64, f64)> {
     let Some(dir) = test_data("balm_realworld") else {
-        return;
+        println!("skipped: no balm_realworld in EGOMAP_TEST_DATA");
+        return None;
     };
     let poses = read_poses(&dir.join("alidarPose.csv"), PoseFormat::Balm).expect("poses");
-    let mut results = Vec::new();
-    for method in [Method::SurfelGmm, Method::PointToPlane] {
-        let mut mapper = LocalMapper::new(&pair_config(method));
-        let (mut truth, mut est) = (Vec::new(), Vec::new());
-        let mut failed = 0;
-        let mut times = Vec::new();
-        for i in 24..=41u64 {
-            let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
-            let stamp = poses[i as usize].stamp_secs.unwrap_or(i as f64 * 0.5);
-            let scan = cloud.into_scan(i, stamp);
-            match mapper.process(&scan, &[]) {
-                Ok(e) => {
-                    truth.push(poses[i as usize].world_from_sensor);
-                    est.push(e.world_from_sensor);
-                    times.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
-                }
-                Err(e) => {
-                    println!("  {i}: {e}");
-                    failed += 1;
-                }
+    let mut mapper = LocalMapper::new(&pair_config(method));
+    let (mut truth, mut est) = (Vec::new(), Vec::new());
+    let mut failed = 0;
+    let mut times = Vec::new();
+    for i in 24..=41u64 {
+        let cloud = read_frame(&dir.join(format!("full{i}.pcd"))).expect("frame");
+        let stamp = poses[i as usize].stamp_secs.unwrap_or(i as f64 * 0.5);
+        match mapper.process(&cloud.into_scan(i, stamp), &[]) {
+            Ok(e) => {
+                each(i, &e);
+                truth.push(poses[i as usize].world_from_sensor);
+                est.push(e.world_from_sensor);
+                times.push((e.timings.register_secs + e.timings.update_map_secs) * 1e3);
+            }
+            Err(e) => {
+                println!("  {i}: {e}");
+                failed += 1;
             }
         }
-        let errors = rpe(&truth, &est);
-        let (t, r) = (
-            median(errors.iter().map(|e| e.0).collect()),
-            median(errors.iter().map(|e| e.1.to_degrees()).collect()),
-        );
-        println!(
-            "BALM {method:?}: failed {failed} RPE median {t:.4} m {r:.3}° time median {:.1} ms",
-            median(times)
-        );
-        results.push((failed, t, r));
     }
+    let errors = rpe(&truth, &est);
+    let (t, r) = (
+        median(errors.iter().map(|e| e.0).collect()),
+        median(errors.iter().map(|e| e.1.to_degrees()).collect()),
+    );
+    let time = median(times);
+    println!(
+        "BALM {method:?}: failed {failed} RPE median {t:.4} m {r:.3}° time median {time:.1} ms"
+    );
+    Some((failed, t, r, time))
+}
+
+#[test]
+fn balm_sequence() {
+    let Some(mixture) = balm_run(Method::SurfelGmm, |_, _| {}) else {
+        return;
+    };
+    let point_to_plane = balm_run(Method::PointToPlane, |_, _| {}).expect("the data is here");
     // The mixture (with point refinement) meets the bounds without any prior; point-to-plane
     // alone from constant velocity does not converge over the 3–29° steps (kept for the record).
-    let (failed, t, r) = results[0];
+    let (failed, t, r, _) = mixture;
     assert_eq!(failed, 0);
     assert!(t <= 0.015 && r <= 0.15, "BALM RPE {t} m {r}°");
     assert!(
-        results[1].2 > r,
+        point_to_plane.2 > r,
         "point-to-plane alone is expected to be worse here"
     );
 }
