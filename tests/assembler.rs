@@ -373,90 +373,95 @@ fn the_self_filter_removes_the_propeller_hits_and_nothing_farther_than_5_cm() {
     assert!(removed > 100, "{removed}");
 }
 
+/// The shadow filter on the mixed world's flight, with the Hokuyo's range noise and without:
+/// every beam made a mixed pixel where its footprint straddles a depth edge, against the same
+/// flight without mixed pixels (the same random draws, so the same noise and dropouts).
 #[test]
 fn the_shadow_filter_removes_mixed_pixels_and_little_else() {
-    let sim_with = |mixed: f64| {
-        let scanner = ScannerModel {
-            mixed_pixel_probability: mixed,
-            ..noiseless()
-        };
-        Simulation::new(
-            World::mixed(),
-            scanner,
-            Trajectory::mav_flight("mixed", 2).unwrap(),
-            OdometryModel::default(),
-            2,
-        )
-    };
-    let (clean, mixed) = (sim_with(0.0), sim_with(1.0));
-    let truth = by_beam(&assemble(
-        &clean,
-        3.0,
-        &assembler_config(clean.scanner()).unwrap(),
-    ));
-    let mut off = AssemblerConfig::default();
-    off.shadow_filter.enabled = false;
-    let raw = by_beam(&assemble(&mixed, 3.0, &off));
-    let default = AssemblerConfig::default();
-    assert!(default.shadow_filter.enabled);
-    let mut at_default = (0.0, 0.0);
-    for angle in [10.0, 20.0] {
-        let mut config = default.clone();
-        config.shadow_filter.min_angle_deg = angle;
-        let kept = by_beam(&assemble(&mixed, 3.0, &config));
-        let (mut mixed_pixels, mut mixed_removed, mut others, mut others_removed) = (0, 0, 0, 0);
-        let is_mixed = |key: &(u64, u16, u16)| {
-            let (Some(p), Some(t)) = (raw.get(key), truth.get(key)) else {
-                return false;
+    for (noise, base) in [
+        ("noiseless", noiseless()),
+        (
+            "with range noise",
+            ScannerModel::new(ScannerKind::Rotating2d),
+        ),
+    ] {
+        let sim_with = |mixed: f64| {
+            let scanner = ScannerModel {
+                mixed_pixel_probability: mixed,
+                ..base.clone()
             };
-            (p.position - t.position).norm() > 0.05
+            Simulation::new(
+                World::mixed(),
+                scanner,
+                Trajectory::mav_flight("mixed", 2).unwrap(),
+                OdometryModel::default(),
+                2,
+            )
         };
-        for (key, p) in &raw {
-            if !truth.contains_key(key) {
-                continue;
+        // The smallest probability still draws the random numbers, so both runs share them.
+        let (clean, mixed) = (sim_with(f64::MIN_POSITIVE), sim_with(1.0));
+        let mut off = assembler_config(clean.scanner()).unwrap();
+        off.shadow_filter.enabled = false;
+        let truth = by_beam(&assemble(&clean, 3.0, &off));
+        let raw = by_beam(&assemble(&mixed, 3.0, &off));
+        let default = AssemblerConfig::default();
+        assert!(default.shadow_filter.enabled);
+        let mut at_default = (0.0, 0.0);
+        for angle in [10.0, 20.0] {
+            let mut config = off.clone();
+            config.shadow_filter = default.shadow_filter.clone();
+            config.shadow_filter.min_angle_deg = angle;
+            let kept = by_beam(&assemble(&mixed, 3.0, &config));
+            let (mut mixed_pixels, mut mixed_removed, mut others, mut others_removed) =
+                (0, 0, 0, 0);
+            let is_mixed = |key: &(u64, u16, u16)| {
+                let (Some(p), Some(t)) = (raw.get(key), truth.get(key)) else {
+                    return false;
+                };
+                (p.position - t.position).norm() > 0.05
+            };
+            for (key, p) in &raw {
+                if !truth.contains_key(key) {
+                    continue;
+                }
+                let (scan, line, beam) = *key;
+                // The returns next to a mixed pixel are at the jump edge, not elsewhere.
+                let at_edge = (beam.saturating_sub(2)..=beam.saturating_add(2))
+                    .any(|b| b != beam && is_mixed(&(scan, line, b)));
+                let is_mixed = is_mixed(key);
+                if !is_mixed && at_edge {
+                    continue;
+                }
+                // A removed first echo may leave its beam's second echo (the surface behind).
+                let removed = !kept
+                    .get(key)
+                    .is_some_and(|k| (k.position - p.position).norm() < 1e-4);
+                if is_mixed {
+                    mixed_pixels += 1;
+                    mixed_removed += usize::from(removed);
+                } else {
+                    others += 1;
+                    others_removed += usize::from(removed);
+                }
             }
-            let (scan, line, beam) = *key;
-            // The returns next to a mixed pixel are at the jump edge, not elsewhere.
-            let at_edge = (beam.saturating_sub(2)..=beam.saturating_add(2))
-                .any(|b| b != beam && is_mixed(&(scan, line, b)));
-            let is_mixed = is_mixed(key);
-            if !is_mixed && at_edge {
-                continue;
-            }
-            // A removed first echo may leave its beam's second echo (the surface behind).
-            let removed = !kept
-                .get(key)
-                .is_some_and(|k| (k.position - p.position).norm() < 1e-4);
-            if is_mixed {
-                mixed_pixels += 1;
-                mixed_removed += usize::from(removed);
-            } else {
-                others += 1;
-                others_removed += usize::from(removed);
+            assert!(mixed_pixels > 1000, "{mixed_pixels}");
+            let caught = mixed_removed as f64 / mixed_pixels as f64;
+            let lost = others_removed as f64 / others as f64;
+            println!(
+                "shadow filter at {angle}°, {noise}: {mixed_removed} of {mixed_pixels} mixed \
+                 pixels ({:.1} %), {others_removed} of {others} other points ({:.2} %)",
+                100.0 * caught,
+                100.0 * lost
+            );
+            if angle == default.shadow_filter.min_angle_deg {
+                at_default = (caught, lost);
             }
         }
-        assert!(mixed_pixels > 100, "{mixed_pixels}");
-        let caught = mixed_removed as f64 / mixed_pixels as f64;
-        let lost = others_removed as f64 / others as f64;
-        println!(
-            "shadow filter at {angle}°: {mixed_removed} of {mixed_pixels} mixed pixels \
-             ({:.1} %), {others_removed} of {others} other points ({:.2} %)",
-            100.0 * caught,
-            100.0 * lost
-        );
-        if angle == default.shadow_filter.min_angle_deg {
-            at_default = (caught, lost);
-        }
+        // The issue's bounds, at the default settings.
+        let (caught, lost) = at_default;
+        assert!(caught >= 0.9, "{noise}: {caught}");
+        assert!(lost < 0.01, "{noise}: {lost}");
     }
-    // The issue's bounds are >= 90 % caught and < 1 % elsewhere. Reached (2026-12-17): 52 % of
-    // the simulator's mixed pixels (more than 5 cm off the surface) at 10°, 55 % at 20-30°,
-    // and 0.24 % of the points away from the edges: about half of the simulated mixed pixels
-    // lie in runs along an edge (a vertical line down a door frame) whose ranges step like a
-    // surface at grazing incidence, which the filter keeps so as not to eat far floors. The
-    // bound asserted is what was reached; the closing note says by how much it misses.
-    let (caught, lost) = at_default;
-    assert!(caught >= 0.5, "{caught}");
-    assert!(lost < 0.01, "{lost}");
 }
 
 /// `egomap run` on the simulator's lines MCAP: assembled, registered and mapped.

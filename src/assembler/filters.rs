@@ -98,6 +98,11 @@ pub struct ShadowFilter {
     pub min_angle_deg: f64,
     /// Neighbours on each side compared with a return.
     pub window: usize,
+    /// A range step shorter than this is noise or a surface, never a veil (m). Without it a
+    /// near wall's range noise (1.5 cm on the Hokuyo, beams 4 mm apart at 1 m) looks like a
+    /// jump along the line of sight; a mixed pixel between surfaces closer than this errs by
+    /// less than it.
+    pub min_jump_m: f64,
 }
 
 impl Default for ShadowFilter {
@@ -106,13 +111,21 @@ impl Default for ShadowFilter {
             enabled: true,
             min_angle_deg: 10.0,
             window: 1,
+            min_jump_m: 0.1,
         }
     }
 }
 
 impl ShadowFilter {
-    /// Rejects angles outside (0, 90) degrees and windows outside 1..=16.
+    /// Rejects angles outside (0, 90) degrees, windows outside 1..=16 and a negative or
+    /// non-finite minimum jump.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.min_jump_m.is_finite() && self.min_jump_m >= 0.0) {
+            return Err(ConfigError::invalid(
+                "assembler.shadow_filter.min_jump_m",
+                "must be a finite length >= 0",
+            ));
+        }
         if !(self.min_angle_deg > 0.0 && self.min_angle_deg < 90.0) {
             return Err(ConfigError::invalid(
                 "assembler.shadow_filter.min_angle_deg",
@@ -129,10 +142,11 @@ impl ShadowFilter {
     }
 
     /// Marks in `shadowed` the beams of `ranges` (returns: finite, in `[min, max]`) at a jump
-    /// edge: both ends of every pair within `window` beams whose segment lies within
-    /// `min_angle_deg` of the line of sight (the mixed pixels and the edge's own last returns,
-    /// as ROS's shadow filter), except returns whose range steps are those of a surface seen at
-    /// grazing incidence. `increment_rad` is the angle between beams.
+    /// edge: both ends of every pair within `window` beams whose range step exceeds
+    /// `min_jump_m` and whose segment lies within `min_angle_deg` of the line of sight (the
+    /// mixed pixels and the edge's own last returns, as ROS's shadow filter), except returns
+    /// whose range steps are those of a surface seen at grazing incidence. `increment_rad` is
+    /// the angle between beams.
     pub(super) fn mark(
         &self,
         ranges: &[f32],
@@ -146,13 +160,14 @@ impl ShadowFilter {
             return;
         }
         let tan_min = self.min_angle_deg.to_radians().tan();
+        let min_jump = self.min_jump_m;
         let valid = |r: f32| r.is_finite() && r >= min && r <= max;
         // Whether the segment between returns `a` and `b`, `k` beams apart, veils.
         let veils = |a: f64, b: f64, k: usize| {
             let gamma = k as f64 * increment_rad.abs();
             let (near, far) = if a <= b { (a, b) } else { (b, a) };
             let along = far * gamma.cos() - near;
-            along > 0.0 && far * gamma.sin() < tan_min * along
+            along > min_jump && far * gamma.sin() < tan_min * along
         };
         let n = ranges.len();
         for i in 0..n {
@@ -174,21 +189,32 @@ impl ShadowFilter {
     }
 }
 
+/// Relative tolerance between consecutive range steps of a surface at grazing incidence: on a
+/// plane seen at angle θ the step ratio of beams δ apart is about 1 − 2δ/θ, within 0.17 for
+/// θ ≥ 3° at the Hokuyo's 0.25°.
+const GRAZING_STEP_RELATIVE: f64 = 0.17;
+/// Absolute tolerance between consecutive range steps (m): the range noise of the steps.
+const GRAZING_STEP_ABSOLUTE_M: f64 = 0.02;
+
 /// `true` when return `i` lies on a surface seen at grazing incidence: its range steps to
-/// both neighbours and the next step on at least one side agree in sign and within a factor
-/// of two (a floor far ahead), unlike a mixed pixel, whose steps to the two surfaces it floats
-/// between differ from the surfaces' own.
+/// both neighbours and the next step on each side agree in sign and size (a floor far ahead:
+/// a slowly changing progression), unlike a mixed pixel, whose range is drawn anywhere between
+/// the two surfaces it floats between, so that its steps to its neighbours (themselves mixed
+/// along an edge that a scan line runs down) do not progress.
 fn grazing(ranges: &[f32], i: usize, valid: &impl Fn(f32) -> bool) -> bool {
     let step = |a: usize, b: usize| -> Option<f64> {
         let (ra, rb) = (*ranges.get(a)?, *ranges.get(b)?);
         (valid(ra) && valid(rb)).then(|| f64::from(rb) - f64::from(ra))
     };
     let agree = |a: Option<f64>, b: Option<f64>| match (a, b) {
-        (Some(a), Some(b)) => a * b > 0.0 && (0.5..=2.0).contains(&(a / b)),
+        (Some(a), Some(b)) => {
+            let tolerance = GRAZING_STEP_RELATIVE * a.abs().max(b.abs()) + GRAZING_STEP_ABSOLUTE_M;
+            a * b > 0.0 && (a - b).abs() <= tolerance
+        }
         _ => false,
     };
     let (d1, d2) = (i.checked_sub(1).and_then(|h| step(h, i)), step(i, i + 1));
     let d0 = i.checked_sub(2).and_then(|g| step(g, g + 1));
     let d3 = step(i + 1, i + 2);
-    agree(d1, d2) && (agree(d0, d1) || agree(d2, d3))
+    agree(d1, d2) && agree(d0, d1) && agree(d2, d3)
 }
