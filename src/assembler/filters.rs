@@ -161,24 +161,36 @@ impl ShadowFilter {
         }
         let tan_min = self.min_angle_deg.to_radians().tan();
         let min_jump = self.min_jump_m;
-        let valid = |r: f32| r.is_finite() && r >= min && r <= max;
+        // Comparisons are false for NaN; +inf (no return) is above `max`, -inf below `min`.
+        let valid = |r: f32| r >= min && r <= max;
+        // (cos, sin) of the angle between beams `k` apart, for k in 1..=window (at most 16).
+        let mut trig = [(0.0, 0.0); 17];
+        for (k, t) in trig.iter_mut().enumerate().take(self.window + 1) {
+            let (sin, cos) = (k as f64 * increment_rad.abs()).sin_cos();
+            *t = (cos, sin);
+        }
         // Whether the segment between returns `a` and `b`, `k` beams apart, veils.
         let veils = |a: f64, b: f64, k: usize| {
-            let gamma = k as f64 * increment_rad.abs();
+            let (cos, sin) = trig[k];
             let (near, far) = if a <= b { (a, b) } else { (b, a) };
-            let along = far * gamma.cos() - near;
-            along > min_jump && far * gamma.sin() < tan_min * along
+            let along = far * cos - near;
+            along > min_jump && far * sin < tan_min * along
         };
         let n = ranges.len();
         for i in 0..n {
-            if !valid(ranges[i]) {
+            let ri = ranges[i];
+            if !valid(ri) {
                 continue;
             }
-            let r = f64::from(ranges[i]);
-            for k in (1..=self.window).filter(|k| i + k < n) {
-                let j = i + k;
-                if valid(ranges[j]) && veils(r, f64::from(ranges[j]), k) {
-                    for end in [i, j] {
+            for k in 1..=self.window.min(n - 1 - i) {
+                let rj = ranges[i + k];
+                // A veil's step is longer than `min_jump` (`along` is at most the step): most
+                // pairs end at this test.
+                if !valid(rj) || f64::from((rj - ri).abs()) <= min_jump {
+                    continue;
+                }
+                if veils(f64::from(ri), f64::from(rj), k) {
+                    for end in [i, i + k] {
                         if !grazing(ranges, end, &valid) {
                             shadowed[end] = true;
                         }

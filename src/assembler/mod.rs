@@ -28,6 +28,9 @@ mod line;
 use std::collections::VecDeque;
 use std::f64::consts::{PI, TAU};
 
+use glam::Vec3A;
+use nalgebra::Vector3;
+
 pub use config::{AssemblerConfig, Closing, EchoSelection, Mount};
 pub use filters::{BodyPart, ShadowFilter};
 pub use line::{Echo, InputError, LaserInput, LaserLine, RotatorAngle};
@@ -155,6 +158,9 @@ struct OpenScan {
     ring: u16,
 }
 
+/// Independent rotation chains in [`Assembler::fill_turns`].
+const LANES: usize = 4;
+
 /// Lines and readings in, scans out; see the module documentation.
 #[derive(Debug)]
 pub struct Assembler {
@@ -172,9 +178,12 @@ pub struct Assembler {
     angle_refused_ahead: Option<f64>,
     /// The reading time of the last gap or stop reported (one report per gap).
     reported_gap_secs: Option<f64>,
-    turns: Vec<(f64, f64)>,
+    /// The rotator's (cos, sin) at every beam of the line being assembled.
+    turns: Vec<(f32, f32)>,
     /// Per echo, the beams the shadow filter drops (reused between lines).
     shadowed: Vec<Vec<bool>>,
+    /// Points and clearing rays of the last closed scan: the next one reserves as many.
+    last_scan_sizes: (usize, usize),
 }
 
 impl Assembler {
@@ -200,6 +209,7 @@ impl Assembler {
             reported_gap_secs: None,
             turns: Vec::new(),
             shadowed: Vec::new(),
+            last_scan_sizes: (0, 0),
         })
     }
 
@@ -392,15 +402,24 @@ impl Assembler {
                 }
                 next => next,
             };
-            let (s_step, c_step) = (rate * dt).sin_cos();
-            let (mut s, mut c) = angle.sin_cos();
+            // Four interleaved rotations by four steps each: independent chains, so that the
+            // multiplications of neighbouring beams overlap instead of waiting on each other.
+            let step = rate * dt;
+            let mut lanes = [0.0, 1.0, 2.0, 3.0].map(|k: f64| {
+                let (s, c) = (angle + k * step).sin_cos();
+                (c, s)
+            });
+            let (s_step, c_step) = (LANES as f64 * step).sin_cos();
+            let mut lane = 0;
             loop {
-                self.turns.push((c, s));
+                let (c, s) = lanes[lane];
+                self.turns.push((c as f32, s as f32));
+                lanes[lane] = (c * c_step - s * s_step, s * c_step + c * s_step);
+                lane = (lane + 1) % LANES;
                 j += 1;
                 if j >= n || line.beam_secs(j) >= until {
                     break;
                 }
-                (c, s) = (c * c_step - s * s_step, s * c_step + c * s_step);
             }
         }
         let newest = self.angles.newest_secs().unwrap_or(f64::INFINITY);
@@ -450,11 +469,14 @@ impl Assembler {
     /// Appends the points and clearing rays of `line` (its turns in `self.turns`) to the open
     /// scan of rotation `index`, opening it if needed.
     fn add_points(&mut self, line: &LaserLine, index: i64) {
+        let (points, no_returns) = self.last_scan_sizes;
         let open = self.open.get_or_insert_with(|| OpenScan {
             index,
             scan: Scan {
                 seq: self.next_scan_seq,
                 stamp_secs: line.stamp_secs,
+                points: Vec::with_capacity(points),
+                no_returns: Vec::with_capacity(no_returns),
                 ..Scan::default()
             },
             last_seq: line.seq,
@@ -481,17 +503,28 @@ impl Assembler {
                 .shadow_filter
                 .mark(&echo.ranges, (min, max), increment, marks);
         }
-        let body = &self.config.self_filter;
-        let directions = self.chain.directions(line).to_vec();
-        for (j, (direction, &turn)) in directions.iter().zip(&self.turns).enumerate() {
+        self.chain.cache_directions(line);
+        let (chain, stats, body) = (&self.chain, &mut self.stats, &self.config.self_filter);
+        let ring = open.ring;
+        let scan = &mut open.scan;
+        for (j, (direction, &turn)) in chain.directions().iter().zip(&self.turns).enumerate() {
             let time_offset_secs = (line_offset + j as f64 * dt) as f32;
+            let mut push = |position: Vec3A, intensity: f32| {
+                scan.points.push(ScanPoint {
+                    position: Vector3::new(position.x, position.y, position.z),
+                    time_offset_secs,
+                    intensity,
+                    ring,
+                    beam: j as u16,
+                });
+            };
             let mut returned = false;
             let mut clear = false;
-            let mut last: Option<(nalgebra::Vector3<f64>, f32)> = None;
+            let mut last: Option<(Vec3A, f32)> = None;
             for (echo, shadowed) in line.echoes.iter().zip(&self.shadowed) {
                 let r = echo.ranges[j];
                 if r.is_nan() || (r.is_finite() && r < 0.0) {
-                    self.stats.beams_invalid += 1;
+                    stats.beams_invalid += 1;
                     continue;
                 }
                 if r > max {
@@ -502,45 +535,38 @@ impl Assembler {
                     continue;
                 }
                 if shadowed[j] {
-                    self.stats.returns_shadow_filtered += 1;
+                    stats.returns_shadow_filtered += 1;
                     continue;
                 }
-                let position = self.chain.point(direction, f64::from(r), turn);
-                if body.iter().any(|part| part.contains(&position)) {
-                    self.stats.returns_self_filtered += 1;
+                let position = chain.point(*direction, r, turn);
+                let in_body = |part: &BodyPart| {
+                    part.contains(&Vector3::new(position.x, position.y, position.z).cast())
+                };
+                if body.iter().any(in_body) {
+                    stats.returns_self_filtered += 1;
                     continue;
                 }
                 let intensity = echo.intensities.get(j).copied().unwrap_or(0.0);
-                match selection {
-                    EchoSelection::Last => last = Some((position, intensity)),
-                    EchoSelection::First | EchoSelection::All => {
-                        open.scan.points.push(ScanPoint {
-                            position: position.cast::<f32>(),
-                            time_offset_secs,
-                            intensity,
-                            ring: open.ring,
-                            beam: j as u16,
-                        });
-                        returned = true;
-                        if selection == EchoSelection::First {
-                            break;
-                        }
-                    }
+                if selection == EchoSelection::Last {
+                    last = Some((position, intensity));
+                    continue;
+                }
+                push(position, intensity);
+                returned = true;
+                if selection == EchoSelection::First {
+                    break;
                 }
             }
             if let Some((position, intensity)) = last {
-                open.scan.points.push(ScanPoint {
-                    position: position.cast::<f32>(),
-                    time_offset_secs,
-                    intensity,
-                    ring: open.ring,
-                    beam: j as u16,
-                });
+                push(position, intensity);
                 returned = true;
             }
             if clear && !returned {
-                open.scan.no_returns.push(NoReturn {
-                    direction: self.chain.direction(direction, turn).cast::<f32>(),
+                scan.no_returns.push(NoReturn {
+                    direction: {
+                        let d = chain.direction(*direction, turn);
+                        Vector3::new(d.x, d.y, d.z)
+                    },
                     time_offset_secs,
                 });
             }
@@ -551,6 +577,7 @@ impl Assembler {
     fn close(&mut self) {
         if let Some(mut open) = self.open.take() {
             open.scan.rebase_on_first_return();
+            self.last_scan_sizes = (open.scan.points.len(), open.scan.no_returns.len());
             self.closed.push_back(open.scan);
             self.next_scan_seq += 1;
             self.stats.scans += 1;
