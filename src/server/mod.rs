@@ -17,6 +17,10 @@
 //! - transport (`transport`): the one file that touches `zenoh::Query`;
 //! - request handling ([`query`]): one file per endpoint, its parsing and its answer,
 //!   transport-free so that it is tested without Zenoh.
+//!
+//! The other side of the key space: [`client`] (one server's queries), [`replica`] (a copy of a
+//! server's occupied cells from a snapshot and its deltas) and `monitor` (`egomap view`: many
+//! servers in one Foxglove view).
 
 mod config;
 mod delta;
@@ -28,6 +32,7 @@ mod keys;
 mod mapper;
 mod pipeline_mapper;
 pub mod query;
+pub mod replica;
 pub mod ros2;
 pub mod state;
 pub mod telemetry;
@@ -38,6 +43,8 @@ pub mod client;
 pub mod foxglove;
 #[cfg(feature = "zenoh")]
 mod mapping;
+#[cfg(feature = "zenoh")]
+pub mod monitor;
 #[cfg(feature = "zenoh")]
 mod run;
 #[cfg(feature = "zenoh")]

@@ -35,6 +35,58 @@ pub fn map_topic(level: usize) -> String {
     format!("/foxglove/map/level{level}")
 }
 
+/// The topic and frame names of one robot in a Foxglove view: alone (the live view of
+/// `egomap serve`, recordings) the topics above and the frames `world` and `sensor`; among
+/// others (the monitor, `egomap view`) each topic under `/<robot>` and the frames `<robot>/world`
+/// and `<robot>/sensor`, so that robots neither share a channel nor a frame.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Names {
+    topic_prefix: String,
+    world: String,
+    sensor: String,
+}
+
+impl Names {
+    /// One robot alone: `/foxglove/pose`, frames `world` and `sensor`.
+    pub fn single() -> Self {
+        Self {
+            topic_prefix: String::new(),
+            world: WORLD_FRAME.into(),
+            sensor: SENSOR_FRAME.into(),
+        }
+    }
+
+    /// Robot `robot` among others: `/<robot>/foxglove/pose`, frames `<robot>/world` and
+    /// `<robot>/sensor`.
+    pub fn robot(robot: &str) -> Self {
+        Self {
+            topic_prefix: format!("/{robot}"),
+            world: format!("{robot}/{WORLD_FRAME}"),
+            sensor: format!("{robot}/{SENSOR_FRAME}"),
+        }
+    }
+
+    /// `topic` (one of the `TOPIC_…` constants) under this robot's prefix.
+    pub fn topic(&self, topic: &str) -> String {
+        format!("{}{topic}", self.topic_prefix)
+    }
+
+    /// The map topic of `level` under this robot's prefix.
+    pub fn map_topic(&self, level: usize) -> String {
+        self.topic(&map_topic(level))
+    }
+
+    /// The world frame.
+    pub fn world(&self) -> &str {
+        &self.world
+    }
+
+    /// The sensor frame.
+    pub fn sensor(&self) -> &str {
+        &self.sensor
+    }
+}
+
 /// A Foxglove timestamp of `secs` (clamped to the representable range).
 pub fn timestamp(secs: f64) -> Timestamp {
     Timestamp::saturating_from_epoch_secs_f64(secs)
@@ -66,35 +118,37 @@ fn rotation(p: &Pose) -> Quaternion {
     }
 }
 
-/// The transform `world_from_sensor` at `stamp_secs`: parent `world`, child `sensor_frame`.
+/// The transform `world_from_sensor` at `stamp_secs`: parent `world_frame`, child
+/// `sensor_frame`.
 pub fn frame_transform(
     stamp_secs: f64,
     world_from_sensor: &Pose,
+    world_frame: &str,
     sensor_frame: &str,
 ) -> FrameTransform {
     FrameTransform {
         timestamp: Some(timestamp(stamp_secs)),
-        parent_frame_id: WORLD_FRAME.into(),
+        parent_frame_id: world_frame.into(),
         child_frame_id: sensor_frame.into(),
         translation: Some(vector(&world_from_sensor.translation.vector)),
         rotation: Some(rotation(world_from_sensor)),
     }
 }
 
-/// The sensor pose in the world frame at `stamp_secs`.
-pub fn pose_in_frame(stamp_secs: f64, world_from_sensor: &Pose) -> PoseInFrame {
+/// The sensor pose in `world_frame` at `stamp_secs`.
+pub fn pose_in_frame(stamp_secs: f64, world_from_sensor: &Pose, world_frame: &str) -> PoseInFrame {
     PoseInFrame {
         timestamp: Some(timestamp(stamp_secs)),
-        frame_id: WORLD_FRAME.into(),
+        frame_id: world_frame.into(),
         pose: Some(pose(world_from_sensor)),
     }
 }
 
-/// The path so far: every pose in the world frame, oldest first.
-pub fn path(stamp_secs: f64, poses: &[Pose]) -> PosesInFrame {
+/// The path so far: every pose in `world_frame`, oldest first.
+pub fn path(stamp_secs: f64, poses: &[Pose], world_frame: &str) -> PosesInFrame {
     PosesInFrame {
         timestamp: Some(timestamp(stamp_secs)),
-        frame_id: WORLD_FRAME.into(),
+        frame_id: world_frame.into(),
         poses: poses.iter().map(pose).collect(),
     }
 }
@@ -106,6 +160,7 @@ pub fn odometry(
     stamp_secs: f64,
     world_from_sensor: &Pose,
     covariance: &Matrix6<f64>,
+    world_frame: &str,
     sensor_frame: &str,
 ) -> Odometry {
     let t = world_from_sensor.translation.vector;
@@ -116,7 +171,7 @@ pub fn odometry(
     let finite = position_rotation.iter().all(|v| v.is_finite());
     Odometry {
         timestamp: Some(timestamp(stamp_secs)),
-        frame_id: WORLD_FRAME.into(),
+        frame_id: world_frame.into(),
         body_frame_id: sensor_frame.into(),
         pose: Some(pose(world_from_sensor)),
         linear_velocity: None,
@@ -144,11 +199,16 @@ fn field(name: &str, offset: u32, kind: NumericType) -> PackedElementField {
 const CELL_STRIDE: u32 = 8;
 
 /// The occupied cells of one level (`(key, log-odds)`, any order) as a `foxglove.VoxelGrid` in
-/// the world frame over the cells' bounding box of keys: an occupied cell is opaque and
+/// `world_frame` over the cells' bounding box of keys: an occupied cell is opaque and
 /// coloured by the height of its centre (turbo, blue low to red high, over the 2nd..98th
 /// percentile of the level's occupied heights), every other cell fully transparent with NaN
 /// log-odds. No cells: an empty grid at the origin.
-pub fn voxel_grid(cells: &[(CellKey, f32)], cell_size: f64, stamp_secs: f64) -> VoxelGrid {
+pub fn voxel_grid(
+    cells: &[(CellKey, f32)],
+    cell_size: f64,
+    stamp_secs: f64,
+    world_frame: &str,
+) -> VoxelGrid {
     let (lo, hi) = key_bounds(cells);
     let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1).max(0) as usize);
     let heights: Vec<f64> = cells
@@ -173,7 +233,7 @@ pub fn voxel_grid(cells: &[(CellKey, f32)], cell_size: f64, stamp_secs: f64) -> 
     let row_stride = dims[0] as u32 * CELL_STRIDE;
     VoxelGrid {
         timestamp: Some(timestamp(stamp_secs)),
-        frame_id: WORLD_FRAME.into(),
+        frame_id: world_frame.into(),
         pose: Some(pose(&Pose::from_parts(
             (corner * cell_size).into(),
             nalgebra::UnitQuaternion::identity(),
@@ -211,13 +271,14 @@ fn key_bounds(cells: &[(CellKey, f32)]) -> (CellKey, CellKey) {
     (lo, hi)
 }
 
-/// The occupied cells `level` answers for (as queries do) as a [`voxel_grid`].
+/// The occupied cells `level` answers for (as queries do) as a [`voxel_grid`] in the world frame.
 pub fn level_grid(map: &MultiResMap, level: usize, stamp_secs: f64) -> VoxelGrid {
     let view = map.view();
     voxel_grid(
         &view.occupied_on_level(level),
         map.cell_size(level),
         stamp_secs,
+        WORLD_FRAME,
     )
 }
 
@@ -253,7 +314,7 @@ mod tests {
     #[test]
     fn voxel_grid_places_each_cell_at_its_offset() {
         let cells = [([-2, 3, 1], 1.5f32), ([0, 4, 1], 2.0), ([-1, 3, 2], 0.9)];
-        let grid = voxel_grid(&cells, 0.5, 1.0);
+        let grid = voxel_grid(&cells, 0.5, 1.0, WORLD_FRAME);
         assert_eq!((grid.column_count, grid.row_count), (3, 2));
         let slices = grid.data.len() as u32 / grid.slice_stride;
         assert_eq!(slices, 2);
@@ -277,7 +338,7 @@ mod tests {
 
     #[test]
     fn empty_level_is_an_empty_grid() {
-        let grid = voxel_grid(&[], 1.0, 0.0);
+        let grid = voxel_grid(&[], 1.0, 0.0, WORLD_FRAME);
         assert!(grid.data.is_empty());
         assert_eq!((grid.column_count, grid.row_count), (0, 0));
     }

@@ -15,19 +15,19 @@ use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
 
 use super::*;
 
-type Socket =
+pub(super) type Socket =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 /// A free loopback port (bound and released: the server binds it right after).
-fn free_addr() -> SocketAddr {
+pub(super) fn free_addr() -> SocketAddr {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     listener.local_addr().unwrap()
 }
 
 /// An advertised channel: its topic and the message descriptor of its schema.
-struct Advertised {
-    topic: String,
-    schema: MessageDescriptor,
+pub(super) struct Advertised {
+    pub(super) topic: String,
+    pub(super) schema: MessageDescriptor,
 }
 
 /// A protobuf schema as advertised: the base64 FileDescriptorSet and the type name.
@@ -41,15 +41,26 @@ fn descriptor(schema_b64: &str, name: &str) -> MessageDescriptor {
 }
 
 /// The client's view of the server after the handshake.
-struct Viewer {
-    socket: Socket,
-    channels: HashMap<u64, Advertised>,
-    services: HashMap<String, (u64, MessageDescriptor)>,
+pub(super) struct Viewer {
+    pub(super) socket: Socket,
+    pub(super) channels: HashMap<u64, Advertised>,
+    pub(super) services: HashMap<String, (u64, MessageDescriptor)>,
 }
 
 impl Viewer {
-    /// Connects with the Foxglove subprotocol and reads the advertisements.
+    /// Connects with the Foxglove subprotocol and reads the live view's advertisements.
     async fn connect(addr: SocketAddr) -> Self {
+        let mut viewer = Self::handshake(addr).await;
+        within(
+            "advertisements",
+            viewer.read_until(|v| v.channels.len() >= 9 && v.services.len() >= 2),
+        )
+        .await;
+        viewer
+    }
+
+    /// Connects with the Foxglove subprotocol.
+    pub(super) async fn handshake(addr: SocketAddr) -> Self {
         let mut request = format!("ws://{addr}").into_client_request().unwrap();
         request
             .headers_mut()
@@ -64,25 +75,28 @@ impl Viewer {
             response.headers().get("sec-websocket-protocol").unwrap(),
             "foxglove.sdk.v1"
         );
-        let mut viewer = Self {
+        Self {
             socket,
             channels: HashMap::new(),
             services: HashMap::new(),
-        };
-        within("advertisements", async {
-            while viewer.channels.len() < 9 || viewer.services.len() < 2 {
-                let text = match viewer.next().await {
-                    Message::Text(text) => text,
-                    _ => continue,
-                };
-                viewer.advertised(&serde_json::from_str(&text).expect("JSON control message"));
-            }
-        })
-        .await;
-        viewer
+        }
     }
 
-    async fn next(&mut self) -> Message {
+    /// Reads control messages (advertisements; data messages are skipped) until `done` holds.
+    pub(super) async fn read_until(&mut self, done: impl Fn(&Self) -> bool) {
+        while !done(self) {
+            if let Message::Text(text) = self.next().await {
+                self.advertised(&serde_json::from_str(&text).expect("JSON control message"));
+            }
+        }
+    }
+
+    /// `topic` is advertised.
+    pub(super) fn has(&self, topic: &str) -> bool {
+        self.channels.values().any(|c| c.topic == topic)
+    }
+
+    pub(super) async fn next(&mut self) -> Message {
         self.socket
             .next()
             .await
@@ -90,7 +104,7 @@ impl Viewer {
             .expect("a websocket message")
     }
 
-    fn advertised(&mut self, msg: &serde_json::Value) {
+    pub(super) fn advertised(&mut self, msg: &serde_json::Value) {
         match msg["op"].as_str() {
             Some("advertise") => {
                 for c in msg["channels"].as_array().unwrap() {
@@ -120,13 +134,13 @@ impl Viewer {
         }
     }
 
-    fn channel_id(&self, topic: &str) -> u64 {
+    pub(super) fn channel_id(&self, topic: &str) -> u64 {
         let found = self.channels.iter().find(|(_, c)| c.topic == topic);
         *found.unwrap_or_else(|| panic!("{topic} advertised")).0
     }
 
     /// Subscribes to `topics`; subscription i is topic i.
-    async fn subscribe(&mut self, topics: &[&str]) {
+    pub(super) async fn subscribe(&mut self, topics: &[&str]) {
         let subscriptions: Vec<_> = topics
             .iter()
             .enumerate()
@@ -141,7 +155,7 @@ impl Viewer {
 
     /// The next message data (opcode 1): its subscription and its payload decoded with the
     /// schema of `topics[subscription]`.
-    async fn message(&mut self, topics: &[&str]) -> (usize, DynamicMessage) {
+    pub(super) async fn message(&mut self, topics: &[&str]) -> (usize, DynamicMessage) {
         loop {
             let Message::Binary(bytes) = self.next().await else {
                 continue;
@@ -159,7 +173,11 @@ impl Viewer {
     }
 
     /// Calls `service` with an empty protobuf request; the response decoded, or the failure.
-    async fn call(&mut self, service: &str, call_id: u32) -> Result<DynamicMessage, String> {
+    pub(super) async fn call(
+        &mut self,
+        service: &str,
+        call_id: u32,
+    ) -> Result<DynamicMessage, String> {
         let (id, schema) = self.services[service].clone();
         let mut request = vec![0x02];
         request.extend_from_slice(&(id as u32).to_le_bytes());
@@ -191,7 +209,7 @@ impl Viewer {
     }
 }
 
-fn field<'a>(msg: &'a DynamicMessage, path: &[&str]) -> std::borrow::Cow<'a, Value> {
+pub(super) fn field<'a>(msg: &'a DynamicMessage, path: &[&str]) -> std::borrow::Cow<'a, Value> {
     let (first, rest) = path.split_first().unwrap();
     let value = msg
         .get_field_by_name(first)
@@ -205,7 +223,7 @@ fn field<'a>(msg: &'a DynamicMessage, path: &[&str]) -> std::borrow::Cow<'a, Val
     }
 }
 
-fn number(msg: &DynamicMessage, path: &[&str]) -> f64 {
+pub(super) fn number(msg: &DynamicMessage, path: &[&str]) -> f64 {
     match field(msg, path).as_ref() {
         Value::F64(v) => *v,
         Value::F32(v) => f64::from(*v),
@@ -218,7 +236,7 @@ fn number(msg: &DynamicMessage, path: &[&str]) -> f64 {
 }
 
 /// Opaque cells of a decoded `foxglove.VoxelGrid` (alpha is the byte at offset 3 of a cell).
-fn opaque_cells(grid: &DynamicMessage) -> usize {
+pub(super) fn opaque_cells(grid: &DynamicMessage) -> usize {
     let stride = number(grid, &["cell_stride"]) as usize;
     let Value::Bytes(data) = field(grid, &["data"]).into_owned() else {
         panic!("data is bytes");

@@ -6,6 +6,7 @@ mod distribution;
 mod foxglove;
 mod hardening;
 mod lines;
+mod monitor;
 mod pipeline;
 mod process;
 mod python;

@@ -4,10 +4,10 @@ use std::process::{Child, Command, Stdio};
 
 use super::*;
 
-const EGOMAP: &str = env!("CARGO_BIN_EXE_egomap");
+pub(super) const EGOMAP: &str = env!("CARGO_BIN_EXE_egomap");
 
 /// Kills the child when the test ends, whatever happens.
-struct Reaper(Child);
+pub(super) struct Reaper(pub(super) Child);
 
 impl Drop for Reaper {
     fn drop(&mut self) {

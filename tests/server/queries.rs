@@ -427,8 +427,8 @@ async fn a_monitor_copy_from_snapshot_and_deltas_equals_a_fresh_snapshot() {
         content: proto::SnapshotContent::OccupiedCells as u32,
         ..Default::default()
     };
-    let (mut copy, mut copy_state) = (None, 0);
-    let mut applied = 0;
+    let mut copy: Option<egomap::server::replica::MapReplica> = None;
+    let (mut applied, mut stale) = (0, 0);
     let (mut freed, mut removed) = (0, 0);
     for (i, frame) in frames.iter().enumerate() {
         for sample in &frame.odom {
@@ -443,43 +443,47 @@ async fn a_monitor_copy_from_snapshot_and_deltas_equals_a_fresh_snapshot() {
         let sample = within("delta arrives", deltas.recv_async()).await.unwrap();
         let delta = proto::MapDelta::decode(&*sample.payload().to_bytes()).unwrap();
         if i == 2 {
-            // The monitor joins: a snapshot, then every delta after its state.
+            // The monitor joins: a snapshot; this delta (already in it) is stale, as are any
+            // the snapshot holds, and every later one follows it.
             let snapshot = within("snapshot", client.snapshot(&all)).await.unwrap();
-            copy_state = snapshot.state.unwrap().scans_integrated;
-            copy = Some(snapshot_cells(&snapshot));
+            let mut joined = egomap::server::replica::MapReplica::from_snapshot(&snapshot).unwrap();
+            assert_eq!(
+                joined.apply(&delta).unwrap(),
+                egomap::server::replica::Applied::Stale
+            );
+            copy = Some(joined);
             continue;
         }
-        let Some(cells) = copy.as_mut() else {
+        let Some(copy) = copy.as_mut() else {
             continue;
         };
-        if delta.state.unwrap().scans_integrated <= copy_state {
-            continue;
-        }
         for level in &delta.levels {
-            let key = |i: &proto::CellIndex| (level.level, [i.x, i.y, i.z]);
-            for c in &level.changed {
-                cells.insert(key(c.index.as_ref().unwrap()));
-            }
-            for i in &level.freed {
-                assert!(cells.remove(&key(i)), "a freed cell was occupied");
-            }
-            for i in &level.removed {
-                assert!(cells.remove(&key(i)), "a removed cell was occupied");
-            }
             freed += level.freed.len();
             removed += level.removed.len();
         }
-        applied += 1;
+        match copy.apply(&delta).expect("every delta follows the copy") {
+            egomap::server::replica::Applied::Applied => applied += 1,
+            egomap::server::replica::Applied::Stale => stale += 1,
+        }
     }
     let fresh = within("fresh snapshot", client.snapshot(&all))
         .await
         .unwrap();
-    assert!(applied + 3 >= frames.len(), "{applied} deltas applied");
+    assert!(
+        applied + 3 >= frames.len(),
+        "{applied} deltas applied, {stale} stale"
+    );
     println!("{applied} deltas applied: {freed} cells freed, {removed} removed");
     assert!(freed + removed > 0, "cells left the occupied set");
     let copy = copy.expect("the monitor joined");
-    assert_eq!(copy.len(), snapshot_cells(&fresh).len());
-    assert_eq!(copy, snapshot_cells(&fresh));
+    let copied: std::collections::BTreeSet<(u32, [i64; 3])> = copy
+        .occupied()
+        .into_iter()
+        .map(|(l, k)| (l as u32, k.map(i64::from)))
+        .collect();
+    assert_eq!(copied.len(), snapshot_cells(&fresh).len());
+    assert_eq!(copied, snapshot_cells(&fresh));
+    assert_eq!(copy.state(), fresh.state.unwrap());
     drop(session);
     server.stop().await;
 }

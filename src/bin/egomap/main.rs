@@ -24,6 +24,8 @@ mod run;
 #[cfg(feature = "zenoh")]
 mod serve;
 mod sim;
+#[cfg(feature = "zenoh")]
+mod view;
 
 #[derive(Parser)]
 #[command(
@@ -46,6 +48,9 @@ enum Command {
     /// Runs the Zenoh map server: scans in, poses, map and obstacle queries out.
     #[cfg(feature = "zenoh")]
     Serve(serve::ServeArgs),
+    /// One Foxglove view of many robots: follows every server under `egomap/*` over Zenoh.
+    #[cfg(feature = "zenoh")]
+    View(view::ViewArgs),
     /// Asks a running server (nearest, occupancy, box, ray, path, snapshot, status, reset, clear).
     #[cfg(feature = "zenoh")]
     Query(query::QueryArgs),
@@ -105,6 +110,8 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(args),
         #[cfg(feature = "zenoh")]
         Command::Query(args) => query::run(args),
+        #[cfg(feature = "zenoh")]
+        Command::View(args) => view::run(args),
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Align(args) => align::align(args),

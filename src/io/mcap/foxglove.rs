@@ -8,8 +8,8 @@ use super::record::{EncodedMessage, Entry, nanos};
 use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::wire::foxglove::{
-    TOPIC_FOXGLOVE_POSE, TOPIC_TF, frame_transform, level_grid, map_topic, pose_in_frame,
-    voxel_grid,
+    TOPIC_FOXGLOVE_POSE, TOPIC_TF, WORLD_FRAME, frame_transform, level_grid, map_topic,
+    pose_in_frame, voxel_grid,
 };
 
 /// A recorder entry for a Foxglove message on `topic` at `stamp_secs`.
@@ -32,12 +32,12 @@ pub fn pose_entries(stamp_secs: f64, world_from_sensor: &Pose, sensor_frame: &st
         entry(
             TOPIC_TF,
             stamp_secs,
-            &frame_transform(stamp_secs, world_from_sensor, sensor_frame),
+            &frame_transform(stamp_secs, world_from_sensor, WORLD_FRAME, sensor_frame),
         ),
         entry(
             TOPIC_FOXGLOVE_POSE,
             stamp_secs,
-            &pose_in_frame(stamp_secs, world_from_sensor),
+            &pose_in_frame(stamp_secs, world_from_sensor, WORLD_FRAME),
         ),
     ]
 }
@@ -68,7 +68,11 @@ pub fn snapshot_entries(snapshot: &crate::wire::proto::MapSnapshot) -> Vec<Entry
                 .filter_map(|c| Some((key_of(c.index.as_ref()?)?, c.log_odds)))
                 .collect();
             let topic = map_topic(level.level as usize);
-            entry(&topic, stamp, &voxel_grid(&cells, level.cell_size_m, stamp))
+            entry(
+                &topic,
+                stamp,
+                &voxel_grid(&cells, level.cell_size_m, stamp, WORLD_FRAME),
+            )
         })
         .collect()
 }
@@ -96,13 +100,18 @@ pub fn odometry_entry(
     covariance: &nalgebra::Matrix6<f64>,
     sensor_frame: &str,
 ) -> Entry {
-    let odometry =
-        crate::wire::foxglove::odometry(stamp_secs, world_from_sensor, covariance, sensor_frame);
+    let odometry = crate::wire::foxglove::odometry(
+        stamp_secs,
+        world_from_sensor,
+        covariance,
+        WORLD_FRAME,
+        sensor_frame,
+    );
     entry(crate::wire::foxglove::TOPIC_ODOMETRY, stamp_secs, &odometry)
 }
 
 /// The path so far as a Foxglove `PosesInFrame`.
 pub fn path_entry(stamp_secs: f64, poses: &[Pose]) -> Entry {
-    let path = crate::wire::foxglove::path(stamp_secs, poses);
+    let path = crate::wire::foxglove::path(stamp_secs, poses, WORLD_FRAME);
     entry(crate::wire::foxglove::TOPIC_PATH, stamp_secs, &path)
 }

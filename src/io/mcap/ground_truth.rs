@@ -14,7 +14,7 @@ use super::read::{McapReadError, message_reader, open, record_limit, stopped};
 use super::record::Entry;
 use crate::math::Pose;
 use crate::trajectory::StampedPose;
-use crate::wire::foxglove::pose_in_frame;
+use crate::wire::foxglove::{WORLD_FRAME, pose_in_frame};
 
 /// Topic of the true sensor poses of simulated recordings.
 pub const TOPIC_GT_POSE: &str = "/egomap/gt/pose";
@@ -24,7 +24,7 @@ pub fn gt_entry(stamp_secs: f64, world_from_sensor: &Pose) -> Entry {
     entry(
         TOPIC_GT_POSE,
         stamp_secs,
-        &pose_in_frame(stamp_secs, world_from_sensor),
+        &pose_in_frame(stamp_secs, world_from_sensor, WORLD_FRAME),
     )
 }
 

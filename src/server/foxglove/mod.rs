@@ -17,23 +17,24 @@
 //! viewer either: each viewer has a bounded queue (`message_backlog` messages) that loses its
 //! oldest messages when the viewer does not read (the crate does not report how many).
 
-mod channels;
-mod services;
+pub(crate) mod channels;
+pub(crate) mod robot;
+pub(crate) mod services;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use ::foxglove::messages::{FrameTransform, Odometry, PointCloud, PoseInFrame, PosesInFrame};
 use ::foxglove::{WebSocketServer, WebSocketServerHandle};
 
 use self::channels::{Channels, Listener};
+use self::robot::RobotView;
+pub use self::robot::TOPIC_STATUS;
 use super::client::Client;
 use super::feed::{Feed, Frame, ViewerCounters, Waited};
 use super::transport::Context;
-use crate::math::Pose;
-use crate::wire::foxglove as fox;
+use crate::wire::foxglove::Names;
 
 /// Where and how the live view serves.
 #[derive(Clone, Debug, PartialEq)]
@@ -94,7 +95,8 @@ impl LiveView {
         let context = ::foxglove::Context::new();
         let channels = Arc::new(Channels::new(context.clone()));
         let levels = ctx.state.load().view.num_levels();
-        declare_channels(&channels, levels)?;
+        let robot = RobotView::new(Names::single(), options.path_capacity);
+        declare_channels(&robot, &channels, levels)?;
         let client = Client::new(session, &ctx.keys.prefix, Duration::from_secs(10))
             .await
             .map_err(|e| LiveViewError::Client(e.to_string()))?;
@@ -108,7 +110,7 @@ impl LiveView {
             .context(&context)
             .message_backlog_size(options.message_backlog)
             .listener(Arc::new(listener))
-            .services(services::services(Arc::new(client)))
+            .services(services::services(Arc::new(client), ""))
             .start()
             .await?;
         tracing::info!(
@@ -121,7 +123,7 @@ impl LiveView {
             ctx,
             channels,
             counters,
-            path: Path::new(options.path_capacity),
+            robot,
         };
         let thread = std::thread::Builder::new()
             .name("egomap-foxglove".into())
@@ -143,48 +145,14 @@ impl LiveView {
     }
 }
 
-fn declare_channels(channels: &Channels, levels: usize) -> Result<(), ::foxglove::FoxgloveError> {
-    for level in 0..levels {
-        channels.declare::<::foxglove::messages::VoxelGrid>(&fox::map_topic(level))?;
-    }
-    channels.declare::<PointCloud>(fox::TOPIC_SCAN)?;
-    channels.declare::<FrameTransform>(fox::TOPIC_TF)?;
-    channels.declare::<PoseInFrame>(fox::TOPIC_FOXGLOVE_POSE)?;
-    channels.declare::<Odometry>(fox::TOPIC_ODOMETRY)?;
-    channels.declare::<PosesInFrame>(fox::TOPIC_PATH)?;
-    channels.declare_egomap(TOPIC_STATUS, "egomap.v1.Status")
-}
-
-/// Topic of the server's status in the live view (`egomap.v1.Status`).
-pub const TOPIC_STATUS: &str = "/egomap/status";
-
-/// The path so far, bounded.
-struct Path {
-    poses: std::collections::VecDeque<Pose>,
-    capacity: usize,
-    /// `scans_integrated` of the last frame: a smaller one means the map was reset.
-    last_integrated: u64,
-}
-
-impl Path {
-    fn new(capacity: usize) -> Self {
-        Self {
-            poses: std::collections::VecDeque::new(),
-            capacity: capacity.max(1),
-            last_integrated: 0,
-        }
-    }
-
-    fn push(&mut self, scans_integrated: u64, pose: Pose) {
-        if scans_integrated <= self.last_integrated {
-            self.poses.clear();
-        }
-        self.last_integrated = scans_integrated;
-        if self.poses.len() == self.capacity {
-            self.poses.pop_front();
-        }
-        self.poses.push_back(pose);
-    }
+fn declare_channels(
+    robot: &RobotView,
+    channels: &Channels,
+    levels: usize,
+) -> Result<(), ::foxglove::FoxgloveError> {
+    robot.declare_levels(channels, levels)?;
+    robot.declare_scan(channels)?;
+    robot.declare_pose_and_status(channels)
 }
 
 /// The drawing thread's state.
@@ -192,7 +160,7 @@ struct Drawing {
     ctx: Arc<Context>,
     channels: Arc<Channels>,
     counters: Arc<ViewerCounters>,
-    path: Path,
+    robot: RobotView,
 }
 
 impl Drawing {
@@ -204,34 +172,22 @@ impl Drawing {
                 Waited::Idle => {}
                 Waited::Closed => break,
             }
-            self.channels.log(TOPIC_STATUS, &self.ctx.status());
+            self.robot.draw_status(&self.channels, &self.ctx.status());
         }
     }
 
     fn draw(&mut self, frame: &Frame) {
         let state = &frame.state;
         let stamp = frame.stamp_secs;
-        let pose = state.world_from_sensor;
-        self.path.push(state.id.scans_integrated, pose);
-        let channels = &self.channels;
+        let (robot, channels) = (&mut self.robot, &*self.channels);
         for (level, size) in state.cell_sizes.iter().enumerate() {
             let cells = state.view.occupied_on_level(level);
-            channels.log(
-                &fox::map_topic(level),
-                &fox::voxel_grid(&cells, *size, stamp),
-            );
+            robot.draw_level(channels, level, &cells, *size, stamp);
         }
-        let sensor = fox::SENSOR_FRAME;
-        channels.log(fox::TOPIC_TF, &fox::frame_transform(stamp, &pose, sensor));
-        channels.log(
-            fox::TOPIC_SCAN,
-            &fox::scan_cloud(&frame.points, stamp, sensor),
-        );
-        channels.log(fox::TOPIC_FOXGLOVE_POSE, &fox::pose_in_frame(stamp, &pose));
-        let odometry = fox::odometry(stamp, &pose, &frame.covariance, sensor);
-        channels.log(fox::TOPIC_ODOMETRY, &odometry);
-        let poses: Vec<Pose> = self.path.poses.iter().copied().collect();
-        channels.log(fox::TOPIC_PATH, &fox::path(stamp, &poses));
+        let pose = state.world_from_sensor;
+        let integrated = state.id.scans_integrated;
+        robot.draw_pose(channels, stamp, integrated, &pose, &frame.covariance);
+        robot.draw_scan(channels, &frame.points, stamp);
         self.counters.frames_sent.fetch_add(1, Ordering::Relaxed);
     }
 }

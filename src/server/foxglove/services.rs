@@ -16,12 +16,18 @@ fn schema(type_name: &str) -> Schema {
     Schema::new(type_name, "protobuf", crate::wire::FILE_DESCRIPTOR_SET)
 }
 
-fn service(client: &Arc<Client>, endpoint: Endpoint, request_type: &'static str) -> Service {
+fn service(
+    client: &Arc<Client>,
+    name_prefix: &str,
+    endpoint: Endpoint,
+    request_type: &'static str,
+) -> Service {
     let service_schema = ServiceSchema::new(request_type)
         .with_request("protobuf", schema(request_type))
         .with_response("protobuf", schema("egomap.v1.ControlReply"));
     let client = client.clone();
-    Service::builder(endpoint.suffix(), service_schema).async_handler_fn(move |call: Request| {
+    let name = format!("{name_prefix}{}", endpoint.suffix());
+    Service::builder(name, service_schema).async_handler_fn(move |call: Request| {
         let client = client.clone();
         async move {
             let payload = call.into_payload().to_vec();
@@ -38,10 +44,22 @@ fn service(client: &Arc<Client>, endpoint: Endpoint, request_type: &'static str)
     })
 }
 
-/// The services, answered through `client` (a client of the server's own key space).
-pub(crate) fn services(client: Arc<Client>) -> Vec<Service> {
+/// The services, answered through `client` (a client of one server's key space), named
+/// `<name_prefix>control/reset` and `<name_prefix>control/clear` (the live view: no prefix; the
+/// monitor: `<robot>/`).
+pub(crate) fn services(client: Arc<Client>, name_prefix: &str) -> Vec<Service> {
     vec![
-        service(&client, Endpoint::Reset, "egomap.v1.ResetRequest"),
-        service(&client, Endpoint::Clear, "egomap.v1.ClearRequest"),
+        service(
+            &client,
+            name_prefix,
+            Endpoint::Reset,
+            "egomap.v1.ResetRequest",
+        ),
+        service(
+            &client,
+            name_prefix,
+            Endpoint::Clear,
+            "egomap.v1.ClearRequest",
+        ),
     ]
 }

@@ -1,0 +1,61 @@
+//! `egomap view`: one Foxglove view of every robot's map server that the Zenoh session reaches.
+
+use anyhow::Result;
+use egomap::server::monitor::{MonitorOptions, run as monitor};
+
+use crate::common::{ZenohArgs, ZenohDefault, runtime, stop_signal};
+
+/// Arguments of `egomap view`.
+#[derive(clap::Args)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Serve the Foxglove WebSocket view (`foxglove.sdk.v1`) on ADDR (loopback by default: give
+    /// an address explicitly to be reachable from elsewhere).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8765")]
+    foxglove: std::net::SocketAddr,
+    /// The first chunk of the servers' key prefixes: robots under `ROOT/<robot>`.
+    #[arg(long, default_value = "egomap")]
+    root: String,
+}
+
+/// `egomap view`.
+pub fn run(args: ViewArgs) -> Result<()> {
+    let zenoh_config = args.zenoh.config(ZenohDefault::Client)?;
+    let options = MonitorOptions {
+        addr: args.foxglove,
+        root: args.root,
+        ..MonitorOptions::default()
+    };
+    runtime()?.block_on(async {
+        let session = zenoh::open(zenoh_config)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
+        eprintln!(
+            "egomap view: robots under {}/*, Foxglove on ws://{} (Ctrl-C to stop)",
+            options.root, options.addr
+        );
+        let report = monitor(&session, options, stop_signal()).await;
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let status = report?.status;
+        for r in &status.robots {
+            eprintln!(
+                "egomap view: {} ({}): snapshots {} (failed {}), deltas applied {}, stale {}, gaps {}, malformed {}, poses {}",
+                r.robot,
+                if r.alive { "alive" } else { "gone" },
+                r.snapshots,
+                r.snapshot_failures,
+                r.deltas_applied,
+                r.deltas_stale,
+                r.gaps,
+                r.malformed,
+                r.poses
+            );
+        }
+        eprintln!(
+            "egomap view: stopped; {} messages dropped (queue full)",
+            status.events_dropped
+        );
+        Ok(())
+    })
+}

@@ -1,0 +1,303 @@
+//! `egomap view` (the real binary) following two robots behind a router-mode Zenoh session, seen
+//! by the same independent Foxglove client as the live view's test: each robot's map and pose on
+//! its own channels and frames, equal to what that robot's own server answers.
+
+use std::collections::BTreeSet;
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::wire::proto;
+use prost::Message as _;
+use prost_reflect::{DynamicMessage, ReflectMessage, Value};
+
+use super::foxglove::{Viewer, field, free_addr, number};
+use super::process::{EGOMAP, Reaper};
+use super::*;
+
+const ROBOTS: [&str; 2] = ["alpha", "bravo"];
+
+/// The keys of the opaque (occupied) cells of a decoded `foxglove.VoxelGrid`.
+fn grid_keys(grid: &DynamicMessage) -> BTreeSet<[i64; 3]> {
+    let size = number(grid, &["cell_size", "x"]);
+    let corner = ["x", "y", "z"].map(|a| (number(grid, &["pose", "position", a]) / size).round());
+    let [cell, row, slice] = [
+        number(grid, &["cell_stride"]),
+        number(grid, &["row_stride"]),
+        number(grid, &["slice_stride"]),
+    ]
+    .map(|v| v as usize);
+    let Value::Bytes(data) = field(grid, &["data"]).into_owned() else {
+        panic!("data is bytes");
+    };
+    let mut keys = BTreeSet::new();
+    for at in (0..data.len()).step_by(cell) {
+        if data[at + 3] == 255 {
+            let offset = [(at % row) / cell, (at % slice) / row, at / slice];
+            keys.insert([0, 1, 2].map(|a| corner[a] as i64 + offset[a] as i64));
+        }
+    }
+    keys
+}
+
+/// Level 0's occupied cells in a snapshot.
+fn level0_keys(snapshot: &proto::MapSnapshot) -> BTreeSet<[i64; 3]> {
+    let level = snapshot.levels.iter().find(|l| l.level == 0).unwrap();
+    level
+        .occupied
+        .iter()
+        .map(|c| {
+            let i = c.index.unwrap();
+            [i.x, i.y, i.z]
+        })
+        .collect()
+}
+
+/// A robot's short simulated flight (different seeds: different paths and maps).
+fn flight(seed: u64) -> Vec<egomap::sim::SimFrame> {
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", seed).expect("indoor flight"),
+        OdometryModel::default(),
+        seed,
+    );
+    sim.frames(3.0).collect()
+}
+
+/// The monitor's status as last sent on `/egomap/monitor`, per robot.
+fn robots_of(status: &DynamicMessage) -> Vec<proto::MonitorRobot> {
+    let bytes = status.encode_to_vec();
+    proto::MonitorStatus::decode(bytes.as_slice())
+        .unwrap()
+        .robots
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
+    // The router, and the two robots' servers as its clients (multicast scouting off in all).
+    let router_port = free_addr().port();
+    let router_endpoint = format!("tcp/127.0.0.1:{router_port}");
+    let _router = open(zenoh_config("router", &[router_endpoint.as_str()], &[])).await;
+    let as_client = || zenoh_config("client", &[], &[router_endpoint.as_str()]);
+    let alpha = Running::start(
+        open(as_client()).await,
+        server_config("alpha"),
+        test_mapper(),
+    );
+
+    // The monitor, a client of the router through the shipped config; alpha runs already,
+    // bravo appears after it.
+    let view_addr = free_addr();
+    let child = Command::new(EGOMAP)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["view", "--zenoh", "config/zenoh/client-of-router.json5"])
+        .args(["--connect", &router_endpoint])
+        .args(["--foxglove", &view_addr.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start egomap view");
+    let _view = Reaper(child);
+    let mut viewer = within("the view listens", async {
+        loop {
+            if tokio::net::TcpStream::connect(view_addr).await.is_ok() {
+                return Viewer::handshake(view_addr).await;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    let bravo = Running::start(
+        open(as_client()).await,
+        server_config("bravo"),
+        test_mapper(),
+    );
+
+    // Every robot's channels are advertised once the view has its snapshot.
+    let topics: Vec<String> = ROBOTS
+        .iter()
+        .flat_map(|r| {
+            [
+                format!("/{r}/foxglove/map/level0"),
+                format!("/{r}/foxglove/pose"),
+            ]
+        })
+        .chain(["/egomap/monitor".to_owned()])
+        .collect();
+    let topics: Vec<&str> = topics.iter().map(String::as_str).collect();
+    within(
+        "both robots' channels and services",
+        viewer.read_until(|v| {
+            topics.iter().all(|t| v.has(t))
+                && ROBOTS
+                    .iter()
+                    .all(|r| v.services.contains_key(&format!("{r}/control/reset")))
+        }),
+    )
+    .await;
+    assert!(!viewer.has("/foxglove/pose"), "no unprefixed channel");
+    viewer.subscribe(&topics).await;
+
+    // The test's own session, a client of the router too: scans in, snapshots to compare.
+    let session = open(as_client()).await;
+    let mut clients = Vec::new();
+    for robot in ROBOTS {
+        let prefix = format!("egomap/{robot}");
+        let client = within("client", Client::new(&session, &prefix, TIMEOUT))
+            .await
+            .unwrap();
+        within("server appears", client.wait_for_server(TIMEOUT))
+            .await
+            .unwrap();
+        clients.push((client, scan_publisher(&session, &prefix).await));
+    }
+
+    // A malformed delta from the network is counted, not fatal.
+    session
+        .put("egomap/alpha/map/delta", vec![0xff, 0xff, 0xff])
+        .await
+        .unwrap();
+
+    let flights = [flight(3), flight(11)];
+    let started = Instant::now();
+    let mut first_map_ms = None;
+    for i in 0..flights[0].len().max(flights[1].len()) {
+        for (r, frames) in flights.iter().enumerate() {
+            let Some(frame) = frames.get(i) else { continue };
+            let publisher = &clients[r].1;
+            for sample in &frame.odom {
+                within("put odom", publisher.odom(sample)).await.unwrap();
+            }
+            within("put scan", publisher.scan(&frame.scan, "sensor"))
+                .await
+                .unwrap();
+        }
+    }
+    for (r, (client, _)) in clients.iter().enumerate() {
+        let n = flights[r].len() as u64;
+        wait_for_status(client, |s| s.scans_processed >= n).await;
+    }
+    let all = proto::MapSnapshotRequest {
+        content: proto::SnapshotContent::OccupiedCells as u32,
+        ..Default::default()
+    };
+    let mut snapshots = Vec::new();
+    for (client, _) in &clients {
+        snapshots.push(within("snapshot", client.snapshot(&all)).await.unwrap());
+    }
+
+    // Each robot's level 0 in the view becomes exactly that robot's own; its pose is its own.
+    let mut matched = [false; 2];
+    let mut poses: [Option<DynamicMessage>; 2] = [None, None];
+    let mut monitor = None;
+    within("the view holds both robots' maps and poses", async {
+        while !(matched == [true; 2] && poses.iter().all(Option::is_some) && monitor.is_some()) {
+            let (sub, msg) = viewer.message(&topics).await;
+            let robot = sub / 2;
+            match topics[sub] {
+                "/egomap/monitor" => {
+                    let done = robots_of(&msg).iter().all(|r| {
+                        r.deltas_applied as usize + 1 >= flights[0].len().min(flights[1].len())
+                    });
+                    if done && robots_of(&msg).len() == 2 {
+                        monitor = Some(msg);
+                    }
+                }
+                t if t.ends_with("level0") => {
+                    assert_eq!(
+                        field(&msg, &["frame_id"]).as_str(),
+                        Some(format!("{}/world", ROBOTS[robot]).as_str())
+                    );
+                    let keys = grid_keys(&msg);
+                    if first_map_ms.is_none() && !keys.is_empty() {
+                        first_map_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+                    }
+                    matched[robot] = keys == level0_keys(&snapshots[robot]);
+                }
+                _ => {
+                    let stamp = number(&msg, &["timestamp", "seconds"])
+                        + number(&msg, &["timestamp", "nanos"]) * 1e-9;
+                    let last = snapshots[robot].state.unwrap().stamp_secs;
+                    if (stamp - last).abs() < 1e-6 {
+                        poses[robot] = Some(msg);
+                    }
+                }
+            }
+        }
+    })
+    .await;
+    let [a, b] = [0, 1].map(|r| level0_keys(&snapshots[r]));
+    assert!(
+        a.len() > 50 && b.len() > 50,
+        "{} and {} cells",
+        a.len(),
+        b.len()
+    );
+    assert_ne!(a, b, "two robots, two maps");
+    for (r, pose) in poses.iter().enumerate() {
+        let pose = pose.as_ref().unwrap();
+        assert_eq!(
+            field(pose, &["frame_id"]).as_str(),
+            Some(format!("{}/world", ROBOTS[r]).as_str())
+        );
+        let expected = snapshots[r].world_from_sensor.unwrap().translation.unwrap();
+        let got = ["x", "y", "z"].map(|a| number(pose, &["pose", "position", a]));
+        assert!(
+            (got[0] - expected.x).abs() < 1e-9
+                && (got[1] - expected.y).abs() < 1e-9
+                && (got[2] - expected.z).abs() < 1e-9,
+            "{}: {got:?} vs {expected:?}",
+            ROBOTS[r]
+        );
+    }
+    let position = |p: &DynamicMessage| number(p, &["pose", "position", "x"]);
+    assert_ne!(
+        position(poses[0].as_ref().unwrap()),
+        position(poses[1].as_ref().unwrap()),
+        "two robots, two poses"
+    );
+    let robots = robots_of(monitor.as_ref().unwrap());
+    for (r, robot) in robots.iter().enumerate() {
+        assert_eq!(robot.robot, ROBOTS[r]);
+        assert!(robot.alive && robot.snapshots >= 1, "{robot:?}");
+        assert_eq!(robot.snapshot_failures, 0, "{robot:?}");
+    }
+    assert_eq!(
+        robots[0].malformed, 1,
+        "the malformed delta: {:?}",
+        robots[0]
+    );
+    assert_eq!(robots[1].malformed, 0, "{:?}", robots[1]);
+    println!(
+        "egomap view: first scan put -> first map in the viewer {:.0} ms; {:?}",
+        first_map_ms.unwrap(),
+        robots
+            .iter()
+            .map(|r| (
+                r.robot.as_str(),
+                r.snapshots,
+                r.deltas_applied,
+                r.deltas_stale,
+                r.gaps
+            ))
+            .collect::<Vec<_>>()
+    );
+
+    // alpha's reset service goes to alpha's server, and to alpha's only.
+    let reply = within("reset service", viewer.call("alpha/control/reset", 7))
+        .await
+        .expect("reset succeeds");
+    assert_eq!(reply.descriptor().full_name(), "egomap.v1.ControlReply");
+    assert_eq!(number(&reply, &["state", "scans_integrated"]), 0.0);
+    let alpha_state = clients[0].0.status().await.unwrap().state.unwrap();
+    let bravo_state = clients[1].0.status().await.unwrap().state.unwrap();
+    assert_eq!(alpha_state.scans_integrated, 0);
+    assert_eq!(bravo_state.scans_integrated, flights[1].len() as u64);
+
+    drop(clients);
+    drop(session);
+    alpha.stop().await;
+    bravo.stop().await;
+}
