@@ -61,25 +61,29 @@ impl Viewer {
 
     /// Connects with the Foxglove subprotocol.
     pub(super) async fn handshake(addr: SocketAddr) -> Self {
+        within("websocket connects", Self::try_handshake(addr))
+            .await
+            .expect("websocket handshake")
+    }
+
+    /// Connects with the Foxglove subprotocol, or the error (nobody listens yet).
+    pub(super) async fn try_handshake(
+        addr: SocketAddr,
+    ) -> Result<Self, tokio_tungstenite::tungstenite::Error> {
         let mut request = format!("ws://{addr}").into_client_request().unwrap();
         request
             .headers_mut()
             .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
-        let (socket, response) = within(
-            "websocket connects",
-            tokio_tungstenite::connect_async(request),
-        )
-        .await
-        .expect("websocket handshake");
+        let (socket, response) = tokio_tungstenite::connect_async(request).await?;
         assert_eq!(
             response.headers().get("sec-websocket-protocol").unwrap(),
             "foxglove.sdk.v1"
         );
-        Self {
+        Ok(Self {
             socket,
             channels: HashMap::new(),
             services: HashMap::new(),
-        }
+        })
     }
 
     /// Reads control messages (advertisements; data messages are skipped) until `done` holds.

@@ -102,8 +102,8 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     let _view = Reaper(child);
     let mut viewer = within("the view listens", async {
         loop {
-            if tokio::net::TcpStream::connect(view_addr).await.is_ok() {
-                return Viewer::handshake(view_addr).await;
+            if let Ok(viewer) = Viewer::try_handshake(view_addr).await {
+                return viewer;
             }
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
@@ -183,6 +183,7 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
         content: proto::SnapshotContent::OccupiedCells as u32,
         ..Default::default()
     };
+    let last_scan = Instant::now();
     let mut snapshots = Vec::new();
     for (client, _) in &clients {
         snapshots.push(within("snapshot", client.snapshot(&all)).await.unwrap());
@@ -228,6 +229,7 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
         }
     })
     .await;
+    let caught_up_ms = last_scan.elapsed().as_secs_f64() * 1e3;
     let [a, b] = [0, 1].map(|r| level0_keys(&snapshots[r]));
     assert!(
         a.len() > 50 && b.len() > 50,
@@ -271,8 +273,10 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     );
     assert_eq!(robots[1].malformed, 0, "{:?}", robots[1]);
     println!(
-        "egomap view: first scan put -> first map in the viewer {:.0} ms; {:?}",
+        "egomap view: first scan put -> first map in the viewer {:.0} ms; both servers done -> \
+         both maps equal in the viewer {:.0} ms; (robot, snapshots, deltas applied, stale, gaps) {:?}",
         first_map_ms.unwrap(),
+        caught_up_ms,
         robots
             .iter()
             .map(|r| (

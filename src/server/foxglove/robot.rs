@@ -129,6 +129,11 @@ impl RobotView {
         channels.log(&names.topic(fox::TOPIC_PATH), &path);
     }
 
+    /// Forgets the path (the robot's map was reset or it restarted).
+    pub(crate) fn clear_path(&mut self) {
+        self.path.poses.clear();
+    }
+
     /// Draws the scan's points (in the sensor frame).
     pub(crate) fn draw_scan(
         &self,

@@ -235,6 +235,15 @@ impl Worker {
                     robot.levels_declared = levels;
                 }
                 robot.dirty.extend(0..levels);
+                let integrated = |c: &MapReplica| c.state().scans_integrated;
+                if robot
+                    .copy
+                    .as_ref()
+                    .is_some_and(|old| integrated(&copy) < integrated(old))
+                {
+                    // Reset or restarted: the path starts again.
+                    robot.view.clear_path();
+                }
                 robot.copy = Some(copy);
                 robot.wants_snapshot = false;
                 robot.counters.snapshots += 1;
