@@ -139,6 +139,24 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     .await;
     assert!(!viewer.has("/foxglove/pose"), "no unprefixed channel");
     viewer.subscribe(&topics).await;
+    // A reader stamps each message as it arrives, so that the scans are fed meanwhile; it gives
+    // the viewer back when told to stop.
+    let (messages_in, mut messages) = tokio::sync::mpsc::unbounded_channel();
+    let (stop_reader, mut stopped) = tokio::sync::oneshot::channel::<()>();
+    let reader = {
+        let topics: Vec<String> = topics.iter().map(|t| t.to_string()).collect();
+        tokio::spawn(async move {
+            let topics: Vec<&str> = topics.iter().map(String::as_str).collect();
+            loop {
+                tokio::select! {
+                    (sub, msg) = viewer.message(&topics) => {
+                        let _ = messages_in.send((Instant::now(), sub, msg));
+                    }
+                    _ = &mut stopped => return viewer,
+                }
+            }
+        })
+    };
 
     // The test's own session, a client of the router too: scans in, snapshots to compare.
     let session = open(as_client()).await;
@@ -159,6 +177,25 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
         .put("egomap/alpha/map/delta", vec![0xff, 0xff, 0xff])
         .await
         .unwrap();
+
+    // When the first delta with cells reaches a plain subscriber: the monitor's own latency is
+    // from there to the grid in the viewer.
+    let first_delta = std::sync::Arc::new(std::sync::OnceLock::<Instant>::new());
+    let last_delta = std::sync::Arc::new(std::sync::Mutex::new(None::<Instant>));
+    let _deltas = {
+        let (first_delta, last_delta) = (first_delta.clone(), last_delta.clone());
+        session
+            .declare_subscriber("egomap/*/map/delta")
+            .callback(move |sample| {
+                let delta = proto::MapDelta::decode(&*sample.payload().to_bytes());
+                if delta.is_ok_and(|d| !d.levels.is_empty()) {
+                    let _ = first_delta.set(Instant::now());
+                    *last_delta.lock().unwrap() = Some(Instant::now());
+                }
+            })
+            .await
+            .unwrap()
+    };
 
     let flights = [flight(3), flight(11)];
     let started = Instant::now();
@@ -183,7 +220,6 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
         content: proto::SnapshotContent::OccupiedCells as u32,
         ..Default::default()
     };
-    let last_scan = Instant::now();
     let mut snapshots = Vec::new();
     for (client, _) in &clients {
         snapshots.push(within("snapshot", client.snapshot(&all)).await.unwrap());
@@ -193,9 +229,10 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     let mut matched = [false; 2];
     let mut poses: [Option<DynamicMessage>; 2] = [None, None];
     let mut monitor = None;
+    let mut matched_at = None;
     within("the view holds both robots' maps and poses", async {
         while !(matched == [true; 2] && poses.iter().all(Option::is_some) && monitor.is_some()) {
-            let (sub, msg) = viewer.message(&topics).await;
+            let (arrived, sub, msg) = messages.recv().await.expect("the reader runs");
             let robot = sub / 2;
             match topics[sub] {
                 "/egomap/monitor" => {
@@ -213,9 +250,16 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
                     );
                     let keys = grid_keys(&msg);
                     if first_map_ms.is_none() && !keys.is_empty() {
-                        first_map_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+                        let delta = first_delta.get().copied().expect("a delta came first");
+                        first_map_ms = Some((
+                            (arrived - started).as_secs_f64() * 1e3,
+                            (arrived - delta).as_secs_f64() * 1e3,
+                        ));
                     }
                     matched[robot] = keys == level0_keys(&snapshots[robot]);
+                    if matched == [true; 2] && matched_at.is_none() {
+                        matched_at = Some(arrived);
+                    }
                 }
                 _ => {
                     let stamp = number(&msg, &["timestamp", "seconds"])
@@ -229,7 +273,12 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
         }
     })
     .await;
-    let caught_up_ms = last_scan.elapsed().as_secs_f64() * 1e3;
+    let last_delta = last_delta.lock().unwrap().expect("deltas came");
+    let caught_up_ms = matched_at
+        .unwrap()
+        .saturating_duration_since(last_delta)
+        .as_secs_f64()
+        * 1e3;
     let [a, b] = [0, 1].map(|r| level0_keys(&snapshots[r]));
     assert!(
         a.len() > 50 && b.len() > 50,
@@ -273,9 +322,11 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     );
     assert_eq!(robots[1].malformed, 0, "{:?}", robots[1]);
     println!(
-        "egomap view: first scan put -> first map in the viewer {:.0} ms; both servers done -> \
-         both maps equal in the viewer {:.0} ms; (robot, snapshots, deltas applied, stale, gaps) {:?}",
-        first_map_ms.unwrap(),
+        "egomap view: first scan put -> first map in the viewer {:.0} ms (first delta on Zenoh -> \
+         that map in the viewer {:.1} ms); last delta on Zenoh -> both maps equal in \
+         the viewer {:.1} ms; (robot, snapshots, deltas applied, stale, gaps) {:?}",
+        first_map_ms.unwrap().0,
+        first_map_ms.unwrap().1,
         caught_up_ms,
         robots
             .iter()
@@ -290,6 +341,8 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     );
 
     // alpha's reset service goes to alpha's server, and to alpha's only.
+    let _ = stop_reader.send(());
+    let mut viewer = within("the reader stops", reader).await.unwrap();
     let reply = within("reset service", viewer.call("alpha/control/reset", 7))
         .await
         .expect("reset succeeds");
