@@ -54,7 +54,7 @@ fn level0_keys(snapshot: &proto::MapSnapshot) -> BTreeSet<[i64; 3]> {
 }
 
 /// A robot's short simulated flight (different seeds: different paths and maps).
-fn flight(seed: u64) -> Vec<egomap::sim::SimFrame> {
+fn flight(seed: u64, seconds: f64) -> Vec<egomap::sim::SimFrame> {
     let sim = Simulation::new(
         World::indoor(),
         ScannerModel::new(ScannerKind::Rotating2d),
@@ -62,7 +62,7 @@ fn flight(seed: u64) -> Vec<egomap::sim::SimFrame> {
         OdometryModel::default(),
         seed,
     );
-    sim.frames(3.0).collect()
+    sim.frames(seconds).collect()
 }
 
 /// The monitor's status as last sent on `/egomap/monitor`, per robot.
@@ -197,7 +197,10 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
             .unwrap()
     };
 
-    let flights = [flight(3), flight(11)];
+    // alpha's last frame is kept for after its reset.
+    let mut alpha_flight = flight(3, 3.5);
+    let after_reset = alpha_flight.pop().expect("frames");
+    let flights = [alpha_flight, flight(11, 3.0)];
     let started = Instant::now();
     let mut first_map_ms = None;
     for i in 0..flights[0].len().max(flights[1].len()) {
@@ -352,6 +355,48 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     let bravo_state = clients[1].0.status().await.unwrap().state.unwrap();
     assert_eq!(alpha_state.scans_integrated, 0);
     assert_eq!(bravo_state.scans_integrated, flights[1].len() as u64);
+
+    // alpha's next delta follows the reset (empty) map, not the view's copy: a gap, counted,
+    // and a new snapshot; the view then holds alpha's new map.
+    let (alpha_client, alpha_scans) = &clients[0];
+    for sample in &after_reset.odom {
+        within("put odom", alpha_scans.odom(sample)).await.unwrap();
+    }
+    within("put scan", alpha_scans.scan(&after_reset.scan, "sensor"))
+        .await
+        .unwrap();
+    let n = flights[0].len() as u64 + 1;
+    wait_for_status(alpha_client, |s| s.scans_processed >= n).await;
+    let fresh = within("snapshot", alpha_client.snapshot(&all))
+        .await
+        .unwrap();
+    assert_eq!(fresh.state.unwrap().scans_integrated, 1);
+    let fresh_keys = level0_keys(&fresh);
+    assert!(!fresh_keys.is_empty() && fresh_keys != a);
+    let (mut again, mut counted) = (false, None);
+    within("alpha's map after the reset in the view", async {
+        while !(again && counted.is_some()) {
+            let (sub, msg) = viewer.message(&topics).await;
+            match topics[sub] {
+                "/alpha/foxglove/map/level0" => again = grid_keys(&msg) == fresh_keys,
+                "/egomap/monitor" => {
+                    let alpha = robots_of(&msg).remove(0);
+                    if alpha.snapshots >= 2 {
+                        counted = Some(alpha);
+                    }
+                }
+                _ => {}
+            }
+        }
+    })
+    .await;
+    let alpha_after = counted.unwrap();
+    assert_eq!(
+        (alpha_after.gaps, alpha_after.snapshots),
+        (1, 2),
+        "{alpha_after:?}"
+    );
+    println!("after alpha's reset: {alpha_after:?}");
 
     drop(clients);
     drop(session);
