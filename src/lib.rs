@@ -12,7 +12,7 @@
 //! | vocabulary | [`math`], [`config`], [`scan`], [`trajectory`], [`surfel`], [`frames`] | SE(3), grid geometry and statistics, configuration errors, scans, stamped poses, surfel statistics, frame names and the sensor's extrinsic |
 //! | core | [`map`] → [`registration`] → [`pipeline`]; [`assembler`] | the multi-resolution map; surfel registration and pairwise alignment; [`pipeline::LocalMapper`] with deskew and the motion model; scans assembled from a rotating 2D laser's lines |
 //! | edges | [`wire`], [`io`], [`eval`], [`plot`], [`sim`] | protobuf and Foxglove conversions; PCD, KITTI, pose files, MCAP, PointCloud2; ATE/RPE; pictures; the simulator |
-//! | service | [`server`] | the Zenoh map server, its client and the ROS 2 input |
+//! | service | [`server`] | the Zenoh map server, its client, the ROS 2 input, the live view and the monitor of many robots |
 //! | applications | [`app`] | the whole [`Config`], offline runs and their outputs, recording, sim datasets, demo, soak |
 //! | binary | `src/bin/egomap/` | parses arguments, sets up logging, calls [`app`] |
 //!
