@@ -398,8 +398,27 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     );
     println!("after alpha's reset: {alpha_after:?}");
 
+    // bravo goes away: it is marked, and its last map stays in the view.
+    bravo.stop().await;
+    let gone = within("bravo marked gone", async {
+        loop {
+            let (sub, msg) = viewer.message(&topics).await;
+            if topics[sub] == "/egomap/monitor" {
+                let robots = robots_of(&msg);
+                if !robots[1].alive {
+                    return robots;
+                }
+            }
+        }
+    })
+    .await;
+    assert!(gone[0].alive, "alpha still runs: {gone:?}");
+    assert_eq!(
+        gone[1].cells, robots[1].cells,
+        "bravo's last map stays: {gone:?}"
+    );
+
     drop(clients);
     drop(session);
     alpha.stop().await;
-    bravo.stop().await;
 }
