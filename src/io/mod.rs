@@ -2,9 +2,11 @@
 //! ground-truth pose files (KITTI, TUM, BALM), MCAP recordings and ROS 2 PointCloud2 messages. Every reader returns a clear [`IoError`] for a
 //! malformed file and never panics on one.
 
+pub mod cdr;
 pub mod cloud;
 pub mod frames;
 pub mod kitti;
+pub mod laser_scan;
 pub mod map_export;
 #[cfg(feature = "mcap")]
 pub mod mcap;

@@ -40,20 +40,9 @@ pub struct PointCloud2 {
 /// Why a PointCloud2 message was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PointCloud2Error {
-    /// The CDR encapsulation header is neither CDR_LE nor CDR_BE.
-    #[error("unsupported CDR encapsulation {0:#06x} (expected 0x0001 CDR_LE or 0x0000 CDR_BE)")]
-    Encapsulation(u16),
-    /// The message ends inside a value.
-    #[error("message cut at byte {offset} while reading {what}")]
-    Truncated {
-        /// What was being read.
-        what: &'static str,
-        /// Byte offset of the value.
-        offset: usize,
-    },
-    /// A string is not NUL-terminated UTF-8.
-    #[error("invalid string in {0}")]
-    BadString(&'static str),
+    /// The CDR encoding is broken (truncated, bad header or string).
+    #[error(transparent)]
+    Cdr(#[from] crate::io::cdr::CdrError),
     /// A field has a datatype outside 1..=8.
     #[error("field `{name}` has unknown datatype {datatype}")]
     UnknownDatatype {

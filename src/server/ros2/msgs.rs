@@ -6,6 +6,7 @@
 
 use serde::ser::{Serialize, SerializeTuple, Serializer};
 
+use crate::io::cdr::{CdrError, CdrReader};
 use crate::math::Pose;
 
 /// `builtin_interfaces/Time`.
@@ -252,20 +253,9 @@ pub fn encode<T: Serialize>(message: &T) -> Result<Vec<u8>, cdr::Error> {
 /// Why a received message was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum Ros2MsgError {
-    /// Not a CDR body.
-    #[error("bad CDR encapsulation header {0:02x?}")]
-    Encapsulation([u8; 2]),
-    /// The bytes end inside a field.
-    #[error("truncated at {what} (byte {offset})")]
-    Truncated {
-        /// The field.
-        what: &'static str,
-        /// Where.
-        offset: usize,
-    },
-    /// A string is not NUL-terminated UTF-8.
-    #[error("{0} is not a NUL-terminated UTF-8 string")]
-    BadString(&'static str),
+    /// The CDR encoding is broken (truncated, bad header or string).
+    #[error(transparent)]
+    Cdr(#[from] CdrError),
     /// A number is NaN or infinite.
     #[error("{0} is not finite")]
     NonFinite(&'static str),
@@ -287,83 +277,21 @@ pub struct ReceivedOdometry {
     pub parent_from_child: Pose,
 }
 
-/// A cursor over a CDR body (alignment counted after the encapsulation header).
-struct Reader<'a> {
-    body: &'a [u8],
-    pos: usize,
-    little_endian: bool,
-}
-
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], Ros2MsgError> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.body.len());
-        let end = end.ok_or(Ros2MsgError::Truncated {
-            what,
-            offset: self.pos + 4,
-        })?;
-        let out = &self.body[self.pos..end];
-        self.pos = end;
-        Ok(out)
-    }
-
-    fn aligned<const N: usize>(&mut self, what: &'static str) -> Result<[u8; N], Ros2MsgError> {
-        let pad = (N - self.pos % N) % N;
-        self.take(pad, what)?;
-        let mut out = [0u8; N];
-        out.copy_from_slice(self.take(N, what)?);
-        if !self.little_endian {
-            out.reverse();
-        }
-        Ok(out)
-    }
-
-    fn u32(&mut self, what: &'static str) -> Result<u32, Ros2MsgError> {
-        self.aligned::<4>(what).map(u32::from_le_bytes)
-    }
-
-    fn f64(&mut self, what: &'static str) -> Result<f64, Ros2MsgError> {
-        let v = f64::from_le_bytes(self.aligned::<8>(what)?);
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(Ros2MsgError::NonFinite(what))
-        }
-    }
-
-    fn string(&mut self, what: &'static str) -> Result<String, Ros2MsgError> {
-        let len = self.u32(what)? as usize;
-        match self.take(len, what)?.split_last() {
-            Some((0, text)) => std::str::from_utf8(text)
-                .map(str::to_owned)
-                .map_err(|_| Ros2MsgError::BadString(what)),
-            None => Ok(String::new()),
-            Some(_) => Err(Ros2MsgError::BadString(what)),
-        }
+/// A `float64` that must be finite.
+fn finite(r: &mut CdrReader<'_>, what: &'static str) -> Result<f64, Ros2MsgError> {
+    let v = r.f64(what)?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Ros2MsgError::NonFinite(what))
     }
 }
 
 /// Decodes an Odometry in CDR (either byte order); its twist and covariances are skipped
 /// (checked present, not used: the prior is the pose).
 pub fn decode_odometry(bytes: &[u8]) -> Result<ReceivedOdometry, Ros2MsgError> {
-    let little_endian = match bytes {
-        [0, 1, ..] => true,
-        [0, 0, ..] => false,
-        [a, b, ..] => return Err(Ros2MsgError::Encapsulation([*a, *b])),
-        _ => return Err(Ros2MsgError::Encapsulation([0, 0])),
-    };
-    let mut r = Reader {
-        body: bytes.get(4..).unwrap_or_default(),
-        pos: 0,
-        little_endian,
-    };
-    if bytes.len() < 4 {
-        return Err(Ros2MsgError::Truncated {
-            what: "encapsulation",
-            offset: 0,
-        });
-    }
-    let sec = r.u32("header.stamp.sec")? as i32;
-    let nanosec = r.u32("header.stamp.nanosec")?;
+    let mut r = CdrReader::new(bytes)?;
+    let stamp_secs = r.time_secs("header.stamp")?;
     let frame_id = r.string("header.frame_id")?;
     let child_frame_id = r.string("child_frame_id")?;
     let mut p = [0.0; 7];
@@ -377,11 +305,11 @@ pub fn decode_odometry(bytes: &[u8]) -> Result<ReceivedOdometry, Ros2MsgError> {
         "pose.orientation.w",
     ];
     for (v, name) in p.iter_mut().zip(names) {
-        *v = r.f64(name)?;
+        *v = finite(&mut r, name)?;
     }
     // pose.covariance (36), twist (6), twist.covariance (36): present and finite.
     for _ in 0..78 {
-        r.f64("covariance or twist")?;
+        finite(&mut r, "covariance or twist")?;
     }
     let q = nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]);
     let norm = q.norm();
@@ -389,7 +317,7 @@ pub fn decode_odometry(bytes: &[u8]) -> Result<ReceivedOdometry, Ros2MsgError> {
         return Err(Ros2MsgError::BadQuaternion(norm));
     }
     Ok(ReceivedOdometry {
-        stamp_secs: Time { sec, nanosec }.secs(),
+        stamp_secs,
         frame_id,
         child_frame_id,
         parent_from_child: Pose::from_parts(
