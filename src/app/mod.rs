@@ -6,6 +6,7 @@
 pub mod config;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 pub mod demo;
+pub mod detection;
 pub mod evaluate;
 mod outputs;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]

@@ -1,5 +1,6 @@
 //! Pictures of a run: `trajectory.png` (estimate against ground truth, top view, height and
-//! error over time) and `map.png` (occupied cells from above, height-coloured, with the path).
+//! error over time) and `map.png` (occupied cells from above, height-coloured, with the path);
+//! small multiples of curves ([`panels_png`]) for experiments.
 //!
 //! Text needs a TrueType font, found at run time (`EGOMAP_FONT`, else DejaVu, Liberation or
 //! Noto in the usual system folders; `EGOMAP_FONT=none` for none). Without one the pictures
@@ -7,11 +8,13 @@
 
 mod axes;
 mod colour;
+mod curves;
 mod font;
 mod map;
 mod trajectory;
 
 pub use colour::turbo;
+pub use curves::{Curve, Panel, SharedAxes, panels_png};
 pub use font::labels_available;
 pub use map::{MapCell, map_png, map_png_with};
 pub use trajectory::{trajectory_png, trajectory_png_with};

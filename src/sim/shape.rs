@@ -217,6 +217,20 @@ impl OrientedBox {
 }
 
 impl Cylinder {
+    /// The cylinder from `start` to `end` (any direction: a horizontal cable, a slanted
+    /// branch); `None` when the two ends coincide or the radius is not positive and finite.
+    pub fn between(start: Vector3<f64>, end: Vector3<f64>, radius: f64) -> Option<Self> {
+        let span = end - start;
+        let length = span.norm();
+        let axis = span.try_normalize(1e-12)?;
+        (radius > 0.0 && radius.is_finite() && length.is_finite()).then_some(Self {
+            base: start,
+            axis,
+            length,
+            radius,
+        })
+    }
+
     /// A vertical cylinder standing on `base`.
     pub fn vertical(base: Vector3<f64>, radius: f64, height: f64) -> Self {
         Self {
@@ -350,6 +364,28 @@ impl Shape {
         }
     }
 
+    /// Euclidean distance (m) from `p` to the solid: 0 inside or on it, else the distance to
+    /// its nearest surface point.
+    pub fn distance_to(&self, p: &Vector3<f64>) -> f64 {
+        match self {
+            Shape::Plane(plane) => max(plane.normal.dot(p) - plane.offset, 0.0),
+            Shape::Box(b) => {
+                let local = b.box_from_world * (p - b.center);
+                let outside = (local.abs() - b.half_extents).map(|v| max(v, 0.0));
+                outside.norm()
+            }
+            Shape::Cylinder(c) => {
+                let rel = p - c.base;
+                let along = rel.dot(&c.axis);
+                let radial = (rel - c.axis * along).norm();
+                let beyond_side = max(radial - c.radius, 0.0);
+                let beyond_cap = max(max(-along, along - c.length), 0.0);
+                beyond_side.hypot(beyond_cap)
+            }
+            Shape::Sphere(s) => max((p - s.center).norm() - s.radius, 0.0),
+        }
+    }
+
     /// The axis-aligned bounds `(min, max)`, or `None` for an unbounded plane.
     pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
         match self {
@@ -386,5 +422,84 @@ impl Shape {
             Shape::Sphere(s) => s.center += offset,
         }
         moved
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    /// The distance to a solid is 0 inside and equals the distance to the first hit of a ray
+    /// from outside straight at the surface.
+    #[test]
+    fn distance_to_is_zero_inside_and_the_gap_outside() {
+        let turned = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.7);
+        let shapes = [
+            Shape::Plane(Plane::new(v(0.0, 0.0, 1.0), v(0.0, 0.0, 2.0))),
+            Shape::Box(OrientedBox::new(v(1.0, 2.0, 3.0), v(0.5, 1.0, 1.5), turned)),
+            Shape::Cylinder(Cylinder::vertical(v(0.0, 0.0, 0.0), 0.3, 2.0)),
+            Shape::Sphere(Sphere {
+                center: v(-1.0, 0.0, 1.0),
+                radius: 0.4,
+            }),
+        ];
+        let inside = [
+            v(5.0, 5.0, 1.0),
+            v(1.0, 2.0, 3.0),
+            v(0.1, 0.0, 1.0),
+            v(-1.0, 0.1, 1.0),
+        ];
+        for (shape, p) in shapes.iter().zip(&inside) {
+            assert!(shape.contains(p));
+            assert_eq!(shape.distance_to(p), 0.0, "{shape:?}");
+        }
+        // Plane, box face, cylinder side, cylinder cap edge, sphere.
+        assert!((shapes[0].distance_to(&v(3.0, -1.0, 2.75)) - 0.75).abs() < 1e-12);
+        let face = v(1.0, 2.0, 3.0) + turned * v(0.5 + 0.2, 0.0, 0.0);
+        assert!((shapes[1].distance_to(&face) - 0.2).abs() < 1e-12);
+        assert!((shapes[2].distance_to(&v(0.0, 1.3, 1.0)) - 1.0).abs() < 1e-12);
+        let corner = v(0.3 + 0.3, 0.0, 2.0 + 0.4);
+        assert!((shapes[2].distance_to(&corner) - 0.5).abs() < 1e-12);
+        assert!((shapes[3].distance_to(&v(-1.0, 0.0, 2.4)) - 1.0).abs() < 1e-12);
+        // From outside, the distance is at most the range of any ray that hits.
+        for shape in &shapes[1..] {
+            for p in [v(4.0, -3.0, 1.0), v(-3.0, 2.0, 4.0)] {
+                let towards = shape.bounds().map(|(lo, hi)| (lo + hi) / 2.0 - p);
+                let dir = towards.and_then(|d| d.try_normalize(0.0)).expect("bounded");
+                let hit = shape.hit_distance(&p, &dir).expect("aimed at the centre");
+                assert!(shape.distance_to(&p) <= hit + 1e-12, "{shape:?}");
+            }
+        }
+    }
+
+    /// A cylinder between two points: a horizontal cable is hit by a ray from below, across
+    /// its whole length, and refused when degenerate.
+    #[test]
+    fn a_cylinder_between_two_points_is_a_cable() {
+        let cable = Cylinder::between(v(0.0, -5.0, 3.0), v(0.0, 5.0, 3.0), 0.005).expect("valid");
+        assert!((cable.length - 10.0).abs() < 1e-12);
+        let cable = Shape::Cylinder(cable);
+        for y in [-4.9, 0.0, 4.9] {
+            let hit = cable.hit_distance(&v(0.0, y, 0.0), &v(0.0, 0.0, 1.0));
+            assert!((hit.expect("under the cable") - 2.995).abs() < 1e-9);
+        }
+        assert!(
+            cable
+                .hit_distance(&v(0.006, 0.0, 0.0), &v(0.0, 0.0, 1.0))
+                .is_none()
+        );
+        assert!(
+            cable
+                .hit_distance(&v(0.0, 5.1, 0.0), &v(0.0, 0.0, 1.0))
+                .is_none()
+        );
+        assert!((cable.distance_to(&v(0.0, 0.0, 2.0)) - 0.995).abs() < 1e-12);
+        assert!(Cylinder::between(v(1.0, 1.0, 1.0), v(1.0, 1.0, 1.0), 0.1).is_none());
+        assert!(Cylinder::between(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), 0.0).is_none());
+        assert!(Cylinder::between(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), f64::NAN).is_none());
     }
 }

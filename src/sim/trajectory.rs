@@ -30,6 +30,10 @@ enum Kind {
         body_twist: Twist,
     },
     Flight(PeriodicSpline),
+    Hover {
+        centre: Pose,
+        jitter: HoverJitter,
+    },
     Drive {
         path: PeriodicSpline,
         terrain: Box<World>,
@@ -49,6 +53,19 @@ impl Trajectory {
     pub fn constant_velocity(start: Pose, body_twist: Twist) -> Self {
         Self {
             kind: Kind::ConstantVelocity { start, body_twist },
+        }
+    }
+
+    /// A multicopter hovering at `centre`: `pose(t) = centre · exp(δ(t))`, each of the six
+    /// twist components of `δ` a sine of its own frequency (0.2–0.7 Hz) and a phase drawn from
+    /// `seed`, with amplitude `translation_m` (x, y, z) and `rotation_rad` (roll, pitch, yaw),
+    /// as a position-holding multicopter wobbles.
+    pub fn hover(centre: Pose, translation_m: f64, rotation_rad: f64, seed: u64) -> Self {
+        Self {
+            kind: Kind::Hover {
+                centre,
+                jitter: HoverJitter::new(translation_m, rotation_rad, seed),
+            },
         }
     }
 
@@ -99,8 +116,39 @@ impl Trajectory {
             Kind::Stationary(pose) => *pose,
             Kind::ConstantVelocity { start, body_twist } => start * se3::exp(&(body_twist * t)),
             Kind::Flight(spline) => flight_pose(spline, t),
+            Kind::Hover { centre, jitter } => centre * se3::exp(&jitter.at(t)),
             Kind::Drive { path, terrain } => drive_pose(path, terrain, t),
         }
+    }
+}
+
+/// Per twist component (translation x y z, rotation x y z): amplitude, angular frequency
+/// (rad/s) and phase (rad) of the hover wobble.
+#[derive(Clone, Debug)]
+struct HoverJitter {
+    amplitude: [f64; 6],
+    omega: [f64; 6],
+    phase: [f64; 6],
+}
+
+impl HoverJitter {
+    /// Frequencies (Hz) of the six components: distinct and not multiples of each other, so the
+    /// wobble does not repeat within a trial.
+    const FREQUENCIES_HZ: [f64; 6] = [0.23, 0.31, 0.41, 0.53, 0.61, 0.67];
+
+    fn new(translation_m: f64, rotation_rad: f64, seed: u64) -> Self {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let amplitude = std::array::from_fn(|k| if k < 3 { translation_m } else { rotation_rad });
+        Self {
+            amplitude,
+            omega: Self::FREQUENCIES_HZ.map(|f| std::f64::consts::TAU * f),
+            phase: std::array::from_fn(|_| rng.random::<f64>() * std::f64::consts::TAU),
+        }
+    }
+
+    fn at(&self, t: f64) -> Twist {
+        Twist::from_fn(|k, _| self.amplitude[k] * (self.omega[k] * t + self.phase[k]).sin())
     }
 }
 

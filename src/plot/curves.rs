@@ -1,0 +1,159 @@
+//! Small multiples: a grid of panels sharing axes, each with a few curves (values against a
+//! parameter, e.g. a detection probability against distance).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::axes::{chart, segments};
+use super::{PlotError, PlotOptions, draw_error};
+
+/// One curve of a panel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Curve {
+    /// The legend entry.
+    pub label: String,
+    /// Points `(x, y)` in drawing order; non-finite `y` leaves a gap.
+    pub points: Vec<(f64, f64)>,
+    /// Colour index into a fixed palette (wraps around).
+    pub colour: usize,
+    /// A solid line with filled markers (`true`) or a thin line with hollow markers.
+    pub solid: bool,
+}
+
+/// One panel: a title and its curves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Panel {
+    /// The panel's title.
+    pub title: String,
+    /// Its curves.
+    pub curves: Vec<Curve>,
+}
+
+/// The axes every panel shares.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SharedAxes {
+    /// Name of the x axis.
+    pub x_label: String,
+    /// Name of the y axis.
+    pub y_label: String,
+    /// The x range (positive when `log_x`).
+    pub x_range: (f64, f64),
+    /// The y range.
+    pub y_range: (f64, f64),
+    /// A logarithmic x axis (base 10).
+    pub log_x: bool,
+    /// Panels per row.
+    pub columns: usize,
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// Draws `panels` in a grid of `axes.columns` columns into a PNG at `path`; the legend (from
+/// the first panel's curves) is drawn in the first panel when text is on.
+pub fn panels_png(
+    path: &Path,
+    panels: &[Panel],
+    axes: &SharedAxes,
+    options: &PlotOptions,
+) -> Result<(), PlotError> {
+    let bad_range = |r: (f64, f64)| !(r.0.is_finite() && r.1.is_finite() && r.0 < r.1);
+    if panels.is_empty() || axes.columns == 0 {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            what: "no panels",
+        });
+    }
+    if bad_range(axes.x_range) || bad_range(axes.y_range) || (axes.log_x && axes.x_range.0 <= 0.0) {
+        return Err(PlotError::Draw {
+            path: path.to_path_buf(),
+            reason: format!("bad axis ranges {:?} / {:?}", axes.x_range, axes.y_range),
+        });
+    }
+    let err = draw_error(path);
+    let root = BitMapBackend::new(path, options.size).into_drawing_area();
+    root.fill(&WHITE).map_err(&err)?;
+    let rows = panels.len().div_ceil(axes.columns);
+    let areas = root.split_evenly((rows, axes.columns));
+    for (i, (panel, area)) in panels.iter().zip(&areas).enumerate() {
+        draw_panel(area, panel, axes, options, i == 0).map_err(&err)?;
+    }
+    root.present().map_err(&err)
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+type DrawResult =
+    Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+
+fn draw_panel(
+    area: &Area,
+    panel: &Panel,
+    axes: &SharedAxes,
+    options: &PlotOptions,
+    legend: bool,
+) -> DrawResult {
+    let to_x = |x: f64| if axes.log_x { x.log10() } else { x };
+    let x = (to_x(axes.x_range.0), to_x(axes.x_range.1));
+    let mut chart = chart(area, options, &panel.title, x, axes.y_range)?;
+    if options.text() {
+        let log_x = axes.log_x;
+        let format_x = move |v: &f64| {
+            let value = if log_x { 10f64.powf(*v) } else { *v };
+            format!("{value:.3}")
+                .trim_end_matches('0')
+                .trim_end_matches('.')
+                .to_owned()
+        };
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .x_desc(axes.x_label.as_str())
+            .y_desc(axes.y_label.as_str())
+            .x_label_formatter(&format_x)
+            .label_style((options.family(), 13))
+            .axis_desc_style((options.family(), 14))
+            .draw()?;
+    } else {
+        super::axes::mesh(&mut chart, options, "", "")?;
+    }
+    for curve in &panel.curves {
+        let colour = PALETTE[curve.colour % PALETTE.len()];
+        let width = if curve.solid { 3 } else { 1 };
+        let points: Vec<(f64, f64)> = curve
+            .points
+            .iter()
+            .filter(|p| p.1.is_finite() && p.0.is_finite() && (!axes.log_x || p.0 > 0.0))
+            .map(|&(px, py)| (to_x(px), py))
+            .collect();
+        let series = chart.draw_series(segments(&points, colour.stroke_width(width)))?;
+        if legend && options.text() {
+            series.label(curve.label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(width))
+            });
+        }
+        let style = if curve.solid {
+            colour.filled()
+        } else {
+            colour.stroke_width(2)
+        };
+        chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, style)))?;
+    }
+    if legend && options.text() {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((options.family(), 12))
+            .position(SeriesLabelPosition::LowerLeft)
+            .draw()?;
+    }
+    Ok(())
+}
