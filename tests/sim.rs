@@ -673,3 +673,32 @@ fn dataset_files_read_back_with_the_io_readers() {
     assert_eq!(odom.len(), summary.odom_samples);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// A hovering MAV wobbles around its centre within the amplitudes, and does move.
+#[test]
+fn a_hover_wobbles_within_its_amplitudes() {
+    let centre = Pose::from_parts(
+        Translation3::new(1.0, 2.0, 3.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
+    );
+    let hover = Trajectory::hover(centre, 0.03, 0.005, 7);
+    let (mut max_offset_m, mut max_angle_rad, mut moved_m) = (0.0_f64, 0.0_f64, 0.0_f64);
+    let first = hover.pose_at(0.0);
+    for k in 0..=300 {
+        let pose = hover.pose_at(k as f64 * 0.01);
+        let offset = centre.inverse() * pose;
+        max_offset_m = max_offset_m.max(offset.translation.vector.norm());
+        max_angle_rad = max_angle_rad.max(offset.rotation.angle());
+        moved_m = moved_m.max((pose.translation.vector - first.translation.vector).norm());
+    }
+    // Each axis within its amplitude: at most √3 times it in all (plus the exp's coupling).
+    assert!(max_offset_m <= 0.03 * 3f64.sqrt() * 1.01, "{max_offset_m}");
+    assert!(
+        max_angle_rad <= 0.005 * 3f64.sqrt() * 1.01,
+        "{max_angle_rad}"
+    );
+    assert!(moved_m > 0.01, "the hover does not move: {moved_m}");
+    assert_eq!(hover.period_secs(), None);
+    let again = Trajectory::hover(centre, 0.03, 0.005, 7);
+    assert_eq!(again.pose_at(1.234), hover.pose_at(1.234));
+}

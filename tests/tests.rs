@@ -8,6 +8,7 @@ mod assembler;
 mod cli;
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 mod demo;
+mod detection;
 mod eval;
 #[cfg(feature = "zenoh")]
 mod faults;

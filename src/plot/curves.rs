@@ -5,7 +5,10 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::axes::{chart, segments};
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+
+use super::axes::segments;
 use super::{PlotError, PlotOptions, draw_error};
 
 /// One curve of a panel.
@@ -99,30 +102,64 @@ fn draw_panel(
     options: &PlotOptions,
     legend: bool,
 ) -> DrawResult {
-    let to_x = |x: f64| if axes.log_x { x.log10() } else { x };
-    let x = (to_x(axes.x_range.0), to_x(axes.x_range.1));
-    let mut chart = chart(area, options, &panel.title, x, axes.y_range)?;
+    let (x0, x1) = axes.x_range;
+    let (y0, y1) = axes.y_range;
+    if axes.log_x {
+        let chart = builder(area, options, &panel.title)
+            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+        draw_curves(chart, panel, axes, options, legend)
+    } else {
+        let chart = builder(area, options, &panel.title).build_cartesian_2d(x0..x1, y0..y1)?;
+        draw_curves(chart, panel, axes, options, legend)
+    }
+}
+
+/// A chart builder with a title and label areas when text is on.
+fn builder<'a, 'b>(
+    area: &'a Area<'b>,
+    options: &PlotOptions,
+    title: &str,
+) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12);
     if options.text() {
-        let log_x = axes.log_x;
-        let format_x = move |v: &f64| {
-            let value = if log_x { 10f64.powf(*v) } else { *v };
-            format!("{value:.3}")
-                .trim_end_matches('0')
-                .trim_end_matches('.')
-                .to_owned()
-        };
+        builder
+            .caption(title, (options.family(), 18))
+            .x_label_area_size(40)
+            .y_label_area_size(60);
+    }
+    builder
+}
+
+fn draw_curves<'a, 'b, X>(
+    mut chart: ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, RangedCoordf64>>,
+    panel: &Panel,
+    axes: &SharedAxes,
+    options: &PlotOptions,
+    legend: bool,
+) -> DrawResult
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64> + 'a,
+    'b: 'a,
+{
+    if options.text() {
         chart
             .configure_mesh()
             .light_line_style(RGBColor(235, 235, 235))
             .bold_line_style(RGBColor(205, 205, 205))
             .x_desc(axes.x_label.as_str())
             .y_desc(axes.y_label.as_str())
-            .x_label_formatter(&format_x)
             .label_style((options.family(), 13))
             .axis_desc_style((options.family(), 14))
             .draw()?;
     } else {
-        super::axes::mesh(&mut chart, options, "", "")?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .disable_y_mesh()
+            .x_labels(0)
+            .y_labels(0)
+            .draw()?;
     }
     for curve in &panel.curves {
         let colour = PALETTE[curve.colour % PALETTE.len()];
@@ -130,8 +167,8 @@ fn draw_panel(
         let points: Vec<(f64, f64)> = curve
             .points
             .iter()
+            .copied()
             .filter(|p| p.1.is_finite() && p.0.is_finite() && (!axes.log_x || p.0 > 0.0))
-            .map(|&(px, py)| (to_x(px), py))
             .collect();
         let series = chart.draw_series(segments(&points, colour.stroke_width(width)))?;
         if legend && options.text() {

@@ -3,26 +3,39 @@
 //! scans over short periods in the egocentric map raises the probability of detecting an
 //! obstacle without making its position inaccurate).
 //!
-//! One obstacle per trial in an otherwise open world (the ground plane `z = 0`, which gives the
-//! registration something to hold on to), at a nominal horizontal distance from the sensor:
-//! a wall, poles of 10 cm and 2 cm, a cable of 1 cm, a tree crown, a person (see
-//! [`ObstacleKind`] for their sizes). The MAV carries the simulator's rotating Hokuyo-like
-//! laser ([`crate::sim::ScannerKind::Rotating2d`]: 1080 beams of 0.25° a line, 40 lines/s, one
-//! half-rotation scan of 20 lines 9° apart every 0.5 s, 0.1–30 m, σ 1.5 cm, 0.5 % dropouts)
-//! 3 m above the ground, and either
+//! One obstacle per trial in an otherwise open world, at a nominal horizontal distance from
+//! the sensor: a wall, poles of 10 cm and 2 cm, a cable of 1 cm, a tree crown, a person (see
+//! [`ObstacleKind`] for their sizes). The world holds the ground plane `z = 0` and three
+//! landmark walls 12 m away at 100°, 180° and 260° from the obstacle's bearing
+//! ([`DetectionOptions::landmarks`]): the ground alone leaves x, y and yaw to the odometry
+//! prior, and a registration with nothing to hold on to is not what a MAV flies with. The MAV
+//! carries the simulator's rotating Hokuyo-like laser
+//! ([`crate::sim::ScannerKind::Rotating2d`]: 1080 beams of 0.25° a line over 270°, 40 lines/s,
+//! one half-rotation scan of 20 lines 9° apart every 0.5 s, 0.1–30 m, σ 1.5 cm, 0.5 %
+//! dropouts) 3 m above the ground, and either
 //! - **hovers** ([`Motion::Hover`]): wobbling by ±3 cm and ±0.3° (six sines, seeded phases),
-//!   the obstacle at a random bearing; or
+//!   the obstacle at a bearing uniform within ±120° of the heading (the laser's 270° turned
+//!   about the forward axis never sees a cone of 45° half-angle behind the MAV); or
 //! - **passes** ([`Motion::Passing`]): flies straight and level at 1.5 m/s, the obstacle on a
 //!   random side, abeam (at the nominal distance) in the middle of the 3 s; at the start and
 //!   end the distance is `√(d² + 2.25²)`. Walls and cables run parallel to the path (flying
-//!   along a wall, or along a power line).
+//!   along a wall, or along a power line: the worst case for a cable, which then lies in at
+//!   most one of the rotating laser's planes).
+//!
+//! The simulator's rotator turns at 1 Hz with 40 lines/s, so every half-rotation scan puts
+//! its 20 lines in the same 20 planes as the last one: a hovering MAV re-samples the same
+//! directions, moved only by its wobble. [`DetectionOptions::rotator_hz`] changes that (the
+//! bench also runs a hover at 0.9875 Hz, whose planes move 2.25° a scan).
 //!
 //! Every trial draws the heading, the bearing or side and the rotator's phase at the first
-//! scan from its own seed, and runs the scans through a fresh [`LocalMapper`](crate::pipeline::LocalMapper) with the given
-//! [`Config`] (default: the shipped MAV profile) and the simulator's drifting odometry prior,
+//! scan from its own seed, and runs the scans through a fresh
+//! [`LocalMapper`](crate::pipeline::LocalMapper) with the given [`Config`] (default: the
+//! shipped MAV profile) and the simulator's drifting odometry prior (2 % scale, 0.5°/s yaw),
 //! exactly as `egomap run` maps a simulated flight: registration, deskew, occupancy by ray
-//! casting with free-space clearing. The map is examined after 1 scan (0.5 s), 2 scans (1 s)
-//! and 6 scans (3 s), see [`CHECKPOINT_SCANS`].
+//! casting with free-space clearing ([`DetectionOptions::registration`] `= false` inserts the
+//! scans at the odometry's poses instead). The map is examined after 1 scan (0.5 s), 2 scans
+//! (1 s) and 6 scans (3 s), see [`CHECKPOINT_SCANS`]: the state at that moment, not "ever
+//! seen", so a thin obstacle that later rays clear again counts as missed.
 //!
 //! **Detected** means: among the cells occupied as the queries answer (each level for the
 //! cells its window holds that no finer window holds, [`MapView::occupied_on_level`](crate::map::MapView::occupied_on_level), log-odds
@@ -106,6 +119,18 @@ pub struct DetectionOptions {
     pub speed_mps: f64,
     /// Height of the sensor above the ground (m).
     pub altitude_m: f64,
+    /// Turns of the laser's rotator per second. The simulator's default, 1 Hz with 40 lines/s,
+    /// puts every half-rotation scan's 20 lines in the same 20 planes (9° apart) as the last
+    /// one; a rotator a little slower (e.g. 0.9875 Hz: the planes move 2.25° a scan) samples
+    /// the gaps between them over the following scans.
+    pub rotator_hz: f64,
+    /// Three pillars 12 m away, away from the obstacle, that give the registration walls
+    /// (`false`: the ground plane only, which leaves x, y and yaw to the odometry prior).
+    pub landmarks: bool,
+    /// Register every scan to the map (`true`, as `egomap run`), or insert it at the odometry
+    /// prior's pose (`false`, [`LocalMapper::odometry_only`](crate::pipeline::LocalMapper::odometry_only)):
+    /// the same map and occupancy without the registration's errors (or corrections).
+    pub registration: bool,
     /// Base seed of every trial's seed.
     pub seed: u64,
     /// The pipeline's configuration.
@@ -114,7 +139,8 @@ pub struct DetectionOptions {
 
 impl Default for DetectionOptions {
     /// The full experiment: every type at 1, 2, 5, 10, 20 and 30 m, hovering and passing at
-    /// 1.5 m/s, 3 m above the ground, 12 trials a cell, the default configuration.
+    /// 1.5 m/s, 3 m above the ground, the simulator's 1 Hz rotator, with landmarks, 12 trials a
+    /// cell, the default configuration.
     fn default() -> Self {
         Self {
             kinds: ObstacleKind::ALL.to_vec(),
@@ -123,6 +149,9 @@ impl Default for DetectionOptions {
             trials: 12,
             speed_mps: 1.5,
             altitude_m: 3.0,
+            rotator_hz: 1.0,
+            landmarks: true,
+            registration: true,
             seed: 0,
             config: Config::default(),
         }
@@ -158,6 +187,12 @@ impl DetectionOptions {
         // The ground band and the cable 0.5 m above the sensor need the sensor well above ground.
         if !(self.altitude_m.is_finite() && (1.0..=50.0).contains(&self.altitude_m)) {
             return bad(format!("altitude {} m is not in 1..=50 m", self.altitude_m));
+        }
+        if !(self.rotator_hz.is_finite() && (0.1..=10.0).contains(&self.rotator_hz)) {
+            return bad(format!(
+                "rotator {} Hz is not in 0.1..=10 Hz",
+                self.rotator_hz
+            ));
         }
         self.config.validate().map_err(RunError::from)
     }

@@ -86,9 +86,12 @@ pub fn compact_markdown(report: &DetectionReport) -> String {
     let last = CHECKPOINTS - 1;
     let _ = writeln!(
         out,
-        "P(detected) after {} ({n} trials a cell); error = centre of the nearest obstacle cell \
-         to the true surface after {} (median of the detected trials), with that cell's edge.\n",
+        "P(detected) after {} ({n} trials a cell); error = distance from the centre of the \
+         obstacle cell nearest the sensor to the true surface after {} → {} (median of the \
+         detected trials), and that cell's edge after {}.\n",
         CHECKPOINT_NAMES.join(" / "),
+        CHECKPOINT_NAMES[0],
+        CHECKPOINT_NAMES[last],
         CHECKPOINT_NAMES[last]
     );
     let _ = writeln!(

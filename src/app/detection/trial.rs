@@ -14,11 +14,26 @@ use crate::math::grid::cell_centre;
 use crate::math::{Pose, Twist};
 use crate::pipeline::LocalMapper;
 use crate::sim::World;
-use crate::sim::{OdometryModel, Plane, ScannerKind, ScannerModel, Shape, Simulation, Trajectory};
+use crate::sim::{
+    BeamPattern, OdometryModel, OrientedBox, Plane, ScannerKind, ScannerModel, Shape, Simulation,
+    Trajectory,
+};
 
 /// Cells reaching below this height (m above the true ground) belong to the ground: its
 /// points (σ 1.5 cm) and a map tilted by the hover's wobble stay below it.
 pub(super) const GROUND_BAND_TOP_M: f64 = 0.15;
+/// Landmarks: three walls (6 m wide, 5 m high, 0.3 m thick, facing the MAV) 12 m from the
+/// MAV's hover (or abeam) point at 100°, 180° and 260° from the obstacle's bearing, so that
+/// registration has surfaces facing three directions far from the obstacle (the ground alone
+/// leaves x, y and yaw unconstrained; with pillars of 0.8 m instead, too thin at 12 m for the
+/// 9° lines, registration erred by 0.2–0.5 m within 3 s of hovering in half the trials tried).
+const LANDMARK_RANGE_M: f64 = 12.0;
+const LANDMARK_BEARINGS_DEG: [f64; 3] = [100.0, 180.0, 260.0];
+const LANDMARK_SIZE_M: [f64; 3] = [0.3, 6.0, 5.0];
+/// Hover bearings lie within this of the heading (rad): the laser's 270° field of view turned
+/// about the forward axis leaves a cone of 45° half-angle behind the MAV unseen, and an
+/// obstacle at 120° is still wholly outside it.
+const HOVER_BEARING_MAX_RAD: f64 = 120.0 * std::f64::consts::PI / 180.0;
 /// Hover wobble: position (m) and attitude (rad) amplitudes.
 const HOVER_WOBBLE_M: f64 = 0.03;
 const HOVER_WOBBLE_RAD: f64 = 0.005;
@@ -36,10 +51,11 @@ pub struct Sighting {
     pub range_error_m: Option<f64>,
     /// The edge (m) of that cell's level.
     pub cell_m: Option<f64>,
-    /// Occupied cells neither ground nor within one edge of the obstacle (smear, noise).
+    /// Occupied cells neither ground nor within one edge of the obstacle or a landmark (smear,
+    /// noise).
     pub spurious_cells: usize,
-    /// Distance (m) between the estimated and the true sensor position (both relative to the
-    /// first scan's pose, the map's world frame).
+    /// Distance (m) between the estimated and the true sensor position at the last scan the
+    /// pipeline accepted (both relative to the first scan's pose, the map's world frame).
     pub pose_error_m: f64,
 }
 
@@ -65,6 +81,7 @@ struct Setup {
     world: World,
     trajectory: Trajectory,
     obstacle: Vec<Shape>,
+    landmarks: Vec<Shape>,
     start_secs: f64,
 }
 
@@ -77,7 +94,7 @@ fn setup(
 ) -> Setup {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let heading = rng.random::<f64>() * TAU;
-    let bearing_angle = rng.random::<f64>() * TAU;
+    let bearing_angle = heading + rng.random_range(-HOVER_BEARING_MAX_RAD..HOVER_BEARING_MAX_RAD);
     // The rotator's phase at the first scan (the simulator turns it with absolute time).
     let start_secs = rng.random::<f64>() * 0.5;
     let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
@@ -106,17 +123,40 @@ fn setup(
         }
     };
     let obstacle = kind.shapes(sensor_xy, bearing, distance_m, z, seed ^ 0x5eed);
+    let landmarks = if options.landmarks {
+        landmarks(sensor_xy, bearing)
+    } else {
+        Vec::new()
+    };
     let ground = Shape::Plane(Plane::new(Vector3::z(), Vector3::zeros()));
     let world = World::from_shapes(
         kind.name(),
-        std::iter::once(ground).chain(obstacle.iter().copied()),
+        std::iter::once(ground).chain(obstacle.iter().chain(&landmarks).copied()),
     );
     Setup {
         world,
         trajectory,
         obstacle,
+        landmarks,
         start_secs,
     }
+}
+
+fn landmarks(centre: Vector3<f64>, bearing: Vector3<f64>) -> Vec<Shape> {
+    let base = bearing.y.atan2(bearing.x);
+    LANDMARK_BEARINGS_DEG
+        .iter()
+        .map(|deg| {
+            let angle = base + deg.to_radians();
+            let at = centre + Vector3::new(angle.cos(), angle.sin(), 0.0) * LANDMARK_RANGE_M;
+            let bottom = Vector3::new(at.x, at.y, 0.0);
+            Shape::Box(OrientedBox::standing(
+                bottom,
+                Vector3::from(LANDMARK_SIZE_M),
+                angle,
+            ))
+        })
+        .collect()
 }
 
 /// Runs one trial: the scans of `options.duration_secs()` through a fresh [`LocalMapper`]
@@ -131,16 +171,26 @@ pub fn run_trial(
 ) -> TrialResult {
     let seed = trial_seed(options.seed, kind, distance_m, motion, trial);
     let s = setup(kind, distance_m, motion, options, seed);
+    let mut scanner = ScannerModel::new(ScannerKind::Rotating2d);
+    if let BeamPattern::Rotating2d(p) = &mut scanner.pattern {
+        p.rotation_hz = options.rotator_hz;
+    }
     let sim = Simulation::new(
         s.world,
-        ScannerModel::new(ScannerKind::Rotating2d),
+        scanner,
         s.trajectory,
         OdometryModel::default(),
         seed,
     );
     let period = sim.scanner().scan_period_secs();
-    let mut mapper = LocalMapper::new(&options.config);
-    let (mut world_from_map, mut estimate) = (None, Pose::identity());
+    let mut mapper = if options.registration {
+        LocalMapper::new(&options.config)
+    } else {
+        LocalMapper::odometry_only(&options.config)
+    };
+    let mut world_from_map = None;
+    // The last accepted scan: its estimate and its true pose.
+    let mut accepted: Option<(Pose, Pose)> = None;
     let mut sightings = Vec::with_capacity(CHECKPOINT_SCANS.len());
     let mut scans_refused = 0;
     let last = CHECKPOINT_SCANS.iter().copied().max().unwrap_or(0);
@@ -148,8 +198,15 @@ pub fn run_trial(
         let frame = sim.scan_at(s.start_secs + k as f64 * period, k as u64);
         match mapper.process(&frame.scan, &frame.odom) {
             Ok(e) => {
-                world_from_map.get_or_insert(frame.gt_world_from_sensor);
-                estimate = e.world_from_sensor;
+                // The registering mapper's world is the sensor at its first scan; the
+                // odometry-only mapper's is the odometry frame, which the simulator starts at
+                // the true pose at time 0 (the simulated world).
+                world_from_map.get_or_insert(if options.registration {
+                    frame.gt_world_from_sensor
+                } else {
+                    Pose::identity()
+                });
+                accepted = Some((e.world_from_sensor, frame.gt_world_from_sensor));
             }
             Err(error) => {
                 tracing::debug!("{kind} at {distance_m} m, trial {trial}: {error}");
@@ -159,14 +216,16 @@ pub fn run_trial(
         if CHECKPOINT_SCANS.contains(&(k + 1)) {
             let truth = frame.gt_world_from_sensor;
             let origin = world_from_map.unwrap_or(truth);
-            let pose_error_m = ((origin.inverse() * truth).translation.vector
-                - estimate.translation.vector)
-                .norm();
+            let pose_error_m = accepted.map_or(0.0, |(estimate, true_pose)| {
+                ((origin.inverse() * true_pose).translation.vector - estimate.translation.vector)
+                    .norm()
+            });
             let look = Look {
                 view: &mapper.map().view(),
                 world_from_map: &origin,
                 sensor_in_world: truth.translation.vector,
                 obstacle: &s.obstacle,
+                landmarks: &s.landmarks,
                 cell_sizes: &(0..mapper.map().num_levels())
                     .map(|l| mapper.map().cell_size(l))
                     .collect::<Vec<_>>(),
@@ -204,6 +263,7 @@ struct Look<'a> {
     world_from_map: &'a Pose,
     sensor_in_world: Vector3<f64>,
     obstacle: &'a [Shape],
+    landmarks: &'a [Shape],
     cell_sizes: &'a [f64],
 }
 
@@ -225,6 +285,9 @@ impl Look<'_> {
                     continue;
                 }
                 let error = distance_to(self.obstacle, &centre.coords);
+                if error > edge && distance_to(self.landmarks, &centre.coords) <= edge {
+                    continue;
+                }
                 if error > edge {
                     spurious_cells += 1;
                     continue;
