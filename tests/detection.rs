@@ -2,8 +2,8 @@
 //! types at three distances, hovering and passing, three trials a cell.
 
 use egomap::app::detection::{
-    CHECKPOINT_SCANS, DetectionOptions, DetectionReport, Motion, ObstacleKind, compact_markdown,
-    full_markdown, run_detection, run_trial, trials_csv, write_outputs,
+    CHECKPOINT_SCANS, DetectionOptions, DetectionReport, DetectionRow, Motion, ObstacleKind,
+    compact_markdown, full_markdown, run_detection, run_trial, trials_csv, write_outputs,
 };
 
 const TRIALS: usize = 3;
@@ -17,12 +17,12 @@ fn small() -> DetectionOptions {
     }
 }
 
-fn row<'a>(
-    report: &'a DetectionReport,
+fn row(
+    report: &DetectionReport,
     kind: ObstacleKind,
     distance_m: f64,
     motion: Motion,
-) -> &'a egomap::app::detection::DetectionRow {
+) -> &DetectionRow {
     report
         .rows
         .iter()
@@ -133,7 +133,8 @@ fn detection_trials_repeat_for_a_seed() {
 
 #[test]
 fn detection_options_are_checked() {
-    let cases: [(&str, fn(&mut DetectionOptions)); 6] = [
+    type Spoil = fn(&mut DetectionOptions);
+    let cases: [(&str, Spoil); 6] = [
         ("trials", |o| o.trials = 0),
         ("distance", |o| o.distances_m = vec![5.0, f64::NAN]),
         ("distance", |o| o.distances_m = vec![0.1]),
