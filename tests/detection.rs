@@ -126,9 +126,11 @@ fn detection_experiment_small_instance() {
 #[test]
 fn detection_trials_repeat_for_a_seed() {
     let options = small();
-    let a = run_trial(ObstacleKind::Cable1cm, 5.0, Motion::Passing, 1, &options);
-    let b = run_trial(ObstacleKind::Cable1cm, 5.0, Motion::Passing, 1, &options);
+    let a = run_trial(ObstacleKind::Cable1cm, 5.0, Motion::Passing, 1, &options).unwrap();
+    let b = run_trial(ObstacleKind::Cable1cm, 5.0, Motion::Passing, 1, &options).unwrap();
     assert_eq!(a, b);
+    let error = run_trial(ObstacleKind::Wall, f64::NAN, Motion::Hover, 0, &options);
+    assert!(error.unwrap_err().to_string().contains("distance"));
 }
 
 #[test]

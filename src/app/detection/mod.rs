@@ -229,7 +229,7 @@ pub fn run_detection(
     for (kind, distance_m, motion) in cells {
         let first = trials.len();
         for trial in 0..options.trials {
-            trials.push(run_trial(kind, distance_m, motion, trial, options));
+            trials.push(run_trial(kind, distance_m, motion, trial, options)?);
             progress(trials.len(), total);
         }
         rows.push(DetectionRow::of(&trials[first..]));

@@ -122,7 +122,8 @@ pub fn compact_markdown(report: &DetectionReport) -> String {
                 || "–".to_owned(),
                 |r| {
                     format!(
-                        "{} / {}",
+                        "{} → {} / {}",
+                        opt(r.centre_error_m[0], 2),
                         opt(r.centre_error_m[last], 2),
                         opt(r.cell_m[last], 1)
                     )

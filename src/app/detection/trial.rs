@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::obstacles::{ObstacleKind, distance_to};
 use super::{CHECKPOINT_SCANS, DetectionOptions, Motion};
+use crate::app::RunError;
 use crate::map::MapView;
 use crate::math::grid::cell_centre;
 use crate::math::{Pose, Twist};
@@ -161,14 +162,20 @@ fn landmarks(centre: Vector3<f64>, bearing: Vector3<f64>) -> Vec<Shape> {
 
 /// Runs one trial: the scans of `options.duration_secs()` through a fresh [`LocalMapper`]
 /// with the options' configuration and the drifting odometry prior, the map examined after
-/// each checkpoint.
+/// each checkpoint. Options that [`DetectionOptions::validate`] refuses are an error.
 pub fn run_trial(
     kind: ObstacleKind,
     distance_m: f64,
     motion: Motion,
     trial: usize,
     options: &DetectionOptions,
-) -> TrialResult {
+) -> Result<TrialResult, RunError> {
+    options.validate()?;
+    if !(distance_m.is_finite() && distance_m > 0.0) {
+        return Err(RunError::BadInput(format!(
+            "detection trial: distance {distance_m} m is not positive"
+        )));
+    }
     let seed = trial_seed(options.seed, kind, distance_m, motion, trial);
     let s = setup(kind, distance_m, motion, options, seed);
     let mut scanner = ScannerModel::new(ScannerKind::Rotating2d);
@@ -233,14 +240,14 @@ pub fn run_trial(
             sightings.push(look.sighting(pose_error_m));
         }
     }
-    TrialResult {
+    Ok(TrialResult {
         kind,
         distance_m,
         motion,
         trial,
         sightings,
         scans_refused,
-    }
+    })
 }
 
 /// A seed per trial, the same whichever other trials run.
