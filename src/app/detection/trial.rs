@@ -27,7 +27,7 @@ pub(super) const GROUND_BAND_TOP_M: f64 = 0.15;
 /// MAV's hover (or abeam) point at 100°, 180° and 260° from the obstacle's bearing, so that
 /// registration has surfaces facing three directions far from the obstacle (the ground alone
 /// leaves x, y and yaw unconstrained; with pillars of 0.8 m instead, too thin at 12 m for the
-/// 9° lines, registration erred by 0.2–0.5 m within 3 s of hovering in half the trials tried).
+/// 9° lines, registration erred by 0.2–0.5 m within 3 s of hovering in 3 of 8 trials traced).
 const LANDMARK_RANGE_M: f64 = 12.0;
 const LANDMARK_BEARINGS_DEG: [f64; 3] = [100.0, 180.0, 260.0];
 const LANDMARK_SIZE_M: [f64; 3] = [0.3, 6.0, 5.0];
