@@ -233,7 +233,9 @@ fn a_bad_encapsulation_or_cut_message_is_an_error() {
     bytes[1] = 7;
     assert!(matches!(
         PointCloud2::from_cdr(&bytes),
-        Err(PointCloud2Error::Cdr(egomap::io::cdr::CdrError::Encapsulation(7)))
+        Err(PointCloud2Error::Cdr(
+            egomap::io::cdr::CdrError::Encapsulation(7)
+        ))
     ));
     let bytes = encode(&cloud, true, SEC, 0);
     for cut in 0..bytes.len() {

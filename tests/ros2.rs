@@ -274,4 +274,5 @@ async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
     running.stop().await;
 }
 
+mod laser;
 mod router;

@@ -49,7 +49,9 @@ fn line_header(r: &mut CdrReader<'_>) -> Result<(String, f32, LaserLine), LaserM
     let frame_id = r.string("header.frame_id")?;
     let mut value = |what| -> Result<f32, LaserMsgError> {
         let v = r.f32(what)?;
-        v.is_finite().then_some(v).ok_or(LaserMsgError::NonFinite(what))
+        v.is_finite()
+            .then_some(v)
+            .ok_or(LaserMsgError::NonFinite(what))
     };
     let angle_min_rad = value("angle_min")?;
     let _angle_max = value("angle_max")?;
@@ -128,7 +130,10 @@ pub fn decode_multi_echo_laser_scan(bytes: &[u8]) -> Result<ReceivedLine, LaserM
     }
     let matches = intensities.is_empty()
         || (intensities.len() == ranges.len()
-            && intensities.iter().zip(&ranges).all(|(i, r)| i.len() == r.len()));
+            && intensities
+                .iter()
+                .zip(&ranges)
+                .all(|(i, r)| i.len() == r.len()));
     if !matches {
         return Err(LaserMsgError::Length(format!(
             "intensities of {} beams do not match the ranges of {} beams echo for echo",

@@ -174,7 +174,9 @@ def main():
         time.sleep(0.05)
     with lock:
         result["hashes"] = {n: TS.hash_rihs01(n) for n in
-                            [POINTCLOUD2, ODOMETRY, TFMESSAGE, "sensor_msgs/msg/Imu"]}
+                            [POINTCLOUD2, ODOMETRY, TFMESSAGE, "sensor_msgs/msg/Imu",
+                             "sensor_msgs/msg/LaserScan", "sensor_msgs/msg/MultiEchoLaserScan",
+                             "sensor_msgs/msg/JointState"]}
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
     for s in subs:

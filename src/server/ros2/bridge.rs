@@ -1,5 +1,6 @@
 //! The Zenoh side of the ROS 2 node: the inputs (PointCloud2 into `scan`, Odometry into
-//! `odom`), the outputs ([`super::outputs`]) and the liveliness tokens.
+//! `odom`, LaserScan or MultiEchoLaserScan into `line`, the rotator's JointState into
+//! `rotator`), the outputs ([`super::outputs`]) and the liveliness tokens.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -15,9 +16,15 @@ use zenoh::sample::Sample;
 use super::Ros2Config;
 use super::convert::odometry_prior;
 use super::msgs::decode_odometry;
-use super::names::{Distro, EndpointKind, MsgType, NodeName, ODOMETRY, POINT_CLOUD2};
+use super::names::{
+    Distro, EndpointKind, JOINT_STATE, LASER_SCAN, MULTI_ECHO_LASER_SCAN, MsgType, NodeName,
+    ODOMETRY, POINT_CLOUD2,
+};
 use super::outputs::{self, OutputPlan};
 use crate::frames::FramesConfig;
+use crate::io::laser_scan::{
+    LineSequencer, decode_laser_scan, decode_multi_echo_laser_scan, rotator_from_joint_state,
+};
 use crate::io::pointcloud2::{ScanConversion, scan_from_cdr};
 use crate::server::telemetry::Ros2Counters;
 use crate::server::{Keys, encoding_of};
@@ -62,6 +69,15 @@ pub async fn start(session: &Session, setup: Ros2Setup<'_>) -> zenoh::Result<Opt
         let input = odometry_input(session, config, setup.frames, &keys, &counters).await?;
         subscribers.push(input);
         endpoints.push((EndpointKind::Subscription, topic.clone(), ODOMETRY));
+    }
+    let laser = (config.laser_topic.clone().map(|t| (t, LASER_SCAN)))
+        .or_else(|| (config.multi_echo_laser_topic.clone()).map(|t| (t, MULTI_ECHO_LASER_SCAN)));
+    if let Some((topic, ty)) = laser {
+        subscribers.push(line_input(session, config, &keys, &counters, &topic, ty).await?);
+        endpoints.push((EndpointKind::Subscription, topic, ty));
+        subscribers.push(rotator_input(session, config, &keys, &counters).await?);
+        let joint_states = config.joint_states_topic.clone();
+        endpoints.push((EndpointKind::Subscription, joint_states, JOINT_STATE));
     }
     let plan = OutputPlan {
         config,
@@ -210,6 +226,95 @@ async fn odometry_input(
                 Err(e) => {
                     counters.rejected_frame.fetch_add(1, Ordering::Relaxed);
                     tracing::warn!("ROS 2 bridge: Odometry rejected: {e}");
+                }
+            }
+        })
+        .await
+}
+
+/// LaserScan or MultiEchoLaserScan (`ty`) on `topic` → the server's `line` key, numbered by
+/// their stamps ([`LineSequencer`]).
+async fn line_input(
+    session: &Session,
+    config: &Ros2Config,
+    keys: &Keys,
+    counters: &Arc<Ros2Counters>,
+    topic: &str,
+    ty: MsgType,
+) -> zenoh::Result<Subscriber<()>> {
+    let publisher = session
+        .declare_publisher(keys.line())
+        .encoding(encoding_of::<proto::LaserLine>())
+        .congestion_control(CongestionControl::Block)
+        .await?;
+    let (counters, distro) = (counters.clone(), config.distro);
+    let sequencer = std::sync::Mutex::new(LineSequencer::default());
+    let decode = if ty == LASER_SCAN {
+        decode_laser_scan
+    } else {
+        decode_multi_echo_laser_scan
+    };
+    session
+        .declare_subscriber(ty.any_hash_key(config.domain, topic))
+        .callback(move |sample| {
+            if !type_hash_ok(&sample, &ty, distro, &counters) {
+                return;
+            }
+            let mut received = match decode(&sample.payload().to_bytes()) {
+                Ok(received) => received,
+                Err(e) => {
+                    counters.rejected_cdr.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("ROS 2 bridge: {} rejected: {e}", ty.name);
+                    return;
+                }
+            };
+            let mut sequencer = sequencer.lock().unwrap_or_else(|e| e.into_inner());
+            let (stamp, period) = (received.line.stamp_secs, received.scan_time_secs);
+            received.line.seq = sequencer.number(stamp, period);
+            drop(sequencer);
+            let message = wire::line_to_proto(&received.line, &received.frame_id);
+            if let Err(e) = publisher.put(message.encode_to_vec()).wait() {
+                tracing::warn!("ROS 2 bridge: cannot forward a line: {e}");
+            }
+            counters.forwarded.fetch_add(1, Ordering::Relaxed);
+        })
+        .await
+}
+
+/// The rotator's joint of JointState → the server's `rotator` key (messages without the joint
+/// are other joints' and ignored).
+async fn rotator_input(
+    session: &Session,
+    config: &Ros2Config,
+    keys: &Keys,
+    counters: &Arc<Ros2Counters>,
+) -> zenoh::Result<Subscriber<()>> {
+    let publisher = session
+        .declare_publisher(keys.rotator())
+        .encoding(encoding_of::<proto::RotatorAngle>())
+        .congestion_control(CongestionControl::Block)
+        .await?;
+    let (counters, distro) = (counters.clone(), config.distro);
+    let joint = config.rotator_joint.clone();
+    let key = JOINT_STATE.any_hash_key(config.domain, &config.joint_states_topic);
+    session
+        .declare_subscriber(key)
+        .callback(move |sample| {
+            if !type_hash_ok(&sample, &JOINT_STATE, distro, &counters) {
+                return;
+            }
+            match rotator_from_joint_state(&sample.payload().to_bytes(), &joint) {
+                Ok(Some(angle)) => {
+                    let message = proto::RotatorAngle::from(&angle);
+                    if let Err(e) = publisher.put(message.encode_to_vec()).wait() {
+                        tracing::warn!("ROS 2 bridge: cannot forward a rotator angle: {e}");
+                    }
+                    counters.forwarded.fetch_add(1, Ordering::Relaxed);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    counters.rejected_cdr.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("ROS 2 bridge: JointState rejected: {e}");
                 }
             }
         })

@@ -5,6 +5,11 @@
 //!   every other scan; `nav_msgs/msg/Odometry` (`odometry_topic`, the base frame's pose in the
 //!   robot's odom frame) converted to the sensor frame with `[frames]` and put on `odom` as the
 //!   prior (`sensor_msgs/msg/Imu` goes here once the pipeline takes an IMU prior: [`names::IMU`]);
+//!   a rotating 2D laser's `sensor_msgs/msg/LaserScan` or `MultiEchoLaserScan` lines
+//!   (`laser_topic`, `multi_echo_laser_topic`) and the rotator's joint of
+//!   `sensor_msgs/msg/JointState` (`joint_states_topic`, `rotator_joint`), decoded with
+//!   [`crate::io::laser_scan`] and put on the server's `line` and `rotator` keys, where the
+//!   server's assembler takes them as it takes egomap's own lines;
 //! - out, after every pose: `nav_msgs/msg/Odometry` (`world_frame → base_frame`, pose and twist
 //!   with covariance), `tf2_msgs/msg/TFMessage` on `/tf` (`world_frame → base_frame → sensor`),
 //!   and a `sensor_msgs/msg/PointCloud2` of the occupied cells' centres per level;
@@ -61,6 +66,15 @@ pub struct Ros2Config {
     pub publish_tf: bool,
     /// Publish the occupied cells per level on `<map_topic>/level_<i>`; absent: no map clouds.
     pub map_topic: Option<String>,
+    /// A `sensor_msgs/msg/LaserScan` topic of a rotating 2D laser's lines, assembled with the
+    /// rotator's angle from `joint_states_topic`; absent: none.
+    pub laser_topic: Option<String>,
+    /// The same as a `sensor_msgs/msg/MultiEchoLaserScan`; absent: none.
+    pub multi_echo_laser_topic: Option<String>,
+    /// The `sensor_msgs/msg/JointState` topic with the rotator's angle.
+    pub joint_states_topic: String,
+    /// The rotator's joint name in it.
+    pub rotator_joint: String,
 }
 
 impl Default for Ros2Config {
@@ -76,6 +90,10 @@ impl Default for Ros2Config {
             odometry_out_topic: "/odom".into(),
             publish_tf: true,
             map_topic: Some("/egomap/occupied".into()),
+            laser_topic: None,
+            multi_echo_laser_topic: None,
+            joint_states_topic: "/joint_states".into(),
+            rotator_joint: "rotator".into(),
         }
     }
 }
@@ -93,7 +111,15 @@ fn is_topic(topic: &str) -> bool {
 impl Ros2Config {
     /// Whether the ROS 2 node runs: enabled, or an input topic is configured.
     pub fn is_active(&self) -> bool {
-        self.enabled || self.pointcloud_topic.is_some() || self.odometry_topic.is_some()
+        self.enabled
+            || self.pointcloud_topic.is_some()
+            || self.odometry_topic.is_some()
+            || self.has_laser()
+    }
+
+    /// Whether a 2D laser's lines come in over ROS 2 (then the rotator's joint states too).
+    pub fn has_laser(&self) -> bool {
+        self.laser_topic.is_some() || self.multi_echo_laser_topic.is_some()
     }
 
     /// Rejects topic and node names that are no ROS 2 names.
@@ -106,6 +132,15 @@ impl Ros2Config {
                 Some(self.odometry_out_topic.as_str()),
             ),
             ("ros2.map_topic", self.map_topic.as_deref()),
+            ("ros2.laser_topic", self.laser_topic.as_deref()),
+            (
+                "ros2.multi_echo_laser_topic",
+                self.multi_echo_laser_topic.as_deref(),
+            ),
+            (
+                "ros2.joint_states_topic",
+                Some(self.joint_states_topic.as_str()),
+            ),
         ];
         for (key, topic) in topics {
             if topic.is_some_and(|t| !is_topic(t)) {
@@ -114,6 +149,18 @@ impl Ros2Config {
                     "must be an absolute ROS 2 topic name like /ouster/points",
                 ));
             }
+        }
+        if self.laser_topic.is_some() && self.multi_echo_laser_topic.is_some() {
+            return Err(ConfigError::invalid(
+                "ros2.multi_echo_laser_topic",
+                "one laser only: set laser_topic or multi_echo_laser_topic",
+            ));
+        }
+        if self.rotator_joint.is_empty() {
+            return Err(ConfigError::invalid(
+                "ros2.rotator_joint",
+                "must name the rotator's joint",
+            ));
         }
         if !is_topic(&format!("/{}", self.node_name)) || self.node_name.contains('/') {
             return Err(ConfigError::invalid(

@@ -53,8 +53,34 @@ pub const IMU: MsgType = MsgType {
     jazzy_hash: "RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b",
 };
 
+/// `sensor_msgs/msg/LaserScan` (a rotating 2D laser's lines).
+pub const LASER_SCAN: MsgType = MsgType {
+    name: "sensor_msgs/msg/LaserScan",
+    jazzy_hash: "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828",
+};
+
+/// `sensor_msgs/msg/MultiEchoLaserScan` (lines with several echoes a beam).
+pub const MULTI_ECHO_LASER_SCAN: MsgType = MsgType {
+    name: "sensor_msgs/msg/MultiEchoLaserScan",
+    jazzy_hash: "RIHS01_ba5eac341cd5bbb2701527aa4568e8baec172b69cadb9a1945d6f149d087ee48",
+};
+
+/// `sensor_msgs/msg/JointState` (the rotator's angle, by joint name).
+pub const JOINT_STATE: MsgType = MsgType {
+    name: "sensor_msgs/msg/JointState",
+    jazzy_hash: "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+};
+
 /// Every type egomap knows, for the tests that check the hashes.
-pub const ALL_TYPES: [MsgType; 4] = [POINT_CLOUD2, ODOMETRY, TF_MESSAGE, IMU];
+pub const ALL_TYPES: [MsgType; 7] = [
+    POINT_CLOUD2,
+    ODOMETRY,
+    TF_MESSAGE,
+    IMU,
+    LASER_SCAN,
+    MULTI_ECHO_LASER_SCAN,
+    JOINT_STATE,
+];
 
 impl MsgType {
     /// The DDS name rmw_zenoh puts in keys: `sensor_msgs::msg::dds_::PointCloud2_`.
