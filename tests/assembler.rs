@@ -388,7 +388,7 @@ fn the_shadow_filter_removes_mixed_pixels_and_little_else() {
         let sim_with = |mixed: f64| {
             let scanner = ScannerModel {
                 mixed_pixel_probability: mixed,
-                ..base.clone()
+                ..base
             };
             Simulation::new(
                 World::mixed(),

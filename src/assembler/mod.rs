@@ -477,7 +477,6 @@ impl Assembler {
                 stamp_secs: line.stamp_secs,
                 points: Vec::with_capacity(points),
                 no_returns: Vec::with_capacity(no_returns),
-                ..Scan::default()
             },
             last_seq: line.seq,
             ring: 0,

@@ -212,7 +212,7 @@ impl LineSequencer {
         let seq = match self.first {
             Some((first, base)) if period > 0.0 && stamp_secs.is_finite() => {
                 let k = ((stamp_secs - first) / period).round();
-                if k.is_finite() && k >= 0.0 && k < 1e15 {
+                if (0.0..1e15).contains(&k) {
                     (base + k as u64).max(next)
                 } else {
                     next

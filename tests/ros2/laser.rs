@@ -131,9 +131,8 @@ async fn ros2_multi_echo_lines_and_joint_states_give_the_offline_poses() {
     for i in &inputs {
         match i {
             LaserInput::Line(line) => {
-                let mut back =
-                    egomap::io::laser_scan::decode_multi_echo_laser_scan(&multi_echo(line))
-                        .unwrap();
+                let back = egomap::io::laser_scan::decode_multi_echo_laser_scan(&multi_echo(line))
+                    .unwrap();
                 seqs.push((
                     line.seq,
                     sequencer.number(back.line.stamp_secs, back.scan_time_secs),
@@ -262,7 +261,7 @@ async fn ros2_multi_echo_lines_and_joint_states_give_the_offline_poses() {
         let translation = |p: &proto::PoseEstimate| {
             p.world_from_sensor
                 .as_ref()
-                .and_then(|t| t.translation.clone())
+                .and_then(|t| t.translation)
                 .unwrap()
         };
         let (st, et) = (translation(s), translation(&e));
