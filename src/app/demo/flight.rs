@@ -10,14 +10,16 @@ use tokio::sync::mpsc::{Receiver, channel};
 use zenoh::Session;
 
 use super::queries::ask_while_flying;
-use super::{DemoError, DemoOptions, DemoSummary, MapTap, TappedMapper};
+use super::{DemoError, DemoInput, DemoOptions, DemoSummary, MapTap, TappedMapper};
 use crate::app::{GroundTruth, RunError, RunLog, gt_entry, write_outputs};
+use crate::assembler::LaserInput;
 use crate::io::mcap::foxglove;
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig};
 use crate::math::Pose;
-use crate::server::client::{Client, ScanPublisher, loopback_config};
+use crate::scan::OdomSample;
+use crate::server::client::{Client, LaserPublisher, ScanPublisher, loopback_config};
 use crate::server::{Keys, PipelineMapper, ServerOptions};
-use crate::sim::{DatasetOptions, SimFrame};
+use crate::sim::{DatasetOptions, LaserOptions, SimFrame, Simulation};
 use crate::trajectory::StampedPose;
 use crate::wire::{self, proto};
 
@@ -29,6 +31,8 @@ const ROUTE_SETTLE: Duration = Duration::from_millis(500);
 const START_TIMEOUT: Duration = Duration::from_secs(10);
 /// Name of the sensor frame.
 const SENSOR: &str = "sensor";
+/// Name of the 2D laser's frame.
+const LASER: &str = "laser";
 
 fn transport(what: &str) -> impl FnOnce(zenoh::Error) -> DemoError + '_ {
     move |e| DemoError::Transport(format!("{what}: {e}"))
@@ -44,6 +48,7 @@ async fn open(listen: &[String], connect: &[String]) -> Result<Session, DemoErro
 /// Everything the flight loop talks to.
 struct Link {
     publisher: ScanPublisher,
+    laser: LaserPublisher,
     poses: Receiver<proto::PoseEstimate>,
     /// Scans the server has finished with (processed, failed, dropped), from its status.
     handled: tokio::sync::watch::Receiver<u64>,
@@ -74,11 +79,13 @@ async fn link(session: &Session, keys: &Keys) -> Result<Link, DemoError> {
         .await
         .map_err(transport("status subscriber"))?;
     let publisher = ScanPublisher::declare(session, keys, START_TIMEOUT).await?;
+    let laser = LaserPublisher::declare(session, keys, START_TIMEOUT).await?;
     // The server's pose publisher learns of this subscriber asynchronously (no matching status
     // on that side): give the declaration time to reach it before the first scan.
     tokio::time::sleep(ROUTE_SETTLE).await;
     Ok(Link {
         publisher,
+        laser,
         poses,
         handled,
         _subscribers: [pose_subscriber, status_subscriber],
@@ -119,16 +126,59 @@ struct Flight {
     current: Arc<Mutex<Option<Pose>>>,
 }
 
+/// A scan sent whose pose the flight still waits for.
+struct Sent {
+    seq: u64,
+    points: usize,
+    gt: Pose,
+}
+
 impl Flight {
-    /// Publishes the new odometry and the scan, records them, and waits for the pose.
-    async fn step(&mut self, link: &mut Link, frame: SimFrame) -> Result<(), DemoError> {
+    /// Publishes (and records) the samples of `odom` not sent yet.
+    async fn send_odometry(
+        &mut self,
+        link: &mut Link,
+        odom: &[OdomSample],
+    ) -> Result<(), DemoError> {
         let last = self.last_odom;
-        for sample in frame.odom.iter().filter(|s| s.stamp_secs > last) {
+        for sample in odom.iter().filter(|s| s.stamp_secs > last) {
             let wire = proto::OdometrySample::from(sample);
             link.publisher.put_odom(wire.encode_to_vec()).await?;
             self.recorder
                 .record_blocking(Entry::Odometry(Box::new(wire)));
             self.last_odom = sample.stamp_secs;
+        }
+        Ok(())
+    }
+
+    /// Publishes the frame (its lines and readings, or the scan) and records it; returns what
+    /// to wait for. A `closing` frame (lines only) is sent and only its rotator readings are
+    /// recorded: its first line closes the scan before it; it stays open on the server.
+    async fn send(
+        &mut self,
+        link: &mut Link,
+        sim: &Simulation,
+        input: DemoInput,
+        frame: SimFrame,
+        closing: bool,
+    ) -> Result<Sent, DemoError> {
+        if closing {
+            let inputs =
+                sim.laser_inputs(frame.start_secs, frame.scan.seq, &LaserOptions::default())?;
+            for (_, input) in inputs {
+                link.laser.input(&input, LASER).await?;
+                // Its readings are recorded: they cover the last lines of the scan before.
+                if let LaserInput::Angle(angle) = input {
+                    self.recorder
+                        .record_blocking(Entry::Rotator(Box::new((&angle).into())));
+                }
+            }
+            self.published += 1;
+            return Ok(Sent {
+                seq: frame.scan.seq,
+                points: 0,
+                gt: frame.gt_world_from_sensor,
+            });
         }
         let (seq, stamp, points) = (
             frame.scan.seq,
@@ -141,20 +191,45 @@ impl Flight {
         });
         self.recorder
             .record_blocking(gt_entry(stamp, &frame.gt_world_from_sensor));
-        let wire_scan = wire::scan_to_proto(&frame.scan, SENSOR);
-        link.publisher.put(wire_scan.encode_to_vec()).await?;
-        self.recorder
-            .record_blocking(Entry::WireScan(Box::new(wire_scan)));
+        match input {
+            DemoInput::Scans => {
+                let wire_scan = wire::scan_to_proto(&frame.scan, SENSOR);
+                link.publisher.put(wire_scan.encode_to_vec()).await?;
+                self.recorder
+                    .record_blocking(Entry::WireScan(Box::new(wire_scan)));
+            }
+            DemoInput::Lines => {
+                let inputs = sim.laser_inputs(frame.start_secs, seq, &LaserOptions::default())?;
+                for (_, input) in inputs {
+                    link.laser.input(&input, LASER).await?;
+                    self.recorder.record_blocking(match input {
+                        LaserInput::Line(line) => {
+                            Entry::Line(Box::new(wire::line_to_proto(&line, LASER)))
+                        }
+                        LaserInput::Angle(angle) => Entry::Rotator(Box::new((&angle).into())),
+                    });
+                }
+            }
+        }
         self.published += 1;
-        match pose_of(link, seq, self.published).await {
-            Some(estimate) => self.accept(estimate, points, &frame.gt_world_from_sensor),
+        Ok(Sent {
+            seq,
+            points,
+            gt: frame.gt_world_from_sensor,
+        })
+    }
+
+    /// Waits for the pose of `sent`, the `count`-th scan the server handles.
+    async fn wait(&mut self, link: &mut Link, sent: Sent, count: u64) {
+        match pose_of(link, sent.seq, count).await {
+            Some(estimate) => self.accept(estimate, sent.points, &sent.gt),
             None => {
+                let seq = sent.seq;
                 let why = RunError::NoPose(format!("scan {seq}: no pose from the server"));
-                self.log.failed(points, why);
+                self.log.failed(sent.points, why);
                 self.without_pose += 1;
             }
         }
-        Ok(())
     }
 
     fn accept(&mut self, estimate: proto::PoseEstimate, points: usize, gt: &Pose) {
@@ -294,15 +369,54 @@ pub(super) async fn fly(options: &DemoOptions) -> Result<DemoSummary, DemoError>
     let bar = progress_bar(options, total);
     let started = Instant::now();
     let mut published = 0;
-    for frame in sim.frames(options.seconds) {
-        flight.step(&mut link, frame).await?;
-        published += 1;
-        let ms = flight.log.times_ms.last().copied().unwrap_or(0.0);
-        bar.set_message(format!(
-            "pose error {:.3} m  {:.1} ms/scan",
-            flight.last_error_m, ms
+    // Lines: the server closes a scan when the next scan's first line arrives, so the flight
+    // sends one scan more than it maps (only to close the last) and waits for each scan's pose
+    // after sending the next scan's lines.
+    let lines = options.input == DemoInput::Lines;
+    let extra = u64::from(lines);
+    let period = sim.scanner().scan_period_secs();
+    let frames = sim.frames(options.seconds + extra as f64 * period);
+    let mut waiting: Option<Sent> = None;
+    for (k, frame) in frames.take((total + extra) as usize).enumerate() {
+        let closing = k as u64 >= total;
+        if !lines {
+            flight.send_odometry(&mut link, &frame.odom).await?;
+        }
+        // Lines: a scan's odometry goes out once the pose before it is back, so that each
+        // scan is registered with the odometry an offline run of the recording gives it.
+        let odometry_later = (lines && !closing).then(|| frame.odom.clone());
+        let sent = (flight.send(&mut link, &sim, options.input, frame, closing)).await?;
+        let done = if lines {
+            let previous = waiting.take().map(|p| (p, flight.published - 1));
+            // The extra scan only closes the last one.
+            if !closing {
+                waiting = Some(sent);
+            }
+            previous
+        } else {
+            Some((sent, flight.published))
+        };
+        if let Some((scan, count)) = done {
+            flight.wait(&mut link, scan, count).await;
+            published += 1;
+            let ms = flight.log.times_ms.last().copied().unwrap_or(0.0);
+            bar.set_message(format!(
+                "pose error {:.3} m  {:.1} ms/scan",
+                flight.last_error_m, ms
+            ));
+            bar.inc(1);
+        }
+        if let Some(odom) = odometry_later {
+            flight.send_odometry(&mut link, &odom).await?;
+        }
+    }
+    if let Some(last) = waiting {
+        let why = RunError::NoPose(format!(
+            "scan {}: the flight ended before it closed",
+            last.seq
         ));
-        bar.inc(1);
+        flight.log.failed(last.points, why);
+        flight.without_pose += 1;
     }
     let wall_secs = started.elapsed().as_secs_f64();
     bar.finish_and_clear();

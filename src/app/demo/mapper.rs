@@ -1,16 +1,12 @@
 //! [`TappedMapper`]: any server [`Mapper`] with a tap that copies the map out of the mapping
 //! thread now and then, into Foxglove clouds of a recording and cells for `map.png`.
 
+use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex};
 
 use nalgebra::Vector3;
 
 use crate::app::map_cells_in;
-
-/// The height slice of the demo's `map.png` below and above the robot (m).
-const DEMO_SLICE_BELOW_M: f64 = 0.8;
-/// See [`DEMO_SLICE_BELOW_M`].
-const DEMO_SLICE_ABOVE_M: f64 = 2.0;
 use crate::io::mcap::foxglove::map_entries;
 use crate::io::mcap::record::Recorder;
 use crate::map::MultiResMap;
@@ -20,16 +16,68 @@ use crate::plot::MapCell;
 use crate::scan::{OdomSample, Scan};
 use crate::server::Mapper;
 
+/// The height slice of the demo's `map.png` below and above the robot (m).
+const DEMO_SLICE_BELOW_M: f64 = 0.8;
+/// See [`DEMO_SLICE_BELOW_M`].
+const DEMO_SLICE_ABOVE_M: f64 = 0.8;
+
 /// Copies the map every `period_secs` of sensor time: Foxglove clouds into a recorder (never
 /// blocking: a full queue drops, counted by the recorder) and the cells into a shared slot.
 pub struct MapTap {
     /// Where the map clouds go.
     pub recorder: Option<Arc<Recorder>>,
-    /// The latest cells (all levels, coarsest first).
+    /// The cells seen along the flight (coarsest first), each from the finest level that held
+    /// it: a coarse cell goes once a finer one was seen inside it (see [`SeenCells`]).
     pub cells: Arc<Mutex<Vec<MapCell>>>,
     /// Sensor seconds between two copies.
     pub period_secs: f64,
     last: f64,
+    seen: SeenCells,
+}
+
+/// The occupied cells of every copy of the map, keyed by their edge and place: the map moves
+/// with the robot and forgets what it leaves at fine resolution (the storey it flew through is
+/// only coarse cells once it is outside), so the picture of a flight keeps what each place
+/// looked like at the finest level that held it.
+#[derive(Debug, Default)]
+struct SeenCells {
+    /// Edge length bits → cell index → the cell.
+    by_size: HashMap<u64, HashMap<[i64; 3], MapCell>>,
+}
+
+impl SeenCells {
+    fn index(centre: &Vector3<f64>, size: f64) -> [i64; 3] {
+        [0, 1, 2].map(|k| (centre[k] / size).floor() as i64)
+    }
+
+    fn add(&mut self, cells: &[MapCell]) {
+        for c in cells {
+            let level = self.by_size.entry(c.size.to_bits()).or_default();
+            level.insert(Self::index(&c.center, c.size), *c);
+        }
+    }
+
+    /// Coarsest first; a cell is left out where a finer cell lies inside it.
+    fn resolved(&self) -> Vec<MapCell> {
+        let mut sizes: Vec<f64> = self.by_size.keys().map(|b| f64::from_bits(*b)).collect();
+        sizes.sort_by(|a, b| b.total_cmp(a));
+        let mut out = Vec::new();
+        for (i, &size) in sizes.iter().enumerate() {
+            let finer: HashSet<[i64; 3]> = sizes[i + 1..]
+                .iter()
+                .flat_map(|s| self.by_size[&s.to_bits()].values())
+                .map(|c| Self::index(&c.center, size))
+                .collect();
+            let level = &self.by_size[&size.to_bits()];
+            out.extend(
+                level
+                    .iter()
+                    .filter(|(index, _)| !finer.contains(*index))
+                    .map(|(_, c)| *c),
+            );
+        }
+        out
+    }
 }
 
 impl MapTap {
@@ -40,6 +88,7 @@ impl MapTap {
             cells: Arc::default(),
             period_secs,
             last: f64::NEG_INFINITY,
+            seen: SeenCells::default(),
         }
     }
 
@@ -53,11 +102,12 @@ impl MapTap {
                 recorder.record(entry);
             }
         }
-        // The slice from 0.8 m below to 2 m above the map's centre (the robot): the floor under the MAV would
-        // otherwise cover the storey's walls in the picture from above.
+        // The slice 0.8 m below and above the map's centre (the robot): the floor under the MAV
+        // and the ceiling over it would otherwise cover the storey's walls seen from above.
         let z = map.centre().z;
         let cells = map_cells_in(map, Some((z - DEMO_SLICE_BELOW_M, z + DEMO_SLICE_ABOVE_M)));
-        *self.cells.lock().unwrap_or_else(|p| p.into_inner()) = cells;
+        self.seen.add(&cells);
+        *self.cells.lock().unwrap_or_else(|p| p.into_inner()) = self.seen.resolved();
     }
 }
 

@@ -1,8 +1,11 @@
 //! `egomap demo`: a simulated MAV flight with the rotating 2D scanner through the mixed world,
 //! mapped live by the Zenoh server running in this process on a loopback (unix socket) link.
 //!
-//! The flight publishes each scan (and the odometry before it) on the server's key space and
-//! waits for its pose, so it runs as fast as the pipeline and nothing is dropped; a second
+//! The flight publishes each scan's 2D lines and rotator readings (or, with
+//! [`DemoInput::Scans`], the assembled scan), and the odometry before them, on the server's key
+//! space and waits for the pose, so it runs as fast as the pipeline and nothing is dropped (the
+//! server closes a scan of lines when the next scan's first line arrives, so the flight waits
+//! for a scan's pose after sending the next one's lines); a second
 //! client asks obstacle queries meanwhile. Everything is recorded into `recording.mcap`
 //! (scans, odometry, ground truth, poses, Foxglove map clouds and transforms), and the run ends
 //! with `trajectory.tum`, `metrics.json`, `trajectory.png` and `map.png`.
@@ -37,6 +40,19 @@ pub struct DemoOptions {
     pub progress: bool,
     /// The pipeline and server configuration.
     pub config: Config,
+    /// What the MAV sends: its raw 2D lines and rotator angles, assembled by the server as a
+    /// real MAV's are (the default), or the simulator's assembled 3D scans.
+    pub input: DemoInput,
+}
+
+/// What the demo's MAV sends to the server.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DemoInput {
+    /// 2D scan lines and the rotator's angle readings (`line`, `rotator` keys).
+    #[default]
+    Lines,
+    /// Assembled 3D scans (`scan` key).
+    Scans,
 }
 
 impl Default for DemoOptions {
@@ -49,6 +65,7 @@ impl Default for DemoOptions {
             world: "mixed".into(),
             progress: true,
             config: Config::default(),
+            input: DemoInput::Lines,
         }
     }
 }

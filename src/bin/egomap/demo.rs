@@ -21,6 +21,9 @@ pub struct DemoArgs {
     /// Configuration file (default: the built-in MAV defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Send the simulator's assembled 3D scans instead of its raw 2D lines and rotator angles.
+    #[arg(long)]
+    pub scans: bool,
 }
 
 /// `egomap demo`.
@@ -33,11 +36,21 @@ pub fn run(args: DemoArgs) -> Result<()> {
         seconds: args.seconds,
         seed: args.seed,
         config: load_config(args.config.as_deref())?,
+        input: if args.scans {
+            egomap::app::demo::DemoInput::Scans
+        } else {
+            egomap::app::demo::DemoInput::Lines
+        },
         ..Default::default()
     };
     eprintln!(
-        "egomap demo: {:.0} s MAV flight, rotating 2D scanner, {} world; server on loopback",
-        options.seconds, options.world
+        "egomap demo: {:.0} s MAV flight, rotating 2D scanner ({}), {} world; server on loopback",
+        options.seconds,
+        match options.input {
+            egomap::app::demo::DemoInput::Lines => "2D lines and rotator angles",
+            egomap::app::demo::DemoInput::Scans => "assembled 3D scans",
+        },
+        options.world
     );
     let summary = egomap::app::demo::run_demo(&options)?;
     print!("{}", egomap::app::demo::report(&summary));
