@@ -148,6 +148,19 @@ fn type_hash_ok(sample: &Sample, ty: &MsgType, distro: Distro, counters: &Ros2Co
     false
 }
 
+/// The publisher that forwards a converted ROS 2 message to the server's `key`: blocking, as
+/// every input of the server is published (nothing is dropped between the bridge and it).
+async fn forwarder<M: prost::Name>(
+    session: &Session,
+    key: String,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .encoding(encoding_of::<M>())
+        .congestion_control(CongestionControl::Block)
+        .await
+}
+
 /// PointCloud2 → the server's `scan` key.
 async fn cloud_input(
     session: &Session,
@@ -155,11 +168,7 @@ async fn cloud_input(
     keys: &Keys,
     counters: &Arc<Ros2Counters>,
 ) -> zenoh::Result<Subscriber<()>> {
-    let publisher = session
-        .declare_publisher(keys.scan())
-        .encoding(encoding_of::<proto::Scan>())
-        .congestion_control(CongestionControl::Block)
-        .await?;
+    let publisher = forwarder::<proto::Scan>(session, keys.scan()).await?;
     let (counters, frame, distro) = (counters.clone(), config.frame_id.clone(), config.distro);
     let conversion = ScanConversion::default();
     let key = config.key().unwrap_or_default();
@@ -195,11 +204,7 @@ async fn odometry_input(
     keys: &Keys,
     counters: &Arc<Ros2Counters>,
 ) -> zenoh::Result<Subscriber<()>> {
-    let publisher = session
-        .declare_publisher(keys.odom())
-        .encoding(encoding_of::<proto::OdometrySample>())
-        .congestion_control(CongestionControl::Block)
-        .await?;
+    let publisher = forwarder::<proto::OdometrySample>(session, keys.odom()).await?;
     let (counters, frames, distro) = (counters.clone(), frames.clone(), config.distro);
     let topic = config.odometry_topic.as_deref().unwrap_or_default();
     session
@@ -242,11 +247,7 @@ async fn line_input(
     topic: &str,
     ty: MsgType,
 ) -> zenoh::Result<Subscriber<()>> {
-    let publisher = session
-        .declare_publisher(keys.line())
-        .encoding(encoding_of::<proto::LaserLine>())
-        .congestion_control(CongestionControl::Block)
-        .await?;
+    let publisher = forwarder::<proto::LaserLine>(session, keys.line()).await?;
     let (counters, distro) = (counters.clone(), config.distro);
     let sequencer = std::sync::Mutex::new(LineSequencer::default());
     let decode = if ty == LASER_SCAN {
@@ -289,11 +290,7 @@ async fn rotator_input(
     keys: &Keys,
     counters: &Arc<Ros2Counters>,
 ) -> zenoh::Result<Subscriber<()>> {
-    let publisher = session
-        .declare_publisher(keys.rotator())
-        .encoding(encoding_of::<proto::RotatorAngle>())
-        .congestion_control(CongestionControl::Block)
-        .await?;
+    let publisher = forwarder::<proto::RotatorAngle>(session, keys.rotator()).await?;
     let (counters, distro) = (counters.clone(), config.distro);
     let joint = config.rotator_joint.clone();
     let key = JOINT_STATE.any_hash_key(config.domain, &config.joint_states_topic);
