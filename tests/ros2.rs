@@ -65,6 +65,26 @@ async fn publish_until_pose(
     (pose, publisher)
 }
 
+/// Starts the ROS 2 node of `ros2` (with an input configured) next to the server under
+/// `prefix`, with the default frames and a 3-level map.
+pub(crate) async fn start_bridge(
+    session: &zenoh::Session,
+    ros2: &Ros2Config,
+    prefix: &str,
+) -> egomap::server::ros2::Ros2Bridge {
+    let frames = FramesConfig::default();
+    let setup = Ros2Setup {
+        config: ros2,
+        frames: &frames,
+        prefix,
+        levels: 3,
+    };
+    within("bridge", egomap::server::ros2::start(session, setup))
+        .await
+        .unwrap()
+        .expect("an input topic is configured")
+}
+
 /// Polls `done` every 10 ms for up to 10 s.
 async fn wait_until(what: &str, done: impl Fn() -> bool) {
     within(what, async {
@@ -88,20 +108,7 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
         ..Ros2Config::default()
     };
     ros2.validate().unwrap();
-    let frames = FramesConfig::default();
-    let setup = Ros2Setup {
-        config: &ros2,
-        frames: &frames,
-        prefix: &prefix,
-        levels: 3,
-    };
-    let bridge = within(
-        "bridge",
-        egomap::server::ros2::start(&server_session, setup),
-    )
-    .await
-    .unwrap()
-    .expect("a topic is configured");
+    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
     let (session, _client) = client(&endpoint, &prefix).await;
     let (pose, publisher) = publish_until_pose(&session, &prefix).await;
     assert!(
@@ -217,20 +224,7 @@ async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
         odometry_topic: Some("/wheel/odom".into()),
         ..Ros2Config::default()
     };
-    let frames = FramesConfig::default();
-    let setup = Ros2Setup {
-        config: &ros2,
-        frames: &frames,
-        prefix: &prefix,
-        levels: 3,
-    };
-    let bridge = within(
-        "bridge",
-        egomap::server::ros2::start(&server_session, setup),
-    )
-    .await
-    .unwrap()
-    .expect("an odometry topic is configured");
+    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
     let options = ServerOptions {
         ros2: Some(bridge.counters.clone()),
         ..Default::default()

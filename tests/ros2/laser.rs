@@ -192,20 +192,7 @@ async fn ros2_multi_echo_lines_and_joint_states_give_the_offline_poses() {
         ..Ros2Config::default()
     };
     ros2.validate().unwrap();
-    let frames = FramesConfig::default();
-    let setup = Ros2Setup {
-        config: &ros2,
-        frames: &frames,
-        prefix: &prefix,
-        levels: 3,
-    };
-    let bridge = within(
-        "bridge",
-        egomap::server::ros2::start(&server_session, setup),
-    )
-    .await
-    .unwrap()
-    .expect("a laser topic is configured");
+    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
     let options = ServerOptions {
         ros2: Some(bridge.counters.clone()),
         ..Default::default()

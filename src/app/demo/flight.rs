@@ -443,7 +443,7 @@ pub(super) async fn fly(options: &DemoOptions) -> Result<DemoSummary, DemoError>
         .map_err(|_| DemoError::Transport("the recorder is still in use".into()))?
         .finish()
         .map_err(RunError::from)?;
-    let cells = std::mem::take(&mut *cells.lock().unwrap_or_else(|p| p.into_inner()));
+    let cells = cells.lock().unwrap_or_else(|p| p.into_inner()).resolved();
     let outputs = write_outputs(out, &log, Some(&GroundTruth::from(gt)), &cells)?;
     Ok(DemoSummary {
         outputs,

@@ -26,13 +26,11 @@ const DEMO_SLICE_ABOVE_M: f64 = 0.8;
 pub struct MapTap {
     /// Where the map clouds go.
     pub recorder: Option<Arc<Recorder>>,
-    /// The cells seen along the flight (coarsest first), each from the finest level that held
-    /// it: a coarse cell goes once a finer one was seen inside it (see [`SeenCells`]).
-    pub cells: Arc<Mutex<Vec<MapCell>>>,
+    /// The cells seen along the flight; [`SeenCells::resolved`] gives them for `map.png`.
+    pub cells: Arc<Mutex<SeenCells>>,
     /// Sensor seconds between two copies.
     pub period_secs: f64,
     last: f64,
-    seen: SeenCells,
 }
 
 /// The occupied cells of every copy of the map, keyed by their edge and place: the map moves
@@ -40,7 +38,7 @@ pub struct MapTap {
 /// only coarse cells once it is outside), so the picture of a flight keeps what each place
 /// looked like at the finest level that held it.
 #[derive(Debug, Default)]
-struct SeenCells {
+pub struct SeenCells {
     /// Edge length bits → cell index → the cell.
     by_size: HashMap<u64, HashMap<[i64; 3], MapCell>>,
 }
@@ -57,8 +55,10 @@ impl SeenCells {
         }
     }
 
-    /// Coarsest first; a cell is left out where a finer cell lies inside it.
-    fn resolved(&self) -> Vec<MapCell> {
+    /// The cells, coarsest first, each from the finest level that held it: a cell is left out
+    /// where a finer cell lies inside it. Resolved once, when the picture is drawn, not on
+    /// the mapping thread.
+    pub fn resolved(&self) -> Vec<MapCell> {
         let mut sizes: Vec<f64> = self.by_size.keys().map(|b| f64::from_bits(*b)).collect();
         sizes.sort_by(|a, b| b.total_cmp(a));
         let mut out = Vec::new();
@@ -88,7 +88,6 @@ impl MapTap {
             cells: Arc::default(),
             period_secs,
             last: f64::NEG_INFINITY,
-            seen: SeenCells::default(),
         }
     }
 
@@ -106,8 +105,10 @@ impl MapTap {
         // and the ceiling over it would otherwise cover the storey's walls seen from above.
         let z = map.centre().z;
         let cells = map_cells_in(map, Some((z - DEMO_SLICE_BELOW_M, z + DEMO_SLICE_ABOVE_M)));
-        self.seen.add(&cells);
-        *self.cells.lock().unwrap_or_else(|p| p.into_inner()) = self.seen.resolved();
+        self.cells
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .add(&cells);
     }
 }
 

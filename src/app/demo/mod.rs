@@ -15,7 +15,7 @@ mod mapper;
 mod queries;
 mod report;
 
-pub use mapper::{MapTap, TappedMapper};
+pub use mapper::{MapTap, SeenCells, TappedMapper};
 pub use queries::QueryStats;
 
 use std::path::PathBuf;

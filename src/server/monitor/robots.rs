@@ -83,15 +83,21 @@ impl Worker {
     }
 
     fn robot(&mut self, name: &str) -> &mut Robot {
-        if !self.robots.contains_key(name) {
+        let Self {
+            robots,
+            channels,
+            options,
+            ..
+        } = self;
+        robots.entry(name.to_owned()).or_insert_with(|| {
             tracing::info!("egomap view: robot {name} appeared");
-            let view = RobotView::new(names(name), self.options.path_capacity);
-            if let Err(e) = view.declare_pose_and_status(&self.channels) {
+            let view = RobotView::new(names(name), options.path_capacity);
+            if let Err(e) = view.declare_pose_and_status(channels) {
                 tracing::warn!("egomap view: channels of {name}: {e}");
             }
-            let robot = Robot {
+            Robot {
                 view,
-                keys: Keys::new(format!("{}/{name}", self.options.root)),
+                keys: Keys::new(format!("{}/{name}", options.root)),
                 copy: None,
                 wants_snapshot: true,
                 asked: None,
@@ -103,10 +109,8 @@ impl Worker {
                     alive: true,
                     ..Default::default()
                 },
-            };
-            self.robots.insert(name.to_owned(), robot);
-        }
-        self.robots.get_mut(name).expect("inserted above")
+            }
+        })
     }
 
     fn handle(&mut self, event: Event) {
