@@ -4,7 +4,8 @@
 //! - `half_rotation_*`: one half rotation of the simulated UTM-30LX (20 lines) into a 3D scan by
 //!   a fresh assembler (its first scan: buffers grow as it goes);
 //! - `steady_5s_first_echo`: 5 s of lines (200 lines, 10 scans) through one assembler, as a
-//!   server runs it (later scans reserve the size of the last).
+//!   server runs it: each line a fresh allocation, freed once assembled (later scans reserve
+//!   the size of the last).
 //!
 //! Throughput is in lines: criterion's `elem/s` inverted is the time a line. Times are the
 //! benchmark thread's CPU time (see `map/cpu_time.rs`): the machine's cores are shared.
@@ -82,13 +83,17 @@ fn half_rotation<M: Measurement>(c: &mut Criterion<M>) {
         .filter(|i| matches!(i, LaserInput::Line(_)))
         .count();
     group.throughput(Throughput::Elements(lines as u64));
+    // Lines arrive one at a time, as from a transport: each is a fresh allocation (a clone
+    // here, about what decoding costs) freed once assembled. Made all at once in the setup
+    // and freed in the routine instead, the allocator returns and refaults megabytes per
+    // batch (a third of the time in the kernel), which no server sees.
     group.bench_function("steady_5s_first_echo", |b| {
-        b.iter_batched(
-            || (Assembler::new(config.clone()).unwrap(), inputs.clone()),
-            |(mut a, inputs)| {
+        b.iter_batched_ref(
+            || Assembler::new(config.clone()).unwrap(),
+            |a| {
                 let mut scans = 0;
-                for input in inputs {
-                    a.push(input).unwrap();
+                for input in &inputs {
+                    a.push(input.clone()).unwrap();
                     while a.pop_scan().is_some() {
                         scans += 1;
                     }

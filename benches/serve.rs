@@ -9,6 +9,9 @@
 //! (`EGOMAP_BENCH_ONLY=live_view` runs only that). The snapshot flood of issue 18: 30 scans at
 //! 10 Hz to a fresh `egomap serve`, without and then with 20,000 snapshot requests in flight;
 //! scans processed, requests answered and refused, time to drain (`EGOMAP_BENCH_ONLY=flood`).
+//! The SLAM case of issue 17: the `query/nearest` round trip while a flight that returns through
+//! its rooms is ingested at 10 Hz, by `egomap serve` and then by `egomap serve --slam` (loops
+//! close, the graph optimises), and the ratio of their p50 and p99 (`EGOMAP_BENCH_ONLY=slam`).
 //!
 //! The baseline, run first in the same command: a bare Zenoh queryable in a child process (this
 //! binary again, a fixed reply, no map), measured with the same client settings; the last line
@@ -683,6 +686,107 @@ async fn flood_cost(frames: &[SimFrame]) -> Result<()> {
     Ok(())
 }
 
+/// The flight of the SLAM case: the indoor flight of the SLAM tests (1.3 periods, it returns
+/// through its first rooms, so loops close and the graph optimises while queries run).
+fn returning_flight() -> Vec<SimFrame> {
+    let trajectory = Trajectory::mav_flight("indoor", 3).expect("indoor flight");
+    let seconds = trajectory.period_secs().expect("a flight has a period") * 1.3;
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        trajectory,
+        OdometryModel::default(),
+        3,
+    );
+    sim.frames(seconds).collect()
+}
+
+/// One round of the SLAM case: a fresh `egomap serve` (with `--slam` or not) ingests the flight
+/// at 10 Hz while one client asks `query/nearest` back to back until the last scan is sent; the
+/// round trips (µs) and the status once the server (and its SLAM thread) are done.
+async fn slam_round(slam: bool, frames: Arc<Vec<Encoded>>) -> Result<(Vec<f64>, proto::Status)> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let mut args = vec!["serve", "--robot", "bench", "--listen", &endpoint];
+    if slam {
+        args.push("--slam");
+    }
+    let _server = spawn_egomap(&args)?;
+    let session = connect_when_up(&endpoint).await?;
+    let client = Client::new(&session, "egomap/bench", Duration::from_secs(10)).await?;
+    client.wait_for_server(Duration::from_secs(20)).await?;
+    let driver = self::session(&endpoint).await?;
+    let (stop, sent) = (
+        Arc::new(AtomicBool::new(false)),
+        Arc::new(AtomicU64::new(0)),
+    );
+    let ingest = tokio::spawn(ingest(driver.clone(), frames, stop, sent.clone()));
+    drop(latency(&client, 200).await?); // warm-up
+    let mut us = Vec::new();
+    while !ingest.is_finished() {
+        us.extend(latency(&client, 100).await?);
+    }
+    ingest.await??;
+    let sent = sent.load(Ordering::Relaxed);
+    let status = loop {
+        let status = client.status().await?;
+        if status.scans_received >= sent && status.queue_depth == 0 && status.slam_queue_depth == 0
+        {
+            break status;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    driver.close().await.map_err(anyhow::Error::msg)?;
+    drop(client);
+    session.close().await.map_err(anyhow::Error::msg)?;
+    Ok((us, status))
+}
+
+/// Issue 17: `query/nearest` while the graph works, without and then with `--slam`, the same
+/// flight and the same client (`EGOMAP_BENCH_ONLY=slam` runs only this).
+async fn slam_cost() -> Result<()> {
+    let frames = Arc::new(
+        returning_flight()
+            .iter()
+            .map(Encoded::of)
+            .collect::<Vec<_>>(),
+    );
+    let mut p50_p99 = Vec::new();
+    for slam in [false, true] {
+        let (mut us, status) = slam_round(slam, frames.clone()).await?;
+        us.sort_by(f64::total_cmp);
+        let name = if slam {
+            "with --slam"
+        } else {
+            "without --slam"
+        };
+        let p50 = summary(
+            &format!("query/nearest round trip, 10 Hz ingest, {name}"),
+            us.clone(),
+        );
+        p50_p99.push((p50, pct(&us, 99.0)));
+        let scan = status.scan_time.unwrap_or_default();
+        println!(
+            "  {name}: {} scans processed, {} dropped, scan time median {:.1} ms; slam {} keyframes ({} dropped at the channel), {} loops accepted, {} rejected, {} optimisations (last {:.1} ms)",
+            status.scans_processed,
+            status.scans_dropped,
+            scan.median_ms,
+            status.slam_keyframes,
+            status.slam_keyframes_dropped,
+            status.slam_loops_accepted,
+            status.slam_loops_rejected,
+            status.slam_optimisations,
+            status.slam_last_optimisation_ms
+        );
+    }
+    let ((p50, p99), (p50_slam, p99_slam)) = (p50_p99[0], p50_p99[1]);
+    println!(
+        "query/nearest with --slam vs without: p50 {:.2}x, p99 {:.2}x (target p99 within 1.10x)",
+        p50_slam / p50,
+        p99_slam / p99
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     if std::env::args().any(|a| a == "--list") {
         return Ok(()); // `cargo bench -- --list` (and cargo test on benches) probes for tests
@@ -695,6 +799,7 @@ fn main() -> Result<()> {
     match std::env::var("EGOMAP_BENCH_ONLY").as_deref() {
         Ok("live_view") => return runtime.block_on(live_view_cost(&frames)),
         Ok("flood") => return runtime.block_on(flood_cost(&frames)),
+        Ok("slam") => return runtime.block_on(slam_cost()),
         _ => {}
     }
     in_process(&frames)?;
@@ -726,6 +831,7 @@ fn main() -> Result<()> {
     drop(server);
     runtime.block_on(live_view_cost(&frames))?;
     runtime.block_on(flood_cost(&frames))?;
+    runtime.block_on(slam_cost())?;
     println!(
         "against the bare Zenoh echo: nearest p50 {:.2}x its round trip; throughput {:.2}x its rate (1 in flight), {:.2}x (4 in flight)",
         p50 / echo_p50,

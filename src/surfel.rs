@@ -29,6 +29,25 @@ pub struct Surfel {
     pub eigenvalues: Vector3<f64>,
     /// Number of points it summarises.
     pub count: u32,
+    /// How consistently the surface was seen from the side `normal` points to: `normal` times
+    /// the mean unit direction from the points to the sensor that saw them, 0..=1 (a map
+    /// surfel's normal is turned to that side). 0 when unknown (a scan's surfels) or seen from
+    /// both sides alike.
+    pub facing: f32,
+}
+
+/// A map surfel whose [`Surfel::facing`] is at least this is a surface seen from one side:
+/// from behind it (the other face of a thin wall, the outside of a building seen from
+/// inside) it is not what a sensor sees. A wall seen at incidences up to 70° faces ≥ 0.34.
+pub const ONE_SIDED_FACING: f32 = 0.25;
+
+impl Surfel {
+    /// `false` when this surfel is one-sided ([`ONE_SIDED_FACING`]) and `viewpoint` lies behind
+    /// its plane: a sensor there cannot see this face, so nothing it measures belongs to it.
+    #[inline]
+    pub fn visible_from(&self, viewpoint: &Vector3<f64>) -> bool {
+        self.facing < ONE_SIDED_FACING || self.normal.dot(&(viewpoint - self.mean)) > 0.0
+    }
 }
 
 impl Default for SurfelStats {
@@ -111,6 +130,7 @@ impl SurfelStats {
             normal,
             eigenvalues,
             count: self.count,
+            facing: 0.0,
         })
     }
 }

@@ -65,11 +65,40 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
     let dir = tempfile::tempdir().unwrap();
     let mut options = options(dir.path());
     options.no_registration = true;
+    #[cfg(feature = "mcap")]
+    {
+        options.record = true;
+    }
     let odometry = OdometryModel {
         yaw_drift_rad_per_s: 0.1 * PI / 180.0,
         ..OdometryModel::default()
     };
     let summary = indoor_run(odometry, 1.3, &options, &Config::default());
+    // recording.mcap carries every optimised trajectory, ours and Foxglove's.
+    #[cfg(feature = "mcap")]
+    {
+        let stats = summary.recording.as_ref().expect("a recording");
+        let optimisations = summary.slam.as_ref().unwrap().stats.optimisations as u64;
+        assert!(optimisations >= 2, "{optimisations}");
+        for topic in ["/egomap/global/trajectory", "/foxglove/global/trajectory"] {
+            assert_eq!(stats.messages.get(topic), Some(&optimisations), "{topic}");
+        }
+        let path = dir.path().join("recording.mcap");
+        let bytes = std::fs::read(&path).unwrap();
+        let last = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.channel.topic == "/egomap/global/trajectory")
+            .last()
+            .unwrap();
+        let last =
+            <egomap::wire::proto::GlobalTrajectory as prost::Message>::decode(&*last.data).unwrap();
+        assert_eq!(last.optimisations, optimisations);
+        assert_eq!(
+            last.keyframes.len(),
+            summary.slam.as_ref().unwrap().stats.keyframes
+        );
+    }
     let ego = summary.outputs.metrics.ate_rmse_m.unwrap();
     let slam = summary.slam.as_ref().unwrap();
     println!("ego ATE {ego:.3} m, slam {slam:?}");

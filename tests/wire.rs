@@ -297,6 +297,7 @@ fn surfels_and_cell_indices_convert() {
         normal: Vector3::z(),
         eigenvalues: Vector3::new(0.1, 0.2, 0.3),
         count: 17,
+        facing: 0.0,
     };
     let m = proto::Surfel::from(&s);
     assert_eq!(m.covariance_upper, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);

@@ -1,5 +1,7 @@
 //! Recording a server's key space over Zenoh (`egomap record`, and `serve` with a `[recording]`
-//! section): scans, odometry, poses, map deltas and status as they are published, plus periodic
+//! section): scans, odometry, poses, map deltas, status and the allocentric layer's
+//! `global/trajectory` (with a Foxglove `PosesInFrame`) and `global/keyframes` as they are
+//! published, plus periodic
 //! `map/snapshot` queries (occupied cells), into MCAP with Foxglove's map and trajectory.
 //!
 //! Callbacks only decode and hand the message to the [`Recorder`]'s bounded queue without
@@ -58,6 +60,18 @@ fn decode_delta(b: &[u8]) -> Option<Vec<Entry>> {
 fn decode_status(b: &[u8]) -> Option<Vec<Entry>> {
     Some(vec![Entry::Status(Box::new(
         proto::Status::decode(b).ok()?,
+    ))])
+}
+
+/// The optimised trajectory, with its Foxglove `PosesInFrame`.
+fn decode_trajectory(b: &[u8]) -> Option<Vec<Entry>> {
+    let trajectory = proto::GlobalTrajectory::decode(b).ok()?;
+    Some(foxglove::global_trajectory_entries(&trajectory).into())
+}
+
+fn decode_keyframe(b: &[u8]) -> Option<Vec<Entry>> {
+    Some(vec![Entry::KeyframeAdded(Box::new(
+        proto::KeyframeAdded::decode(b).ok()?,
     ))])
 }
 
@@ -131,12 +145,14 @@ pub async fn record_server(
     let recorder = Arc::new(recorder);
     let malformed = Arc::new(AtomicU64::new(0));
     let mut subscribers = Vec::new();
-    let topics: [(String, Decoder); 5] = [
+    let topics: [(String, Decoder); 7] = [
         (keys.scan(), decode_scan),
         (keys.odom(), decode_odom),
         (keys.pose(), decode_pose),
         (keys.delta(), decode_delta),
         (keys.status(), decode_status),
+        (keys.global_trajectory(), decode_trajectory),
+        (keys.global_keyframes(), decode_keyframe),
     ];
     for (key, decode) in topics {
         subscribers.push(subscribe(session, key, decode, &recorder, &malformed).await?);

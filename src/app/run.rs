@@ -214,9 +214,10 @@ pub fn run_offline<E: Into<RunError>>(
                 pace(options.rate, start, first, input.scan.stamp_secs);
                 let result = mapper.process(&input.scan, &input.odom);
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
-                if let (Some(s), Ok(estimate)) = (slam.as_mut(), result.as_ref()) {
-                    s.scan(&mapper, estimate);
-                }
+                let optimised = match (slam.as_mut(), result.as_ref()) {
+                    (Some(s), Ok(estimate)) => s.scan(&mapper, estimate),
+                    _ => None,
+                };
                 #[cfg(feature = "mcap")]
                 if recorder.is_none() {
                     recorder = recording::RunRecorder::create(options, config)?;
@@ -224,7 +225,12 @@ pub fn run_offline<E: Into<RunError>>(
                 #[cfg(feature = "mcap")]
                 if let Some(r) = recorder.as_mut() {
                     r.scan(&mapper, &input, result.as_ref().ok());
+                    if let Some(trajectory) = &optimised {
+                        r.global_trajectory(trajectory);
+                    }
                 }
+                #[cfg(not(feature = "mcap"))]
+                drop(optimised);
             }
             Err(e) => log.skipped.push(e.into()),
         }
@@ -238,6 +244,13 @@ pub fn run_offline<E: Into<RunError>>(
             topics: None,
         });
     }
+    let settled = slam.as_mut().and_then(slam::RunSlam::settle);
+    #[cfg(feature = "mcap")]
+    if let (Some(r), Some(trajectory)) = (recorder.as_mut(), &settled) {
+        r.global_trajectory(trajectory);
+    }
+    #[cfg(not(feature = "mcap"))]
+    drop(settled);
     #[cfg(feature = "mcap")]
     let recording = match recorder {
         Some(r) => Some(r.finish(&mapper, log.last_stamp)?),

@@ -23,6 +23,9 @@ pub struct ServeOptions {
     pub exposure: server::Exposure,
     /// A Foxglove live view (`egomap serve --foxglove`).
     pub foxglove: Option<server::foxglove::LiveViewOptions>,
+    /// Run the allocentric layer on its own thread (`--slam`; `[slam] enabled = true` turns it
+    /// on too): `global/trajectory`, `global/keyframes`, `global/map`.
+    pub slam: bool,
 }
 
 /// What a served session did, returned when it stops.
@@ -93,6 +96,11 @@ pub async fn serve(
         base_from_sensor: config.frames.base_from_sensor(),
         foxglove: options.foxglove.clone(),
         assembler: config.assembler.clone(),
+        slam: (options.slam || config.slam.enabled).then(|| server::SlamSetup {
+            slam: config.slam.clone(),
+            map: config.map.clone(),
+            registration: config.registration.clone(),
+        }),
     };
     let mapper = if options.no_registration {
         PipelineMapper::odometry_only(config)

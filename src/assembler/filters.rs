@@ -162,7 +162,7 @@ impl ShadowFilter {
         let tan_min = self.min_angle_deg.to_radians().tan();
         let min_jump = self.min_jump_m;
         // Comparisons are false for NaN; +inf (no return) is above `max`, -inf below `min`.
-        let valid = |r: f32| r >= min && r <= max;
+        let valid = |r: f32| (r >= min) & (r <= max);
         // (cos, sin) of the angle between beams `k` apart, for k in 1..=window (at most 16).
         let mut trig = [(0.0, 0.0); 17];
         for (k, t) in trig.iter_mut().enumerate().take(self.window + 1) {
@@ -176,30 +176,46 @@ impl ShadowFilter {
             let along = far * cos - near;
             along > min_jump && far * sin < tan_min * along
         };
-        let n = ranges.len();
-        for i in 0..n {
-            let ri = ranges[i];
-            if !valid(ri) {
-                continue;
+        // The step test in `f32`: `x <= threshold` exactly when `f64::from(x) <= min_jump`.
+        let threshold = {
+            let t = min_jump as f32;
+            if f64::from(t) > min_jump {
+                t.next_down()
+            } else {
+                t
             }
-            for k in 1..=self.window.min(n - 1 - i) {
-                let rj = ranges[i + k];
-                // A veil's step is longer than `min_jump` (`along` is at most the step): most
-                // pairs end at this test.
-                if !valid(rj) || f64::from((rj - ri).abs()) <= min_jump {
-                    continue;
+        };
+        let n = ranges.len();
+        for k in 1..=self.window.min(n.saturating_sub(1)) {
+            // A veil's step is longer than `min_jump` (`along` is at most the step): the pairs
+            // that pass this branch-free pass (a few per line) take the full test.
+            let (near, far) = (&ranges[..n - k], &ranges[k..]);
+            let mut i = 0;
+            for (a, b) in near.chunks(CHUNK).zip(far.chunks(CHUNK)) {
+                let mut any = false;
+                for (&ri, &rj) in a.iter().zip(b) {
+                    any |= valid(ri) & valid(rj) & ((rj - ri).abs() > threshold);
                 }
-                if veils(f64::from(ri), f64::from(rj), k) {
-                    for end in [i, i + k] {
-                        if !grazing(ranges, end, &valid) {
-                            shadowed[end] = true;
+                if any {
+                    for (offset, (&ri, &rj)) in a.iter().zip(b).enumerate() {
+                        let step = valid(ri) & valid(rj) & ((rj - ri).abs() > threshold);
+                        if step && veils(f64::from(ri), f64::from(rj), k) {
+                            for end in [i + offset, i + offset + k] {
+                                if !grazing(ranges, end, &valid) {
+                                    shadowed[end] = true;
+                                }
+                            }
                         }
                     }
                 }
+                i += a.len();
             }
         }
     }
 }
+
+/// Beams per block of the shadow filter's step pass.
+const CHUNK: usize = 32;
 
 /// Relative tolerance between consecutive range steps of a surface at grazing incidence: on a
 /// plane seen at angle θ the step ratio of beams δ apart is about 1 − 2δ/θ, within 0.17 for

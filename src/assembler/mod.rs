@@ -158,8 +158,22 @@ struct OpenScan {
     ring: u16,
 }
 
-/// Independent rotation chains in [`Assembler::fill_turns`].
+/// Independent rotation chains of a [`TurnSegment`].
 const LANES: usize = 4;
+
+/// Beams of a line between two rotator readings, up to `end` (exclusive): the rotator turns by
+/// a constant step from beam to beam, so its (cos, sin) is rotated incrementally instead of
+/// calling sin_cos per beam. Four interleaved rotations by four steps each: independent
+/// chains, so that the multiplications of neighbouring beams overlap instead of waiting on
+/// each other.
+#[derive(Clone, Copy, Debug)]
+struct TurnSegment {
+    end: usize,
+    /// (cos, sin) of the next beam of each chain.
+    lanes: [(f64, f64); LANES],
+    /// (cos, sin) of `LANES` steps.
+    step: (f64, f64),
+}
 
 /// Lines and readings in, scans out; see the module documentation.
 #[derive(Debug)]
@@ -178,8 +192,8 @@ pub struct Assembler {
     angle_refused_ahead: Option<f64>,
     /// The reading time of the last gap or stop reported (one report per gap).
     reported_gap_secs: Option<f64>,
-    /// The rotator's (cos, sin) at every beam of the line being assembled.
-    turns: Vec<(f32, f32)>,
+    /// The rotator's turn over the line being assembled.
+    segments: Vec<TurnSegment>,
     /// Per echo, the beams the shadow filter drops (reused between lines).
     shadowed: Vec<Vec<bool>>,
     /// Points and clearing rays of the last closed scan: the next one reserves as many.
@@ -207,7 +221,7 @@ impl Assembler {
             line_refused_ahead: None,
             angle_refused_ahead: None,
             reported_gap_secs: None,
-            turns: Vec::new(),
+            segments: Vec::new(),
             shadowed: Vec::new(),
             last_scan_sizes: (0, 0),
         })
@@ -348,7 +362,7 @@ impl Assembler {
             }
             other => return self.drop_line(line, other),
         };
-        match self.fill_turns(line) {
+        match self.plan_turns(line) {
             Ok(extrapolated) => self.stats.lines_extrapolated += u64::from(extrapolated),
             Err(lookup) => return self.drop_line(line, lookup),
         }
@@ -369,12 +383,12 @@ impl Assembler {
         self.angles.prune_before(line.stamp_secs);
     }
 
-    /// The rotator's (cos, sin) at every beam of `line` into `self.turns`; `Ok(true)` when some
-    /// were extrapolated, the failed lookup when some beam has no angle.
-    fn fill_turns(&mut self, line: &LaserLine) -> Result<bool, Lookup> {
+    /// The rotator's turn over `line` into `self.segments`; `Ok(true)` when some beams were
+    /// extrapolated, the failed lookup when some beam has no angle.
+    fn plan_turns(&mut self, line: &LaserLine) -> Result<bool, Lookup> {
         let n = line.beams();
         let dt = f64::from(line.time_increment_secs);
-        self.turns.clear();
+        self.segments.clear();
         let mut extrapolated = false;
         let mut j = 0;
         while j < n {
@@ -393,8 +407,6 @@ impl Assembler {
                 }
                 other => return Err(other),
             };
-            // The beams up to the next reading turn by a constant step: rotate (cos, sin)
-            // incrementally instead of calling sin_cos per beam.
             let until = match self.angles.next_after(t) {
                 // Past the newest reading: continue only as far as extrapolation may go.
                 f64::INFINITY => {
@@ -402,25 +414,30 @@ impl Assembler {
                 }
                 next => next,
             };
-            // Four interleaved rotations by four steps each: independent chains, so that the
-            // multiplications of neighbouring beams overlap instead of waiting on each other.
-            let step = rate * dt;
-            let mut lanes = [0.0, 1.0, 2.0, 3.0].map(|k: f64| {
-                let (s, c) = (angle + k * step).sin_cos();
-                (c, s)
-            });
-            let (s_step, c_step) = (LANES as f64 * step).sin_cos();
-            let mut lane = 0;
-            loop {
-                let (c, s) = lanes[lane];
-                self.turns.push((c as f32, s as f32));
-                lanes[lane] = (c * c_step - s * s_step, s * c_step + c * s_step);
-                lane = (lane + 1) % LANES;
-                j += 1;
-                if j >= n || line.beam_secs(j) >= until {
-                    break;
-                }
+            // The beams before `until`: counted once, not tested beam by beam (the estimate
+            // from the division is corrected to the exact `beam_secs(end) >= until`).
+            let mut end = if dt > 0.0 {
+                (((until - line.stamp_secs) / dt).ceil().clamp(0.0, n as f64) as usize).max(j + 1)
+            } else {
+                n
+            };
+            while end > j + 1 && line.beam_secs(end - 1) >= until {
+                end -= 1;
             }
+            while end < n && line.beam_secs(end) < until {
+                end += 1;
+            }
+            let step = rate * dt;
+            let (s_step, c_step) = (LANES as f64 * step).sin_cos();
+            self.segments.push(TurnSegment {
+                end,
+                lanes: [0.0, 1.0, 2.0, 3.0].map(|k: f64| {
+                    let (s, c) = (angle + k * step).sin_cos();
+                    (c, s)
+                }),
+                step: (c_step, s_step),
+            });
+            j = end;
         }
         let newest = self.angles.newest_secs().unwrap_or(f64::INFINITY);
         Ok(extrapolated || line.end_secs() > newest)
@@ -469,7 +486,10 @@ impl Assembler {
     /// Appends the points and clearing rays of `line` (its turns in `self.turns`) to the open
     /// scan of rotation `index`, opening it if needed.
     fn add_points(&mut self, line: &LaserLine, index: i64) {
+        // A quarter more than the last scan: a scan a little larger than the last would
+        // otherwise grow (double, copy, and touch fresh pages) once near its end.
         let (points, no_returns) = self.last_scan_sizes;
+        let (points, no_returns) = (points + points / 4, no_returns + no_returns / 4);
         let open = self.open.get_or_insert_with(|| OpenScan {
             index,
             scan: Scan {
@@ -506,8 +526,23 @@ impl Assembler {
         let (chain, stats, body) = (&self.chain, &mut self.stats, &self.config.self_filter);
         let ring = open.ring;
         let scan = &mut open.scan;
-        for (j, (direction, &turn)) in chain.directions().iter().zip(&self.turns).enumerate() {
-            let time_offset_secs = (line_offset + j as f64 * dt) as f32;
+        // Room for every beam's points up front: the pushes below never grow the vector.
+        let per_beam = match selection {
+            EchoSelection::All => line.echoes.len(),
+            EchoSelection::First | EchoSelection::Last => 1,
+        };
+        scan.points.reserve(line.beams() * per_beam);
+        let (segments, shadowed, directions) = (&self.segments, &self.shadowed, chain.directions());
+        let mut time_secs = line_offset - dt;
+        let mut beam = |j: usize, turn: (f32, f32)| {
+            let Some(direction) = directions.get(j) else {
+                return;
+            };
+            // Beam `j`'s time since the scan's stamp, accumulated (`j as f64 * dt` per beam
+            // costs a conversion; the sum drifts by ulps over a line).
+            time_secs += dt;
+            let time_offset_secs = time_secs as f32;
+            let (w, o) = chain.beam(direction, turn);
             let mut push = |position: Vec3A, intensity: f32| {
                 scan.points.push(ScanPoint {
                     position: Vector3::new(position.x, position.y, position.z),
@@ -520,28 +555,26 @@ impl Assembler {
             let mut returned = false;
             let mut clear = false;
             let mut last: Option<(Vec3A, f32)> = None;
-            for (echo, shadowed) in line.echoes.iter().zip(&self.shadowed) {
+            for (echo, shadowed) in line.echoes.iter().zip(shadowed) {
                 let r = echo.ranges[j];
-                if r.is_nan() || (r.is_finite() && r < 0.0) {
-                    stats.beams_invalid += 1;
-                    continue;
-                }
-                if r > max {
-                    clear = true;
-                    continue;
-                }
-                if r < min {
+                // In range: finite, `min <= r <= max` (false for NaN).
+                if !(r >= min && r <= max) {
+                    if r > max {
+                        clear = true;
+                    } else if r.is_nan() || (r.is_finite() && r < 0.0) {
+                        stats.beams_invalid += 1;
+                    }
                     continue;
                 }
                 if shadowed[j] {
                     stats.returns_shadow_filtered += 1;
                     continue;
                 }
-                let position = chain.point(*direction, r, turn);
+                let position = w * r + o;
                 let in_body = |part: &BodyPart| {
                     part.contains(&Vector3::new(position.x, position.y, position.z).cast())
                 };
-                if body.iter().any(in_body) {
+                if !body.is_empty() && body.iter().any(in_body) {
                     stats.returns_self_filtered += 1;
                     continue;
                 }
@@ -562,12 +595,22 @@ impl Assembler {
             }
             if clear && !returned {
                 scan.no_returns.push(NoReturn {
-                    direction: {
-                        let d = chain.direction(*direction, turn);
-                        Vector3::new(d.x, d.y, d.z)
-                    },
+                    direction: Vector3::new(w.x, w.y, w.z),
                     time_offset_secs,
                 });
+            }
+        };
+        let mut j = 0;
+        for segment in segments {
+            let mut lanes = segment.lanes;
+            let (c_step, s_step) = segment.step;
+            let mut lane = 0;
+            while j < segment.end {
+                let (c, s) = lanes[lane];
+                lanes[lane] = (c * c_step - s * s_step, s * c_step + c * s_step);
+                lane = (lane + 1) % LANES;
+                beam(j, (c as f32, s as f32));
+                j += 1;
             }
         }
     }

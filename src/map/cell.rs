@@ -81,6 +81,12 @@ pub struct Cell {
     pub stats_stale: bool,
     /// The surfel of `stats` if valid (only meaningful when not dirty).
     pub surfel: Option<CachedSurfel>,
+    /// The side the points were seen from: the sum of the unit directions from each point to
+    /// its sensor, and the sum of their weights; both decay by `1 − 1/capacity` at every insert,
+    /// so they follow the ring's newest points (the surfel's normal is turned to this side).
+    pub view: Vector3<f32>,
+    /// See `view`.
+    pub view_weight: f32,
 }
 
 impl Cell {
@@ -96,6 +102,8 @@ impl Cell {
             dirty: false,
             stats_stale: false,
             surfel: None,
+            view: Vector3::zeros(),
+            view_weight: 0.0,
         }
     }
 
@@ -110,13 +118,26 @@ impl Cell {
         self.dirty = false;
         self.stats_stale = false;
         self.surfel = None;
+        self.view = Vector3::zeros();
+        self.view_weight = 0.0;
     }
 
     /// Inserts a point, evicting the oldest when `capacity` is reached; `coming` is how many more
-    /// points the caller will insert now (the ring then grows once, not by doubling). Returns
-    /// `true` when the cell just became dirty (so the caller can queue it once).
+    /// points the caller will insert now (the ring then grows once, not by doubling); `view` is
+    /// the unit direction from the point to the sensor that saw it (shorter when uncertain, zero
+    /// when unknown). Returns `true` when the cell just became dirty (so the caller can queue it
+    /// once).
     #[inline]
-    pub fn insert(&mut self, record: PointRecord, capacity: usize, coming: usize) -> bool {
+    pub fn insert(
+        &mut self,
+        record: PointRecord,
+        view: &Vector3<f32>,
+        capacity: usize,
+        coming: usize,
+    ) -> bool {
+        let keep = 1.0 - 1.0 / capacity.max(1) as f32;
+        self.view = self.view * keep + view;
+        self.view_weight = self.view_weight * keep + 1.0;
         let rel = record.relative_to(&self.centre);
         if self.ring.len() < capacity {
             if self.ring.capacity() == self.ring.len() {
@@ -167,8 +188,19 @@ impl Cell {
             self.stats_stale = false;
             self.evictions = 0;
         }
-        self.surfel = compute_surfel(&self.stats, &self.centre, min_points, min_eigenvalue);
+        let view = self.mean_view();
+        self.surfel = compute_surfel(&self.stats, &self.centre, &view, min_points, min_eigenvalue);
         self.dirty = false;
+    }
+
+    /// The mean unit direction from the cell's (recent) points to their sensors: its length is
+    /// below 1 when they were seen from different sides; zero when unknown.
+    pub fn mean_view(&self) -> Vector3<f32> {
+        if self.view_weight > 0.0 {
+            self.view / self.view_weight
+        } else {
+            Vector3::zeros()
+        }
     }
 
     /// Points from oldest to newest.
@@ -178,14 +210,21 @@ impl Cell {
     }
 }
 
-/// The cached surfel of `stats` (relative to `centre`), if valid.
+/// The cached surfel of `stats` (relative to `centre`), if valid, its normal turned to the side
+/// `mean_view` ([`Cell::mean_view`]) says its points were seen from.
 pub fn compute_surfel(
     stats: &SurfelStats,
     centre: &Vector3<f64>,
+    mean_view: &Vector3<f32>,
     min_points: u32,
     min_eigenvalue: f64,
 ) -> Option<CachedSurfel> {
-    let surfel = stats.surfel(centre, min_points, min_eigenvalue)?;
+    let mut surfel = stats.surfel(centre, min_points, min_eigenvalue)?;
+    let facing = surfel.normal.dot(&mean_view.cast::<f64>());
+    if facing < 0.0 {
+        surfel.normal = -surfel.normal;
+    }
+    surfel.facing = facing.abs() as f32;
     let regularised = surfel.covariance + Matrix3::identity() * CLEARING_REGULARISATION_M2;
     let information = regularised.try_inverse()?;
     Some(CachedSurfel {
@@ -210,7 +249,7 @@ mod tests {
     fn ring_keeps_the_newest_points_in_order() {
         let mut c = Cell::new([0, 0, 0], Vector3::new(0.25, 0.25, 0.25));
         for i in 0..10 {
-            c.insert(rec(0.01 * i as f32, 0.1, 0.2, i), 4, 0);
+            c.insert(rec(0.01 * i as f32, 0.1, 0.2, i), &Vector3::zeros(), 4, 0);
         }
         let ids: Vec<u32> = c.points_oldest_first().map(|r| r.scan_id).collect();
         assert_eq!(ids, vec![6, 7, 8, 9]);
@@ -229,6 +268,7 @@ mod tests {
                     3.6,
                     i,
                 ),
+                &Vector3::zeros(),
                 30,
                 0,
             );

@@ -70,7 +70,7 @@ impl MultiResMap {
                 (exact.sum_sq - c.stats.sum_sq).norm() < 1e-6 * scale,
                 "level {i}: sum_sq"
             );
-            let fresh = compute_surfel(&c.stats, &c.centre, min_points, min_eig);
+            let fresh = compute_surfel(&c.stats, &c.centre, &c.mean_view(), min_points, min_eig);
             assert_eq!(fresh, c.surfel, "level {i}: stale surfel at {:?}", c.key);
         }
         assert_eq!(live, l.live_cells(), "level {i}: live count vs free list");

@@ -19,6 +19,11 @@ pub struct MapConfig {
     pub finest_cell_m: f64,
     /// Capacity of a cell's point ring buffer (the oldest point is evicted when full).
     pub points_per_cell: usize,
+    /// Most points one scan inserts into one cell, evenly chosen over its arrivals there (at
+    /// `points_per_cell` or above: the scan's newest `points_per_cell`, no choice). A near
+    /// cell gets hundreds of points a scan; without a cap they fill the ring alone and the
+    /// next scan registers against this one scan only.
+    pub scan_points_per_cell: usize,
     /// Points a cell needs before its surfel is valid.
     pub surfel_min_points: u32,
     /// A surfel is valid only if its second-smallest covariance eigenvalue exceeds this (m²).
@@ -61,6 +66,7 @@ impl Default for MapConfig {
             cells_per_axis: 32,
             finest_cell_m: 0.5,
             points_per_cell: 64,
+            scan_points_per_cell: 16,
             surfel_min_points: 10,
             surfel_min_eigenvalue_m2: 1e-6,
             max_range_m: 30.0,
@@ -120,6 +126,11 @@ impl MapConfig {
             (1..=4096).contains(&self.points_per_cell),
             "map.points_per_cell",
             "must be 1..=4096",
+        )?;
+        check(
+            self.scan_points_per_cell >= 1,
+            "map.scan_points_per_cell",
+            "must be at least 1",
         )?;
         check(
             self.surfel_min_points >= 3,

@@ -116,21 +116,26 @@ impl MultiResMap {
     }
 
     /// Inserts the points into every level whose window holds them. A cell keeps only its
-    /// newest `points_per_cell` points, so of a scan's points in one cell only the last that
-    /// many are inserted (a first pass counts the arrivals per cell): the ring and its
-    /// statistics end as if all had been inserted in order, without the evictions.
+    /// newest `points_per_cell` points, and one scan inserts at most `scan_points_per_cell` of
+    /// its points there, evenly chosen over their order of arrival (a first pass counts the
+    /// arrivals per cell). With no cap (`scan_points_per_cell ≥ points_per_cell`) only the
+    /// scan's last `points_per_cell` are inserted: the ring and its statistics end as if all had
+    /// been inserted in order, without the evictions.
     fn insert_points(&mut self, u: &ScanUpdate, report: &mut IntegrateReport) {
         let cap = self.config.points_per_cell;
+        let per_scan = self.config.scan_points_per_cell.min(cap);
         let levels = self.levels.len();
         self.arrivals.resize_with(levels, Vec::new);
         for (l, arrivals) in self.levels.iter().zip(&mut self.arrivals) {
-            arrivals.resize(l.index.len(), 0);
+            arrivals.resize(l.index.len(), [0, 0]);
         }
         for e in &self.points {
             for j in (e.level as usize)..levels {
                 let (l, k) = (&self.levels[j], coarser(e.key0, j));
                 if l.contains(k) {
-                    self.arrivals[j][l.slot(k)] += 1;
+                    let a = &mut self.arrivals[j][l.slot(k)];
+                    a[0] += 1;
+                    a[1] += 1;
                 }
             }
         }
@@ -146,14 +151,21 @@ impl MultiResMap {
                 scan_id: u.scan_id,
                 stamp_secs: u.stamp_secs,
             };
+            let view = (u.origin - e.p)
+                .try_normalize(1e-9)
+                .unwrap_or_else(Vector3::zeros)
+                .cast::<f32>();
             for (j, count) in per_level.iter_mut().enumerate().skip(first) {
                 let (l, k) = (&mut self.levels[j], coarser(e.key0, j));
                 if l.contains(k) {
-                    let still_to_come = &mut self.arrivals[j][l.slot(k)];
-                    *still_to_come -= 1;
-                    let coming = *still_to_come as usize;
-                    if coming < cap {
-                        l.insert(k, record, cap, coming);
+                    let a = &mut self.arrivals[j][l.slot(k)];
+                    a[1] -= 1;
+                    let (total, coming) = (a[0] as usize, a[1] as usize);
+                    if coming == 0 {
+                        a[0] = 0;
+                    }
+                    if let Some(coming) = chosen(total, coming, per_scan, cap) {
+                        l.insert(k, record, &view, cap, coming);
                     }
                     *count += 1;
                 }
@@ -178,6 +190,20 @@ impl MultiResMap {
     }
 }
 
+/// Whether a scan's point in a cell is inserted, the cell receiving `total` of its points and
+/// `coming` more after this one: `Some(chosen points still to come)` when it is. Of more than
+/// `per_scan` arrivals, `per_scan` evenly spaced ones (the last always); with `per_scan` at the
+/// ring's `cap`, the newest `cap`.
+fn chosen(total: usize, coming: usize, per_scan: usize, cap: usize) -> Option<usize> {
+    if per_scan >= cap || total <= per_scan {
+        return (coming < cap).then_some(coming);
+    }
+    let i = (total - 1 - coming) as u64;
+    let (n, s) = (total as u64, per_scan as u64);
+    let (rank, next) = (i * s / n, (i + 1) * s / n);
+    (next > rank).then_some((s - next) as usize)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,7 +213,10 @@ mod tests {
     /// inserting them all one by one: the newest `points_per_cell`, oldest first.
     #[test]
     fn a_crowded_cell_keeps_the_scans_newest_points() {
-        let config = MapConfig::default();
+        let config = MapConfig {
+            scan_points_per_cell: 64,
+            ..MapConfig::default()
+        };
         let cap = config.points_per_cell;
         let size = config.finest_cell_m as f32;
         let mut map = MultiResMap::new(config);
@@ -224,6 +253,27 @@ mod tests {
         assert_eq!(exact.count, cell.stats.count);
         assert!((exact.sum - cell.stats.sum).norm() < 1e-9);
         assert!((exact.sum_sq - cell.stats.sum_sq).norm() < 1e-9);
-        assert!(map.arrivals.iter().all(|a| a.iter().all(|&c| c == 0)));
+        assert!(map.arrivals.iter().all(|a| a.iter().all(|&c| c == [0, 0])));
+    }
+
+    /// Of more arrivals than the cap, the chosen ones are evenly spaced, as many as the cap, the
+    /// last among them, and each knows how many chosen ones follow.
+    #[test]
+    fn a_scan_inserts_evenly_chosen_points_up_to_its_cap() {
+        for (total, per_scan) in [(17, 16), (100, 16), (1000, 16), (64, 7), (5, 16)] {
+            let picks: Vec<(usize, usize)> = (0..total)
+                .filter_map(|i| chosen(total, total - 1 - i, per_scan, 64).map(|c| (i, c)))
+                .collect();
+            assert_eq!(picks.len(), total.min(per_scan), "{total} {per_scan}");
+            assert_eq!(picks.last().map(|p| p.0), Some(total - 1));
+            for (r, (_, c)) in picks.iter().enumerate() {
+                assert_eq!(*c, picks.len() - 1 - r);
+            }
+            let gaps: Vec<usize> = picks.windows(2).map(|w| w[1].0 - w[0].0).collect();
+            let (lo, hi) = (gaps.iter().min(), gaps.iter().max());
+            assert!(lo.zip(hi).is_none_or(|(a, b)| b - a <= 1), "{gaps:?}");
+        }
+        assert_eq!(chosen(100, 70, 64, 64), None);
+        assert_eq!(chosen(100, 63, 64, 64), Some(63));
     }
 }

@@ -69,17 +69,24 @@ impl Level {
         }
     }
 
-    /// Inserts a point into the cell `key` (inside the window), allocating it if needed; `coming`
-    /// as in [`Cell::insert`].
+    /// Inserts a point into the cell `key` (inside the window), allocating it if needed; `view`
+    /// and `coming` as in [`Cell::insert`].
     #[inline]
-    pub fn insert(&mut self, key: CellKey, record: PointRecord, capacity: usize, coming: usize) {
+    pub fn insert(
+        &mut self,
+        key: CellKey,
+        record: PointRecord,
+        view: &Vector3<f32>,
+        capacity: usize,
+        coming: usize,
+    ) {
         let slot = self.slot(key);
         let mut i = self.index[slot];
         if i == EMPTY {
             i = self.allocate(key);
             self.index[slot] = i;
         }
-        if self.cells[i as usize].insert(record, capacity, coming) {
+        if self.cells[i as usize].insert(record, view, capacity, coming) {
             self.dirty.push(i);
         }
     }

@@ -39,7 +39,7 @@ pub struct MultiResMap {
     pub(super) free_ends: Vec<PreparedEnd>,
     /// Per level and slot, the points of the scan being inserted still to come into that cell
     /// (zero between scans; see `insert_points`).
-    pub(super) arrivals: Vec<Vec<u32>>,
+    pub(super) arrivals: Vec<Vec<[u32; 2]>>,
 }
 
 /// Largest |key| a window centre may have: keeps every key computation far from i32 overflow.
@@ -281,9 +281,11 @@ impl MultiResMap {
             }
             let mut got_points = 0u8;
             if let Some(cell) = c.cell(ck) {
+                // The coarse cell's points keep its side (their own views are not stored).
+                let view = cell.mean_view();
                 for r in cell.points_oldest_first() {
                     let kf = f.key(&r.position());
-                    f.insert(kf, *r, cap, 0);
+                    f.insert(kf, *r, &view, cap, 0);
                     got_points |= 1 << (((kf[0] & 1) << 2) | ((kf[1] & 1) << 1) | (kf[2] & 1));
                 }
             }
@@ -321,7 +323,7 @@ impl MultiResMap {
                 * 4
         });
         let ends = self.points.capacity() + self.free_ends.capacity();
-        let arrivals: usize = self.arrivals.iter().map(|a| a.capacity() * 4).sum();
+        let arrivals: usize = self.arrivals.iter().map(|a| a.capacity() * 8).sum();
         MapMemory {
             cells: cells.sum(),
             dense: dense.sum(),

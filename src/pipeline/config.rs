@@ -62,6 +62,13 @@ pub struct PipelineConfig {
     /// points lie on the map's surfels at its pose (see [`crate::registration::verify`]); below,
     /// the scan is refused (`ProcessError::Unverified`) and not inserted.
     pub min_inlier_fraction: f64,
+    /// Verification, second part: a registration (or the odometry prediction) is refused when
+    /// more than this fraction of the scan's points would have been seen through the map's
+    /// occupied cells from its pose (no surfel near them, an occupied cell on their ray more
+    /// than two cells before them; [`super::robust::seen_through`]). A scan from elsewhere
+    /// whose ground matches the floor passes `min_inlier_fraction` on its ground alone, but sees
+    /// through the walls. 1 disables.
+    pub max_seen_through_fraction: f64,
     /// A first registration verified below this fraction, out of iterations, or whose
     /// refinement left the mixture's pose by more than `retry_disagreement_m` / `_deg`, is
     /// doubtful: more attempts follow (coarse to fine, zero motion, yaw samples), unless the
@@ -162,6 +169,7 @@ impl Default for PipelineConfig {
             odometry_gate_deg: Some(3.0),
             stamp_window_secs: Some(2.0),
             min_inlier_fraction: 0.5,
+            max_seen_through_fraction: 0.2,
             retry_inlier_fraction: 0.7,
             retry: true,
             retry_disagreement_m: 0.1,
@@ -192,6 +200,10 @@ impl PipelineConfig {
         }
         for (key, v) in [
             ("pipeline.min_inlier_fraction", self.min_inlier_fraction),
+            (
+                "pipeline.max_seen_through_fraction",
+                self.max_seen_through_fraction,
+            ),
             ("pipeline.retry_inlier_fraction", self.retry_inlier_fraction),
         ] {
             if !(0.0..=1.0).contains(&v) {

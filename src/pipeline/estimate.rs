@@ -196,8 +196,9 @@ pub enum ProcessError {
     /// points lie on the map's surfels there (a wrong minimum, or a scan from elsewhere), at
     /// every attempt.
     #[error("scan {seq}: registration not verified ({}): {:.2} of the points on the map's \
-        surfels, {required:.2} required, after {attempts} attempts",
-        .result.termination.name(), .verification.inlier_fraction())]
+        surfels, {required:.2} required, {:.2} seen through the map, after {attempts} attempts",
+        .result.termination.name(), .verification.inlier_fraction(),
+        .verification.seen_through_fraction())]
     Unverified {
         /// Sequence number.
         seq: u64,

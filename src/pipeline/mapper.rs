@@ -366,7 +366,7 @@ impl LocalMapper {
         if !verified.best.passes(&self.config) && self.scans_accepted >= MIN_SCANS_VERIFIED {
             let min = self.config.min_inlier_fraction;
             if let Some(at) = verified.at_prediction
-                && at.inlier_fraction() >= min
+                && robust::verification_passes(&at, &self.config)
             {
                 let gate = self.gate(&prediction.pose, &result.world_from_sensor);
                 return Ok(Accepted {

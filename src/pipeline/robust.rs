@@ -2,7 +2,8 @@
 //! when it is doubtful.
 //!
 //! Every attempt is verified ([`crate::registration::verify`]): the fraction of the scan's
-//! points lying on the map's surfels at its pose. The first attempt (the configured method from
+//! points lying on the map's surfels at its pose, and (when that passes) the fraction that the
+//! map's occupied cells say cannot have been seen from there ([`seen_through`]). The first attempt (the configured method from
 //! the prediction) is kept when it is usable, verified above
 //! [`PipelineConfig::retry_inlier_fraction`], converged, and its mixture and refinement stages
 //! agree. Otherwise it is doubtful, and further attempts start from the prediction coarse to
@@ -14,11 +15,10 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{PipelineConfig, Prediction};
-use crate::map::MultiResMap;
+use crate::map::{MapView, MultiResMap};
 use crate::math::{Pose, se3};
-use crate::registration::{
-    LineBeam, Registration, RegistrationResult, Termination, Verification, verify,
-};
+use crate::registration::verify::verify_with;
+use crate::registration::{LineBeam, Registration, RegistrationResult, Termination, Verification};
 
 /// One verified registration attempt.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,10 +32,10 @@ pub struct Attempt {
 }
 
 impl Attempt {
-    /// A usable termination, verified above [`PipelineConfig::min_inlier_fraction`].
+    /// A usable termination, verified above [`PipelineConfig::min_inlier_fraction`] and seen
+    /// through the map at most [`PipelineConfig::max_seen_through_fraction`].
     pub fn passes(&self, config: &PipelineConfig) -> bool {
-        self.result.termination.is_usable()
-            && self.verification.inlier_fraction() >= config.min_inlier_fraction
+        self.result.termination.is_usable() && verification_passes(&self.verification, config)
     }
 
     /// Passes, converged, verified above [`PipelineConfig::retry_inlier_fraction`], and the
@@ -55,6 +55,13 @@ impl Attempt {
         let (a, b) = (key(self), key(other));
         a.0 && !b.0 || (a.0 == b.0 && a.1 > b.1)
     }
+}
+
+/// Verified above [`PipelineConfig::min_inlier_fraction`] and seen through the map at most
+/// [`PipelineConfig::max_seen_through_fraction`].
+pub fn verification_passes(v: &Verification, config: &PipelineConfig) -> bool {
+    v.inlier_fraction() >= config.min_inlier_fraction
+        && v.seen_through_fraction() <= config.max_seen_through_fraction
 }
 
 /// What verified registration reached.
@@ -81,6 +88,18 @@ pub(super) fn register(
 ) -> Verified {
     let sigma = registration.config().sigma_cell_fraction;
     let prepared = registration.prepare(points, lines);
+    let view = std::cell::OnceCell::new();
+    let unexplained = std::cell::RefCell::new(Vec::new());
+    let check = |pose: &Pose| {
+        let mut unexplained = unexplained.borrow_mut();
+        unexplained.clear();
+        let mut v = verify_with(map, points, pose, sigma, |q| unexplained.push(q));
+        if v.inlier_fraction() >= config.min_inlier_fraction {
+            let view = view.get_or_init(|| map.view());
+            v.seen_through = seen_through(map, view, &unexplained, pose);
+        }
+        v
+    };
     let attempt = |r: &Registration, guess: &Pose| {
         let (mixture, result) = r.register_prepared(map, &prepared, guess);
         let disagreement = mixture.map_or((0.0, 0.0), |m| {
@@ -88,7 +107,7 @@ pub(super) fn register(
         });
         Attempt {
             result,
-            verification: verify(map, points, &result.world_from_sensor, sigma),
+            verification: check(&result.world_from_sensor),
             disagreement,
         }
     };
@@ -128,7 +147,7 @@ pub(super) fn register(
         }
     }
     if prediction.from_odometry && !verified.best.passes(config) {
-        verified.at_prediction = Some(verify(map, points, &prediction.pose, sigma));
+        verified.at_prediction = Some(check(&prediction.pose));
     }
     verified
 }
@@ -156,4 +175,34 @@ fn hypotheses(
         }
     }
     out
+}
+
+/// The points of `unexplained` (world frame: the sampled points at `pose` that no visible map
+/// surfel within a cell explains, [`verify_with`]) that lie more than two cells
+/// (of the level that answers) beyond the first occupied cell on their ray from the sensor:
+/// returns no scan taken there could have measured, as the map's walls are in between.
+///
+/// Why it is needed beside the inlier fraction: a scan from elsewhere whose ground plane matches
+/// the floor verifies on its ground points alone (the outdoor scan injected into the indoor
+/// flight, `tests/pipeline/robust.rs`: 0.53 of its points on the map's surfels, 0.50
+/// required), but its buildings and trees lie beyond the storey's walls: 34 % of its points are
+/// seen through them. Right scans of the simulated flights and of BALM are seen through at most
+/// 10 % (rays grazing the ground, through doorways at the cell edges).
+pub fn seen_through(
+    map: &MultiResMap,
+    view: &MapView,
+    unexplained: &[Vector3<f64>],
+    pose: &Pose,
+) -> usize {
+    let o = pose.translation.vector;
+    let mut n = 0;
+    for q in unexplained {
+        let range = (q - o).norm();
+        if let Some(hit) = view.raycast(&o, &(q - o), range)
+            && hit.distance < range - 2.0 * map.cell_size(hit.level)
+        {
+            n += 1;
+        }
+    }
+    n
 }

@@ -206,7 +206,7 @@ impl<'a, M: SurfelMap + ?Sized> GicpMapObjective<'a, M> {
         let plane = match self.cache[i] {
             Some(c) if c.level == level && c.key == key => c.plane,
             _ => {
-                let plane = nearest_plane(self.map, level, key, &q);
+                let plane = nearest_plane(self.map, level, key, &q, t);
                 self.cache[i] = Some(CachedPlane { level, key, plane });
                 plane
             }

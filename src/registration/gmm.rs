@@ -97,7 +97,13 @@ impl<'a, M: SurfelMap + ?Sized> GmmObjective<'a, M> {
         let mut normaliser = outlier;
         self.weighed.clear();
         let scan_trace = s.surfel.covariance.trace() + 3.0 * sigma_sq;
+        let viewpoint = pose.translation.vector;
         for m in &cache.surfels {
+            // The far face of a thin wall lies within a cell of the near one, with the same
+            // normal up to its sign: only faces the sensor can see are candidates.
+            if !m.visible_from(&viewpoint) {
+                continue;
+            }
             let d = m.mean - q.coords;
             // dᵀΣ⁻¹d ≥ |d|² / trace Σ: beyond the bound the density is below 1e-4 of the
             // outlier term at the default σ of 0.1 cell (|Σ| ≥ σ⁶), so the pair would be

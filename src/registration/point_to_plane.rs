@@ -132,7 +132,7 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
         let plane = match self.cache[i] {
             Some(c) if c.level == level && c.key == key => c.plane,
             _ => {
-                let plane = nearest_plane(self.map, level, key, &q);
+                let plane = nearest_plane(self.map, level, key, &q, &pose.translation.vector);
                 self.cache[i] = Some(CachedPlane { level, key, plane });
                 plane
             }
@@ -150,19 +150,22 @@ impl<'a, M: SurfelMap + ?Sized> PointToPlaneObjective<'a, M> {
     }
 }
 
-/// The plane point-to-plane and GICP associate `q` (world frame) with at `level`, `key`: the
-/// surfel of its own cell, else the neighbour whose plane is closest; means within one cell.
-/// `(mean, normal)`.
+/// The plane point-to-plane and GICP associate `q` (world frame), seen from `viewpoint`, with
+/// at `level`, `key`: the surfel of its own cell, else the neighbour whose plane is closest;
+/// means within one cell, and only surfels visible from the viewpoint
+/// ([`Surfel::visible_from`]: not the far face of a thin wall).
 pub(super) fn nearest_plane<M: SurfelMap + ?Sized>(
     map: &M,
     level: usize,
     key: CellKey,
     q: &Vector3<f64>,
+    viewpoint: &Vector3<f64>,
 ) -> Option<(Vector3<f64>, Vector3<f64>)> {
     let size_sq = map.cell_size(level).powi(2);
     let plane_of = |s: &Surfel| {
         let d = q - s.mean;
-        (d.norm_squared() < size_sq).then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
+        (d.norm_squared() < size_sq && s.visible_from(viewpoint))
+            .then(|| (s.normal.dot(&d).abs(), s.mean, s.normal))
     };
     if let Some((_, mean, normal)) = map.surfel(level, key).and_then(plane_of) {
         return Some((mean, normal));

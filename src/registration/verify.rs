@@ -33,6 +33,10 @@ pub struct Verification {
     pub overlapping: usize,
     /// Overlapping points within [`INLIER_Z`] of that surfel's plane.
     pub inliers: usize,
+    /// Points without a surfel whose ray from the sensor passes an occupied map cell well
+    /// before them: the scan sees through the map's walls. [`verify`] leaves it 0 (a surfel map
+    /// has no free space); the local mapper counts it (`pipeline.max_seen_through_fraction`).
+    pub seen_through: usize,
 }
 
 impl Verification {
@@ -44,6 +48,11 @@ impl Verification {
     /// Inliers over all points verified (0 for none): the score a wrong minimum fails.
     pub fn inlier_fraction(&self) -> f64 {
         fraction(self.inliers, self.points)
+    }
+
+    /// Seen-through points over all points verified (0 for none).
+    pub fn seen_through_fraction(&self) -> f64 {
+        fraction(self.seen_through, self.points)
     }
 }
 
@@ -63,12 +72,33 @@ pub fn verify<M: SurfelMap + ?Sized>(
     world_from_sensor: &Pose,
     sigma_cell_fraction: f64,
 ) -> Verification {
+    verify_with(
+        map,
+        points_in_sensor,
+        world_from_sensor,
+        sigma_cell_fraction,
+        |_| {},
+    )
+}
+
+/// [`verify`], handing each sampled point (world frame) that no visible surfel explains to
+/// `unexplained`: what a further check of the same pose looks at without searching the
+/// surfels again.
+pub fn verify_with<M: SurfelMap + ?Sized>(
+    map: &M,
+    points_in_sensor: &[Vector3<f64>],
+    world_from_sensor: &Pose,
+    sigma_cell_fraction: f64,
+    mut unexplained: impl FnMut(Vector3<f64>),
+) -> Verification {
     let stride = points_in_sensor.len().div_ceil(MAX_VERIFY_POINTS).max(1);
+    let viewpoint = world_from_sensor.translation.vector;
     let mut v = Verification::default();
     for p in points_in_sensor.iter().step_by(stride) {
         v.points += 1;
         let q = (world_from_sensor * nalgebra::Point3::from(*p)).coords;
-        let Some(z) = normalised_distance(map, &q, sigma_cell_fraction) else {
+        let Some(z) = normalised_distance(map, &q, &viewpoint, sigma_cell_fraction) else {
+            unexplained(q);
             continue;
         };
         v.overlapping += 1;
@@ -79,11 +109,13 @@ pub fn verify<M: SurfelMap + ?Sized>(
     v
 }
 
-/// The normalised plane distance of `q` (world frame) to its map surfel, `None` when no surfel
-/// lies within one cell of it.
+/// The normalised plane distance of `q` (world frame, seen from `viewpoint`) to its map surfel,
+/// `None` when no surfel visible from there ([`Surfel::visible_from`]) lies within one cell of
+/// it.
 pub fn normalised_distance<M: SurfelMap + ?Sized>(
     map: &M,
     q: &Vector3<f64>,
+    viewpoint: &Vector3<f64>,
     sigma_cell_fraction: f64,
 ) -> Option<f64> {
     let (level, key) = association_level(map, 0, q)?;
@@ -91,7 +123,7 @@ pub fn normalised_distance<M: SurfelMap + ?Sized>(
     let sigma_sq = (sigma_cell_fraction * size).powi(2);
     let z_of = |s: &Surfel| {
         let d = q - s.mean;
-        (d.norm_squared() < size * size).then(|| {
+        (d.norm_squared() < size * size && s.visible_from(viewpoint)).then(|| {
             let spread = s.normal.dot(&(s.covariance * s.normal)).max(0.0);
             s.normal.dot(&d).abs() / (spread + sigma_sq).sqrt()
         })

@@ -418,6 +418,15 @@ impl Client {
             .await
     }
 
+    /// `global/map` (the allocentric layer's fused keyframes).
+    pub async fn global_map(
+        &self,
+        request: &proto::GlobalMapRequest,
+    ) -> Result<proto::GlobalMap, ClientError> {
+        self.ask(Endpoint::GlobalMap, &Request::message(request))
+            .await
+    }
+
     /// `status`.
     pub async fn status(&self) -> Result<proto::Status, ClientError> {
         self.ask(Endpoint::Status, &Request::default()).await

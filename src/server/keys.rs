@@ -30,11 +30,13 @@ pub enum Endpoint {
     Status,
     /// `schema`: the encoded `FileDescriptorSet` of `egomap.v1` (clients build their types from it).
     Schema,
+    /// `global/map`: the allocentric layer's global map (an error when it does not run).
+    GlobalMap,
 }
 
 impl Endpoint {
     /// Every queryable.
-    pub const ALL: [Endpoint; 10] = [
+    pub const ALL: [Endpoint; 11] = [
         Endpoint::Snapshot,
         Endpoint::Nearest,
         Endpoint::Occupancy,
@@ -45,6 +47,7 @@ impl Endpoint {
         Endpoint::Clear,
         Endpoint::Status,
         Endpoint::Schema,
+        Endpoint::GlobalMap,
     ];
 
     /// The key below the prefix.
@@ -60,6 +63,7 @@ impl Endpoint {
             Endpoint::Clear => "control/clear",
             Endpoint::Status => "status",
             Endpoint::Schema => "schema",
+            Endpoint::GlobalMap => "global/map",
         }
     }
 }
@@ -115,6 +119,16 @@ impl Keys {
     /// Status out, published periodically (`egomap.v1.Status`); also a queryable.
     pub fn status(&self) -> String {
         self.key("status")
+    }
+
+    /// The optimised keyframe poses out, after each optimisation (`egomap.v1.GlobalTrajectory`).
+    pub fn global_trajectory(&self) -> String {
+        self.key("global/trajectory")
+    }
+
+    /// Each keyframe out as it joins the graph (`egomap.v1.KeyframeAdded`).
+    pub fn global_keyframes(&self) -> String {
+        self.key("global/keyframes")
     }
 
     /// The liveliness token while the server runs.

@@ -15,6 +15,7 @@ use super::query::control::control;
 use super::query::error::{ErrorKind, RequestError};
 use super::query::request::{Encoded, Request};
 use super::query::snapshot;
+use super::slam_link::{KeyframeTap, SlamLink};
 use super::state::{Published, StateId};
 use super::telemetry::Counters;
 use super::transport::{Context, Inbound, Job, Outputs, Payload};
@@ -29,12 +30,16 @@ struct Mapping<M> {
     /// The occupied cells at `occupied_state`, the base of the next delta.
     occupied: OccupiedIndex,
     occupied_state: StateId,
+    /// Keyframes for the SLAM thread, when the allocentric layer runs.
+    tap: Option<KeyframeTap>,
 }
 
 /// Runs until the inbox is closed; jobs still queued then are answered "stopping".
 pub(crate) fn mapping_loop<M: Mapper>(mapper: M, ctx: Arc<Context>, outputs: Outputs) {
     lower_priority(ctx.config.mapping_nice);
+    let tap = ctx.slam.as_ref().map(SlamLink::tap);
     let mut m = Mapping {
+        tap,
         mapper,
         ctx,
         outputs,
@@ -127,6 +132,9 @@ impl<M: Mapper> Mapping<M> {
         if ctx.config.publish_deltas {
             self.publish_delta();
         }
+        if let (Some(tap), Some(link)) = (self.tap.as_mut(), ctx.slam.as_ref()) {
+            tap.offer(link, self.mapper.map(), &estimate);
+        }
         // Dequeue to published, and the pipeline alone: their difference is the server's cost.
         ctx.telemetry.scan_time.record(ms(started.elapsed()));
         ctx.telemetry.registration_time.record(registration_ms);
@@ -193,6 +201,9 @@ impl<M: Mapper> Mapping<M> {
         let limits = self.ctx.config.limits.clone();
         let done = control(&mut self.mapper, endpoint, &limits, request)?;
         if done.reset {
+            if let Some(tap) = self.tap.as_mut() {
+                tap.reset();
+            }
             self.id = StateId::default();
             self.occupied.clear();
             self.occupied_state = StateId::default();
@@ -208,7 +219,7 @@ impl<M: Mapper> Mapping<M> {
 
 /// Gives the calling thread the nice value `nice` (Linux: nice is per thread); a failure only
 /// costs query latency under load, so it is logged, not fatal.
-fn lower_priority(nice: i32) {
+pub(crate) fn lower_priority(nice: i32) {
     #[cfg(target_os = "linux")]
     if nice != 0 {
         // SAFETY: plain system calls on the calling thread, no memory is passed.

@@ -3,7 +3,8 @@
 //! Key space below the prefix (default `egomap/<robot>`, see [`Keys`]): subscribers `scan`,
 //! `odom`, `line` and `rotator` (a rotating 2D laser, assembled into scans); publishers `pose`, `map/delta`, `status`; liveliness token `alive`; queryables
 //! `map/snapshot`, `query/{nearest,occupancy,box,ray,path}`, `control/{reset,clear}`, `status`,
-//! `schema`; any other key below the prefix gets an `UNKNOWN_REQUEST` error. Payloads are
+//! `schema`, `global/map`; with the allocentric layer ([`slam`]) the publishers
+//! `global/trajectory` and `global/keyframes` too; any other key below the prefix gets an `UNKNOWN_REQUEST` error. Payloads are
 //! `egomap.v1` protobuf with the type in the encoding's schema; errors are `egomap.v1.Error`
 //! replies that say what is wrong.
 //!
@@ -48,6 +49,10 @@ pub mod monitor;
 #[cfg(feature = "zenoh")]
 mod run;
 #[cfg(feature = "zenoh")]
+mod slam;
+#[cfg(feature = "zenoh")]
+pub mod slam_link;
+#[cfg(feature = "zenoh")]
 mod transport;
 
 pub use config::{QueryLimits, ServerConfig};
@@ -66,6 +71,8 @@ pub use crate::wire::pose_to_proto;
 
 #[cfg(feature = "zenoh")]
 pub use run::{ServerError, ServerOptions, ServerReport, run};
+#[cfg(feature = "zenoh")]
+pub use slam_link::SlamSetup;
 #[cfg(feature = "zenoh")]
 pub use transport::{DeclareError, encoding_of};
 

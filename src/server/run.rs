@@ -16,6 +16,8 @@ use super::inbox::{Capacities, Inbox};
 use super::keys::Keys;
 use super::mapper::Mapper;
 use super::mapping::mapping_loop;
+use super::slam::{SlamOutputs, slam_loop};
+use super::slam_link::{SlamLink, SlamSetup};
 use super::state::{LatestState, Published, StateId};
 use super::telemetry::Telemetry;
 use super::transport::{self, Context, DeclareError, Outputs};
@@ -40,6 +42,9 @@ pub struct ServerOptions {
     pub foxglove: Option<super::foxglove::LiveViewOptions>,
     /// How lines and rotator readings on `line` and `rotator` become scans.
     pub assembler: AssemblerConfig,
+    /// The allocentric layer on its own thread (`serve --slam`, `[slam] enabled`); none by
+    /// default.
+    pub slam: Option<SlamSetup>,
 }
 
 /// What the server did, returned when it stops.
@@ -64,6 +69,9 @@ pub enum ServerError {
     /// The mapping thread panicked (a bug).
     #[error("the mapping thread panicked")]
     MapperPanicked,
+    /// The SLAM thread panicked (a bug).
+    #[error("the SLAM thread panicked")]
+    SlamPanicked,
     /// The Foxglove live view could not start.
     #[error(transparent)]
     LiveView(#[from] super::foxglove::LiveViewError),
@@ -100,8 +108,19 @@ pub async fn run<M: Mapper>(
         options,
         control_allowed,
         assembler,
-    ));
+    )?);
     let outputs = Outputs::declare(&session, &ctx.keys).await?;
+    let slam = match &ctx.slam {
+        Some(_) => {
+            let outputs = SlamOutputs::declare(&session, &ctx.keys).await?;
+            let ctx = ctx.clone();
+            let thread = std::thread::Builder::new()
+                .name(format!("egomap-slam-{}", ctx.config.robot))
+                .spawn(move || slam_loop(ctx, outputs))?;
+            Some(thread)
+        }
+        None => None,
+    };
     let status_key = ctx.keys.status();
     let status_publisher = transport::publisher::<proto::Status>(&session, status_key).await?;
     let mapping = {
@@ -121,8 +140,16 @@ pub async fn run<M: Mapper>(
     };
     ctx.inbox.close();
     let joined = mapping.join();
+    // After the mapping thread: it may still have queued a keyframe.
+    if let Some(link) = &ctx.slam {
+        link.inbox.close();
+    }
+    let slam_joined = slam.map(std::thread::JoinHandle::join);
     result?;
     joined.map_err(|_| ServerError::MapperPanicked)?;
+    if let Some(joined) = slam_joined {
+        joined.map_err(|_| ServerError::SlamPanicked)?;
+    }
     Ok(ServerReport {
         status: ctx.status(),
     })
@@ -134,7 +161,7 @@ fn context<M: Mapper>(
     options: ServerOptions,
     control_allowed: bool,
     assembler: Assembler,
-) -> Context {
+) -> Result<Context, ConfigError> {
     let map = mapper.map();
     let first = Published {
         id: StateId::default(),
@@ -147,7 +174,10 @@ fn context<M: Mapper>(
     telemetry.ros2 = options.ros2;
     let base_from_sensor = options.base_from_sensor;
     telemetry.set_map_bytes(map.memory_bytes());
-    Context {
+    let slam = (options.slam.as_ref())
+        .map(|setup| SlamLink::new(setup, config.job_capacity))
+        .transpose()?;
+    Ok(Context {
         keys: Keys::new(config.key_prefix()),
         inbox: Inbox::new(Capacities {
             scans: config.queue_capacity,
@@ -161,7 +191,8 @@ fn context<M: Mapper>(
         config: config.clone(),
         base_from_sensor,
         assembler: std::sync::Mutex::new(assembler),
-    }
+        slam,
+    })
 }
 
 /// Publishes the status until `shutdown`, with the live view running when one is asked for.

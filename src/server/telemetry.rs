@@ -217,6 +217,17 @@ impl Telemetry {
             viewers_connected: 0,
             viewer_frames_sent: 0,
             viewer_frames_dropped: 0,
+            // Filled in by the server when the allocentric layer runs.
+            slam_keyframes: 0,
+            slam_edges: 0,
+            slam_loops_accepted: 0,
+            slam_loops_rejected: 0,
+            slam_loops_switched_off: 0,
+            slam_keyframes_rejected: 0,
+            slam_keyframes_dropped: 0,
+            slam_optimisations: 0,
+            slam_last_optimisation_ms: 0.0,
+            slam_queue_depth: 0,
         };
         std::sync::atomic::fence(Ordering::Acquire);
         status.state = Some(state());

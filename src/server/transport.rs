@@ -69,6 +69,8 @@ pub(crate) struct Context {
     pub(crate) viewer: Option<Arc<super::feed::ViewerCounters>>,
     /// Lines and readings in, scans out (fed by the `line` and `rotator` callbacks).
     pub(crate) assembler: Mutex<Assembler>,
+    /// The lane to the SLAM thread, when the allocentric layer runs.
+    pub(crate) slam: Option<super::slam_link::SlamLink<Job>>,
 }
 
 impl Context {
@@ -86,6 +88,9 @@ impl Context {
             status.viewers_connected = viewer.connected.load(Relaxed) as u32;
             status.viewer_frames_sent = viewer.frames_sent.load(Relaxed);
             status.viewer_frames_dropped = viewer.feed.dropped();
+        }
+        if let Some(slam) = &self.slam {
+            slam.fill_status(&mut status);
         }
         status
     }
@@ -272,19 +277,35 @@ fn dispatch(endpoint: Endpoint, key: &str, query: Query, ctx: &Arc<Context>) {
                 request,
                 reply,
             };
-            if let Err(refused) = ctx.inbox.push_job(job) {
-                Counters::bump(&ctx.telemetry.counters.jobs_refused);
-                refused.reply.send(Err(RequestError::new(
-                    ErrorKind::Busy,
-                    format!(
-                        "{} refused: {} snapshot and control requests are already waiting \
-                         (server.job_capacity); retry later",
-                        endpoint.suffix(),
-                        ctx.inbox.capacities().jobs
-                    ),
-                )));
-            }
+            let refused = ctx.inbox.push_job(job);
+            refuse(
+                ctx,
+                refused,
+                ctx.inbox.capacities().jobs,
+                "snapshot and control",
+            );
         }
+        Endpoint::GlobalMap => match &ctx.slam {
+            Some(slam) => {
+                let job = Job {
+                    endpoint,
+                    request,
+                    reply,
+                };
+                let refused = slam.inbox.push_job(job);
+                refuse(ctx, refused, slam.inbox.capacities().jobs, "global/map");
+            }
+            None => {
+                let off = query::global_map::GraphState {
+                    slam: None,
+                    epoch: 0,
+                };
+                let limits = &ctx.config.limits;
+                let answer = query::global_map::parse(&request, limits)
+                    .and_then(|q| query::global_map::answer(off, limits, &q));
+                reply.send(answer);
+            }
+        },
         Endpoint::Schema => reply.send(schema::answer(&request)),
         Endpoint::Status => reply.send(status::answer(&request, || ctx.status())),
         _ => {
@@ -293,6 +314,20 @@ fn dispatch(endpoint: Endpoint, key: &str, query: Query, ctx: &Arc<Context>) {
             reply.send(query::answer(endpoint, &state, limits, &request));
         }
     }
+}
+
+/// Answers a job that a full (or closed) lane of `capacity` handed back with `BUSY`, counted.
+fn refuse(ctx: &Context, refused: Result<(), Job>, capacity: usize, what: &str) {
+    let Err(job) = refused else { return };
+    Counters::bump(&ctx.telemetry.counters.jobs_refused);
+    job.reply.send(Err(RequestError::new(
+        ErrorKind::Busy,
+        format!(
+            "{} refused: {capacity} {what} requests are already waiting \
+             (server.job_capacity); retry later",
+            job.endpoint.suffix(),
+        ),
+    )));
 }
 
 /// A queryable on `<prefix>/**` that answers keys naming no endpoint with an error (a query on

@@ -4,7 +4,7 @@
 //! The mapping thread only decides ([`Slam::wants_keyframe`]) and copies
 //! ([`Keyframe::capture`]); [`Slam::add_keyframe`], [`Slam::close_loops`] and
 //! [`Slam::optimise`] take `&mut self` and own all their data, so a `Slam` can live on its own
-//! thread fed keyframes through a bounded channel (the server's job, not done here).
+//! thread fed keyframes through a bounded channel (the server does: `server::slam`).
 
 use nalgebra::Matrix6;
 use serde::Serialize;
@@ -17,6 +17,7 @@ use crate::config::ConfigError;
 use crate::map::MapConfig;
 use crate::math::{Pose, se3};
 use crate::registration::RegistrationConfig;
+use crate::registration::features::voxel_centroids;
 use crate::trajectory::StampedPose;
 
 /// Why a keyframe or an optimisation failed; the graph is unchanged by it.
@@ -104,13 +105,8 @@ impl Slam {
     /// `true` when the robot at `world_from_sensor` (egocentric estimate) moved or turned
     /// enough since the last keyframe, or there is none yet.
     pub fn wants_keyframe(&self, world_from_sensor: &Pose) -> bool {
-        let Some(last) = self.keyframes.last() else {
-            return true;
-        };
-        let (dist, angle) =
-            se3::magnitude(&(last.world_from_keyframe.inverse() * world_from_sensor));
-        dist >= self.config.keyframe_distance_m
-            || angle.to_degrees() >= self.config.keyframe_angle_deg
+        let last = self.keyframes.last().map(|k| &k.world_from_keyframe);
+        self.config.keyframe_due(last, world_from_sensor)
     }
 
     /// The keyframes, in the order added.
@@ -377,6 +373,12 @@ impl Slam {
                     .map(move |p| (pose * nalgebra::Point3::from(p.cast::<f64>())).coords)
             })
             .collect()
+    }
+
+    /// The global map: [`Slam::global_points`] at the optimised poses, fused into the centroid
+    /// of each voxel of edge `voxel_m` (sorted by voxel).
+    pub fn global_map(&self, voxel_m: f64) -> Vec<nalgebra::Vector3<f64>> {
+        voxel_centroids(&self.global_points(true), voxel_m)
     }
 
     /// `world_from_keyframe` of every keyframe in the current estimate.

@@ -3,12 +3,13 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::math::{Pose, se3};
 
 /// Keyframes, pose-graph edges, loop closure and optimisation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SlamConfig {
-    /// Run the allocentric layer (`egomap run --slam` turns it on for one run).
+    /// Run the allocentric layer (`egomap run --slam` and `egomap serve --slam` turn it on too).
     pub enabled: bool,
     /// A keyframe is taken when the robot moved this far since the last one (m)...
     pub keyframe_distance_m: f64,
@@ -92,6 +93,14 @@ impl Default for SlamConfig {
 }
 
 impl SlamConfig {
+    /// `true` when the robot at `world_from_sensor` moved at least `keyframe_distance_m` or
+    /// turned at least `keyframe_angle_deg` since the keyframe at `last`, or there is none.
+    pub fn keyframe_due(&self, last: Option<&Pose>, world_from_sensor: &Pose) -> bool {
+        let Some(last) = last else { return true };
+        let (dist, angle) = se3::magnitude(&(last.inverse() * world_from_sensor));
+        dist >= self.keyframe_distance_m || angle.to_degrees() >= self.keyframe_angle_deg
+    }
+
     /// Rejects values the layer cannot work with.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let positive = |key: &str, v: f64| {

@@ -82,7 +82,8 @@ impl Keyframe {
 
     /// The points of `map`'s finest `config.keyframe_levels` levels inserted within
     /// `config.keyframe_window_secs` before `stamp_secs`, moved into the frame of
-    /// `world_from_sensor` and subsampled to the centroid of each `config.keyframe_voxel_m` voxel.
+    /// `world_from_sensor` and subsampled to the centroid of each `config.keyframe_voxel_m` voxel
+    /// ([`KeyframeCopy::of`], then [`KeyframeCopy::into_keyframe`]).
     pub fn capture(
         map: &MultiResMap,
         stamp_secs: f64,
@@ -90,29 +91,8 @@ impl Keyframe {
         covariance: &Matrix6<f64>,
         config: &SlamConfig,
     ) -> Result<Self, KeyframeError> {
-        let sensor_from_world = world_from_sensor.inverse();
-        let oldest = stamp_secs - config.keyframe_window_secs;
-        let levels = config.keyframe_levels.min(map.num_levels());
-        let points: Vec<Vector3<f64>> = (0..levels)
-            .flat_map(|level| map.points_unsorted(level))
-            .filter(|r| r.stamp_secs >= oldest)
-            .map(|r| {
-                let p = Point3::new(
-                    f64::from(r.point[0]),
-                    f64::from(r.point[1]),
-                    f64::from(r.point[2]),
-                );
-                (sensor_from_world * p).coords
-            })
-            .collect();
-        let kept = voxel_centroids(&points, config.keyframe_voxel_m);
-        Self::from_points(
-            stamp_secs,
-            *world_from_sensor,
-            *covariance,
-            kept.iter().map(|p| p.cast::<f32>()).collect(),
-            config.min_keyframe_points,
-        )
+        KeyframeCopy::of(map, stamp_secs, world_from_sensor, covariance, config)
+            .into_keyframe(config)
     }
 
     /// The points in f64 (keyframe frame).
@@ -136,5 +116,67 @@ impl Keyframe {
         } else {
             Vec::new()
         };
+    }
+}
+
+/// A keyframe's material as copied off the map, before it is moved into its frame and
+/// subsampled: the cheap half of [`Keyframe::capture`], for the thread that owns the map (the
+/// server's mapping thread), while [`KeyframeCopy::into_keyframe`] runs where the
+/// [`super::Slam`] does.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KeyframeCopy {
+    /// Stamp of the scan (s).
+    pub stamp_secs: f64,
+    /// The egocentric estimate `world_from_sensor` at that scan.
+    pub world_from_sensor: Pose,
+    /// Its covariance.
+    pub covariance: Matrix6<f64>,
+    /// The map's recent points at the finer levels (world frame).
+    pub points_in_world: Vec<[f32; 3]>,
+}
+
+impl KeyframeCopy {
+    /// The points of `map`'s finest `config.keyframe_levels` levels inserted within
+    /// `config.keyframe_window_secs` before `stamp_secs`, as they are (world frame).
+    pub fn of(
+        map: &MultiResMap,
+        stamp_secs: f64,
+        world_from_sensor: &Pose,
+        covariance: &Matrix6<f64>,
+        config: &SlamConfig,
+    ) -> Self {
+        let oldest = stamp_secs - config.keyframe_window_secs;
+        let levels = config.keyframe_levels.min(map.num_levels());
+        let points_in_world = (0..levels)
+            .flat_map(|level| map.points_unsorted(level))
+            .filter(|r| r.stamp_secs >= oldest)
+            .map(|r| r.point)
+            .collect();
+        Self {
+            stamp_secs,
+            world_from_sensor: *world_from_sensor,
+            covariance: *covariance,
+            points_in_world,
+        }
+    }
+
+    /// The keyframe: the points moved into the keyframe's frame, subsampled to the centroid of
+    /// each `config.keyframe_voxel_m` voxel, checked by [`Keyframe::from_points`].
+    pub fn into_keyframe(self, config: &SlamConfig) -> Result<Keyframe, KeyframeError> {
+        let sensor_from_world = self.world_from_sensor.inverse();
+        let points: Vec<Vector3<f64>> = (self.points_in_world.iter())
+            .map(|p| {
+                let p = Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                (sensor_from_world * p).coords
+            })
+            .collect();
+        let kept = voxel_centroids(&points, config.keyframe_voxel_m);
+        Keyframe::from_points(
+            self.stamp_secs,
+            self.world_from_sensor,
+            self.covariance,
+            kept.iter().map(|p| p.cast::<f32>()).collect(),
+            config.min_keyframe_points,
+        )
     }
 }

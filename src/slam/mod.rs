@@ -30,5 +30,5 @@ pub use allocentric::{Slam, SlamError, SlamStats};
 pub use config::SlamConfig;
 pub use edge::{Edge, EdgeKind};
 pub use graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};
-pub use keyframe::{Keyframe, KeyframeError};
+pub use keyframe::{Keyframe, KeyframeCopy, KeyframeError};
 pub use quality::{MapQuality, map_quality};

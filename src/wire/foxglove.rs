@@ -23,6 +23,8 @@ pub const TOPIC_FOXGLOVE_POSE: &str = "/foxglove/pose";
 pub const TOPIC_ODOMETRY: &str = "/foxglove/odometry";
 /// Topic of the path so far (`foxglove.PosesInFrame`).
 pub const TOPIC_PATH: &str = "/foxglove/path";
+/// Topic of the allocentric layer's optimised keyframe poses (`foxglove.PosesInFrame`).
+pub const TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE: &str = "/foxglove/global/trajectory";
 /// Topic of the deskewed scan (`foxglove.PointCloud`, sensor frame).
 pub const TOPIC_SCAN: &str = "/foxglove/scan";
 /// Name of the world frame in the Foxglove channels.

@@ -44,6 +44,14 @@ fn nonsense_values_are_rejected_with_their_key() {
         ("[map]\nfinest_cell_m = -0.5", "map.finest_cell_m"),
         ("[map]\nfinest_cell_m = nan", "map.finest_cell_m"),
         ("[map]\npoints_per_cell = 0", "map.points_per_cell"),
+        (
+            "[map]\nscan_points_per_cell = 0",
+            "map.scan_points_per_cell",
+        ),
+        (
+            "[pipeline]\nmax_seen_through_fraction = 1.5",
+            "pipeline.max_seen_through_fraction",
+        ),
         ("[map]\nsurfel_min_points = 1", "map.surfel_min_points"),
         ("[map]\nmax_range_m = inf", "map.max_range_m"),
         ("[map]\nmax_range_m = 0.0", "map.max_range_m"),

@@ -40,7 +40,10 @@ fn every_point_is_found_in_its_cell_at_every_level_that_holds_it() {
 
 #[test]
 fn a_planar_patch_gives_a_valid_surfel_with_its_normal() {
-    let mut map = MultiResMap::new(small_config());
+    let config = small_config();
+    // One scan inserts at most `scan_points_per_cell` of its 400 points into the cell.
+    let cap = config.scan_points_per_cell.min(config.points_per_cell) as u32;
+    let mut map = MultiResMap::new(config);
     let points: Vec<Vector3<f32>> = (0..20)
         .flat_map(|i| {
             (0..20).map(move |j| Vector3::new(1.0 + 0.02 * i as f32, 1.0 + 0.02 * j as f32, 1.2))
@@ -50,7 +53,7 @@ fn a_planar_patch_gives_a_valid_surfel_with_its_normal() {
     let key = map.cell_key(0, &Vector3::new(1.2, 1.2, 1.2));
     let s = map.surfel(0, key).expect("valid surfel");
     assert!(s.normal.z.abs() > 0.999);
-    assert_eq!(s.count, 64.min(points.len() as u32));
+    assert_eq!(s.count, cap.min(points.len() as u32));
     assert!(map.surfel(0, [100, 100, 100]).is_none());
     map.assert_well_formed();
 }

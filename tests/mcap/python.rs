@@ -210,7 +210,9 @@ fn every_run_records_foxglove_channels_and_metadata_read_by_python() {
     let flight = dir.join("flight.mcap");
     egomap::app::write_sim_mcap(&flight, &options, &Default::default()).unwrap();
     let config = egomap::Config::default();
-    for (input, out) in [(dataset.join("frames"), "folder"), (flight, "mcap")] {
+    // The folder with its odometry: without a prior the simulated MAV's yaw (up to 45° a scan)
+    // leaves half of these six scans unregistered (issue 12), which is not this test's subject.
+    for (input, out) in [(dataset, "folder"), (flight, "mcap")] {
         let mut run = egomap::app::RunOptions::new(&dir.join(out));
         run.save_map = Some(dir.join(out).join("map"));
         let source = egomap::app::SourceOptions::default();

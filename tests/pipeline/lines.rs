@@ -91,9 +91,7 @@ fn mav_flights_tracked_from_lines_within_three_centimetres() {
             (ate - direct).abs() <= 0.005,
             "{world} {seed}: {ate} vs {direct}"
         );
-        // The bound, except where the 3D-scan path itself misses it (mixed seed 1).
-        if direct <= 0.03 {
-            assert!(ate <= 0.03, "{world} {seed}: ATE {ate}");
-        }
+        // The bound (mixed seed 0 reaches 2.5 cm, 2.9 cm at seed 1).
+        assert!(ate <= 0.03, "{world} {seed}: ATE {ate}");
     }
 }

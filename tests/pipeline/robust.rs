@@ -104,6 +104,7 @@ fn balm_every_second_frame_needs_the_retries() {
     let mut config = Config::default();
     config.pipeline.retry = false;
     config.pipeline.min_inlier_fraction = 0.0;
+    config.pipeline.max_seen_through_fraction = 1.0;
     let Some(run) = balm(2, &config) else {
         return;
     };
@@ -126,8 +127,15 @@ fn map_points(mapper: &LocalMapper) -> usize {
 /// replaced by a scan of the outdoor world seen from the flight's pose at that time: the
 /// refusals, and per tracked frame `(ground truth, estimate)`.
 fn flight_with_injection(inject: Option<usize>) -> (Vec<String>, Vec<(Pose, Pose)>) {
+    flight_with_injection_under(inject, &Config::default())
+}
+
+fn flight_with_injection_under(
+    inject: Option<usize>,
+    config: &Config,
+) -> (Vec<String>, Vec<(Pose, Pose)>) {
     let sim = mav("indoor", 4);
-    let mut mapper = LocalMapper::new(&Config::default());
+    let mut mapper = LocalMapper::new(config);
     let (mut refused, mut tracked) = (Vec::new(), Vec::new());
     for (k, frame) in sim.frames(8.0).enumerate() {
         let mut scan = frame.scan.clone();
@@ -192,6 +200,18 @@ fn a_scan_from_elsewhere_is_refused_and_the_map_stays_intact() {
         assert!(dt <= 0.01 && dr.to_degrees() <= 0.1);
     }
     assert!(ate_injected <= ate_clean + 0.005);
+}
+
+/// The injected scan's ground matches the storey's floor: it verifies on the inlier fraction
+/// alone (0.53 of its points, 0.5 required) and is refused only because it sees through the
+/// map's walls (`pipeline.max_seen_through_fraction`).
+#[test]
+fn a_scan_from_elsewhere_is_refused_by_what_it_sees_through() {
+    let mut config = Config::default();
+    config.pipeline.max_seen_through_fraction = 1.0;
+    let (refused, _) = flight_with_injection_under(Some(8), &config);
+    println!("without the seen-through check: refused {refused:?}");
+    assert!(refused.is_empty(), "{refused:?}");
 }
 
 /// The indoor flight (seed 4, odometry prior) for 12 s, frames `gap` skipped with their

@@ -121,35 +121,40 @@ fn five_seeds(
     }
 }
 
+/// The MAV flight in `world`, 60 s, default configuration, five seeds within `bounds`.
+fn mav_five_seeds(world: &str, bounds: (f64, f64, f64)) {
+    let sim = |s| mav(world, s);
+    five_seeds(world, sim, 60.0, &Config::default(), bounds);
+}
+
 // Issue bounds: ATE ≤ 3 cm, RPE median ≤ 1 cm and ≤ 0.2°. Where a case misses them, the bound
-// asserted is what was reached (measured 2026-12-14), and the closing note says by how much.
+// asserted is what was reached (measured 2026-12-22), and the comment says by how much.
 
 #[test]
 fn mav_indoor_five_seeds() {
-    // The issue's bounds. Reached (session 2): ATE 1.3–2.4 cm, RPE 4.5–5.3 mm, 0.10–0.12°.
-    let config = Config::default();
-    five_seeds(
-        "indoor",
-        |s| mav("indoor", s),
-        60.0,
-        &config,
-        (0.03, 0.01, 0.2),
-    );
+    // The issue's bounds. Reached: ATE 0.7–1.3 cm (1.1–2.1 before the per-scan insertion cap
+    // `map.scan_points_per_cell`), RPE 4.6–5.2 mm, 0.10–0.12°.
+    mav_five_seeds("indoor", (0.03, 0.01, 0.2));
 }
 
 #[test]
 fn mav_outdoor_five_seeds() {
-    // Reached (session 2, with the odometry gate): ATE 2.1–3.2 cm, RPE 0.99–1.17 cm,
-    // 0.08°. Misses ATE by 1.6 mm (seed 3) and RPE by up to 17 %: outdoors the sparse far
-    // structure leaves the translation close to the 2 % prior (1 cm a step).
-    let config = Config::default();
-    five_seeds(
-        "outdoor",
-        |s| mav("outdoor", s),
-        60.0,
-        &config,
-        (0.035, 0.012, 0.2),
-    );
+    // Reached: ATE 2.1–2.7 cm, RPE 0.97–1.08 cm, 0.07–0.08°. Misses the RPE bound by up to
+    // 8 % (seed 2; 12 % before the per-scan insertion cap): outdoors the sparse far structure
+    // leaves the translation close to the 2 % prior (1.2 cm a 0.6 m step) in its weakly
+    // constrained directions.
+    mav_five_seeds("outdoor", (0.03, 0.011, 0.2));
+}
+
+#[test]
+fn mav_mixed_five_seeds() {
+    // The issue's bounds. Reached: ATE 2.0–2.9 cm, RPE 8.0–9.0 mm, 0.12°. The flight goes
+    // from the yard into the storey and out again: one-sided surfels keep the scans inside off
+    // the outer face of the wall they saw from the yard (0.2 m away, within a cell; 9.8 cm ATE
+    // without, seed 1). Before the per-scan insertion cap (`map.scan_points_per_cell` 16) ATE
+    // was 2.1–3.5 cm: one scan filled the cells near the sensor alone and the next registered
+    // against it, lateral errors of 2–4 cm alternating scan to scan in the open yard.
+    mav_five_seeds("mixed", (0.03, 0.01, 0.2));
 }
 
 #[test]

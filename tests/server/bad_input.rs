@@ -9,7 +9,7 @@ use prost::Message;
 use super::*;
 
 /// Asserts `result` is a server error of `code` whose message contains `needle`.
-fn assert_error<T: std::fmt::Debug>(
+pub(super) fn assert_error<T: std::fmt::Debug>(
     result: Result<T, ClientError>,
     code: proto::ErrorCode,
     needle: &str,

@@ -11,6 +11,7 @@ mod pipeline;
 mod process;
 mod python;
 mod queries;
+mod slam;
 
 use std::future::IntoFuture;
 use std::path::Path;

@@ -73,6 +73,34 @@ fn robots_of(status: &DynamicMessage) -> Vec<proto::MonitorRobot> {
         .robots
 }
 
+/// `egomap view` (the binary, the shipped client config) as a client of the router at
+/// `router_endpoint`, with `args`, and an independent Foxglove client connected to it.
+async fn start_view(router_endpoint: &str, args: &[&str]) -> (Reaper, Viewer) {
+    let view_addr = free_addr();
+    let child = Command::new(EGOMAP)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["view", "--zenoh", "config/zenoh/client-of-router.json5"])
+        .args(["--connect", router_endpoint])
+        .args(["--foxglove", &view_addr.to_string()])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start egomap view");
+    let view = Reaper(child);
+    let viewer = within("the view listens", async {
+        loop {
+            if let Ok(viewer) = Viewer::try_handshake(view_addr).await {
+                return viewer;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    (view, viewer)
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
     // The router, and the two robots' servers as its clients (multicast scouting off in all).
@@ -88,27 +116,7 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
 
     // The monitor, a client of the router through the shipped config; alpha runs already,
     // bravo appears after it.
-    let view_addr = free_addr();
-    let child = Command::new(EGOMAP)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["view", "--zenoh", "config/zenoh/client-of-router.json5"])
-        .args(["--connect", &router_endpoint])
-        .args(["--foxglove", &view_addr.to_string()])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("start egomap view");
-    let _view = Reaper(child);
-    let mut viewer = within("the view listens", async {
-        loop {
-            if let Ok(viewer) = Viewer::try_handshake(view_addr).await {
-                return viewer;
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    })
-    .await;
+    let (_view, mut viewer) = start_view(&router_endpoint, &[]).await;
     let bravo = Running::start(
         open(as_client()).await,
         server_config("bravo"),
@@ -420,5 +428,115 @@ async fn one_view_shows_two_robots_behind_a_router_each_under_its_own_prefix() {
 
     drop(clients);
     drop(session);
+    alpha.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_robot_that_never_answers_its_snapshot_holds_up_no_other_robot() {
+    let router_port = free_addr().port();
+    let router_endpoint = format!("tcp/127.0.0.1:{router_port}");
+    let _router = open(zenoh_config("router", &[router_endpoint.as_str()], &[])).await;
+    let as_client = || zenoh_config("client", &[], &[router_endpoint.as_str()]);
+
+    // "stuck" is alive and has a snapshot queryable that keeps every query unanswered.
+    let stuck = open(as_client()).await;
+    let _token = stuck
+        .liveliness()
+        .declare_token("egomap/stuck/alive")
+        .await
+        .unwrap();
+    let held = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let _queryable = {
+        let held = held.clone();
+        stuck
+            .declare_queryable("egomap/stuck/map/snapshot")
+            .callback(move |query| held.lock().unwrap().push(query))
+            .await
+            .unwrap()
+    };
+
+    // The view gives a snapshot two minutes: far beyond this test's own timeouts.
+    let (_view, mut viewer) = start_view(&router_endpoint, &["--snapshot-timeout", "120"]).await;
+    within("the view asks stuck's snapshot", async {
+        while held.lock().unwrap().is_empty() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+
+    // alpha appears while stuck's query is outstanding, and flies.
+    let alpha = Running::start(
+        open(as_client()).await,
+        server_config("alpha"),
+        test_mapper(),
+    );
+    let session = open(as_client()).await;
+    let client = within("client", Client::new(&session, "egomap/alpha", TIMEOUT))
+        .await
+        .unwrap();
+    within("alpha appears", client.wait_for_server(TIMEOUT))
+        .await
+        .unwrap();
+    let publisher = scan_publisher(&session, "egomap/alpha").await;
+    let frames = flight(5, 2.0);
+    for frame in &frames {
+        for sample in &frame.odom {
+            within("put odom", publisher.odom(sample)).await.unwrap();
+        }
+        within("put scan", publisher.scan(&frame.scan, "sensor"))
+            .await
+            .unwrap();
+    }
+    let n = frames.len() as u64;
+    wait_for_status(&client, |s| s.scans_processed >= n).await;
+
+    // alpha's map and pose reach the viewer, and the monitor says stuck's snapshot is still
+    // pending, never failed: the view was not waiting for it.
+    within(
+        "alpha's channels",
+        viewer.read_until(|v| v.has("/alpha/foxglove/map/level0") && v.has("/egomap/monitor")),
+    )
+    .await;
+    let topics = [
+        "/alpha/foxglove/map/level0",
+        "/alpha/foxglove/pose",
+        "/egomap/monitor",
+    ];
+    viewer.subscribe(&topics).await;
+    let (mut map, mut pose, mut both) = (false, false, None);
+    within("alpha in the view while stuck is pending", async {
+        while !(map && pose && both.is_some()) {
+            let (sub, msg) = viewer.message(&topics).await;
+            match sub {
+                0 => map |= !grid_keys(&msg).is_empty(),
+                1 => pose = true,
+                _ => {
+                    let robots = robots_of(&msg);
+                    let get = |name: &str| robots.iter().find(|r| r.robot == name).cloned();
+                    if let (Some(a), Some(s)) = (get("alpha"), get("stuck"))
+                        && a.snapshots >= 1
+                        && a.deltas_applied >= 1
+                    {
+                        both = Some((a, s));
+                    }
+                }
+            }
+        }
+    })
+    .await;
+    let (a, s) = both.unwrap();
+    assert!(
+        s.snapshot_pending && s.snapshots == 0 && s.snapshot_failures == 0,
+        "stuck: {s:?}"
+    );
+    assert!(
+        !a.snapshot_pending && a.snapshot_failures == 0,
+        "alpha: {a:?}"
+    );
+    assert_eq!(held.lock().unwrap().len(), 1, "stuck was asked once");
+    println!(
+        "egomap view with a robot that never answers: alpha {} deltas applied, stuck pending",
+        a.deltas_applied
+    );
     alpha.stop().await;
 }

@@ -1,5 +1,6 @@
 //! The recording of an offline run: every scan and odometry sample it read, every estimate
-//! (ours and Foxglove's) and, once per map period, the map clouds.
+//! (ours and Foxglove's), with `--slam` each optimised trajectory (ours and Foxglove's) and,
+//! once per map period, the map clouds.
 
 use std::sync::Arc;
 
@@ -7,7 +8,7 @@ use super::RunOptions;
 use crate::app::RunError;
 use crate::app::source::ScanInput;
 use crate::io::mcap::foxglove::{
-    map_entries, odometry_entry, path_entry, pose_entries, scan_entry,
+    global_trajectory_entries, map_entries, odometry_entry, path_entry, pose_entries, scan_entry,
 };
 use crate::io::mcap::record::{Entry, Recorder, RecorderStats};
 use crate::pipeline::{LocalMapper, PoseEstimate};
@@ -75,6 +76,13 @@ impl RunRecorder {
         self.path.push(*pose);
         if stamp - self.last_map >= self.map_period_secs {
             self.map(mapper, stamp);
+        }
+    }
+
+    /// The allocentric layer's optimised trajectory (ours and Foxglove's `PosesInFrame`).
+    pub(super) fn global_trajectory(&mut self, trajectory: &crate::wire::proto::GlobalTrajectory) {
+        for entry in global_trajectory_entries(trajectory) {
+            self.recorder.record_blocking(entry);
         }
     }
 

@@ -1,6 +1,7 @@
 //! `egomap run --slam`: the allocentric layer beside the offline runner. Each accepted scan may
 //! become a keyframe; each keyframe looks for loop closures and the graph is optimised when one
-//! is added; at the end the graph is optimised once more, `trajectory_slam.tum` is written next
+//! is added (each optimised trajectory goes into `recording.mcap`); at the end the graph is
+//! optimised once more, `trajectory_slam.tum` is written next
 //! to `trajectory.tum` and `metrics.json` gets a `slam` section.
 
 use std::io::Write;
@@ -15,6 +16,7 @@ use crate::eval::{Accuracy, MAX_DT_SECS, match_poses};
 use crate::pipeline::{LocalMapper, PoseEstimate};
 use crate::slam::{Keyframe, MapQuality, Slam, SlamStats, map_quality};
 use crate::trajectory::StampedPose;
+use crate::wire::{self, proto};
 
 /// The `slam` section of `metrics.json`: the counters, and with ground truth the accuracy of
 /// the optimised trajectory under the top-level keys' names.
@@ -51,10 +53,14 @@ impl RunSlam {
     }
 
     /// After an accepted scan: a keyframe when due, its loop closures, an optimisation when
-    /// one was added.
-    pub(super) fn scan(&mut self, mapper: &LocalMapper, estimate: &PoseEstimate) {
+    /// one was added; the optimised trajectory when one ran (for the recording).
+    pub(super) fn scan(
+        &mut self,
+        mapper: &LocalMapper,
+        estimate: &PoseEstimate,
+    ) -> Option<proto::GlobalTrajectory> {
         if !self.slam.wants_keyframe(&estimate.world_from_sensor) {
-            return;
+            return None;
         }
         let captured = Keyframe::capture(
             mapper.map(),
@@ -72,28 +78,40 @@ impl RunSlam {
         };
         if let Err(e) = added {
             tracing::debug!("slam: scan {} gives no keyframe: {e}", estimate.seq);
-            return;
+            return None;
         }
         if self.slam.close_loops() > 0 {
-            self.optimise();
+            return self.optimise();
+        }
+        None
+    }
+
+    /// Optimises; the optimised trajectory, `None` when it failed (counted).
+    fn optimise(&mut self) -> Option<proto::GlobalTrajectory> {
+        match self.slam.optimise() {
+            Ok(report) => Some(wire::trajectory_to_proto(&self.slam, 0, report.secs * 1e3)),
+            Err(e) => {
+                tracing::warn!("slam: optimisation failed: {e}");
+                self.failures += 1;
+                None
+            }
         }
     }
 
-    fn optimise(&mut self) {
-        if let Err(e) = self.slam.optimise() {
-            tracing::warn!("slam: optimisation failed: {e}");
-            self.failures += 1;
-        }
+    /// The last optimisation, at the end of the input (before [`RunSlam::finish`]); the
+    /// optimised trajectory, `None` when it failed.
+    pub(super) fn settle(&mut self) -> Option<proto::GlobalTrajectory> {
+        self.optimise()
     }
 
-    /// The last optimisation, `trajectory_slam.tum` and the `slam` section of `metrics.json`.
+    /// `trajectory_slam.tum` and the `slam` section of `metrics.json` (after
+    /// [`RunSlam::settle`]).
     pub(super) fn finish(
-        mut self,
+        self,
         dir: &Path,
         log: &RunLog,
         ground_truth: Option<&GroundTruth>,
     ) -> Result<SlamMetrics, RunError> {
-        self.optimise();
         let corrected = self.slam.correct(&log.trajectory);
         let path = dir.join("trajectory_slam.tum");
         let text = format!(

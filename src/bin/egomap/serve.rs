@@ -27,6 +27,11 @@ pub struct ServeArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = "127.0.0.1:8765")]
     foxglove: Option<std::net::SocketAddr>,
+    /// Run the allocentric layer (keyframes, loop closures, pose graph) on its own thread:
+    /// publishes `global/trajectory` and `global/keyframes`, answers `global/map` (as
+    /// `[slam] enabled = true`).
+    #[arg(long)]
+    slam: bool,
 }
 
 /// `egomap serve`.
@@ -44,6 +49,7 @@ pub fn run(args: ServeArgs) -> Result<()> {
     let zenoh_config = args.zenoh.config(default)?;
     let options = ServeOptions {
         no_registration: args.no_registration,
+        slam: args.slam,
         exposure: Exposure::of_zenoh_config(&zenoh_config),
         foxglove: args
             .foxglove
@@ -85,6 +91,13 @@ pub fn run(args: ServeArgs) -> Result<()> {
             "egomap serve: stopped; scans received {} processed {} dropped {} malformed {}, queries {}",
             s.scans_received, s.scans_processed, s.scans_dropped, s.messages_malformed, s.queries_answered
         );
+        if options.slam || config.slam.enabled {
+            eprintln!(
+                "egomap serve: slam {} keyframes ({} dropped at the channel, {} rejected), {} edges, loops {} accepted {} rejected, {} optimisations",
+                s.slam_keyframes, s.slam_keyframes_dropped, s.slam_keyframes_rejected, s.slam_edges,
+                s.slam_loops_accepted, s.slam_loops_rejected, s.slam_optimisations
+            );
+        }
         Ok(())
     })
 }

@@ -17,6 +17,18 @@ pub struct ViewArgs {
     /// The first chunk of the servers' key prefixes: robots under `ROOT/<robot>`.
     #[arg(long, default_value = "egomap")]
     root: String,
+    /// How long a robot may take to answer a snapshot request (s) before it counts as failed
+    /// and is asked again; the view follows the other robots meanwhile.
+    #[arg(long, value_name = "SECS", default_value_t = 10.0, value_parser = positive_secs)]
+    snapshot_timeout: f64,
+}
+
+/// A finite duration > 0 in seconds.
+fn positive_secs(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(secs) if secs.is_finite() && secs > 0.0 && secs <= 86_400.0 => Ok(secs),
+        _ => Err(format!("{text:?} is not a duration in (0, 86400] seconds")),
+    }
 }
 
 /// `egomap view`.
@@ -25,6 +37,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
     let options = MonitorOptions {
         addr: args.foxglove,
         root: args.root,
+        snapshot_timeout: std::time::Duration::from_secs_f64(args.snapshot_timeout),
         ..MonitorOptions::default()
     };
     runtime()?.block_on(async {

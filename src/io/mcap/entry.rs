@@ -29,6 +29,10 @@ pub const TOPIC_STATUS: &str = "/egomap/status";
 pub const TOPIC_LINE: &str = "/egomap/line";
 /// Topic of the rotator's angle readings (`egomap.v1.RotatorAngle`).
 pub const TOPIC_ROTATOR: &str = "/egomap/rotator";
+/// Topic of the optimised keyframe poses (`egomap.v1.GlobalTrajectory`).
+pub const TOPIC_GLOBAL_TRAJECTORY: &str = "/egomap/global/trajectory";
+/// Topic of the keyframes as they join the graph (`egomap.v1.KeyframeAdded`).
+pub const TOPIC_GLOBAL_KEYFRAMES: &str = "/egomap/global/keyframes";
 
 /// How a recording is written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -114,6 +118,10 @@ pub enum Entry {
     Line(Box<proto::LaserLine>),
     /// A reading of the rotator's angle.
     Rotator(Box<proto::RotatorAngle>),
+    /// The allocentric layer's optimised trajectory.
+    GlobalTrajectory(Box<proto::GlobalTrajectory>),
+    /// A keyframe as it joined the pose graph.
+    KeyframeAdded(Box<proto::KeyframeAdded>),
     /// A message already encoded in its own schema (Foxglove's, for viewers).
     Encoded(Box<EncodedMessage>),
 }
@@ -206,6 +214,11 @@ pub(super) fn encode(entry: Entry) -> EncodedMessage {
             pack(TOPIC_LINE, end, m.as_ref())
         }
         Entry::Rotator(m) => pack(TOPIC_ROTATOR, m.stamp_secs, m.as_ref()),
+        Entry::GlobalTrajectory(m) => pack(TOPIC_GLOBAL_TRAJECTORY, m.stamp_secs, m.as_ref()),
+        Entry::KeyframeAdded(m) => {
+            let stamp = m.keyframe.as_ref().map_or(0.0, |k| k.stamp_secs);
+            pack(TOPIC_GLOBAL_KEYFRAMES, stamp, m.as_ref())
+        }
         Entry::Encoded(m) => *m,
     }
 }

@@ -8,8 +8,8 @@ use super::record::{EncodedMessage, Entry, nanos};
 use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::wire::foxglove::{
-    TOPIC_FOXGLOVE_POSE, TOPIC_TF, WORLD_FRAME, frame_transform, level_grid, map_topic,
-    pose_in_frame, voxel_grid,
+    TOPIC_FOXGLOVE_POSE, TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE, TOPIC_TF, WORLD_FRAME, frame_transform,
+    level_grid, map_topic, pose_in_frame, voxel_grid,
 };
 
 /// A recorder entry for a Foxglove message on `topic` at `stamp_secs`.
@@ -114,4 +114,19 @@ pub fn odometry_entry(
 pub fn path_entry(stamp_secs: f64, poses: &[Pose]) -> Entry {
     let path = crate::wire::foxglove::path(stamp_secs, poses, WORLD_FRAME);
     entry(crate::wire::foxglove::TOPIC_PATH, stamp_secs, &path)
+}
+
+/// The optimised trajectory: ours, and its keyframe poses as a Foxglove `PosesInFrame` on
+/// `/foxglove/global/trajectory` (in the world frame: the graph keeps its first keyframe where
+/// the odometry put it). Keyframes whose pose does not convert are left out of the Foxglove one.
+pub fn global_trajectory_entries(trajectory: &crate::wire::proto::GlobalTrajectory) -> [Entry; 2] {
+    let poses: Vec<Pose> = (trajectory.keyframes.iter())
+        .filter_map(|k| Pose::try_from(k.world_from_keyframe_optimised.as_ref()?).ok())
+        .collect();
+    let stamp = trajectory.stamp_secs;
+    let path = crate::wire::foxglove::path(stamp, &poses, WORLD_FRAME);
+    [
+        entry(TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE, stamp, &path),
+        Entry::GlobalTrajectory(Box::new(trajectory.clone())),
+    ]
 }

@@ -15,7 +15,9 @@
 //! Isolation: the Zenoh callbacks only decode the key and `try_send` the payload into one bounded
 //! queue; when it is full the message is dropped and counted (`events_dropped`; a dropped delta
 //! then shows up as a gap). The copies, snapshots and drawing run on the monitor's own thread,
-//! which draws a robot's map once per batch of deltas, not once per delta.
+//! which draws a robot's map once per batch of deltas, not once per delta. It never waits for a
+//! snapshot: the reply comes back through the same queue, after the deltas that came before it,
+//! so a robot that is slow to answer (or never does) holds up no other robot.
 //!
 //! Per robot (`<robot>` = its name): `/<robot>/foxglove/map/level<i>` (`foxglove.VoxelGrid`, every
 //! occupied cell of the level in the copy), `/<robot>/tf`, `/<robot>/foxglove/pose`,
@@ -111,6 +113,8 @@ enum Event {
     Delta(String, Vec<u8>),
     /// A `status` payload.
     Status(String, Vec<u8>),
+    /// The reply to a snapshot request (the encoded snapshot, or why there is none).
+    Snapshot(String, Result<Vec<u8>, String>),
 }
 
 /// The counters the callbacks share with the thread.
@@ -218,7 +222,6 @@ pub async fn run(
             })?;
         subscribers.push(subscriber);
     }
-    drop(queue);
     let stop = Arc::new(AtomicBool::new(false));
     let report = Arc::new(Mutex::new(proto::MonitorStatus::default()));
     let worker = robots::Worker {
@@ -228,6 +231,7 @@ pub async fn run(
         channels,
         options: options.clone(),
         intake: intake.clone(),
+        queue,
         stop: stop.clone(),
         report: report.clone(),
         robots: Default::default(),

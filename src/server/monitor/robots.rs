@@ -3,7 +3,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -12,7 +12,7 @@ use nalgebra::Matrix6;
 use prost::Message;
 use zenoh::Wait;
 
-use super::{Event, Intake, MonitorOptions, TOPIC_MONITOR, names};
+use super::{Event, Intake, MonitorOptions, TOPIC_MONITOR, hand_over, names};
 use crate::math::Pose;
 use crate::server::client::{Client, server_error};
 use crate::server::foxglove::channels::Channels;
@@ -32,6 +32,8 @@ pub(super) struct Robot {
     wants_snapshot: bool,
     /// When the last snapshot was asked.
     asked: Option<Instant>,
+    /// The last snapshot asked has not been answered yet.
+    pending: bool,
     /// Levels whose drawing is out of date.
     dirty: BTreeSet<usize>,
     /// Map channels declared so far.
@@ -49,6 +51,8 @@ pub(super) struct Worker {
     pub(super) channels: Arc<Channels>,
     pub(super) options: MonitorOptions,
     pub(super) intake: Arc<Intake>,
+    /// The queue's own sender: snapshot replies come back through it.
+    pub(super) queue: SyncSender<Event>,
     pub(super) stop: Arc<AtomicBool>,
     pub(super) report: Arc<Mutex<proto::MonitorStatus>>,
     pub(super) robots: BTreeMap<String, Robot>,
@@ -101,6 +105,7 @@ impl Worker {
                 copy: None,
                 wants_snapshot: true,
                 asked: None,
+                pending: false,
                 dirty: BTreeSet::new(),
                 levels_declared: 0,
                 services: false,
@@ -136,6 +141,7 @@ impl Worker {
                     Err(e) => malformed(robot, "status", &e),
                 }
             }
+            Event::Snapshot(name, reply) => self.snapshot_reply(&name, reply),
         }
     }
 
@@ -195,14 +201,18 @@ impl Worker {
         }
     }
 
-    /// Asks a snapshot of every robot that wants one (a failed one again after
-    /// `status_period`).
+    /// Asks a snapshot of every robot that wants one and has none pending (a failed one again
+    /// after `status_period`; a reply lost in a full queue counts as failed after the timeout).
     fn ask_snapshots(&mut self) {
         let retry = self.options.status_period;
+        let lost = self.options.snapshot_timeout + retry;
         let wanting: Vec<String> = self
             .robots
             .iter()
-            .filter(|(_, r)| r.wants_snapshot && r.asked.is_none_or(|t| t.elapsed() >= retry))
+            .filter(|(_, r)| {
+                let since = |d: Duration| r.asked.is_none_or(|t| t.elapsed() >= d);
+                r.wants_snapshot && since(retry) && (!r.pending || since(lost))
+            })
             .map(|(name, _)| name.clone())
             .collect();
         for name in wanting {
@@ -210,14 +220,34 @@ impl Worker {
         }
     }
 
+    /// Asks `name`'s snapshot; the reply (or its absence at the timeout) comes back as an
+    /// [`Event::Snapshot`].
     fn snapshot(&mut self, name: &str) {
         let timeout = self.options.snapshot_timeout;
         let session = self.session.clone();
-        let channels = self.channels.clone();
+        let reply = Reply {
+            robot: name.to_owned(),
+            queue: self.queue.clone(),
+            intake: self.intake.clone(),
+            answered: AtomicBool::new(false),
+        };
         let robot = self.robot(name);
         robot.asked = Some(Instant::now());
+        robot.pending = true;
         let key = robot.keys.endpoint(Endpoint::Snapshot);
-        let got = ask_snapshot(&session, &key, timeout).and_then(|bytes| {
+        if let Err(e) = ask_snapshot(&session, &key, timeout, reply) {
+            robot.pending = false;
+            robot.counters.snapshot_failures += 1;
+            tracing::warn!("egomap view: snapshot of {name}: {e}");
+        }
+    }
+
+    /// Installs `name`'s snapshot reply as its copy.
+    fn snapshot_reply(&mut self, name: &str, reply: Result<Vec<u8>, String>) {
+        let channels = self.channels.clone();
+        let robot = self.robot(name);
+        robot.pending = false;
+        let got = reply.and_then(|bytes| {
             let copy = proto::MapSnapshot::decode(bytes.as_slice())
                 .map_err(|e| ReplicaError::Malformed {
                     what: "snapshot",
@@ -310,6 +340,7 @@ impl Worker {
         };
         for robot in self.robots.values() {
             let mut counters = robot.counters.clone();
+            counters.snapshot_pending = robot.pending;
             if let Some(copy) = &robot.copy {
                 counters.state = Some(copy.state());
                 counters.cells = copy.levels().iter().map(|l| l.cells.len() as u64).sum();
@@ -329,27 +360,56 @@ fn malformed(robot: &mut Robot, what: &str, error: &dyn std::fmt::Display) {
     );
 }
 
-/// The encoded snapshot of the occupied cells on `key` (blocking, at most `timeout`).
-fn ask_snapshot(session: &zenoh::Session, key: &str, timeout: Duration) -> Result<Vec<u8>, String> {
+/// Where a snapshot's reply goes: the monitor's queue, once; when the query ends without a
+/// reply (the timeout), its drop says so.
+struct Reply {
+    robot: String,
+    queue: SyncSender<Event>,
+    intake: Arc<Intake>,
+    answered: AtomicBool,
+}
+
+impl Reply {
+    fn send(&self, result: Result<Vec<u8>, String>) {
+        if !self.answered.swap(true, Ordering::Relaxed) {
+            let event = Event::Snapshot(self.robot.clone(), result);
+            hand_over(&self.queue, &self.intake, event);
+        }
+    }
+}
+
+impl Drop for Reply {
+    fn drop(&mut self) {
+        self.send(Err(format!("no reply from {} in time", self.robot)));
+    }
+}
+
+/// Asks the snapshot of the occupied cells on `key` without waiting: the first reply, or the
+/// query's end after `timeout`, goes to `reply`.
+fn ask_snapshot(
+    session: &zenoh::Session,
+    key: &str,
+    timeout: Duration,
+    reply: Reply,
+) -> Result<(), String> {
     let request = Request::message(&proto::MapSnapshotRequest {
         content: proto::SnapshotContent::OccupiedCells as u32,
         ..Default::default()
     });
     let encoding = zenoh::bytes::Encoding::APPLICATION_PROTOBUF
         .with_schema(request.schema.clone().unwrap_or_default());
-    let replies = session
+    session
         .get(key)
         .payload(request.payload.unwrap_or_default())
         .encoding(encoding)
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .timeout(timeout)
+        .callback(move |answer| {
+            reply.send(match answer.result() {
+                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                Err(error) => Err(server_error(&error.payload().to_bytes()).to_string()),
+            });
+        })
         .wait()
-        .map_err(|e| e.to_string())?;
-    let reply = replies
-        .recv()
-        .map_err(|_| format!("no reply from {key} within {timeout:?}"))?;
-    match reply.result() {
-        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-        Err(error) => Err(server_error(&error.payload().to_bytes()).to_string()),
-    }
+        .map_err(|e| e.to_string())
 }

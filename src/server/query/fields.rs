@@ -27,6 +27,15 @@ impl Aabb {
     }
 }
 
+impl From<&Aabb> for proto::Box3 {
+    fn from(b: &Aabb) -> Self {
+        Self {
+            min: Some((&b.min).into()),
+            max: Some((&b.max).into()),
+        }
+    }
+}
+
 /// The selector parameters of a box and its level.
 pub const BOX_PARAMS: [&str; 7] = [
     "min_x", "min_y", "min_z", "max_x", "max_y", "max_z", "level",

@@ -6,6 +6,7 @@ pub mod box_query;
 pub mod control;
 pub mod error;
 pub mod fields;
+pub mod global_map;
 pub mod nearest;
 pub mod occupancy;
 pub mod params;
@@ -41,7 +42,8 @@ pub fn answer(
         | Endpoint::Reset
         | Endpoint::Clear
         | Endpoint::Status
-        | Endpoint::Schema => Err(RequestError::new(
+        | Endpoint::Schema
+        | Endpoint::GlobalMap => Err(RequestError::new(
             ErrorKind::Internal,
             format!("{} is not answered from a map view", endpoint.suffix()),
         )),

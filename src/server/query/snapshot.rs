@@ -121,10 +121,7 @@ pub fn answer(
     };
     let snapshot = proto::MapSnapshot {
         state: Some(id.into()),
-        r#box: q.aabb.map(|b| proto::Box3 {
-            min: Some((&b.min).into()),
-            max: Some((&b.max).into()),
-        }),
+        r#box: q.aabb.as_ref().map(Into::into),
         levels: range.map(|l| level_snapshot(map, l, q)).collect(),
         world_from_sensor: Some(world_from_sensor.into()),
     };
