@@ -3,9 +3,11 @@
 //! The rotating-2D assembler, single thread, target (issue 14) ≤ 20 µs a line of 1080 beams:
 //! - `half_rotation_*`: one half rotation of the simulated UTM-30LX (20 lines) into a 3D scan by
 //!   a fresh assembler (its first scan: buffers grow as it goes);
-//! - `steady_5s_first_echo`: 5 s of lines (200 lines, 10 scans) through one assembler, as a
-//!   server runs it: each line a fresh allocation, freed once assembled (later scans reserve
-//!   the size of the last).
+//! - `steady_5s_first_echo`: 5 s of lines (200 lines, 10 scans) at a time through one
+//!   assembler that lives on, as a server runs it (30 s of flight, then a new assembler): each
+//!   line a fresh allocation, freed once assembled, each scan dropped once popped. (Until
+//!   session 8 a fresh assembler took every 5 s, so every tenth scan was a first scan, growing
+//!   from nothing: copies and fresh pages that a running server does not see.)
 //!
 //! Throughput is in lines: criterion's `elem/s` inverted is the time a line. Times are the
 //! benchmark thread's CPU time (see `map/cpu_time.rs`): the machine's cores are shared.
@@ -14,6 +16,7 @@
 mod cpu_time;
 
 use std::hint::black_box;
+use std::time::Duration;
 
 use criterion::measurement::Measurement;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
@@ -23,7 +26,10 @@ use egomap::sim::{
     assembler_config,
 };
 
-fn half_rotation<M: Measurement>(c: &mut Criterion<M>) {
+/// Chunks of 5 s in the steady stream.
+const STEADY_CHUNKS: usize = 6;
+
+fn half_rotation(c: &mut Criterion<cpu_time::ThreadCpuTime>) {
     let sim = Simulation::new(
         World::mixed(),
         ScannerModel::new(ScannerKind::Rotating2d),
@@ -70,15 +76,23 @@ fn half_rotation<M: Measurement>(c: &mut Criterion<M>) {
     // configuration turns it off where it simulates no mixed pixels).
     let mut config = assembler_config(sim.scanner()).unwrap();
     config.shadow_filter.enabled = true;
-    let inputs = sim.laser_inputs(5.0, 10, &LaserOptions::default()).unwrap();
-    let mut inputs: Vec<_> = inputs.into_iter().map(|(_, i)| i).collect();
-    for k in 1..10 {
-        let more = sim
-            .laser_inputs(5.0 + 0.5 * k as f64, 10 + k, &LaserOptions::default())
-            .unwrap();
-        inputs.extend(more.into_iter().map(|(_, i)| i));
-    }
-    let lines = inputs
+    // 30 s of flight in chunks of 5 s (10 half rotations each), fed in order to one assembler
+    // that lives across iterations, as a server's does; a new one only when the stream starts
+    // over (one iteration in six).
+    let chunks: Vec<Vec<LaserInput>> = (0..STEADY_CHUNKS)
+        .map(|chunk| {
+            (0..10)
+                .flat_map(|k| {
+                    let scan = chunk * 10 + k;
+                    sim.laser_inputs(5.0 + 0.5 * scan as f64, 10 + scan as u64, &LaserOptions::default())
+                        .unwrap()
+                        .into_iter()
+                        .map(|(_, i)| i)
+                })
+                .collect()
+        })
+        .collect();
+    let lines = chunks[0]
         .iter()
         .filter(|i| matches!(i, LaserInput::Line(_)))
         .count();
@@ -87,21 +101,31 @@ fn half_rotation<M: Measurement>(c: &mut Criterion<M>) {
     // here, about what decoding costs) freed once assembled. Made all at once in the setup
     // and freed in the routine instead, the allocator returns and refaults megabytes per
     // batch (a third of the time in the kernel), which no server sees.
+    let mut assembler = Assembler::new(config.clone()).unwrap();
+    let mut next = 0;
     group.bench_function("steady_5s_first_echo", |b| {
-        b.iter_batched_ref(
-            || Assembler::new(config.clone()).unwrap(),
-            |a| {
+        b.iter_custom(|iters| {
+            let clock = cpu_time::ThreadCpuTime::default();
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                if next == 0 {
+                    assembler = Assembler::new(config.clone()).unwrap();
+                }
+                let start = clock.start();
                 let mut scans = 0;
-                for input in &inputs {
-                    a.push(input.clone()).unwrap();
-                    while a.pop_scan().is_some() {
+                for input in &chunks[next] {
+                    assembler.push(input.clone()).unwrap();
+                    while let Some(scan) = assembler.pop_scan() {
                         scans += 1;
+                        drop(black_box(scan));
                     }
                 }
-                black_box(scans)
-            },
-            BatchSize::LargeInput,
-        );
+                black_box(scans);
+                total += clock.end(start);
+                next = (next + 1) % chunks.len();
+            }
+            total
+        });
     });
     group.finish();
 }
