@@ -84,10 +84,14 @@ fn half_rotation(c: &mut Criterion<cpu_time::ThreadCpuTime>) {
             (0..10)
                 .flat_map(|k| {
                     let scan = chunk * 10 + k;
-                    sim.laser_inputs(5.0 + 0.5 * scan as f64, 10 + scan as u64, &LaserOptions::default())
-                        .unwrap()
-                        .into_iter()
-                        .map(|(_, i)| i)
+                    sim.laser_inputs(
+                        5.0 + 0.5 * scan as f64,
+                        10 + scan as u64,
+                        &LaserOptions::default(),
+                    )
+                    .unwrap()
+                    .into_iter()
+                    .map(|(_, i)| i)
                 })
                 .collect()
         })

@@ -750,39 +750,62 @@ async fn slam_cost() -> Result<()> {
             .map(Encoded::of)
             .collect::<Vec<_>>(),
     );
-    let mut p50_p99 = Vec::new();
-    for slam in [false, true] {
-        let (mut us, status) = slam_round(slam, frames.clone()).await?;
-        us.sort_by(f64::total_cmp);
-        let name = if slam {
-            "with --slam"
-        } else {
-            "without --slam"
-        };
-        let p50 = summary(
-            &format!("query/nearest round trip, 10 Hz ingest, {name}"),
-            us.clone(),
-        );
-        p50_p99.push((p50, pct(&us, 99.0)));
-        let scan = status.scan_time.unwrap_or_default();
-        println!(
-            "  {name}: {} scans processed, {} dropped, scan time median {:.1} ms; slam {} keyframes ({} dropped at the channel), {} loops accepted, {} rejected, {} optimisations (last {:.1} ms)",
-            status.scans_processed,
-            status.scans_dropped,
-            scan.median_ms,
-            status.slam_keyframes,
-            status.slam_keyframes_dropped,
-            status.slam_loops_accepted,
-            status.slam_loops_rejected,
-            status.slam_optimisations,
-            status.slam_last_optimisation_ms
-        );
+    // Rounds alternate without and with `--slam` (`EGOMAP_BENCH_ROUNDS`, default 3): the
+    // machine's load drifts, and one round each measured the drift as much as the graph.
+    let rounds: usize = std::env::var("EGOMAP_BENCH_ROUNDS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(3)
+        .max(1);
+    let mut pooled = [Vec::new(), Vec::new()];
+    let mut ratios = (Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let mut p50_p99 = Vec::new();
+        for slam in [false, true] {
+            let (mut us, status) = slam_round(slam, frames.clone()).await?;
+            us.sort_by(f64::total_cmp);
+            let name = if slam {
+                "with --slam"
+            } else {
+                "without --slam"
+            };
+            let p50 = summary(
+                &format!("round {round}: query/nearest round trip, 10 Hz ingest, {name}"),
+                us.clone(),
+            );
+            p50_p99.push((p50, pct(&us, 99.0)));
+            let scan = status.scan_time.unwrap_or_default();
+            println!(
+                "  {name}: {} scans processed, {} dropped, scan time median {:.1} ms; slam {} keyframes ({} dropped at the channel), {} loops accepted, {} rejected, {} optimisations (last {:.1} ms)",
+                status.scans_processed,
+                status.scans_dropped,
+                scan.median_ms,
+                status.slam_keyframes,
+                status.slam_keyframes_dropped,
+                status.slam_loops_accepted,
+                status.slam_loops_rejected,
+                status.slam_optimisations,
+                status.slam_last_optimisation_ms
+            );
+            pooled[usize::from(slam)].extend(us);
+        }
+        let ((p50, p99), (p50_slam, p99_slam)) = (p50_p99[0], p50_p99[1]);
+        ratios.0.push(p50_slam / p50);
+        ratios.1.push(p99_slam / p99);
     }
-    let ((p50, p99), (p50_slam, p99_slam)) = (p50_p99[0], p50_p99[1]);
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        pct(v, 50.0)
+    };
+    let [mut without, mut with] = pooled;
+    let (p50, p99) = (median(&mut without), pct(&without, 99.0));
+    let (p50_slam, p99_slam) = (median(&mut with), pct(&with, 99.0));
     println!(
-        "query/nearest with --slam vs without: p50 {:.2}x, p99 {:.2}x (target p99 within 1.10x)",
+        "query/nearest with --slam vs without, {rounds} alternating rounds: pooled p50 {:.2}x, p99 {:.2}x; median of the rounds' ratios p50 {:.2}x, p99 {:.2}x (target p99 within 1.10x)",
         p50_slam / p50,
-        p99_slam / p99
+        p99_slam / p99,
+        median(&mut ratios.0),
+        median(&mut ratios.1)
     );
     Ok(())
 }

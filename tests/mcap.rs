@@ -55,6 +55,7 @@ pub fn pose_for(scan: &Scan) -> proto::PoseEstimate {
             inliers: 1234,
             residual: 0.25,
             candidates: 2000,
+            neighbourhoods: proto::Neighbourhoods::Topology as i32,
         }),
         frame_id: "world".into(),
         child_frame_id: "lidar".into(),

@@ -64,6 +64,66 @@ pub fn has_topology(lines: &[LineBeam]) -> bool {
     lines.iter().any(|l| l.ring != 0 || l.beam != 0)
 }
 
+/// `true` when `lines` has rings but no columns: every beam 0, some ring not. PCD files and
+/// PointCloud2 messages of multi-beam lidars carry a `ring` field, not the azimuth column.
+pub fn rings_without_columns(lines: &[LineBeam]) -> bool {
+    lines.iter().all(|l| l.beam == 0) && lines.iter().any(|l| l.ring != 0)
+}
+
+/// The places of a ring-only scan (`points` in the sensor frame) with each point's azimuth
+/// column: its azimuth about the sensor's z axis, in columns as wide as the azimuth step
+/// between neighbouring returns of the fullest ring (the median step, so that missing returns
+/// and second echoes do not widen or narrow them). A spinning lidar fires its rings at the same
+/// azimuths, so a column lines up across the rings as the range image needs.
+pub fn azimuth_columns(points: &[Vector3<f64>], lines: &[LineBeam]) -> Vec<LineBeam> {
+    use std::f64::consts::{PI, TAU};
+    let azimuth = |p: &Vector3<f64>| p.y.atan2(p.x);
+    let mut per_ring = vec![0usize; usize::from(u16::MAX) + 1];
+    for l in lines {
+        per_ring[usize::from(l.ring)] += 1;
+    }
+    let (fullest, count) = per_ring
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by_key(|&(_, n)| n)
+        .unwrap_or((0, 1));
+    let mut azimuths: Vec<f64> = lines
+        .iter()
+        .zip(points)
+        .filter(|(l, _)| usize::from(l.ring) == fullest)
+        .map(|(_, p)| azimuth(p))
+        .filter(|a| a.is_finite())
+        .collect();
+    azimuths.sort_by(f64::total_cmp);
+    let mut steps: Vec<f64> = azimuths
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&step| step > 1e-7)
+        .collect();
+    let columns = if steps.is_empty() {
+        count
+    } else {
+        let middle = steps.len() / 2;
+        let (_, median, _) = steps.select_nth_unstable_by(middle, f64::total_cmp);
+        (TAU / *median).round() as usize
+    }
+    .clamp(1, usize::from(u16::MAX));
+    lines
+        .iter()
+        .zip(points)
+        .map(|(l, p)| {
+            let turn = (azimuth(p) + PI) / TAU;
+            // `as` saturates (NaN to 0), and the modulo keeps +π in the first column.
+            let column = ((turn * columns as f64) as usize) % columns;
+            LineBeam {
+                ring: l.ring,
+                beam: column as u16,
+            }
+        })
+        .collect()
+}
+
 /// GICP's plane prior `R diag(ε, 1, 1) Rᵀ` for unit normal `n`: `I − (1 − ε) n nᵀ`.
 pub fn plane_covariance(normal: &Vector3<f64>, epsilon: f64) -> Matrix3<f64> {
     Matrix3::identity() - (1.0 - epsilon) * normal * normal.transpose()
@@ -254,14 +314,22 @@ impl PointCovariances {
 }
 
 /// The covariances of the `selected` points of a scan (`points` in the sensor frame, `lines`
-/// their topology, or `None`): from the range image when the scan has a topology, else from
-/// the `knn` nearest selected points.
+/// their topology, or `None`): from the range image when the scan has a topology (with
+/// [`azimuth_columns`] when it has rings only), else from the `knn` nearest selected points.
 pub fn point_covariances(
     points: &[Vector3<f64>],
     lines: Option<&[LineBeam]>,
     selected: &[usize],
     config: &GicpConfig,
 ) -> PointCovariances {
+    let derived;
+    let lines = match lines {
+        Some(l) if points.len() == l.len() && rings_without_columns(l) => {
+            derived = azimuth_columns(points, l);
+            Some(derived.as_slice())
+        }
+        other => other,
+    };
     if let Some(image) = lines.and_then(|l| RangeImage::new(points, l)) {
         let normals = selected.iter().map(|&i| image.normal(i, config)).collect();
         return PointCovariances {
@@ -413,6 +481,71 @@ mod tests {
             assert_eq!(without.normals.len(), selected.len());
             assert!(without.normals.iter().all(Option::is_some));
         }
+    }
+
+    #[test]
+    fn a_ring_only_scan_gets_its_columns_from_the_azimuth() {
+        // A spinning lidar: 16 rings over ±15°, 1800 columns, inside a box room (walls at
+        // x = ±6, y = ±4, floor and ceiling at z = ∓1.5, 2), some returns missing.
+        let (mut points, mut lines) = (Vec::new(), Vec::new());
+        for ring in 0..16u16 {
+            let elevation = (-15.0 + 2.0 * f64::from(ring)).to_radians();
+            for column in 0..1800u16 {
+                if (u32::from(ring) * 7 + u32::from(column) * 13) % 29 == 0 {
+                    continue;
+                }
+                let azimuth = -std::f64::consts::PI
+                    + std::f64::consts::TAU * (f64::from(column) + 0.5) / 1800.0;
+                let d = Vector3::new(
+                    elevation.cos() * azimuth.cos(),
+                    elevation.cos() * azimuth.sin(),
+                    elevation.sin(),
+                );
+                let range = [(0, 6.0), (1, 4.0), (2, 2.0)]
+                    .iter()
+                    .flat_map(|&(axis, wall)| {
+                        let z_wall = if axis == 2 && d.z < 0.0 { 1.5 } else { wall };
+                        (d[axis].abs() > 1e-9).then(|| z_wall / d[axis].abs())
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                points.push(d * range);
+                lines.push(LineBeam { ring, beam: column });
+            }
+        }
+        let ring_only: Vec<LineBeam> = lines.iter().map(|l| LineBeam { beam: 0, ..*l }).collect();
+        assert!(rings_without_columns(&ring_only));
+        assert!(!rings_without_columns(&lines));
+        // The median step finds the 1800 columns despite the missing returns.
+        assert_eq!(azimuth_columns(&points, &ring_only), lines);
+        let config = GicpConfig::default();
+        let selected: Vec<usize> = (0..points.len()).step_by(5).collect();
+        let true_normals = point_covariances(&points, Some(&lines), &selected, &config).normals;
+        let found = point_covariances(&points, Some(&ring_only), &selected, &config);
+        assert_eq!(found.source, Neighbourhoods::Topology);
+        let (mut both, mut agree) = (0, 0);
+        for (a, b) in true_normals.iter().zip(&found.normals) {
+            if let (Some(a), Some(b)) = (a, b) {
+                both += 1;
+                agree += usize::from(a.dot(b).abs() > 10f64.to_radians().cos());
+            }
+        }
+        let with_normal = found.normals.iter().filter(|n| n.is_some()).count();
+        assert!(
+            with_normal * 10 >= selected.len() * 9,
+            "{with_normal} of {} with a normal",
+            selected.len()
+        );
+        assert!(agree * 100 >= both * 98, "{agree} of {both} normals agree");
+        // Without the columns every ring is one place: almost no point had a neighbourhood.
+        let collapsed = RangeImage::new(&points, &ring_only).unwrap();
+        let lonely = selected
+            .iter()
+            .filter(|&&i| collapsed.normal(i, &config).is_none())
+            .count();
+        assert!(
+            lonely * 10 >= selected.len() * 9,
+            "{lonely} without a normal"
+        );
     }
 
     #[test]

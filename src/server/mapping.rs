@@ -217,6 +217,26 @@ impl<M: Mapper> Mapping<M> {
     }
 }
 
+/// Puts the calling thread in Linux's `SCHED_IDLE` class (background work: any other thread
+/// that wakes up takes its core at once, where a nice-19 thread may finish its slice first),
+/// or, where that is refused, at nice 19; a failure only costs query latency under load.
+pub(crate) fn idle_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: a plain system call on the calling thread (pid 0); `param` outlives it.
+        let result = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+        if result == 0 {
+            return;
+        }
+        tracing::debug!(
+            "SCHED_IDLE refused ({}): nice 19 instead",
+            std::io::Error::last_os_error()
+        );
+    }
+    lower_priority(19);
+}
+
 /// Gives the calling thread the nice value `nice` (Linux: nice is per thread); a failure only
 /// costs query latency under load, so it is logged, not fatal.
 pub(crate) fn lower_priority(nice: i32) {
@@ -229,7 +249,7 @@ pub(crate) fn lower_priority(nice: i32) {
         };
         if result != 0 {
             tracing::warn!(
-                "cannot set the mapping thread's nice value to {nice}: {}",
+                "cannot set the thread's nice value to {nice}: {}",
                 std::io::Error::last_os_error()
             );
         }

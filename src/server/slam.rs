@@ -79,7 +79,7 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
     };
     // The lowest priority: the graph is background work that must not delay query answers or
     // the mapper; under load it falls behind and its lane drops keyframes, counted.
-    super::mapping::lower_priority(19);
+    super::mapping::idle_priority();
     let slam = link.empty.clone();
     let mut thread = SlamThread {
         ctx: ctx.clone(),

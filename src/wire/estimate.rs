@@ -2,7 +2,7 @@
 
 use super::proto;
 use crate::pipeline::{PoseEstimate, PoseSource};
-use crate::registration::Termination;
+use crate::registration::{Neighbourhoods, Termination};
 
 fn termination(t: Termination) -> proto::Termination {
     match t {
@@ -11,6 +11,14 @@ fn termination(t: Termination) -> proto::Termination {
         Termination::Degenerate | Termination::TooFewPoints => proto::Termination::Degenerate,
         Termination::EmptyMap => proto::Termination::EmptyMap,
         Termination::NoOverlap => proto::Termination::Failed,
+    }
+}
+
+fn neighbourhoods(n: Neighbourhoods) -> proto::Neighbourhoods {
+    match n {
+        Neighbourhoods::NotUsed => proto::Neighbourhoods::NotUsed,
+        Neighbourhoods::Topology => proto::Neighbourhoods::Topology,
+        Neighbourhoods::KnnFallback => proto::Neighbourhoods::KnnFallback,
     }
 }
 
@@ -48,6 +56,7 @@ pub fn pose_to_proto(estimate: &PoseEstimate) -> proto::PoseEstimate {
             inliers: r.inliers as u32,
             residual: r.residual,
             candidates: r.candidates as u32,
+            neighbourhoods: neighbourhoods(r.neighbourhoods) as i32,
         }),
         frame_id: "world".into(),
         child_frame_id: "sensor".into(),

@@ -2,16 +2,20 @@
 //! simulated flights, and the real fast_gicp pair.
 
 use egomap::Config;
+use egomap::ScanPoint;
 use egomap::map::MapConfig;
 use egomap::math::{Pose, Twist, se3};
+use egomap::pipeline::LocalMapper;
 use egomap::registration::{
     LineBeam, Method, Neighbourhoods, RegistrationConfig, Termination, align, align_with_topology,
 };
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::wire::{self, proto};
 use nalgebra::Vector3;
+use prost::Message;
 
 use super::real_data::{balm_run, fast_gicp_pair, pair_config};
-use super::sim_runs::{car, car_config, mav, run};
+use super::sim_runs::{car, car_config, mav, run, run_tampered};
 
 fn gicp() -> RegistrationConfig {
     RegistrationConfig {
@@ -113,15 +117,15 @@ fn gicp_pair_without_topology_says_it_fell_back() {
 fn gicp_scan_to_map_flights() {
     // The bounds are ATE ≤ 3 cm, RPE median ≤ 1 cm / 0.2° on 60 s flights with the
     // odometry prior. Where a world misses them, the bound asserted is what was reached
-    // (2026-12-22, seed 1) and the closing note says by how much: indoor ATE 3.01 cm (misses by
-    // 0.1 mm), outdoor RPE 1.42 cm (misses by 42 %: as with the mixture, the sparse far outdoor
-    // structure leaves the translation near the 2 % prior), mixed ATE 12.6 cm (the mixture
-    // reaches 9.3 cm on this seed).
+    // (session 8, seed 1, after one-sided surfels and the seen-through check) and the closing
+    // note says by how much: indoor meets them (ATE 0.80 cm, RPE 4.9 mm / 0.10°); outdoor RPE
+    // 1.35 cm (misses by 35 %: as with the mixture, the sparse far outdoor structure leaves the
+    // translation near the 2 % prior; ATE 2.78 cm); mixed ATE 9.8 cm (RPE 6.2 mm / 0.09°).
     let config = pair_config(Method::TopologicalGicp);
     let bounds = [
-        ("indoor", (0.031, 0.01, 0.2)),
-        ("outdoor", (0.03, 0.015, 0.2)),
-        ("mixed", (0.13, 0.01, 0.2)),
+        ("indoor", (0.03, 0.01, 0.2)),
+        ("outdoor", (0.03, 0.014, 0.2)),
+        ("mixed", (0.10, 0.01, 0.2)),
     ];
     let mut all = Vec::new();
     for (world, bound) in bounds {
@@ -151,17 +155,26 @@ fn gicp_scan_to_map_flights() {
 #[test]
 fn gicp_car_vlp16() {
     // The bounds on the VLP-16 car (120 scans of the 10 Hz lidar, the car profile).
+    // Also with the rings only, as a PCD file or PointCloud2 carries them: the columns come
+    // from the azimuth.
     let mut config = car_config();
     config.registration.method = Method::TopologicalGicp;
-    let s = run(&car(1), 12.0, &config);
-    println!(
-        "car seed 1: scans {} failed {} ATE {:.4} m RPE median {:.4} m {:.3}°",
-        s.scans, s.failed, s.ate_m, s.rpe_trans_median_m, s.rpe_rot_median_deg
-    );
-    assert_eq!(s.failed, 0);
-    assert!(s.ate_m <= 0.03, "ATE {}", s.ate_m);
-    assert!(s.rpe_trans_median_m <= 0.01, "RPE {}", s.rpe_trans_median_m);
-    assert!(s.rpe_rot_median_deg <= 0.2, "RPE {}°", s.rpe_rot_median_deg);
+    for ring_only in [false, true] {
+        let (s, _, _) = run_tampered(&car(1), 12.0, &config, |_, frame| {
+            if ring_only {
+                frame.scan.points.iter_mut().for_each(|p| p.beam = 0);
+            }
+            true
+        });
+        println!(
+            "car seed 1 (ring only: {ring_only}): scans {} failed {} ATE {:.4} m RPE median {:.4} m {:.3}°",
+            s.scans, s.failed, s.ate_m, s.rpe_trans_median_m, s.rpe_rot_median_deg
+        );
+        assert_eq!(s.failed, 0);
+        assert!(s.ate_m <= 0.03, "ATE {}", s.ate_m);
+        assert!(s.rpe_trans_median_m <= 0.01, "RPE {}", s.rpe_trans_median_m);
+        assert!(s.rpe_rot_median_deg <= 0.2, "RPE {}°", s.rpe_rot_median_deg);
+    }
 }
 
 #[test]
@@ -211,4 +224,44 @@ fn gicp_balm_sequence_uses_the_knn_fallback() {
     // ≤ 1.5 cm / 0.15°.
     assert_eq!(failed, 0);
     assert!(t <= 0.015 && r <= 0.15, "BALM RPE {t} m {r}°");
+}
+
+#[test]
+fn the_pose_on_the_wire_says_where_the_covariances_came_from() {
+    // Three car scans each: the simulator's own places, rings only, no topology at all, and the
+    // mixture (which uses no per-point neighbourhoods).
+    let cases: [(Method, fn(&mut ScanPoint), proto::Neighbourhoods); 4] = [
+        (
+            Method::TopologicalGicp,
+            |_| {},
+            proto::Neighbourhoods::Topology,
+        ),
+        (
+            Method::TopologicalGicp,
+            |p| p.beam = 0,
+            proto::Neighbourhoods::Topology,
+        ),
+        (
+            Method::TopologicalGicp,
+            |p| (p.ring, p.beam) = (0, 0),
+            proto::Neighbourhoods::KnnFallback,
+        ),
+        (Method::SurfelGmm, |_| {}, proto::Neighbourhoods::NotUsed),
+    ];
+    for (method, strip, expected) in cases {
+        let mut config = car_config();
+        config.registration.method = method;
+        let mut mapper = LocalMapper::new(&config);
+        let mut last = None;
+        for mut frame in car(2).frames(0.3) {
+            frame.scan.points.iter_mut().for_each(strip);
+            last = Some(mapper.process(&frame.scan, &frame.odom).unwrap());
+        }
+        let pose = wire::pose_to_proto(&last.unwrap());
+        let registration = pose.registration.unwrap();
+        assert_eq!(registration.neighbourhoods(), expected, "{method:?}");
+        // And through bytes, as a client decodes it.
+        let decoded = proto::PoseEstimate::decode(pose.encode_to_vec().as_slice()).unwrap();
+        assert_eq!(decoded.registration.unwrap().neighbourhoods(), expected);
+    }
 }
