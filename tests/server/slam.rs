@@ -211,6 +211,42 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
             .all(|p| p[0].abs() <= 2.0 && p[1].abs() <= 2.0)
     );
 
+    // The same from the command line: `egomap query global-map`, its summary and its file.
+    let query = |args: Vec<String>| {
+        tokio::task::spawn_blocking(move || {
+            std::process::Command::new(super::process::EGOMAP)
+                .args(["query", "--prefix", "egomap/slam", "--connect"])
+                .args(args)
+                .output()
+                .expect("run egomap query")
+        })
+    };
+    let at = |extra: &[&str]| {
+        let mut args = vec![endpoint.clone(), "global-map".to_string()];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        args
+    };
+    let output = within("query global-map --json", query(at(&["--json"])))
+        .await
+        .unwrap();
+    assert!(output.status.success(), "{output:?}");
+    let summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(summary["points"], points.len());
+    assert_eq!(summary["keyframes"], map.keyframes);
+    let file = dir.path().join("global.pcd");
+    let written = file.to_str().unwrap();
+    let output = within("query global-map --out", query(at(&["--out", written])))
+        .await
+        .unwrap();
+    assert!(output.status.success(), "{output:?}");
+    let cloud = egomap::io::pcd::read_pcd(&file).unwrap();
+    assert_eq!(cloud.positions.len(), points.len());
+    let output = within("query global-map --out x.txt", query(at(&["--out", "x.txt"])))
+        .await
+        .unwrap();
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains(".ply or .pcd"));
+
     // Bad requests: an error reply that names the problem; the layer keeps serving.
     use proto::ErrorCode::*;
     for (params, code, needle) in [

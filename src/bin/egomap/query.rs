@@ -96,6 +96,19 @@ enum QueryKind {
         #[arg(long, requires = "out")]
         surfels: bool,
     },
+    /// The global map of `serve --slam`: every keyframe at its optimised pose, fused into one
+    /// point per voxel (summary; --json for the counts; --out to write it).
+    GlobalMap {
+        /// Voxel edge (m); absent: the server's default (0.2 m).
+        #[arg(long)]
+        voxel: Option<f64>,
+        /// Only inside this box: min_x min_y min_z max_x max_y max_z (m, world frame).
+        #[arg(long = "box", num_args = 6, allow_negative_numbers = true)]
+        corners: Option<Vec<f64>>,
+        /// Write the points to this file: `.ply` or `.pcd` (level 0, value 0).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
     /// The server status.
     Status,
     /// Empties the map and starts a new trajectory (`control/reset`).
@@ -183,6 +196,28 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
             };
             out::snapshot(&client.snapshot(&request).await?, json)
         }
+        QueryKind::GlobalMap {
+            voxel,
+            corners,
+            out: path,
+        } => {
+            let r#box = match corners {
+                Some(c) => Some(proto::Box3 {
+                    min: Some(vec3(xyz(&c[..3])?)),
+                    max: Some(vec3(xyz(&c[3..])?)),
+                }),
+                None => None,
+            };
+            let request = proto::GlobalMapRequest {
+                voxel_m: voxel.unwrap_or(0.0),
+                r#box,
+            };
+            let map = client.global_map(&request).await?;
+            match path {
+                Some(path) => write_global_map(&map, path)?,
+                None => out::global_map(&map, json),
+            }
+        }
         QueryKind::Status => out::status(&client.status().await?, json),
         QueryKind::Reset => out::control(&client.reset().await?, json),
         QueryKind::Clear { corners } => {
@@ -225,6 +260,38 @@ async fn export(
         points.len(),
         path.display()
     ))
+}
+
+/// `query global-map --out FILE`: the fused points written to FILE.
+fn write_global_map(map: &proto::GlobalMap, path: &std::path::Path) -> Result<String> {
+    use egomap::io::map_export::{MapFormat, MapPoint, write_map};
+    let Some(format) = MapFormat::of_path(path) else {
+        bail!("{}: the file name must end in .ply or .pcd", path.display());
+    };
+    let points: Vec<MapPoint> = map
+        .points_xyz
+        .chunks_exact(3)
+        .map(|p| MapPoint {
+            position: nalgebra::Vector3::new(p[0], p[1], p[2]).cast(),
+            normal: None,
+            level: 0,
+            value: 0.0,
+        })
+        .collect();
+    let what = "global map points";
+    write_map(path, &points, format, what)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(format!(
+        "{} {what} ({} keyframes, {} m voxels) written to {}",
+        points.len(),
+        map.keyframes,
+        map.voxel_m,
+        path.display()
+    ))
+}
+
+fn vec3([x, y, z]: [f64; 3]) -> proto::Vec3 {
+    proto::Vec3 { x, y, z }
 }
 
 fn xyz(values: &[f64]) -> Result<[f64; 3]> {

@@ -187,6 +187,20 @@ pub fn snapshot(snap: &proto::MapSnapshot, as_json: bool) -> String {
     )
 }
 
+/// `query global-map`.
+pub fn global_map(map: &proto::GlobalMap, as_json: bool) -> String {
+    let points = map.points_xyz.len() / 3;
+    render(
+        json!({"epoch": map.epoch, "optimisations": map.optimisations, "keyframes": map.keyframes,
+        "stamp_secs": map.stamp_secs, "voxel_m": map.voxel_m, "points": points}),
+        format!(
+            "global map: {points} points in {} m voxels from {} keyframes (epoch {}, {} optimisations, newest keyframe at {:.3} s)",
+            map.voxel_m, map.keyframes, map.epoch, map.optimisations, map.stamp_secs
+        ),
+        as_json,
+    )
+}
+
 /// `query status`.
 pub fn status(s: &proto::Status, as_json: bool) -> String {
     let t = s.scan_time.unwrap_or_default();
