@@ -26,12 +26,21 @@ fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
-/// A 2 Hz rotating-2D sim dataset of 4 s (8 scans) in `dir/sim`, and its frames alone (no
-/// stamps, no ground truth, no odometry) in `dir/frames`.
+/// A 2 Hz rotating-2D sim dataset of 4 s (8 scans, no IMU) in `dir/sim`, and its frames alone
+/// (no stamps, no ground truth, no odometry) in `dir/frames`.
 fn two_hz_folder(dir: &Path) {
     let out = egomap(
         dir,
-        &["sim", "--out", "sim", "--seconds", "4", "--world", "indoor"],
+        &[
+            "sim",
+            "--out",
+            "sim",
+            "--seconds",
+            "4",
+            "--world",
+            "indoor",
+            "--no-imu",
+        ],
         &[],
     );
     assert!(out.status.success(), "{}", text(&out.stderr));

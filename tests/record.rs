@@ -11,7 +11,9 @@ use egomap::app::{
 use egomap::io::mcap::read::{ReadOptions, list_topics, read_recording};
 use egomap::sim::DatasetOptions;
 
-fn scratch(name: &str) -> PathBuf {
+mod imu;
+
+pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("egomap-record-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -271,7 +273,7 @@ fn run_reads_a_foreign_ros2_pointcloud2_recording() {
 }
 
 /// The summary without the lines that hold times.
-fn untimed(summary: &RunSummary) -> Vec<String> {
+pub(crate) fn untimed(summary: &RunSummary) -> Vec<String> {
     let timed = ["  time/scan", "  stage medians", "  wall"];
     (summary.to_string().lines())
         .filter(|l| !timed.iter().any(|t| l.starts_with(t)))
@@ -280,7 +282,7 @@ fn untimed(summary: &RunSummary) -> Vec<String> {
 }
 
 /// `a` equals `b`, numbers to a relative 1e-9.
-fn assert_same_json(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
+pub(crate) fn assert_same_json(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
     use serde_json::Value;
     match (a, b) {
         (Value::Number(x), Value::Number(y)) => {
@@ -308,7 +310,7 @@ fn assert_same_json(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
 }
 
 /// `metrics.json` without the times.
-fn untimed_metrics(summary: &RunSummary) -> serde_json::Value {
+pub(crate) fn untimed_metrics(summary: &RunSummary) -> serde_json::Value {
     let text = std::fs::read_to_string(&summary.outputs.metrics_path).unwrap();
     let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
     let keys = json.as_object_mut().unwrap();

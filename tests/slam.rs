@@ -39,6 +39,7 @@ fn indoor_run(
             Ok(ScanInput {
                 scan: f.scan,
                 odom: f.odom,
+                imu: Vec::new(),
                 name: format!("scan {i}"),
             })
         })

@@ -314,3 +314,5 @@ fn surfels_and_cell_indices_convert() {
     };
     assert!(<[i32; 3]>::try_from(&too_big).is_err());
 }
+
+mod imu;

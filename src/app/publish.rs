@@ -1,5 +1,6 @@
-//! `egomap replay --publish`: a recording's scans and odometry sent to a running server, as its
-//! sensor driver would (blocking publishers: nothing is lost on the way).
+//! `egomap replay --publish`: a recording's scans, odometry and IMU samples sent to a running
+//! server, as its sensor driver would (blocking publishers: nothing is lost on the way). The
+//! server integrates the IMU with its own `pipeline.imu` mount, not the recording's.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -32,6 +33,8 @@ pub struct PublishReport {
     pub scans: usize,
     /// Odometry samples published.
     pub odometry: usize,
+    /// IMU samples published.
+    pub imu: usize,
     /// Messages of the file that could not be read (skipped).
     pub unreadable: usize,
     /// Why reading stopped early (a damaged file), if it did.
@@ -83,6 +86,10 @@ pub async fn publish_recording(
         if let Some(rate) = options.rate {
             let due = Duration::from_secs_f64(((input.scan.stamp_secs - t0) / rate).max(0.0));
             tokio::time::sleep(due.saturating_sub(started.elapsed())).await;
+        }
+        for sample in &input.imu {
+            publisher.imu(sample, "imu").await.map_err(transport)?;
+            report.imu += 1;
         }
         for sample in &input.odom {
             publisher.odom(sample).await.map_err(transport)?;

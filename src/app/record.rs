@@ -1,5 +1,5 @@
 //! Recording a server's key space over Zenoh (`egomap record`, and `serve` with a `[recording]`
-//! section): scans, odometry, poses, map deltas, status and the allocentric layer's
+//! section): scans, odometry, IMU samples, poses, map deltas, status and the allocentric layer's
 //! `global/trajectory` (with a Foxglove `PosesInFrame`) and `global/keyframes` as they are
 //! published, plus periodic
 //! `map/snapshot` queries (occupied cells), into MCAP with Foxglove's map and trajectory.
@@ -49,6 +49,10 @@ fn decode_odom(b: &[u8]) -> Option<Vec<Entry>> {
     Some(vec![Entry::Odometry(Box::new(
         proto::OdometrySample::decode(b).ok()?,
     ))])
+}
+
+fn decode_imu(b: &[u8]) -> Option<Vec<Entry>> {
+    Some(vec![Entry::Imu(Box::new(proto::ImuSample::decode(b).ok()?))])
 }
 
 fn decode_delta(b: &[u8]) -> Option<Vec<Entry>> {
@@ -145,9 +149,10 @@ pub async fn record_server(
     let recorder = Arc::new(recorder);
     let malformed = Arc::new(AtomicU64::new(0));
     let mut subscribers = Vec::new();
-    let topics: [(String, Decoder); 7] = [
+    let topics: [(String, Decoder); 8] = [
         (keys.scan(), decode_scan),
         (keys.odom(), decode_odom),
+        (keys.imu(), decode_imu),
         (keys.pose(), decode_pose),
         (keys.delta(), decode_delta),
         (keys.status(), decode_status),

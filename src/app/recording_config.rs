@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+use crate::pipeline::ImuMount;
 
 /// Settings of the server's own recording.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -71,15 +72,55 @@ impl RecordingConfig {
     }
 }
 
-/// The MCAP metadata record every recording of egomap starts with: `egomap` with the version
-/// and the whole configuration (TOML, every default filled in).
+/// One MCAP metadata record: its name and its map.
+pub type MetadataRecord = (String, std::collections::BTreeMap<String, String>);
+
+/// Name of the metadata record that gives the mount of a recording's IMU.
+pub const IMU_METADATA: &str = "egomap.imu";
+
+/// The MCAP metadata records every recording of egomap starts with: `egomap` with the version
+/// and the whole configuration (TOML, every default filled in), and [`IMU_METADATA`] with the
+/// configured IMU mount (what the IMU samples recorded were integrated with).
 #[cfg(feature = "mcap")]
-pub fn recording_metadata(
-    config: &crate::Config,
-) -> Vec<(String, std::collections::BTreeMap<String, String>)> {
+pub fn recording_metadata(config: &crate::Config) -> Vec<MetadataRecord> {
     let mut record = std::collections::BTreeMap::new();
     record.insert("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned());
     let toml = toml::to_string_pretty(config).unwrap_or_else(|e| format!("unprintable: {e}"));
     record.insert("config".to_owned(), toml);
-    vec![("egomap".to_owned(), record)]
+    vec![
+        ("egomap".to_owned(), record),
+        imu_metadata(&config.pipeline.imu.mount()),
+    ]
+}
+
+/// The [`IMU_METADATA`] record of `mount`: `sensor_from_imu_xyz_m` and
+/// `sensor_from_imu_rpy_deg`, each a JSON array of three numbers.
+pub fn imu_metadata(mount: &ImuMount) -> MetadataRecord {
+    let text = |v: &[f64; 3]| serde_json::to_string(v).unwrap_or_default();
+    let record = [
+        ("sensor_from_imu_xyz_m", text(&mount.sensor_from_imu_xyz_m)),
+        ("sensor_from_imu_rpy_deg", text(&mount.sensor_from_imu_rpy_deg)),
+    ];
+    let record = record.into_iter().map(|(k, v)| (k.to_owned(), v)).collect();
+    (IMU_METADATA.to_owned(), record)
+}
+
+/// The mount an [`IMU_METADATA`] record gives; `None` when `records` hold none, an error when
+/// it cannot be read.
+pub fn imu_mount_of(records: &[MetadataRecord]) -> Result<Option<ImuMount>, String> {
+    let Some((_, record)) = records.iter().find(|(name, _)| name == IMU_METADATA) else {
+        return Ok(None);
+    };
+    let field = |key: &str| -> Result<[f64; 3], String> {
+        let text = record.get(key).ok_or(format!("`{key}` missing"))?;
+        let v: [f64; 3] = serde_json::from_str(text).map_err(|e| format!("`{key}`: {e}"))?;
+        match v.iter().all(|x| x.is_finite()) {
+            true => Ok(v),
+            false => Err(format!("`{key}`: not finite")),
+        }
+    };
+    Ok(Some(ImuMount {
+        sensor_from_imu_xyz_m: field("sensor_from_imu_xyz_m")?,
+        sensor_from_imu_rpy_deg: field("sensor_from_imu_rpy_deg")?,
+    }))
 }

@@ -20,7 +20,7 @@ use crate::Config;
 use crate::eval::MAX_DT_SECS;
 #[cfg(feature = "mcap")]
 use crate::io::mcap::record::{RecorderConfig, RecorderStats};
-use crate::pipeline::LocalMapper;
+use crate::pipeline::{ImuMount, ImuReport, LocalMapper};
 use crate::trajectory::StampedPose;
 
 /// Failures and skipped inputs the summary lists one by one (the rest are counted).
@@ -105,6 +105,11 @@ pub struct RunSummary {
     pub warning: Option<RunError>,
     /// The allocentric layer's section of `metrics.json`, when it ran.
     pub slam: Option<SlamMetrics>,
+    /// What became of the IMU samples (all 0 without an IMU).
+    pub imu: ImuReport,
+    /// Where the IMU mount the run used came from, when the input has an IMU and says its
+    /// mount (see [`run`]).
+    pub imu_mount: Option<String>,
 }
 
 impl RunSummary {
@@ -116,6 +121,10 @@ impl RunSummary {
 
 /// Runs the input at `input` (see [`ScanSource::open`]) through a fresh pipeline of `config`
 /// and writes the outputs into `options.out_dir`; `on_scan` is called after each input.
+///
+/// An input that says where its IMU sits (a sim dataset's `dataset.json`, an MCAP file's
+/// `egomap.imu` record) gives the mount when `config` leaves `pipeline.imu.sensor_from_imu_*`
+/// at its default; a mount set in `config` wins (and the summary says so).
 pub fn run(
     config: &Config,
     input: &Path,
@@ -125,6 +134,11 @@ pub fn run(
 ) -> Result<RunSummary, RunError> {
     let (scans, ground_truth) = ScanSource::open(input, source, &config.assembler)?;
     let mut scans = scans.window(source);
+    let mut config = config.clone();
+    let imu_mount = scans
+        .imu_mount()
+        .map(|mount| apply_imu_mount(&mut config, &mount));
+    let config = &config;
     let total = scans.len_hint();
     tracing::debug!(
         "run: {} ({} inputs, ground truth: {} poses)",
@@ -144,6 +158,7 @@ pub fn run(
     match result {
         Ok(mut summary) => {
             summary.warning = warning;
+            summary.imu_mount = imu_mount;
             Ok(summary)
         }
         Err(RunError::NoScans { .. }) => Err(RunError::NoScans {
@@ -153,6 +168,28 @@ pub fn run(
         }),
         Err(e) => Err(e),
     }
+}
+
+/// Applies the input's IMU `mount` to `config` unless it sets its own; says which one is used.
+fn apply_imu_mount(config: &mut Config, mount: &ImuMount) -> String {
+    let imu = &mut config.pipeline.imu;
+    let said = format!(
+        "xyz {:?} m, rpy {:?}°",
+        mount.sensor_from_imu_xyz_m, mount.sensor_from_imu_rpy_deg
+    );
+    if imu.mount_is_default() {
+        imu.set_mount(mount);
+        return format!("from the input: {said}");
+    }
+    if imu.mount() == *mount {
+        return format!("configured, as the input says: {said}");
+    }
+    let configured = imu.mount();
+    tracing::warn!("the configured IMU mount differs from the input's ({said}); the configured one is used");
+    format!(
+        "configured: xyz {:?} m, rpy {:?}° (the input says {said})",
+        configured.sensor_from_imu_xyz_m, configured.sensor_from_imu_rpy_deg
+    )
 }
 
 /// The channels of an MCAP input, for a run that found no scans in it.
@@ -212,6 +249,7 @@ pub fn run_offline<E: Into<RunError>>(
             Ok(input) => {
                 let first = *first_input_stamp.get_or_insert(input.scan.stamp_secs);
                 pace(options.rate, start, first, input.scan.stamp_secs);
+                mapper.add_imu(&input.imu);
                 let result = mapper.process(&input.scan, &input.odom);
                 log.add(&input.name, input.scan.points.len(), result.as_ref());
                 let optimised = match (slam.as_mut(), result.as_ref()) {
@@ -290,6 +328,8 @@ pub fn run_offline<E: Into<RunError>>(
         skipped: log.skipped,
         warning: None,
         slam,
+        imu: mapper.imu_report(),
+        imu_mount: None,
     })
 }
 
@@ -385,6 +425,22 @@ impl fmt::Display for RunSummary {
                 s.accuracy
                     .ate_rmse_m
                     .map(|a| format!(", ATE (aligned) {a:.4} m"))
+                    .unwrap_or_default()
+            )?;
+        }
+        let imu = &self.imu;
+        if imu.samples() > 0 {
+            writeln!(
+                f,
+                "  imu: {} samples integrated, skipped {} non-finite {} out of order {} stuck, {} gaps{}",
+                imu.accepted,
+                imu.non_finite,
+                imu.out_of_order,
+                imu.stuck,
+                imu.gaps,
+                self.imu_mount
+                    .as_ref()
+                    .map(|m| format!("; mount {m}"))
                     .unwrap_or_default()
             )?;
         }

@@ -2,11 +2,15 @@
 //! [`TOPIC_SCAN`](crate::io::mcap::record::TOPIC_SCAN), the drifting odometry on
 //! [`TOPIC_ODOM`](crate::io::mcap::record::TOPIC_ODOM) and the ground truth on
 //! [`TOPIC_GT_POSE`](super::TOPIC_GT_POSE), each odometry sample written before the first scan
-//! that may use it.
+//! that may use it; with `imu`, the IMU samples on
+//! [`TOPIC_IMU`](crate::io::mcap::record::TOPIC_IMU), those up to the next scan's stamp before
+//! each scan (as `egomap run` hands a folder's `imu.csv` to the pipeline), and the IMU's mount in
+//! the metadata record `egomap.imu`.
 
 use std::path::Path;
 use std::sync::Arc;
 
+use super::recording_config::imu_metadata;
 use super::{RunError, gt_entry};
 use crate::assembler::LaserInput;
 use crate::io::mcap::record::{Entry, Recorder, RecorderConfig, RecorderStats};
@@ -22,6 +26,8 @@ pub struct SimMcapSummary {
     pub points: usize,
     /// Odometry samples written.
     pub odom_samples: usize,
+    /// IMU samples written.
+    pub imu_samples: usize,
     /// The recorder's statistics.
     pub stats: RecorderStats,
 }
@@ -68,10 +74,23 @@ fn write_sim(
     lines: Option<&LaserOptions>,
 ) -> Result<SimMcapSummary, SimMcapError> {
     let sim = options.simulation()?;
-    let out = Recorder::create(path, recorder).map_err(RunError::from)?;
+    let mut recorder = recorder.clone();
+    if let Some(mount) = options.imu_mount() {
+        recorder.metadata.push(imu_metadata(&mount));
+    }
+    let out = Recorder::create(path, &recorder).map_err(RunError::from)?;
     let (mut frames, mut points, mut odom_samples) = (0, 0, 0);
     let mut last_odom = f64::NEG_INFINITY;
-    for frame in sim.frames(options.seconds) {
+    let imu = options.imu_samples(&sim);
+    let mut imu_from = 0;
+    let mut scans = sim.frames(options.seconds).peekable();
+    while let Some(frame) = scans.next() {
+        let until = scans.peek().map_or(f64::INFINITY, |f| f.scan.stamp_secs);
+        let upto = imu_from + imu[imu_from..].partition_point(|s| s.stamp_secs <= until);
+        for sample in &imu[imu_from..upto] {
+            out.record_blocking(Entry::Imu(Box::new(wire::imu_to_proto(sample, "imu"))));
+        }
+        imu_from = upto;
         let last = last_odom;
         for sample in frame.odom.iter().filter(|s| s.stamp_secs > last) {
             out.record_blocking(Entry::Odometry(Box::new(sample.into())));
@@ -115,6 +134,7 @@ fn write_sim(
         frames,
         points,
         odom_samples,
+        imu_samples: imu_from,
         stats,
     })
 }

@@ -1,6 +1,6 @@
 //! Where the scans of an offline run come from: a folder of frames, a dataset written by
-//! `egomap sim`, or an MCAP file; each scan with the odometry samples that came before it, and
-//! the ground truth to evaluate against.
+//! `egomap sim`, or an MCAP file; each scan with the odometry and IMU samples that came before
+//! it, the ground truth to evaluate against, and the IMU's mount when the input says it.
 
 mod frames;
 #[cfg(feature = "mcap")]
@@ -16,16 +16,19 @@ use super::RunError;
 use crate::assembler::AssemblerConfig;
 use crate::io::IoError;
 use crate::io::poses::{PoseFormat, read_poses};
-use crate::scan::{OdomSample, Scan};
+use crate::pipeline::ImuMount;
+use crate::scan::{ImuSample, OdomSample, Scan};
 use crate::trajectory::StampedPose;
 
-/// One pipeline input: a scan and the odometry samples received since the previous scan.
+/// One pipeline input: a scan and the odometry and IMU samples received since the previous scan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScanInput {
     /// The scan.
     pub scan: Scan,
     /// Odometry samples, oldest first (may be empty).
     pub odom: Vec<OdomSample>,
+    /// IMU samples, oldest first (may be empty): hand them to the mapper before the scan.
+    pub imu: Vec<ImuSample>,
     /// What the summary calls it (the frame's file, or the topic and sequence number).
     pub name: String,
 }
@@ -125,6 +128,16 @@ impl ScanSource {
         }
     }
 
+    /// The mount of the input's IMU when the input says it (a sim dataset's `dataset.json`,
+    /// an MCAP file's `egomap.imu` metadata record).
+    pub fn imu_mount(&self) -> Option<ImuMount> {
+        match self {
+            Self::Frames(frames) => frames.imu_mount(),
+            #[cfg(feature = "mcap")]
+            Self::Mcap(scans) => scans.imu_mount(),
+        }
+    }
+
     /// Why reading stopped before the end of a damaged input, once the iteration is over.
     pub fn take_warning(&mut self) -> Option<RunError> {
         match self {
@@ -156,6 +169,11 @@ pub struct Windowed {
 }
 
 impl Windowed {
+    /// See [`ScanSource::imu_mount`].
+    pub fn imu_mount(&self) -> Option<ImuMount> {
+        self.source.imu_mount()
+    }
+
     /// Inputs it will give, when known.
     pub fn len_hint(&self) -> Option<usize> {
         self.len

@@ -5,6 +5,7 @@
 pub mod cdr;
 pub mod cloud;
 pub mod frames;
+pub mod imu_csv;
 pub mod kitti;
 pub mod laser_scan;
 pub mod map_export;

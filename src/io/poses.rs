@@ -75,14 +75,14 @@ pub fn parse_poses(text: &str, format: PoseFormat) -> Result<Vec<StampedPose>, F
 }
 
 /// Non-empty, non-comment lines with their 1-based numbers.
-fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+pub(crate) fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     text.lines()
         .enumerate()
         .map(|(k, l)| (k + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
 }
 
-fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, FormatError> {
+pub(crate) fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, FormatError> {
     let tokens: Vec<&str> = match sep {
         Some(c) => line
             .split(c)
@@ -104,7 +104,7 @@ fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, Fo
         .collect()
 }
 
-fn expect_len(line_no: usize, values: &[f64], n: usize) -> Result<(), FormatError> {
+pub(crate) fn expect_len(line_no: usize, values: &[f64], n: usize) -> Result<(), FormatError> {
     if values.len() == n {
         return Ok(());
     }

@@ -86,6 +86,51 @@ impl ImuConfig {
     }
 }
 
+/// Where an IMU sits on the sensor, spelled as `[pipeline.imu]` spells it: what a dataset or
+/// recording says of its own IMU (`dataset.json`, the MCAP metadata record `egomap.imu`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuMount {
+    /// The IMU's position in the sensor frame (m).
+    pub sensor_from_imu_xyz_m: [f64; 3],
+    /// The IMU's orientation in the sensor frame, roll, pitch, yaw (degrees, about fixed x, y, z).
+    pub sensor_from_imu_rpy_deg: [f64; 3],
+}
+
+impl ImuMount {
+    /// The mount of `sensor_from_imu`.
+    pub fn of(sensor_from_imu: &Pose) -> Self {
+        let t = sensor_from_imu.translation.vector;
+        let (r, p, y) = sensor_from_imu.rotation.euler_angles();
+        Self {
+            sensor_from_imu_xyz_m: [t.x, t.y, t.z],
+            sensor_from_imu_rpy_deg: [r, p, y].map(f64::to_degrees),
+        }
+    }
+}
+
+impl ImuConfig {
+    /// The configured mount.
+    pub fn mount(&self) -> ImuMount {
+        ImuMount {
+            sensor_from_imu_xyz_m: self.sensor_from_imu_xyz_m,
+            sensor_from_imu_rpy_deg: self.sensor_from_imu_rpy_deg,
+        }
+    }
+
+    /// `true` when the mount is the default one (the IMU at the sensor's origin, its axes the
+    /// sensor's): the configuration says nothing of the IMU's place.
+    pub fn mount_is_default(&self) -> bool {
+        self.mount() == ImuConfig::default().mount()
+    }
+
+    /// Sets the mount.
+    pub fn set_mount(&mut self, mount: &ImuMount) {
+        self.sensor_from_imu_xyz_m = mount.sensor_from_imu_xyz_m;
+        self.sensor_from_imu_rpy_deg = mount.sensor_from_imu_rpy_deg;
+    }
+}
+
 /// What became of the IMU samples handed to the mapper (cumulative).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ImuReport {
@@ -99,6 +144,24 @@ pub struct ImuReport {
     pub stuck: u64,
     /// Gaps longer than `max_gap_secs` (each ends the track).
     pub gaps: u64,
+}
+
+impl ImuReport {
+    /// The counts added since `earlier` (a report of the same track).
+    pub fn since(&self, earlier: &ImuReport) -> ImuReport {
+        ImuReport {
+            accepted: self.accepted.saturating_sub(earlier.accepted),
+            non_finite: self.non_finite.saturating_sub(earlier.non_finite),
+            out_of_order: self.out_of_order.saturating_sub(earlier.out_of_order),
+            stuck: self.stuck.saturating_sub(earlier.stuck),
+            gaps: self.gaps.saturating_sub(earlier.gaps),
+        }
+    }
+
+    /// Every sample counted (integrated or skipped).
+    pub fn samples(&self) -> u64 {
+        self.accepted + self.non_finite + self.out_of_order + self.stuck
+    }
 }
 
 /// The gyro integrated over time: `track_from_imu(t)` at each sample.

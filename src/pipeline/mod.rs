@@ -13,6 +13,6 @@ mod stamps;
 
 pub use config::{MapperConfig, PipelineConfig};
 pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};
-pub use imu::{ImuConfig, ImuReport};
+pub use imu::{ImuConfig, ImuMount, ImuReport};
 pub use mapper::LocalMapper;
 pub use motion::{MotionHistory, Prediction};

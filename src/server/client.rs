@@ -17,7 +17,7 @@ use super::keys::{Endpoint, Keys};
 use super::query::request::Request;
 use super::transport::encoding_of;
 use crate::assembler::LaserInput;
-use crate::scan::{OdomSample, Scan};
+use crate::scan::{ImuSample, OdomSample, Scan};
 use crate::wire::{self, proto};
 
 /// Why a request got no answer.
@@ -128,15 +128,17 @@ async fn until_matched(
     Ok(())
 }
 
-/// The publishers of a sensor driver: scans and odometry, blocking under congestion (a scan is
-/// never dropped on the way, only by the server's keep-newest queue, where it is counted).
+/// The publishers of a sensor driver: scans, odometry and IMU samples, blocking under
+/// congestion (a scan is never dropped on the way, only by the server's keep-newest queue, where
+/// it is counted).
 pub struct ScanPublisher {
     scan: Publisher<'static>,
     odom: Publisher<'static>,
+    imu: Publisher<'static>,
 }
 
 impl ScanPublisher {
-    /// Declares both publishers under `keys` and waits, up to `timeout`, until the server's
+    /// Declares the publishers under `keys` and waits, up to `timeout`, until the server's
     /// scan subscriber matches.
     pub async fn declare(
         session: &Session,
@@ -146,9 +148,10 @@ impl ScanPublisher {
         let scan = blocking_publisher(session, keys.scan(), encoding_of::<proto::Scan>()).await?;
         let odom = blocking_publisher(session, keys.odom(), encoding_of::<proto::OdometrySample>())
             .await?;
+        let imu = blocking_publisher(session, keys.imu(), encoding_of::<proto::ImuSample>()).await?;
         let deadline = Instant::now() + timeout;
         until_matched(&scan, keys.scan(), deadline, timeout).await?;
-        Ok(Self { scan, odom })
+        Ok(Self { scan, odom, imu })
     }
 
     /// Publishes an encoded `egomap.v1.Scan` (or any bytes: the server judges them).
@@ -173,6 +176,17 @@ impl ScanPublisher {
         self.put_odom(payload).await
     }
 
+    /// Publishes an encoded `egomap.v1.ImuSample` (or any bytes: the server judges them).
+    pub async fn put_imu(&self, payload: Vec<u8>) -> Result<(), ClientError> {
+        self.imu.put(payload).await.map_err(zenoh)
+    }
+
+    /// Publishes an IMU sample of the IMU frame `frame_id`.
+    pub async fn imu(&self, sample: &ImuSample, frame_id: &str) -> Result<(), ClientError> {
+        let payload = wire::imu_to_proto(sample, frame_id).encode_to_vec();
+        self.put_imu(payload).await
+    }
+
     /// [`ScanPublisher::put`] from a thread outside the runtime (blocks it).
     pub fn put_blocking(&self, payload: Vec<u8>) -> Result<(), ClientError> {
         self.scan.put(payload).wait().map_err(zenoh)
@@ -192,7 +206,7 @@ pub struct LaserPublisher {
 }
 
 impl LaserPublisher {
-    /// Declares both publishers under `keys` and waits, up to `timeout`, until the server's
+    /// Declares the publishers under `keys` and waits, up to `timeout`, until the server's
     /// subscribers of both match.
     pub async fn declare(
         session: &Session,

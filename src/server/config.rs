@@ -24,6 +24,9 @@ pub struct ServerConfig {
     /// Odometry samples buffered between two scans (the mapper takes them all); beyond, the
     /// oldest are dropped.
     pub odom_capacity: usize,
+    /// IMU samples buffered between two scans (the mapper takes them all); beyond, the oldest
+    /// are dropped (and counted in `imu_dropped`).
+    pub imu_capacity: usize,
     /// Largest scan accepted (points); larger scans are rejected as malformed.
     pub max_points_per_scan: usize,
     /// Period of the `status` publication (s).
@@ -70,6 +73,7 @@ impl Default for ServerConfig {
             job_capacity: 64,
             allow_control: false,
             odom_capacity: 1000,
+            imu_capacity: 2000,
             max_points_per_scan: 300_000,
             status_period_secs: 1.0,
             publish_deltas: true,
@@ -133,6 +137,7 @@ impl ServerConfig {
         positive("server.queue_capacity", self.queue_capacity)?;
         positive("server.job_capacity", self.job_capacity)?;
         positive("server.odom_capacity", self.odom_capacity)?;
+        positive("server.imu_capacity", self.imu_capacity)?;
         positive("server.max_points_per_scan", self.max_points_per_scan)?;
         if !(0..=19).contains(&self.mapping_nice) {
             return Err(ConfigError::invalid(

@@ -6,8 +6,9 @@
 //!   which answers it with an error and counts it.
 //!
 //! When both lanes hold entries they are served in turn (a scan, a job, a scan, ...), so neither
-//! a job flood stops mapping nor a scan flood starves the jobs. Odometry samples wait in a third
-//! bounded buffer (drop-oldest, counted) until the next scan takes them; they wake nobody.
+//! a job flood stops mapping nor a scan flood starves the jobs. Odometry and IMU samples wait in
+//! two more bounded buffers (drop-oldest, counted) until the next scan takes them; they wake
+//! nobody.
 
 use std::collections::VecDeque;
 use std::sync::{Condvar, Mutex, MutexGuard};
@@ -32,39 +33,55 @@ pub struct Capacities {
     pub jobs: usize,
     /// Odometry samples held (at least 1).
     pub odom: usize,
+    /// IMU samples held (at least 1).
+    pub imu: usize,
 }
 
-/// A bounded multi-producer single-consumer inbox of scans `S`, jobs `J` and odometry `O`.
+/// A bounded multi-producer single-consumer inbox of scans `S`, jobs `J`, odometry `O` and IMU
+/// samples `I`.
 #[derive(Debug)]
-pub struct Inbox<S, J, O> {
-    lanes: Mutex<Lanes<S, J, O>>,
+pub struct Inbox<S, J, O, I = O> {
+    lanes: Mutex<Lanes<S, J, O, I>>,
     ready: Condvar,
     capacities: Capacities,
 }
 
 #[derive(Debug)]
-struct Lanes<S, J, O> {
+struct Lanes<S, J, O, I> {
     scans: VecDeque<S>,
     jobs: VecDeque<J>,
     odom: VecDeque<O>,
+    imu: VecDeque<I>,
     scans_dropped: u64,
     last_was_job: bool,
     closed: bool,
 }
 
-impl<S, J, O> Inbox<S, J, O> {
+/// Appends `item` to `lane` of `capacity`; `true` when the oldest had to be dropped.
+fn push_dropping_oldest<T>(lane: &mut VecDeque<T>, capacity: usize, item: T) -> bool {
+    let full = lane.len() == capacity;
+    if full {
+        lane.pop_front();
+    }
+    lane.push_back(item);
+    full
+}
+
+impl<S, J, O, I> Inbox<S, J, O, I> {
     /// An empty inbox (each capacity at least 1).
     pub fn new(capacities: Capacities) -> Self {
         let capacities = Capacities {
             scans: capacities.scans.max(1),
             jobs: capacities.jobs.max(1),
             odom: capacities.odom.max(1),
+            imu: capacities.imu.max(1),
         };
         Self {
             lanes: Mutex::new(Lanes {
                 scans: VecDeque::with_capacity(capacities.scans),
                 jobs: VecDeque::with_capacity(capacities.jobs),
                 odom: VecDeque::new(),
+                imu: VecDeque::new(),
                 scans_dropped: 0,
                 last_was_job: false,
                 closed: false,
@@ -103,18 +120,22 @@ impl<S, J, O> Inbox<S, J, O> {
 
     /// Buffers an odometry sample; `true` when the oldest had to be dropped to make room.
     pub fn push_odom(&self, sample: O) -> bool {
-        let mut lanes = self.lock();
-        let full = lanes.odom.len() == self.capacities.odom;
-        if full {
-            lanes.odom.pop_front();
-        }
-        lanes.odom.push_back(sample);
-        full
+        push_dropping_oldest(&mut self.lock().odom, self.capacities.odom, sample)
     }
 
     /// The odometry samples buffered since the last call, oldest first.
     pub fn take_odom(&self) -> Vec<O> {
         self.lock().odom.drain(..).collect()
+    }
+
+    /// Buffers an IMU sample; `true` when the oldest had to be dropped to make room.
+    pub fn push_imu(&self, sample: I) -> bool {
+        push_dropping_oldest(&mut self.lock().imu, self.capacities.imu, sample)
+    }
+
+    /// The IMU samples buffered since the last call, oldest first.
+    pub fn take_imu(&self) -> Vec<I> {
+        self.lock().imu.drain(..).collect()
     }
 
     /// Blocks until a scan or a job is queued (served in turn when both are) or the inbox is
@@ -181,7 +202,7 @@ impl<S, J, O> Inbox<S, J, O> {
         self.capacities
     }
 
-    fn lock(&self) -> MutexGuard<'_, Lanes<S, J, O>> {
+    fn lock(&self) -> MutexGuard<'_, Lanes<S, J, O, I>> {
         self.lanes
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner())
@@ -197,6 +218,7 @@ mod tests {
             scans,
             jobs,
             odom: 2,
+            imu: 3,
         })
     }
 
@@ -242,6 +264,11 @@ mod tests {
         assert!(inbox.push_odom(3));
         assert_eq!(inbox.take_odom(), [2, 3]);
         assert!(inbox.take_odom().is_empty());
+        // The IMU lane is its own: a flood of samples never pushes odometry out.
+        assert!(!inbox.push_odom(4));
+        assert!((0..4).map(|k| inbox.push_imu(k)).any(|dropped| dropped));
+        assert_eq!(inbox.take_imu(), [1, 2, 3]);
+        assert_eq!(inbox.take_odom(), [4]);
     }
 
     #[test]

@@ -96,6 +96,11 @@ impl Keys {
         self.key("odom")
     }
 
+    /// IMU samples in (`egomap.v1.ImuSample`), an optional prior.
+    pub fn imu(&self) -> String {
+        self.key("imu")
+    }
+
     /// A rotating 2D laser's lines in (`egomap.v1.LaserLine`).
     pub fn line(&self) -> String {
         self.key("line")

@@ -5,14 +5,18 @@ use nalgebra::Vector3;
 
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{PoseEstimate, ProcessError};
-use crate::scan::{OdomSample, Scan};
+use crate::pipeline::{ImuReport, PoseEstimate, ProcessError};
+use crate::scan::{ImuSample, OdomSample, Scan};
 
 /// A mapping pipeline the server drives from its mapping thread.
 pub trait Mapper: Send + 'static {
     /// Registers `scan` (with the buffered odometry samples, oldest first) and integrates it.
     /// On an error the scan counts as failed and the map is unchanged.
     fn process(&mut self, scan: &Scan, odom: &[OdomSample]) -> Result<PoseEstimate, ProcessError>;
+
+    /// Hands over IMU samples (oldest first) before the scan they cover; returns what became of
+    /// these samples (integrated, or skipped and why).
+    fn add_imu(&mut self, samples: &[ImuSample]) -> ImuReport;
 
     /// The map.
     fn map(&self) -> &MultiResMap;

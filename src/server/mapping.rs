@@ -92,6 +92,7 @@ impl<M: Mapper> Mapping<M> {
             return;
         }
         let odom = ctx.inbox.take_odom();
+        self.add_imu(&ctx.inbox.take_imu());
         let processing = Instant::now();
         let result = self.mapper.process(&scan, &odom);
         let registration_ms = ms(processing.elapsed());
@@ -138,6 +139,21 @@ impl<M: Mapper> Mapping<M> {
         // Dequeue to published, and the pipeline alone: their difference is the server's cost.
         ctx.telemetry.scan_time.record(ms(started.elapsed()));
         ctx.telemetry.registration_time.record(registration_ms);
+    }
+
+    /// Hands the IMU samples buffered since the last scan to the mapper and counts what became
+    /// of them.
+    fn add_imu(&mut self, samples: &[crate::scan::ImuSample]) {
+        if samples.is_empty() {
+            return;
+        }
+        let report = self.mapper.add_imu(samples);
+        let c = &self.ctx.telemetry.counters;
+        Counters::add(&c.imu_accepted, report.accepted);
+        Counters::add(&c.imu_rejected, report.non_finite);
+        Counters::add(&c.imu_out_of_order, report.out_of_order);
+        Counters::add(&c.imu_stuck, report.stuck);
+        Counters::add(&c.imu_gaps, report.gaps);
     }
 
     /// Publishes the change since the last delta. Without a subscriber nothing is computed and

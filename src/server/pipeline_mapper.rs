@@ -5,8 +5,8 @@ use nalgebra::Vector3;
 use super::mapper::Mapper;
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{LocalMapper, MapperConfig, PoseEstimate, ProcessError};
-use crate::scan::{OdomSample, Scan};
+use crate::pipeline::{ImuReport, LocalMapper, MapperConfig, PoseEstimate, ProcessError};
+use crate::scan::{ImuSample, OdomSample, Scan};
 
 /// [`LocalMapper`] behind the server; `reset` starts a new one from the same configuration.
 #[derive(Debug)]
@@ -53,6 +53,12 @@ impl Mapper for PipelineMapper {
         let estimate = self.mapper.process(scan, odom)?;
         self.world_from_sensor = estimate.world_from_sensor;
         Ok(estimate)
+    }
+
+    fn add_imu(&mut self, samples: &[ImuSample]) -> ImuReport {
+        let before = self.mapper.imu_report();
+        self.mapper.add_imu(samples);
+        self.mapper.imu_report().since(&before)
     }
 
     fn map(&self) -> &MultiResMap {

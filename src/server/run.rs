@@ -183,6 +183,7 @@ fn context<M: Mapper>(
             scans: config.queue_capacity,
             jobs: config.job_capacity,
             odom: config.odom_capacity,
+            imu: config.imu_capacity,
         }),
         telemetry: Arc::new(telemetry),
         state: LatestState::new(first),

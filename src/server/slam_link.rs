@@ -69,6 +69,7 @@ impl<J> SlamLink<J> {
                 scans: KEYFRAME_CAPACITY,
                 jobs: job_capacity,
                 odom: 1,
+                imu: 1,
             }),
             empty: Slam::new(&setup.slam, &setup.map, &setup.registration)?,
             gauges: Mutex::default(),

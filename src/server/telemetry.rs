@@ -24,6 +24,21 @@ pub struct Counters {
     pub odom_received: AtomicU64,
     /// Odometry samples dropped because the buffer between two scans was full.
     pub odom_dropped: AtomicU64,
+    /// IMU samples received on `imu`.
+    pub imu_received: AtomicU64,
+    /// IMU samples refused on arrival (bad protobuf, non-finite, bad covariance length), and
+    /// samples the gyro track found non-finite.
+    pub imu_rejected: AtomicU64,
+    /// IMU samples dropped because the buffer between two scans was full.
+    pub imu_dropped: AtomicU64,
+    /// IMU samples the gyro track integrated.
+    pub imu_accepted: AtomicU64,
+    /// IMU samples skipped for a stamp not after the previous one's.
+    pub imu_out_of_order: AtomicU64,
+    /// IMU samples skipped while the gyro was stuck.
+    pub imu_stuck: AtomicU64,
+    /// Gaps in the IMU stream longer than `pipeline.imu.max_gap_secs`.
+    pub imu_gaps: AtomicU64,
     /// Queries answered (with a result or an error).
     pub queries_answered: AtomicU64,
     /// Queries answered with an error.
@@ -213,6 +228,13 @@ impl Telemetry {
             lines_dropped: read(&c.lines_dropped),
             angle_gaps: read(&c.angle_gaps),
             lines_extrapolated: read(&c.lines_extrapolated),
+            imu_received: read(&c.imu_received),
+            imu_rejected: read(&c.imu_rejected),
+            imu_dropped: read(&c.imu_dropped),
+            imu_accepted: read(&c.imu_accepted),
+            imu_out_of_order: read(&c.imu_out_of_order),
+            imu_stuck: read(&c.imu_stuck),
+            imu_gaps: read(&c.imu_gaps),
             // Filled in by the server when it runs a live view.
             viewers_connected: 0,
             viewer_frames_sent: 0,

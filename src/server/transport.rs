@@ -26,7 +26,7 @@ use super::query::{self, schema, status};
 use super::state::LatestState;
 use super::telemetry::{Counters, QueueLevels, Telemetry};
 use crate::assembler::{Assembler, AssemblyError, LaserInput};
-use crate::scan::{OdomSample, Scan};
+use crate::scan::{ImuSample, OdomSample, Scan};
 use crate::wire::{self, proto};
 
 /// A scan as it arrived: raw bytes (decoded on the mapping thread, off the network threads),
@@ -52,7 +52,7 @@ pub(crate) struct Job {
 }
 
 /// The inbox of the mapping thread.
-pub(crate) type ServerInbox = Inbox<Inbound, Job, OdomSample>;
+pub(crate) type ServerInbox = Inbox<Inbound, Job, OdomSample, ImuSample>;
 
 /// What the network callbacks, the mapping thread and the status loop share.
 pub(crate) struct Context {
@@ -212,7 +212,8 @@ pub(crate) async fn declare(
 ) -> Result<Declarations, DeclareError> {
     let subscribers = vec![
         scan_subscriber(session, ctx).await?,
-        odom_subscriber(session, ctx).await?,
+        prior_subscriber(session, ctx, ctx.keys.odom(), ODOM_LANE).await?,
+        prior_subscriber(session, ctx, ctx.keys.imu(), IMU_LANE).await?,
         laser_subscriber(session, ctx, ctx.keys.line()).await?,
         laser_subscriber(session, ctx, ctx.keys.rotator()).await?,
     ];
@@ -400,26 +401,63 @@ async fn scan_subscriber(
         .map_err(declare_error(format!("subscriber {key}")))
 }
 
-async fn odom_subscriber(
+/// How a prior's samples (odometry, IMU) travel from their key to the inbox.
+struct PriorLane<T> {
+    /// What the log calls one sample.
+    what: &'static str,
+    decode: fn(&[u8]) -> Result<T, wire::WireError>,
+    /// Buffers one; `true` when the oldest had to be dropped.
+    push: fn(&ServerInbox, T) -> bool,
+    received: fn(&Counters) -> &AtomicU64,
+    dropped: fn(&Counters) -> &AtomicU64,
+    /// Refusals besides `messages_malformed`, for priors that count their own.
+    rejected: Option<fn(&Counters) -> &AtomicU64>,
+}
+
+const ODOM_LANE: PriorLane<OdomSample> = PriorLane {
+    what: "odometry sample",
+    decode: wire::decode_odom,
+    push: ServerInbox::push_odom,
+    received: |c| &c.odom_received,
+    dropped: |c| &c.odom_dropped,
+    rejected: None,
+};
+
+const IMU_LANE: PriorLane<ImuSample> = PriorLane {
+    what: "IMU sample",
+    decode: wire::decode_imu,
+    push: ServerInbox::push_imu,
+    received: |c| &c.imu_received,
+    dropped: |c| &c.imu_dropped,
+    rejected: Some(|c| &c.imu_rejected),
+};
+
+/// A subscriber on `key` that decodes each sample and buffers it for the next scan, counting
+/// what arrives, what is refused and what the full buffer drops.
+async fn prior_subscriber<T: Send + 'static>(
     session: &Session,
     ctx: &Arc<Context>,
+    key: String,
+    lane: PriorLane<T>,
 ) -> Result<Subscriber<()>, DeclareError> {
-    let key = ctx.keys.odom();
     let ctx = ctx.clone();
     session
         .declare_subscriber(key.clone())
         .callback(move |sample| {
             let counters = &ctx.telemetry.counters;
-            Counters::bump(&counters.odom_received);
-            match wire::decode_odom(&sample.payload().to_bytes()) {
-                Ok(odom) => {
-                    if ctx.inbox.push_odom(odom) {
-                        Counters::bump(&counters.odom_dropped);
+            Counters::bump((lane.received)(counters));
+            match (lane.decode)(&sample.payload().to_bytes()) {
+                Ok(value) => {
+                    if (lane.push)(&ctx.inbox, value) {
+                        Counters::bump((lane.dropped)(counters));
                     }
                 }
                 Err(e) => {
                     Counters::bump(&counters.messages_malformed);
-                    tracing::warn!("odometry sample rejected: {e}");
+                    if let Some(rejected) = lane.rejected {
+                        Counters::bump(rejected(counters));
+                    }
+                    tracing::warn!("{} rejected: {e}", lane.what);
                 }
             }
         })

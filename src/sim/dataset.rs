@@ -4,7 +4,10 @@
 //! OUT/frames/000000.pcd ...  binary PCD, FIELDS x y z intensity t ring (t: s from scan start)
 //! OUT/gt.tum                 t tx ty tz qx qy qz qw: world_from_sensor at every scan stamp
 //! OUT/odom.tum               the same for the drifting odometry, at its own rate
-//! OUT/dataset.json           what was simulated (world, scanner, seed, noise, counts)
+//! OUT/imu.csv                a MEMS-like IMU at 200 Hz (unless `imu` is off): stamp_s, wx, wy,
+//!                            wz (rad/s), ax, ay, az (m/s²), in the IMU frame
+//! OUT/dataset.json           what was simulated (world, scanner, seed, noise, counts, and the
+//!                            IMU's mount `imu_mount`, which `egomap run` applies)
 //! OUT/README                 the same in two sentences
 //! ```
 
@@ -16,11 +19,15 @@ use std::str::FromStr;
 
 use serde_json::json;
 
-use super::{OdometryModel, ScannerKind, ScannerModel, SimError, Simulation, Trajectory, World};
+use super::{
+    ImuModel, OdometryModel, ScannerKind, ScannerModel, SimError, Simulation, Trajectory, World,
+};
 use crate::io::PointCloud;
+use crate::io::imu_csv::format_imu_csv;
 use crate::io::pcd::{Encoding, to_pcd_bytes};
 use crate::io::poses::{StampedPose, format_tum};
-use crate::scan::Scan;
+use crate::pipeline::ImuMount;
+use crate::scan::{ImuSample, Scan};
 
 /// File formats `egomap sim` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -88,10 +95,14 @@ pub struct DatasetOptions {
     pub format: DatasetFormat,
     /// Add people walking through the storey ([`World::with_walking_people`]; indoor, mixed).
     pub walking_people: bool,
+    /// Also write the IMU ([`ImuModel::default`], seeded by `seed`): `imu.csv` in a folder,
+    /// the `egomap.v1.ImuSample` channel in MCAP.
+    pub imu: bool,
 }
 
 impl Default for DatasetOptions {
-    /// 30 s of the rotating 2D scanner on a MAV in the indoor world, seed 0, PCD.
+    /// 30 s of the rotating 2D scanner on a MAV in the indoor world, seed 0, PCD, no IMU (the
+    /// `egomap sim` command writes one unless `--no-imu`).
     fn default() -> Self {
         Self {
             seconds: 30.0,
@@ -101,6 +112,7 @@ impl Default for DatasetOptions {
             platform: Platform::Mav,
             format: DatasetFormat::Pcd,
             walking_people: false,
+            imu: false,
         }
     }
 }
@@ -150,6 +162,30 @@ impl DatasetOptions {
     }
 }
 
+/// The IMU of the simulated datasets.
+pub fn dataset_imu() -> ImuModel {
+    ImuModel::default()
+}
+
+impl DatasetOptions {
+    /// The IMU samples of the dataset `sim` of these options, over `[0, seconds]` and one
+    /// beyond (so that the last scan is covered); none when `imu` is off.
+    pub fn imu_samples(&self, sim: &Simulation) -> Vec<ImuSample> {
+        if !self.imu {
+            return Vec::new();
+        }
+        let model = dataset_imu();
+        let to = self.seconds + 1.5 / model.rate_hz;
+        model.samples(sim.trajectory(), 0.0, to, sim.seed())
+    }
+
+    /// The mount of the dataset's IMU, when it has one.
+    pub fn imu_mount(&self) -> Option<ImuMount> {
+        self.imu
+            .then(|| ImuMount::of(&dataset_imu().sensor_from_imu))
+    }
+}
+
 /// What [`write_dataset`] wrote.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DatasetSummary {
@@ -163,6 +199,8 @@ pub struct DatasetSummary {
     pub no_returns: usize,
     /// Odometry samples in `odom.tum`.
     pub odom_samples: usize,
+    /// IMU samples in `imu.csv` (0: none written).
+    pub imu_samples: usize,
 }
 
 /// Simulates and writes a dataset into the folder `out` (created if missing; files in it are
@@ -178,6 +216,7 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
         points: 0,
         no_returns: 0,
         odom_samples: 0,
+        imu_samples: 0,
     };
     let mut gt: Vec<StampedPose> = Vec::new();
     let mut last_end = 0.0f64;
@@ -209,6 +248,15 @@ pub fn write_dataset(out: &Path, options: &DatasetOptions) -> Result<DatasetSumm
     write_file(&out.join("odom.tum"), |w| {
         w.write_all(format_tum(&odom).as_bytes())
     })?;
+    let imu = options.imu_samples(&sim);
+    summary.imu_samples = imu.len();
+    let imu_path = out.join("imu.csv");
+    if options.imu {
+        write_file(&imu_path, |w| w.write_all(format_imu_csv(&imu).as_bytes()))?;
+    } else if imu_path.is_file() {
+        // A dataset without an IMU must not keep the one of an earlier run in the same folder.
+        fs::remove_file(&imu_path).map_err(|e| SimError::io(&imu_path, e))?;
+    }
     let description = describe(options, &sim, &summary);
     write_file(&out.join("dataset.json"), |w| {
         writeln!(
@@ -251,7 +299,7 @@ fn describe(
 ) -> serde_json::Value {
     let s = sim.scanner();
     let o = sim.odometry();
-    json!({
+    let mut description = json!({
         "format": "egomap-sim-pcd",
         "version": 1,
         "world": options.world,
@@ -279,7 +327,26 @@ fn describe(
         "odom_rate_hz": o.rate_hz,
         "odom_drift_fraction": o.drift_fraction,
         "odom_yaw_drift_rad_per_s": o.yaw_drift_rad_per_s,
-    })
+    });
+    if let (Some(mount), Some(keys)) = (options.imu_mount(), description.as_object_mut()) {
+        let m = dataset_imu();
+        let imu = json!({
+            "imu": "imu.csv",
+            "imu_columns": ["stamp_s", "wx", "wy", "wz", "ax", "ay", "az"],
+            "imu_frame": "the IMU's own frame; p_sensor = sensor_from_imu * p_imu (imu_mount)",
+            "imu_samples": summary.imu_samples,
+            "imu_rate_hz": m.rate_hz,
+            "imu_mount": mount,
+            "imu_gyro_bias_sigma_rad_s": m.gyro_bias_sigma,
+            "imu_gyro_noise_density": m.gyro_noise_density,
+            "imu_gyro_bias_walk": m.gyro_bias_walk,
+            "imu_accel_bias_sigma_m_s2": m.accel_bias_sigma,
+            "imu_accel_noise_density": m.accel_noise_density,
+            "imu_accel_bias_walk": m.accel_bias_walk,
+        });
+        keys.extend(imu.as_object().into_iter().flatten().map(|(k, v)| (k.clone(), v.clone())));
+    }
+    description
 }
 
 fn write_readme(
@@ -302,7 +369,13 @@ fn write_readme(
         w,
         "frames/*.pcd: binary PCD, fields x y z intensity t ring, points in the sensor frame at their own time \
          t (s after the scan stamp). gt.tum: true world_from_sensor at each scan stamp (TUM: t tx ty tz qx qy qz qw). \
-         odom.tum: drifting odometry at {} Hz. dataset.json: all parameters.",
-        OdometryModel::default().rate_hz
+         odom.tum: drifting odometry at {} Hz.{} dataset.json: all parameters.",
+        OdometryModel::default().rate_hz,
+        if options.imu {
+            " imu.csv: a MEMS-like IMU at 200 Hz (stamp_s, wx, wy, wz in rad/s, ax, ay, az in m/s², IMU frame; \
+             its mount on the sensor is imu_mount in dataset.json)."
+        } else {
+            ""
+        }
     )
 }

@@ -45,7 +45,9 @@ mod worlds;
 
 use std::path::{Path, PathBuf};
 
-pub use dataset::{DatasetFormat, DatasetOptions, DatasetSummary, Platform, write_dataset};
+pub use dataset::{
+    DatasetFormat, DatasetOptions, DatasetSummary, Platform, dataset_imu, write_dataset,
+};
 pub use imu::{GRAVITY, ImuModel};
 pub use lines::{LaserOptions, assembler_config};
 pub use odometry::OdometryModel;

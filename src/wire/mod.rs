@@ -8,6 +8,7 @@ mod error;
 mod estimate;
 #[cfg(any(feature = "mcap", feature = "zenoh"))]
 pub mod foxglove;
+mod imu;
 mod line;
 mod map;
 mod pose;
@@ -18,6 +19,7 @@ mod status;
 
 pub use error::WireError;
 pub use estimate::pose_to_proto;
+pub use imu::{MAX_IMU_BYTES, decode_imu, imu_to_proto};
 pub use line::{MAX_LINE_BYTES, decode_line, decode_rotator, line_to_proto};
 pub use pose::{covariance_from_proto, covariance_to_proto, decode_odom, vec3_from_proto};
 pub use query::{cell_state, unknown_from_proto, unknown_to_proto};

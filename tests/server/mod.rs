@@ -5,6 +5,7 @@ mod bad_input;
 mod distribution;
 mod foxglove;
 mod hardening;
+mod imu;
 mod lines;
 mod monitor;
 mod pipeline;

@@ -11,9 +11,9 @@ use crate::io::mcap::foxglove::map_entries;
 use crate::io::mcap::record::Recorder;
 use crate::map::MultiResMap;
 use crate::math::Pose;
-use crate::pipeline::{PoseEstimate, ProcessError};
+use crate::pipeline::{ImuReport, PoseEstimate, ProcessError};
 use crate::plot::MapCell;
-use crate::scan::{OdomSample, Scan};
+use crate::scan::{ImuSample, OdomSample, Scan};
 use crate::server::Mapper;
 
 /// The height slice of the demo's `map.png` below and above the robot (m).
@@ -130,6 +130,10 @@ impl<M: Mapper> Mapper for TappedMapper<M> {
         let estimate = self.inner.process(scan, odom)?;
         self.tap.observe(self.inner.map(), estimate.stamp_secs);
         Ok(estimate)
+    }
+
+    fn add_imu(&mut self, samples: &[ImuSample]) -> ImuReport {
+        self.inner.add_imu(samples)
     }
 
     fn map(&self) -> &MultiResMap {

@@ -1,4 +1,4 @@
-//! The recording of an offline run: every scan and odometry sample it read, every estimate
+//! The recording of an offline run: every scan, odometry and IMU sample it read, every estimate
 //! (ours and Foxglove's), with `--slam` each optimised trajectory (ours and Foxglove's) and,
 //! once per map period, the map clouds.
 
@@ -51,6 +51,9 @@ impl RunRecorder {
         input: &ScanInput,
         estimate: Option<&PoseEstimate>,
     ) {
+        for sample in &input.imu {
+            self.recorder.record_blocking(Entry::Imu(Box::new(sample.into())));
+        }
         for sample in &input.odom {
             self.recorder
                 .record_blocking(Entry::Odometry(Box::new(sample.into())));

@@ -1,6 +1,7 @@
 //! A folder of frames as scans: a PCD/KITTI folder in file-name order, or a dataset written by
-//! `egomap sim` (`frames/`, `gt.tum`, `odom.tum`), each frame with its time, the odometry
-//! samples up to the next frame and its ground-truth pose when known.
+//! `egomap sim` (`frames/`, `gt.tum`, `odom.tum`, `imu.csv`), each frame with its time, the
+//! odometry and IMU samples up to the next frame and its ground-truth pose when known. A sim
+//! dataset's `dataset.json` gives the IMU's mount (`imu_mount`).
 
 use std::path::{Path, PathBuf};
 
@@ -8,7 +9,9 @@ use super::{FrameTiming, GroundTruth, ScanInput};
 use crate::app::RunError;
 use crate::io::frames::{frame_index, list_frames, read_frame};
 use crate::io::poses::{PoseFormat, read_poses};
-use crate::scan::OdomSample;
+use crate::io::imu_csv::read_imu_csv;
+use crate::pipeline::ImuMount;
+use crate::scan::{ImuSample, OdomSample};
 use crate::trajectory::StampedPose;
 
 /// Frame spacing assumed when neither the folder nor the ground truth gives times (s).
@@ -24,8 +27,13 @@ pub struct FrameScans {
     stamps: Vec<f64>,
     /// Odometry prior samples, oldest first (may be empty).
     odom: Vec<OdomSample>,
+    /// IMU samples in file order (may be empty).
+    imu: Vec<ImuSample>,
+    /// The IMU's mount from `dataset.json`.
+    imu_mount: Option<ImuMount>,
     next: usize,
     odom_from: usize,
+    imu_from: usize,
 }
 
 /// Whether `input` is a dataset written by `egomap sim` (`frames/` and `gt.tum`).
@@ -82,14 +90,28 @@ impl FrameScans {
         } else {
             Vec::new()
         };
+        let imu_path = input.join("imu.csv");
+        let (imu, imu_mount) = if is_sim && imu_path.is_file() {
+            (read_imu_csv(&imu_path)?, dataset_imu_mount(input)?)
+        } else {
+            (Vec::new(), None)
+        };
         let scans = Self {
             frames,
             stamps,
             odom,
+            imu,
+            imu_mount,
             next: 0,
             odom_from: 0,
+            imu_from: 0,
         };
         Ok((scans, ground_truth))
+    }
+
+    /// The IMU's mount from the dataset's `dataset.json`, when it has an IMU.
+    pub fn imu_mount(&self) -> Option<ImuMount> {
+        self.imu_mount
     }
 
     /// Frames in the folder.
@@ -115,16 +137,38 @@ impl Iterator for FrameScans {
         let odom_to = self.odom_from + rest.partition_point(|s| s.stamp_secs <= until);
         let odom = self.odom[self.odom_from..odom_to].to_vec();
         self.odom_from = odom_to;
+        let rest = &self.imu[self.imu_from..];
+        let imu_to = self.imu_from + rest.partition_point(|s| s.stamp_secs <= until);
+        let imu = self.imu[self.imu_from..imu_to].to_vec();
+        self.imu_from = imu_to;
         let name = path.display().to_string();
         Some(match read_frame(path) {
             Ok(cloud) => Ok(ScanInput {
                 scan: cloud.into_scan(i as u64, self.stamps[i]),
                 odom,
+                imu,
                 name,
             }),
             Err(e) => Err(e.into()),
         })
     }
+}
+
+/// The `imu_mount` of a sim dataset's `dataset.json`; `None` when it has none (an IMU at the
+/// sensor's origin, or one the configuration places).
+fn dataset_imu_mount(input: &Path) -> Result<Option<ImuMount>, RunError> {
+    let path = input.join("dataset.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
+    let bad = |e: serde_json::Error| {
+        RunError::BadInput(format!("{}: `imu_mount`: {e}", path.display()))
+    };
+    let json: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
+    json.get("imu_mount")
+        .map(|m| serde_json::from_value::<ImuMount>(m.clone()).map_err(bad))
+        .transpose()
 }
 
 /// Frame times: the sim dataset's ground truth in order, BALM's per pose index, else a period.

@@ -1,5 +1,5 @@
-//! Scans of an MCAP file as pipeline inputs: each scan with the odometry samples that came
-//! before it in the file (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`), and the scans
+//! Scans of an MCAP file as pipeline inputs: each scan with the odometry and IMU samples that
+//! came before it in the file (and the IMU's mount from the `egomap.imu` metadata record) (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`), and the scans
 //! assembled from a rotating 2D laser's lines and rotator readings (`egomap.v1.LaserLine`,
 //! `egomap.v1.RotatorAngle`).
 
@@ -9,7 +9,9 @@ use std::io::BufReader;
 use std::path::Path;
 
 use super::ScanInput;
-use crate::OdomSample;
+use crate::app::recording_config::imu_mount_of;
+use crate::pipeline::ImuMount;
+use crate::{ImuSample, OdomSample};
 use crate::assembler::{Assembler, AssemblerConfig, LaserInput};
 use crate::config::ConfigError;
 use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader};
@@ -19,6 +21,8 @@ use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader}
 pub struct McapScans {
     reader: RecordingReader<BufReader<File>>,
     odom: Vec<OdomSample>,
+    imu: Vec<ImuSample>,
+    imu_mount: Option<ImuMount>,
     assembler: Assembler,
     ready: VecDeque<Result<ScanInput, McapReadError>>,
     finished: bool,
@@ -27,9 +31,16 @@ pub struct McapScans {
 impl McapScans {
     /// Opens `path`; lines are assembled with the default [`AssemblerConfig`].
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapReadError> {
+        let reader = RecordingReader::open(path, options)?;
+        let metadata = crate::io::mcap::read::leading_metadata(path)?;
+        let imu_mount = imu_mount_of(&metadata).map_err(|e| {
+            McapReadError::Config(format!("{}: metadata `egomap.imu`: {e}", path.display()))
+        })?;
         Ok(Self {
-            reader: RecordingReader::open(path, options)?,
+            reader,
             odom: Vec::new(),
+            imu: Vec::new(),
+            imu_mount,
             assembler: Assembler::new(AssemblerConfig::default())
                 .map_err(|e| McapReadError::Config(e.to_string()))?,
             ready: VecDeque::new(),
@@ -41,6 +52,21 @@ impl McapScans {
     pub fn assembling_with(mut self, config: AssemblerConfig) -> Result<Self, ConfigError> {
         self.assembler = Assembler::new(config)?;
         Ok(self)
+    }
+
+    /// The mount of the file's IMU (its `egomap.imu` metadata record), when it says it.
+    pub fn imu_mount(&self) -> Option<ImuMount> {
+        self.imu_mount
+    }
+
+    /// The input of `scan`: it takes the odometry and IMU samples read since the last one.
+    fn input(&mut self, scan: crate::Scan, name: String) -> ScanInput {
+        ScanInput {
+            scan,
+            odom: std::mem::take(&mut self.odom),
+            imu: std::mem::take(&mut self.imu),
+            name,
+        }
     }
 
     /// The assembler (its counters).
@@ -72,9 +98,9 @@ impl McapScans {
             self.ready.push_back(Err(McapReadError::Assembly(issue)));
         }
         while let Some(scan) = self.assembler.pop_scan() {
-            let odom = std::mem::take(&mut self.odom);
             let name = format!("assembled scan {}", scan.seq);
-            self.ready.push_back(Ok(ScanInput { scan, odom, name }));
+            let input = self.input(scan, name);
+            self.ready.push_back(Ok(input));
         }
     }
 }
@@ -97,11 +123,11 @@ impl Iterator for McapScans {
                     self.collect();
                 }
                 Some(Ok(Record::Scan { scan, topic, .. })) => {
-                    let odom = std::mem::take(&mut self.odom);
                     let name = format!("{topic} scan {}", scan.seq);
-                    return Some(Ok(ScanInput { scan, odom, name }));
+                    return Some(Ok(self.input(scan, name)));
                 }
                 Some(Ok(Record::Odometry { sample, .. })) => self.odom.push(sample),
+                Some(Ok(Record::Imu { sample, .. })) => self.imu.push(sample),
                 Some(Ok(Record::Line { line, .. })) => self.assemble(LaserInput::Line(*line)),
                 Some(Ok(Record::Rotator { angle, .. })) => {
                     self.assemble(LaserInput::Angle(angle));

@@ -32,8 +32,13 @@ pub fn publish(args: &crate::replay::ReplayArgs) -> Result<()> {
             None => eprintln!("warning: the server's status did not answer: delivery unconfirmed"),
         }
         println!(
-            "published {} scans and {} odometry samples ({} unreadable) on {} in {:.1} s",
-            report.scans, report.odometry, report.unreadable, report.key, report.wall_secs
+            "published {} scans, {} odometry and {} IMU samples ({} unreadable) on {} in {:.1} s",
+            report.scans,
+            report.odometry,
+            report.imu,
+            report.unreadable,
+            report.key,
+            report.wall_secs
         );
         Ok(())
     })

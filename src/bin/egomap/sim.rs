@@ -28,6 +28,10 @@ pub struct SimArgs {
     /// Add two people walking through the storey (indoor and mixed worlds).
     #[arg(long)]
     walking_people: bool,
+    /// Write no IMU (by default a MEMS-like 200 Hz IMU goes into `imu.csv`, or the MCAP file's
+    /// `/egomap/imu` channel).
+    #[arg(long)]
+    no_imu: bool,
     /// What an MCAP file holds: assembled 3D scans, or the rotating 2D laser's raw lines and
     /// the rotator's angle readings (`egomap run` assembles them).
     #[arg(long, default_value = "scans", value_parser = ["scans", "lines"])]
@@ -53,6 +57,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         platform: name(&args.platform).parse()?,
         format: egomap::sim::DatasetFormat::Pcd,
         walking_people: args.walking_people,
+        imu: !args.no_imu,
     };
     let lines = (args.output == "lines").then(|| egomap::sim::LaserOptions {
         angle_rate_hz: args.angle_rate_hz,
@@ -74,10 +79,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let summary = egomap::sim::write_dataset(&args.out, &options)?;
     println!(
-        "wrote {} scans ({} points, {} odometry samples) to {} in {:.1} s",
+        "wrote {} scans ({} points, {} odometry samples, {} IMU samples) to {} in {:.1} s",
         summary.frames,
         summary.points,
         summary.odom_samples,
+        summary.imu_samples,
         summary.out.display(),
         started.elapsed().as_secs_f64()
     );
@@ -107,10 +113,11 @@ fn sim_mcap(
         "wrote"
     };
     println!(
-        "{what} {} scans ({} points, {} odometry samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
+        "{what} {} scans ({} points, {} odometry samples, {} IMU samples, ground truth on {}) to {} ({:.1} MB) in {:.1} s",
         s.frames,
         s.points,
         s.odom_samples,
+        s.imu_samples,
         egomap::app::TOPIC_GT_POSE,
         out.display(),
         s.stats.file_bytes as f64 / 1e6,

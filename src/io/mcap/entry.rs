@@ -23,6 +23,8 @@ pub const TOPIC_MAP_DELTA: &str = "/egomap/map/delta";
 pub const TOPIC_MAP_SNAPSHOT: &str = "/egomap/map/snapshot";
 /// Topic of the odometry prior (`egomap.v1.OdometrySample`).
 pub const TOPIC_ODOM: &str = "/egomap/odom";
+/// Topic of the IMU samples (`egomap.v1.ImuSample`).
+pub const TOPIC_IMU: &str = "/egomap/imu";
 /// Topic of the server status (`egomap.v1.Status`).
 pub const TOPIC_STATUS: &str = "/egomap/status";
 /// Topic of a rotating 2D laser's lines (`egomap.v1.LaserLine`).
@@ -112,6 +114,8 @@ pub enum Entry {
     MapSnapshot(Box<proto::MapSnapshot>),
     /// An odometry sample.
     Odometry(Box<proto::OdometrySample>),
+    /// An IMU sample.
+    Imu(Box<proto::ImuSample>),
     /// A status message.
     Status(Box<proto::Status>),
     /// A line of a rotating 2D laser (logged at its last beam's time, when it is published).
@@ -207,6 +211,7 @@ pub(super) fn encode(entry: Entry) -> EncodedMessage {
         Entry::MapDelta(m) => pack(TOPIC_MAP_DELTA, state_stamp(&m.state), m.as_ref()),
         Entry::MapSnapshot(m) => pack(TOPIC_MAP_SNAPSHOT, state_stamp(&m.state), m.as_ref()),
         Entry::Odometry(m) => pack(TOPIC_ODOM, m.stamp_secs, m.as_ref()),
+        Entry::Imu(m) => pack(TOPIC_IMU, m.stamp_secs, m.as_ref()),
         Entry::Status(m) => pack(TOPIC_STATUS, state_stamp(&m.state), m.as_ref()),
         Entry::Line(m) => {
             let beams = m.echoes.first().map_or(0, |e| e.ranges.len());

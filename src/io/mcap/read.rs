@@ -19,7 +19,7 @@ use super::stream::{Messages, RawMessage, StreamError};
 use crate::assembler::{LaserInput, LaserLine, RotatorAngle};
 use crate::io::pointcloud2::{self, PointCloud2Error, ScanConversion};
 use crate::wire::{self, ScanLimits, WireError, proto};
-use crate::{OdomSample, Scan};
+use crate::{ImuSample, OdomSample, Scan};
 
 /// The MCAP magic at the start of every file.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -174,6 +174,13 @@ pub enum Record {
         /// The reading.
         angle: RotatorAngle,
     },
+    /// An IMU sample (`egomap.v1.ImuSample`).
+    Imu {
+        /// MCAP log time (ns).
+        log_time_ns: u64,
+        /// The sample.
+        sample: ImuSample,
+    },
     /// An odometry sample from one of our recordings.
     Odometry {
         /// MCAP log time (ns).
@@ -200,6 +207,7 @@ enum Kind {
     Scan,
     Pose,
     Odometry,
+    Imu,
     Line,
     Rotator,
     PointCloud2,
@@ -216,6 +224,7 @@ fn kind(channel: &mcap::Channel<'_>) -> Kind {
         ("protobuf", "protobuf") if schema.name == proto::OdometrySample::full_name() => {
             Kind::Odometry
         }
+        ("protobuf", "protobuf") if schema.name == proto::ImuSample::full_name() => Kind::Imu,
         ("protobuf", "protobuf") if schema.name == proto::LaserLine::full_name() => Kind::Line,
         ("protobuf", "protobuf") if schema.name == proto::RotatorAngle::full_name() => {
             Kind::Rotator
@@ -422,6 +431,12 @@ impl Decoder {
                     sample,
                 })
                 .map_err(wire_error),
+            Kind::Imu => wire::decode_imu(data)
+                .map(|sample| Record::Imu {
+                    log_time_ns,
+                    sample,
+                })
+                .map_err(wire_error),
             Kind::Other => unreachable!("handled above"),
         })
     }
@@ -465,6 +480,18 @@ impl<R: Read> Iterator for RecordingReader<R> {
     }
 }
 
+/// The metadata records (name, map) before the first message of the file at `path`, where
+/// egomap writes its own (`egomap`: version and configuration; `egomap.imu`: the IMU's mount).
+/// Reading stops at the first message, the end or the first damage.
+pub fn leading_metadata(
+    path: &Path,
+) -> Result<Vec<(String, BTreeMap<String, String>)>, McapReadError> {
+    let (file, len) = open(path)?;
+    let mut messages = message_reader(file, record_limit(Some(len)));
+    let _first = messages.next_message().is_some();
+    Ok(messages.take_metadata())
+}
+
 /// Everything [`read_recording`] found.
 #[derive(Debug, Default)]
 pub struct Recording {
@@ -474,6 +501,8 @@ pub struct Recording {
     pub poses: Vec<proto::PoseEstimate>,
     /// Odometry samples in file order.
     pub odometry: Vec<OdomSample>,
+    /// IMU samples in file order.
+    pub imu: Vec<ImuSample>,
     /// Lines and rotator readings in file order.
     pub laser: Vec<LaserInput>,
     /// Messages that failed to decode (reading went on).
@@ -501,6 +530,7 @@ pub fn read_recording(path: &Path, options: ReadOptions) -> Result<Recording, Mc
             Ok(scan @ Record::Scan { .. }) => out.scans.push(scan),
             Ok(Record::Pose { pose, .. }) => out.poses.push(*pose),
             Ok(Record::Odometry { sample, .. }) => out.odometry.push(sample),
+            Ok(Record::Imu { sample, .. }) => out.imu.push(sample),
             Ok(Record::Line { line, .. }) => out.laser.push(LaserInput::Line(*line)),
             Ok(Record::Rotator { angle, .. }) => out.laser.push(LaserInput::Angle(angle)),
             Err(e) => out.errors.push(e),

@@ -208,6 +208,8 @@ pub(crate) struct Messages<R> {
     past_data_end: bool,
     done: bool,
     data: Vec<u8>,
+    /// The metadata records passed so far (name, map).
+    metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
 }
 
 impl<R: Read> Messages<R> {
@@ -221,6 +223,7 @@ impl<R: Read> Messages<R> {
             past_data_end: false,
             done: false,
             data: Vec::new(),
+            metadata: Vec::new(),
         }
     }
 
@@ -252,6 +255,7 @@ impl<R: Read> Messages<R> {
                 &mut self.past_data_end,
                 (record, opcode, body),
                 &mut self.data,
+                &mut self.metadata,
             );
             match linked {
                 Ok(None) => {}
@@ -270,6 +274,13 @@ impl<R: Read> Messages<R> {
         }
         self.done = true;
         None
+    }
+
+    /// The metadata records passed so far, taken out.
+    pub(crate) fn take_metadata(
+        &mut self,
+    ) -> Vec<(String, std::collections::BTreeMap<String, String>)> {
+        std::mem::take(&mut self.metadata)
     }
 }
 
@@ -296,6 +307,7 @@ fn link(
     past_data_end: &mut bool,
     (index, opcode, body): (u64, u8, &[u8]),
     data: &mut Vec<u8>,
+    metadata: &mut Vec<(String, std::collections::BTreeMap<String, String>)>,
 ) -> Result<Option<(Arc<Channel<'static>>, u64)>, StreamError> {
     check_record(opcode, body)
         .map_err(|e| StreamError::Length(RecordLengthError { record: index, ..e }))?;
@@ -319,6 +331,10 @@ fn link(
         }
         Record::DataEnd(_) => {
             *past_data_end = true;
+            Ok(())
+        }
+        Record::Metadata(m) => {
+            metadata.push((m.name, m.metadata));
             Ok(())
         }
         _ => Ok(()),

@@ -1,5 +1,5 @@
 //! The Zenoh side of the ROS 2 node: the inputs (PointCloud2 into `scan`, Odometry into
-//! `odom`, LaserScan or MultiEchoLaserScan into `line`, the rotator's JointState into
+//! `odom`, Imu into `imu`, LaserScan or MultiEchoLaserScan into `line`, the rotator's JointState into
 //! `rotator`), the outputs ([`super::outputs`]) and the liveliness tokens.
 
 use std::sync::Arc;
@@ -15,9 +15,9 @@ use zenoh::sample::Sample;
 
 use super::Ros2Config;
 use super::convert::odometry_prior;
-use super::msgs::decode_odometry;
+use super::msgs::{decode_imu, decode_odometry};
 use super::names::{
-    Distro, EndpointKind, JOINT_STATE, LASER_SCAN, MULTI_ECHO_LASER_SCAN, MsgType, NodeName,
+    Distro, EndpointKind, IMU, JOINT_STATE, LASER_SCAN, MULTI_ECHO_LASER_SCAN, MsgType, NodeName,
     ODOMETRY, POINT_CLOUD2,
 };
 use super::outputs::{self, OutputPlan};
@@ -69,6 +69,10 @@ pub async fn start(session: &Session, setup: Ros2Setup<'_>) -> zenoh::Result<Opt
         let input = odometry_input(session, config, setup.frames, &keys, &counters).await?;
         subscribers.push(input);
         endpoints.push((EndpointKind::Subscription, topic.clone(), ODOMETRY));
+    }
+    if let Some(topic) = &config.imu_topic {
+        subscribers.push(imu_input(session, config, &keys, &counters, topic).await?);
+        endpoints.push((EndpointKind::Subscription, topic.clone(), IMU));
     }
     let laser = (config.laser_topic.clone().map(|t| (t, LASER_SCAN)))
         .or_else(|| (config.multi_echo_laser_topic.clone()).map(|t| (t, MULTI_ECHO_LASER_SCAN)));
@@ -231,6 +235,44 @@ async fn odometry_input(
                 Err(e) => {
                     counters.rejected_frame.fetch_add(1, Ordering::Relaxed);
                     tracing::warn!("ROS 2 bridge: Odometry rejected: {e}");
+                }
+            }
+        })
+        .await
+}
+
+/// Imu on `topic` → the server's `imu` key (the IMU's own frame; the server's `[pipeline.imu]`
+/// mounts it).
+async fn imu_input(
+    session: &Session,
+    config: &Ros2Config,
+    keys: &Keys,
+    counters: &Arc<Ros2Counters>,
+    topic: &str,
+) -> zenoh::Result<Subscriber<()>> {
+    let publisher = forwarder::<proto::ImuSample>(session, keys.imu()).await?;
+    let (counters, distro) = (counters.clone(), config.distro);
+    session
+        .declare_subscriber(IMU.any_hash_key(config.domain, topic))
+        .callback(move |sample| {
+            if !type_hash_ok(&sample, &IMU, distro, &counters) {
+                return;
+            }
+            match decode_imu(&sample.payload().to_bytes()) {
+                Ok(received) => {
+                    let mut message = wire::imu_to_proto(&received.sample, &received.frame_id);
+                    let [gyro, accel, orientation] = received.covariances.map(Vec::from);
+                    message.angular_velocity_covariance = gyro;
+                    message.linear_acceleration_covariance = accel;
+                    message.orientation_covariance = orientation;
+                    if let Err(e) = publisher.put(message.encode_to_vec()).wait() {
+                        tracing::warn!("ROS 2 bridge: cannot forward an IMU sample: {e}");
+                    }
+                    counters.forwarded.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    counters.rejected_cdr.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("ROS 2 bridge: Imu rejected: {e}");
                 }
             }
         })

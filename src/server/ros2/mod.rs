@@ -4,7 +4,8 @@
 //!   and put on the server's `scan` key, so it enters the same bounded, counted scan queue as
 //!   every other scan; `nav_msgs/msg/Odometry` (`odometry_topic`, the base frame's pose in the
 //!   robot's odom frame) converted to the sensor frame with `[frames]` and put on `odom` as the
-//!   prior (`sensor_msgs/msg/Imu` goes here once the pipeline takes an IMU prior: [`names::IMU`]);
+//!   prior; `sensor_msgs/msg/Imu` (`imu_topic`) put on `imu` as the IMU prior (its mount is
+//!   `[pipeline.imu]`'s; the message's own orientation is not used);
 //!   a rotating 2D laser's `sensor_msgs/msg/LaserScan` or `MultiEchoLaserScan` lines
 //!   (`laser_topic`, `multi_echo_laser_topic`) and the rotator's joint of
 //!   `sensor_msgs/msg/JointState` (`joint_states_topic`, `rotator_joint`), decoded with
@@ -60,6 +61,9 @@ pub struct Ros2Config {
     /// A `nav_msgs/msg/Odometry` topic taken as the odometry prior (its `child_frame_id` the
     /// base or the sensor frame of `[frames]`); absent: none.
     pub odometry_topic: Option<String>,
+    /// A `sensor_msgs/msg/Imu` topic taken as the IMU prior (mounted as `[pipeline.imu]` says);
+    /// absent: none.
+    pub imu_topic: Option<String>,
     /// Where the Odometry of every pose goes.
     pub odometry_out_topic: String,
     /// Publish `/tf` (`world_frame → base_frame → sensor_frame`).
@@ -87,6 +91,7 @@ impl Default for Ros2Config {
             distro: Distro::Jazzy,
             node_name: "egomap".into(),
             odometry_topic: None,
+            imu_topic: None,
             odometry_out_topic: "/odom".into(),
             publish_tf: true,
             map_topic: Some("/egomap/occupied".into()),
@@ -114,6 +119,7 @@ impl Ros2Config {
         self.enabled
             || self.pointcloud_topic.is_some()
             || self.odometry_topic.is_some()
+            || self.imu_topic.is_some()
             || self.has_laser()
     }
 
@@ -127,6 +133,7 @@ impl Ros2Config {
         let topics = [
             ("ros2.pointcloud_topic", self.pointcloud_topic.as_deref()),
             ("ros2.odometry_topic", self.odometry_topic.as_deref()),
+            ("ros2.imu_topic", self.imu_topic.as_deref()),
             (
                 "ros2.odometry_out_topic",
                 Some(self.odometry_out_topic.as_str()),

@@ -1,7 +1,7 @@
 //! The ROS 2 messages egomap writes, as serde structs in the field order of their `.msg`
 //! definitions, encoded by the `cdr` crate (little-endian XCDR1 with its 4-byte encapsulation
-//! header, as rmw_zenoh sends them); and the one it reads besides PointCloud2,
-//! `nav_msgs/msg/Odometry`, decoded by a bounds-checked reader (the `cdr` crate allocates a
+//! header, as rmw_zenoh sends them); and the ones it reads besides PointCloud2,
+//! `nav_msgs/msg/Odometry` and `sensor_msgs/msg/Imu`, decoded by a bounds-checked reader (the `cdr` crate allocates a
 //! string's claimed length before checking it, so it never sees bytes from the network).
 
 use serde::ser::{Serialize, SerializeTuple, Serializer};
@@ -101,14 +101,49 @@ impl From<&Pose> for PoseMsg {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Covariance(pub [f64; 36]);
 
+/// A fixed-length array of `float64` as CDR writes it: the values, no length.
+fn serialize_fixed<S: Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
+    let mut t = s.serialize_tuple(values.len())?;
+    for v in values {
+        t.serialize_element(v)?;
+    }
+    t.end()
+}
+
 impl Serialize for Covariance {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut t = s.serialize_tuple(36)?;
-        for v in &self.0 {
-            t.serialize_element(v)?;
-        }
-        t.end()
+        serialize_fixed(&self.0, s)
     }
+}
+
+/// A 3×3 covariance, row-major, a fixed array in CDR (no length).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Covariance3(pub [f64; 9]);
+
+impl Serialize for Covariance3 {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        serialize_fixed(&self.0, s)
+    }
+}
+
+/// `sensor_msgs/msg/Imu` (egomap reads it with [`decode_imu`]; this encodes one, for tests and
+/// drivers written against egomap).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Imu {
+    /// Stamp and the IMU's frame.
+    pub header: Header,
+    /// An orientation estimate (not used by egomap).
+    pub orientation: Quaternion,
+    /// Its covariance; `[-1, ...]`: no estimate.
+    pub orientation_covariance: Covariance3,
+    /// rad/s.
+    pub angular_velocity: Vector3,
+    /// Its covariance (all 0: unknown).
+    pub angular_velocity_covariance: Covariance3,
+    /// m/s², gravity included.
+    pub linear_acceleration: Vector3,
+    /// Its covariance (all 0: unknown).
+    pub linear_acceleration_covariance: Covariance3,
 }
 
 /// `geometry_msgs/PoseWithCovariance`.
@@ -287,6 +322,59 @@ fn finite(r: &mut CdrReader<'_>, what: &'static str) -> Result<f64, Ros2MsgError
     }
 }
 
+/// A received `sensor_msgs/msg/Imu`, checked; its orientation (an estimate egomap does not
+/// use) is skipped.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReceivedImu {
+    /// `header.frame_id`.
+    pub frame_id: String,
+    /// The sample (stamp, angular velocity, linear acceleration).
+    pub sample: crate::scan::ImuSample,
+    /// The covariances as sent: angular velocity, linear acceleration, orientation (9
+    /// row-major values each).
+    pub covariances: [[f64; 9]; 3],
+}
+
+/// Decodes an Imu in CDR (either byte order). Every number but the orientation must be
+/// finite; the orientation is read and skipped (`orientation_covariance[0] = -1` says it is
+/// not estimated, and egomap integrates the gyro itself).
+pub fn decode_imu(bytes: &[u8]) -> Result<ReceivedImu, Ros2MsgError> {
+    let mut r = CdrReader::new(bytes)?;
+    let stamp_secs = r.time_secs("header.stamp")?;
+    let frame_id = r.string("header.frame_id")?;
+    for _ in 0..4 {
+        r.f64("orientation")?;
+    }
+    let covariance = |r: &mut CdrReader<'_>, what| -> Result<[f64; 9], Ros2MsgError> {
+        let mut c = [0.0; 9];
+        for v in &mut c {
+            *v = finite(r, what)?;
+        }
+        Ok(c)
+    };
+    let orientation = covariance(&mut r, "orientation_covariance")?;
+    let vector = |r: &mut CdrReader<'_>, what| -> Result<nalgebra::Vector3<f64>, Ros2MsgError> {
+        Ok(nalgebra::Vector3::new(
+            finite(r, what)?,
+            finite(r, what)?,
+            finite(r, what)?,
+        ))
+    };
+    let angular_velocity = vector(&mut r, "angular_velocity")?;
+    let gyro = covariance(&mut r, "angular_velocity_covariance")?;
+    let linear_acceleration = vector(&mut r, "linear_acceleration")?;
+    let accel = covariance(&mut r, "linear_acceleration_covariance")?;
+    Ok(ReceivedImu {
+        frame_id,
+        sample: crate::scan::ImuSample {
+            stamp_secs,
+            angular_velocity,
+            linear_acceleration,
+        },
+        covariances: [gyro, accel, orientation],
+    })
+}
+
 /// Decodes an Odometry in CDR (either byte order); its twist and covariances are skipped
 /// (checked present, not used: the prior is the pose).
 pub fn decode_odometry(bytes: &[u8]) -> Result<ReceivedOdometry, Ros2MsgError> {
@@ -359,6 +447,55 @@ mod tests {
         assert_eq!(back.frame_id, "odom");
         assert_eq!(back.child_frame_id, "base_link");
         assert_eq!(back.parent_from_child.translation.vector.x, 1.5);
+    }
+
+    fn imu(wz: f64) -> Imu {
+        let none = Covariance3([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let diag = Covariance3([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4]);
+        Imu {
+            header: Header {
+                stamp: Time::from_secs(3.5),
+                frame_id: "imu_link".into(),
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 0.0,
+            },
+            orientation_covariance: none,
+            angular_velocity: Vector3 {
+                x: 0.1,
+                y: 0.2,
+                z: wz,
+            },
+            angular_velocity_covariance: diag,
+            linear_acceleration: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 9.81,
+            },
+            linear_acceleration_covariance: diag,
+        }
+    }
+
+    #[test]
+    fn an_encoded_imu_decodes_back_and_every_truncation_and_nan_is_refused() {
+        let bytes = encode(&imu(0.3)).unwrap();
+        let back = decode_imu(&bytes).unwrap();
+        assert_eq!(back.frame_id, "imu_link");
+        assert_eq!(back.sample.stamp_secs, 3.5);
+        assert_eq!(back.sample.angular_velocity, nalgebra::Vector3::new(0.1, 0.2, 0.3));
+        assert_eq!(back.sample.linear_acceleration.z, 9.81);
+        assert_eq!(back.covariances[2][0], -1.0);
+        for len in 0..bytes.len() {
+            assert!(decode_imu(&bytes[..len]).is_err(), "length {len}");
+        }
+        let nan = encode(&imu(f64::NAN)).unwrap();
+        assert_eq!(
+            decode_imu(&nan),
+            Err(Ros2MsgError::NonFinite("angular_velocity"))
+        );
     }
 
     #[test]

@@ -47,7 +47,7 @@ pub const TF_MESSAGE: MsgType = MsgType {
     jazzy_hash: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
 };
 
-/// `sensor_msgs/msg/Imu` (for the IMU prior, once the pipeline takes one).
+/// `sensor_msgs/msg/Imu` (the IMU prior, `[ros2] imu_topic`).
 pub const IMU: MsgType = MsgType {
     name: "sensor_msgs/msg/Imu",
     jazzy_hash: "RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b",

@@ -1,0 +1,136 @@
+//! IMU samples on `egomap/<robot>/imu` (issue 12 item 4): scans without odometry and the IMU's
+//! samples, published to a server running the registration pipeline, give the very poses the
+//! library computes from the same samples; malformed, NaN and out-of-order samples and a gap of
+//! the stream are counted in `status`, never reach the map, and the poses stay the same.
+
+use egomap::pipeline::LocalMapper;
+use egomap::scan::ImuSample;
+use egomap::server::{PipelineMapper, pose_to_proto};
+use egomap::sim::{
+    ImuModel, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World,
+    dataset_imu,
+};
+use egomap::wire::{self, proto};
+use prost::Message;
+
+use super::*;
+
+fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
+    pose.timings = None;
+    pose
+}
+
+/// The pipeline configured for `model`'s mount.
+fn imu_config(model: &ImuModel) -> egomap::Config {
+    let mut config = egomap::Config::default();
+    let mount = egomap::pipeline::ImuMount::of(&model.sensor_from_imu);
+    config.pipeline.imu.set_mount(&mount);
+    config
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_samples_are_counted()
+{
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", 3).expect("indoor flight"),
+        OdometryModel::default(),
+        3,
+    );
+    let frames: Vec<_> = sim.frames(4.0).collect();
+    assert!(frames.len() >= 6, "{} frames", frames.len());
+    let model = dataset_imu();
+    let samples = model.samples(sim.trajectory(), 0.0, 4.5, 3);
+    let config = imu_config(&model);
+
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "imu");
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let mapper = PipelineMapper::new(&config).expect("config");
+    let server = Running::start(session, server_config("imu"), mapper);
+    let (session, client) = client(&endpoint, "egomap/imu").await;
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber("egomap/imu/pose"),
+    )
+    .await
+    .unwrap();
+    let publisher = scan_publisher(&session, "egomap/imu").await;
+
+    let mut offline = LocalMapper::new(&config);
+    let (mut fed, mut sent_valid, mut rejected, mut out_of_order) = (0, 0u64, 0u64, 0u64);
+    for (k, frame) in frames.iter().enumerate() {
+        let until = frames.get(k + 1).map_or(f64::INFINITY, |f| f.scan.stamp_secs);
+        let upto = fed + samples[fed..].partition_point(|s| s.stamp_secs <= until);
+        let mut batch: Vec<ImuSample> = samples[fed..upto].to_vec();
+        fed = upto;
+        if k == 2 {
+            // Bad input before scan 2: bytes that are no message, a NaN rate, a covariance of
+            // 4 values, and one sample from the past (valid, so the track refuses it).
+            let good = wire::imu_to_proto(&batch[0], "imu");
+            let mut nan = good.clone();
+            nan.angular_velocity.as_mut().unwrap().x = f64::NAN;
+            let short = proto::ImuSample {
+                angular_velocity_covariance: vec![0.0; 4],
+                ..good
+            };
+            for payload in [vec![0xff; 9], nan.encode_to_vec(), short.encode_to_vec()] {
+                within("put bad imu", publisher.put_imu(payload))
+                    .await
+                    .unwrap();
+                rejected += 1;
+            }
+            batch.insert(3, samples[0]);
+            out_of_order += 1;
+        }
+        if k == 4 {
+            // A gap of the whole scan: the track restarts, the scan is predicted without it.
+            batch.clear();
+        }
+        for sample in &batch {
+            within("put imu", publisher.imu(sample, "imu"))
+                .await
+                .unwrap();
+        }
+        sent_valid += batch.len() as u64;
+        within("put scan", publisher.scan(&frame.scan, "sensor"))
+            .await
+            .unwrap();
+        let sample = within("pose arrives", poses.recv_async()).await.unwrap();
+        let served = proto::PoseEstimate::decode(&*sample.payload().to_bytes()).unwrap();
+        offline.add_imu(&batch);
+        let expected = offline.process(&frame.scan, &[]).expect("offline pipeline");
+        let (served, expected) = (
+            without_timings(served),
+            without_timings(pose_to_proto(&expected)),
+        );
+        assert_eq!(
+            served.encode_to_vec(),
+            expected.encode_to_vec(),
+            "scan {k}: {served:?} vs {expected:?}"
+        );
+    }
+    let report = offline.imu_report();
+    assert_eq!(report.out_of_order, out_of_order);
+    assert!(report.gaps >= 1, "{report:?}");
+    let status = wait_for_status(&client, |s| {
+        s.scans_processed == frames.len() as u64
+    })
+    .await;
+    assert_eq!(status.imu_received, sent_valid + rejected);
+    assert_eq!(status.imu_rejected, rejected);
+    assert_eq!(status.messages_malformed, rejected);
+    assert_eq!(status.imu_dropped, 0);
+    assert_eq!(status.imu_accepted, report.accepted);
+    assert_eq!(status.imu_out_of_order, out_of_order);
+    assert_eq!(status.imu_gaps, report.gaps);
+    assert_eq!(status.scans_failed, 0);
+    // The map the server holds is the library's: the same number of scans integrated.
+    assert_eq!(
+        status.state.as_ref().map(|s| s.scans_integrated),
+        Some(frames.len() as u64)
+    );
+    drop(session);
+    server.stop().await;
+}
