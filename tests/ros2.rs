@@ -268,5 +268,102 @@ async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
     running.stop().await;
 }
 
+/// A `sensor_msgs/Imu` turning at `wz` rad/s, stamped `stamp`, in CDR.
+fn imu_cdr(stamp: f64, wz: f64) -> Vec<u8> {
+    use egomap::server::ros2::msgs::*;
+    let unknown = Covariance3([0.0; 9]);
+    let imu = Imu {
+        header: Header {
+            stamp: Time::from_secs(stamp),
+            frame_id: "imu_link".into(),
+        },
+        orientation: Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        },
+        orientation_covariance: Covariance3([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        angular_velocity: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: wz,
+        },
+        angular_velocity_covariance: unknown,
+        linear_acceleration: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: 9.81,
+        },
+        linear_acceleration_covariance: unknown,
+    };
+    encode(&imu).unwrap()
+}
+
+/// `sensor_msgs/Imu` on `[ros2] imu_topic` reaches the server's `imu` key (and, with a scan,
+/// the mapper's gyro track); a wrong type hash, a cut body and a NaN rate are refused and
+/// counted; nothing panics.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_ros2_imu_reaches_the_imu_key_and_bad_ones_are_counted() {
+    use egomap::server::ServerOptions;
+    use egomap::server::ros2::names::IMU;
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "rosimu");
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let config = server_config("rosimu");
+    let prefix = config.key_prefix();
+    let ros2 = Ros2Config {
+        imu_topic: Some("/imu/data".into()),
+        ..Ros2Config::default()
+    };
+    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
+    let options = ServerOptions {
+        ros2: Some(bridge.counters.clone()),
+        ..Default::default()
+    };
+    let running = Running::start_with(server_session.clone(), config, test_mapper(), options);
+    let (session, client) = client(&endpoint, &prefix).await;
+    let key = IMU.data_key(0, "/imu/data", Distro::Jazzy);
+    assert!(key.ends_with(IMU.hash(Distro::Jazzy)), "{key}");
+    let publisher = session.declare_publisher(key).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    for k in 0..10 {
+        publisher.put(imu_cdr(0.005 * k as f64, 0.2)).await.unwrap();
+    }
+    let good = imu_cdr(1.0, 0.2);
+    publisher
+        .put(good[..good.len() - 5].to_vec())
+        .await
+        .unwrap();
+    publisher.put(imu_cdr(1.0, f64::NAN)).await.unwrap();
+    let humble = IMU.data_key(0, "/imu/data", Distro::Humble);
+    session.put(humble, good).await.unwrap();
+    let counters = bridge.counters.clone();
+    let read = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
+    wait_until("every IMU sample is counted", || {
+        read(&counters.forwarded) + counters.rejected() == 13
+    })
+    .await;
+    assert_eq!(read(&counters.forwarded), 10);
+    let status = wait_for_status(&client, |s| s.imu_received == 10).await;
+    assert_eq!(status.ros2_rejected_cdr, 2, "{status:?}");
+    assert_eq!(status.ros2_rejected_type_hash, 1);
+    assert_eq!(status.imu_rejected, 0);
+    // A scan takes the buffered samples to the mapper's gyro track.
+    let scans = crate::server::scan_publisher(&session, &prefix).await;
+    within(
+        "put scan",
+        scans.scan(&crate::server::room_scan(1), "sensor"),
+    )
+    .await
+    .unwrap();
+    let status = wait_for_status(&client, |s| s.scans_processed == 1).await;
+    assert_eq!(status.imu_accepted, 10, "{status:?}");
+    drop(bridge);
+    running.stop().await;
+}
+
 mod laser;
 mod router;

@@ -52,7 +52,9 @@ fn decode_odom(b: &[u8]) -> Option<Vec<Entry>> {
 }
 
 fn decode_imu(b: &[u8]) -> Option<Vec<Entry>> {
-    Some(vec![Entry::Imu(Box::new(proto::ImuSample::decode(b).ok()?))])
+    Some(vec![Entry::Imu(Box::new(
+        proto::ImuSample::decode(b).ok()?,
+    ))])
 }
 
 fn decode_delta(b: &[u8]) -> Option<Vec<Entry>> {

@@ -99,7 +99,10 @@ pub fn imu_metadata(mount: &ImuMount) -> MetadataRecord {
     let text = |v: &[f64; 3]| serde_json::to_string(v).unwrap_or_default();
     let record = [
         ("sensor_from_imu_xyz_m", text(&mount.sensor_from_imu_xyz_m)),
-        ("sensor_from_imu_rpy_deg", text(&mount.sensor_from_imu_rpy_deg)),
+        (
+            "sensor_from_imu_rpy_deg",
+            text(&mount.sensor_from_imu_rpy_deg),
+        ),
     ];
     let record = record.into_iter().map(|(k, v)| (k.to_owned(), v)).collect();
     (IMU_METADATA.to_owned(), record)

@@ -82,7 +82,11 @@ pub(crate) fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
 }
 
-pub(crate) fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, FormatError> {
+pub(crate) fn numbers(
+    line_no: usize,
+    line: &str,
+    sep: Option<char>,
+) -> Result<Vec<f64>, FormatError> {
     let tokens: Vec<&str> = match sep {
         Some(c) => line
             .split(c)

@@ -148,7 +148,8 @@ impl ScanPublisher {
         let scan = blocking_publisher(session, keys.scan(), encoding_of::<proto::Scan>()).await?;
         let odom = blocking_publisher(session, keys.odom(), encoding_of::<proto::OdometrySample>())
             .await?;
-        let imu = blocking_publisher(session, keys.imu(), encoding_of::<proto::ImuSample>()).await?;
+        let imu =
+            blocking_publisher(session, keys.imu(), encoding_of::<proto::ImuSample>()).await?;
         let deadline = Instant::now() + timeout;
         until_matched(&scan, keys.scan(), deadline, timeout).await?;
         Ok(Self { scan, odom, imu })

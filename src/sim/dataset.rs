@@ -344,7 +344,12 @@ fn describe(
             "imu_accel_noise_density": m.accel_noise_density,
             "imu_accel_bias_walk": m.accel_bias_walk,
         });
-        keys.extend(imu.as_object().into_iter().flatten().map(|(k, v)| (k.clone(), v.clone())));
+        keys.extend(
+            imu.as_object()
+                .into_iter()
+                .flatten()
+                .map(|(k, v)| (k.clone(), v.clone())),
+        );
     }
     description
 }

@@ -47,7 +47,10 @@ fn folder_and_mcap_with_the_imu_give_the_same_trajectory_and_use_every_sample() 
     let read = read_recording(&recording, ReadOptions::default()).unwrap();
     assert_eq!(read.imu.len(), written.imu_samples);
     let csv = egomap::io::imu_csv::read_imu_csv(&dataset.join("imu.csv")).unwrap();
-    assert_eq!(read.imu, csv, "the folder and the file hold the same numbers");
+    assert_eq!(
+        read.imu, csv,
+        "the folder and the file hold the same numbers"
+    );
     let metadata = leading_metadata(&recording).unwrap();
     let mount = egomap::app::imu_mount_of(&metadata).unwrap();
     assert_eq!(mount, options.imu_mount());

@@ -7,8 +7,7 @@ use egomap::pipeline::LocalMapper;
 use egomap::scan::ImuSample;
 use egomap::server::{PipelineMapper, pose_to_proto};
 use egomap::sim::{
-    ImuModel, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World,
-    dataset_imu,
+    ImuModel, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World, dataset_imu,
 };
 use egomap::wire::{self, proto};
 use prost::Message;
@@ -61,7 +60,9 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
     let mut offline = LocalMapper::new(&config);
     let (mut fed, mut sent_valid, mut rejected, mut out_of_order) = (0, 0u64, 0u64, 0u64);
     for (k, frame) in frames.iter().enumerate() {
-        let until = frames.get(k + 1).map_or(f64::INFINITY, |f| f.scan.stamp_secs);
+        let until = frames
+            .get(k + 1)
+            .map_or(f64::INFINITY, |f| f.scan.stamp_secs);
         let upto = fed + samples[fed..].partition_point(|s| s.stamp_secs <= until);
         let mut batch: Vec<ImuSample> = samples[fed..upto].to_vec();
         fed = upto;
@@ -114,10 +115,7 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
     let report = offline.imu_report();
     assert_eq!(report.out_of_order, out_of_order);
     assert!(report.gaps >= 1, "{report:?}");
-    let status = wait_for_status(&client, |s| {
-        s.scans_processed == frames.len() as u64
-    })
-    .await;
+    let status = wait_for_status(&client, |s| s.scans_processed == frames.len() as u64).await;
     assert_eq!(status.imu_received, sent_valid + rejected);
     assert_eq!(status.imu_rejected, rejected);
     assert_eq!(status.messages_malformed, rejected);

@@ -52,7 +52,8 @@ impl RunRecorder {
         estimate: Option<&PoseEstimate>,
     ) {
         for sample in &input.imu {
-            self.recorder.record_blocking(Entry::Imu(Box::new(sample.into())));
+            self.recorder
+                .record_blocking(Entry::Imu(Box::new(sample.into())));
         }
         for sample in &input.odom {
             self.recorder

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use super::{FrameTiming, GroundTruth, ScanInput};
 use crate::app::RunError;
 use crate::io::frames::{frame_index, list_frames, read_frame};
-use crate::io::poses::{PoseFormat, read_poses};
 use crate::io::imu_csv::read_imu_csv;
+use crate::io::poses::{PoseFormat, read_poses};
 use crate::pipeline::ImuMount;
 use crate::scan::{ImuSample, OdomSample};
 use crate::trajectory::StampedPose;
@@ -162,9 +162,8 @@ fn dataset_imu_mount(input: &Path) -> Result<Option<ImuMount>, RunError> {
         return Ok(None);
     }
     let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
-    let bad = |e: serde_json::Error| {
-        RunError::BadInput(format!("{}: `imu_mount`: {e}", path.display()))
-    };
+    let bad =
+        |e: serde_json::Error| RunError::BadInput(format!("{}: `imu_mount`: {e}", path.display()));
     let json: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
     json.get("imu_mount")
         .map(|m| serde_json::from_value::<ImuMount>(m.clone()).map_err(bad))

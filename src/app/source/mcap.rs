@@ -10,11 +10,11 @@ use std::path::Path;
 
 use super::ScanInput;
 use crate::app::recording_config::imu_mount_of;
-use crate::pipeline::ImuMount;
-use crate::{ImuSample, OdomSample};
 use crate::assembler::{Assembler, AssemblerConfig, LaserInput};
 use crate::config::ConfigError;
 use crate::io::mcap::read::{McapReadError, ReadOptions, Record, RecordingReader};
+use crate::pipeline::ImuMount;
+use crate::{ImuSample, OdomSample};
 
 /// The scans of an MCAP file in file order; a message that fails to decode is an `Err` item
 /// and reading goes on; a damaged file ends early and [`McapScans::warning`] says why.

@@ -14,8 +14,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 pub use super::entry::{
-    EncodedMessage, Entry, RecordError, RecorderConfig, RecorderStats, TOPIC_IMU, TOPIC_LINE, TOPIC_MAP_DELTA,
-    TOPIC_MAP_SNAPSHOT, TOPIC_ODOM, TOPIC_POSE, TOPIC_ROTATOR, TOPIC_SCAN, TOPIC_STATUS, nanos,
+    EncodedMessage, Entry, RecordError, RecorderConfig, RecorderStats, TOPIC_IMU, TOPIC_LINE,
+    TOPIC_MAP_DELTA, TOPIC_MAP_SNAPSHOT, TOPIC_ODOM, TOPIC_POSE, TOPIC_ROTATOR, TOPIC_SCAN,
+    TOPIC_STATUS, nanos,
 };
 use crate::Scan;
 

@@ -485,7 +485,10 @@ mod tests {
         let back = decode_imu(&bytes).unwrap();
         assert_eq!(back.frame_id, "imu_link");
         assert_eq!(back.sample.stamp_secs, 3.5);
-        assert_eq!(back.sample.angular_velocity, nalgebra::Vector3::new(0.1, 0.2, 0.3));
+        assert_eq!(
+            back.sample.angular_velocity,
+            nalgebra::Vector3::new(0.1, 0.2, 0.3)
+        );
         assert_eq!(back.sample.linear_acceleration.z, 9.81);
         assert_eq!(back.covariances[2][0], -1.0);
         for len in 0..bytes.len() {
