@@ -23,7 +23,9 @@ mod sim;
 pub mod soak;
 mod source;
 
-pub use recording_config::{IMU_METADATA, RecordingConfig, imu_metadata, imu_mount_of};
+pub use recording_config::{IMU_METADATA, RecordingConfig};
+#[cfg(feature = "mcap")]
+pub use recording_config::{imu_metadata, imu_mount_of};
 
 #[cfg(feature = "mcap")]
 pub use crate::io::mcap::{TOPIC_GT_POSE, gt_entry, read_ground_truth};

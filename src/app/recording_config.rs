@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
+#[cfg(feature = "mcap")]
 use crate::pipeline::ImuMount;
 
 /// Settings of the server's own recording.
@@ -72,8 +73,8 @@ impl RecordingConfig {
     }
 }
 
-/// One MCAP metadata record: its name and its map.
-pub type MetadataRecord = (String, std::collections::BTreeMap<String, String>);
+#[cfg(feature = "mcap")]
+use crate::io::mcap::read::MetadataRecord;
 
 /// Name of the metadata record that gives the mount of a recording's IMU.
 pub const IMU_METADATA: &str = "egomap.imu";
@@ -95,6 +96,7 @@ pub fn recording_metadata(config: &crate::Config) -> Vec<MetadataRecord> {
 
 /// The [`IMU_METADATA`] record of `mount`: `sensor_from_imu_xyz_m` and
 /// `sensor_from_imu_rpy_deg`, each a JSON array of three numbers.
+#[cfg(feature = "mcap")]
 pub fn imu_metadata(mount: &ImuMount) -> MetadataRecord {
     let text = |v: &[f64; 3]| serde_json::to_string(v).unwrap_or_default();
     let record = [
@@ -110,6 +112,7 @@ pub fn imu_metadata(mount: &ImuMount) -> MetadataRecord {
 
 /// The mount an [`IMU_METADATA`] record gives; `None` when `records` hold none, an error when
 /// it cannot be read.
+#[cfg(feature = "mcap")]
 pub fn imu_mount_of(records: &[MetadataRecord]) -> Result<Option<ImuMount>, String> {
     let Some((_, record)) = records.iter().find(|(name, _)| name == IMU_METADATA) else {
         return Ok(None);

@@ -266,7 +266,8 @@ mod tests {
         assert!(inbox.take_odom().is_empty());
         // The IMU lane is its own: a flood of samples never pushes odometry out.
         assert!(!inbox.push_odom(4));
-        assert!((0..4).map(|k| inbox.push_imu(k)).any(|dropped| dropped));
+        let dropped: Vec<bool> = (0..4).map(|k| inbox.push_imu(k)).collect();
+        assert_eq!(dropped, [false, false, false, true]);
         assert_eq!(inbox.take_imu(), [1, 2, 3]);
         assert_eq!(inbox.take_odom(), [4]);
     }

@@ -132,3 +132,61 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
     drop(session);
     server.stop().await;
 }
+
+/// `serve` with `[recording]` records the IMU samples it receives (`/egomap/imu`) and the
+/// configured mount (the `egomap.imu` metadata record), so `egomap run` on the recording uses
+/// the IMU as the server did.
+#[cfg(feature = "mcap")]
+#[tokio::test(flavor = "multi_thread")]
+async fn serve_records_the_imu_samples_it_receives_and_its_mount() {
+    use egomap::app::serve::{ServeOptions, serve};
+    use egomap::io::mcap::read::{ReadOptions, leading_metadata, read_recording};
+
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = socket(dir.path(), "imu-serve");
+    let recording = dir.path().join("serve.mcap");
+    let mut config = imu_config(&dataset_imu());
+    config.server = server_config("imurec");
+    config.recording.path = Some(recording.display().to_string());
+    let mount = config.pipeline.imu.mount();
+    let prefix = config.server.key_prefix();
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let served = tokio::spawn(async move {
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        serve(&server_session, &config, &ServeOptions::default(), shutdown).await
+    });
+    let (session, client) = client(&endpoint, &prefix).await;
+    let publisher = scan_publisher(&session, &prefix).await;
+    // The recorder subscribes on its own task, started with the server: give it time.
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    let sent: Vec<ImuSample> = (0..20)
+        .map(|k| ImuSample {
+            stamp_secs: 0.005 * f64::from(k),
+            angular_velocity: nalgebra::Vector3::new(0.0, 0.0, 0.1 + 1e-3 * f64::from(k)),
+            linear_acceleration: nalgebra::Vector3::new(0.0, 0.0, 9.81),
+        })
+        .collect();
+    for s in &sent {
+        within("put imu", publisher.imu(s, "imu")).await.unwrap();
+    }
+    within("put scan", publisher.scan(&room_scan(1), "sensor"))
+        .await
+        .unwrap();
+    let status = wait_for_status(&client, |s| s.scans_processed == 1).await;
+    assert_eq!((status.imu_received, status.imu_accepted), (20, 20));
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    stop.send(()).unwrap();
+    let report = within("serve stops", served)
+        .await
+        .expect("serve task")
+        .expect("serve result");
+    assert!(report.recording.is_some());
+    let read = read_recording(&recording, ReadOptions::default()).unwrap();
+    assert_eq!(read.imu, sent);
+    let metadata = leading_metadata(&recording).unwrap();
+    assert_eq!(egomap::app::imu_mount_of(&metadata).unwrap(), Some(mount));
+    session.close().await.unwrap();
+}

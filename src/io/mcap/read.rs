@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use mcap::sans_io::LinearReaderOptions;
 use prost::{Message, Name};
 
-pub use super::stream::RecordLengthError;
 use super::stream::{Messages, RawMessage, StreamError};
+pub use super::stream::{MetadataRecord, RecordLengthError};
 
 use crate::assembler::{LaserInput, LaserLine, RotatorAngle};
 use crate::io::pointcloud2::{self, PointCloud2Error, ScanConversion};
@@ -483,9 +483,7 @@ impl<R: Read> Iterator for RecordingReader<R> {
 /// The metadata records (name, map) before the first message of the file at `path`, where
 /// egomap writes its own (`egomap`: version and configuration; `egomap.imu`: the IMU's mount).
 /// Reading stops at the first message, the end or the first damage.
-pub fn leading_metadata(
-    path: &Path,
-) -> Result<Vec<(String, BTreeMap<String, String>)>, McapReadError> {
+pub fn leading_metadata(path: &Path) -> Result<Vec<MetadataRecord>, McapReadError> {
     let (file, len) = open(path)?;
     let mut messages = message_reader(file, record_limit(Some(len)));
     let _first = messages.next_message().is_some();

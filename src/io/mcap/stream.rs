@@ -14,6 +14,9 @@ use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Channel, McapError};
 
+/// One MCAP metadata record: its name and its map.
+pub type MetadataRecord = (String, std::collections::BTreeMap<String, String>);
+
 /// A length prefix (or fixed field) of a record that does not fit in the record's bytes.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error(
@@ -209,7 +212,7 @@ pub(crate) struct Messages<R> {
     done: bool,
     data: Vec<u8>,
     /// The metadata records passed so far (name, map).
-    metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
+    metadata: Vec<MetadataRecord>,
 }
 
 impl<R: Read> Messages<R> {
@@ -277,9 +280,7 @@ impl<R: Read> Messages<R> {
     }
 
     /// The metadata records passed so far, taken out.
-    pub(crate) fn take_metadata(
-        &mut self,
-    ) -> Vec<(String, std::collections::BTreeMap<String, String>)> {
+    pub(crate) fn take_metadata(&mut self) -> Vec<MetadataRecord> {
         std::mem::take(&mut self.metadata)
     }
 }
@@ -307,7 +308,7 @@ fn link(
     past_data_end: &mut bool,
     (index, opcode, body): (u64, u8, &[u8]),
     data: &mut Vec<u8>,
-    metadata: &mut Vec<(String, std::collections::BTreeMap<String, String>)>,
+    metadata: &mut Vec<MetadataRecord>,
 ) -> Result<Option<(Arc<Channel<'static>>, u64)>, StreamError> {
     check_record(opcode, body)
         .map_err(|e| StreamError::Length(RecordLengthError { record: index, ..e }))?;
