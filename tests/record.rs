@@ -143,7 +143,7 @@ fn run_recording_carries_foxglove_map_trajectory_and_ground_truth() {
     assert_eq!(poses, scans);
 }
 
-fn egomap(args: &[&std::ffi::OsStr]) -> std::process::Output {
+pub(crate) fn egomap(args: &[&std::ffi::OsStr]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_egomap"))
         .args(args)
         .output()

@@ -142,7 +142,6 @@ async fn a_ros2_pointcloud2_over_zenoh_reaches_the_server_and_gets_a_pose() {
 #[cfg(feature = "mcap")]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_pose() {
-    use egomap::app::serve::{ServeOptions, serve};
     use egomap::io::mcap::read::{ReadOptions, read_recording};
     use egomap::io::mcap::record::TOPIC_POSE;
 
@@ -157,13 +156,7 @@ async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_
     config.recording.path = Some(recording.display().to_string());
     let prefix = config.server.key_prefix();
     let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let served = tokio::spawn(async move {
-        let shutdown = async move {
-            let _ = stopped.await;
-        };
-        serve(&server_session, &config, &ServeOptions::default(), shutdown).await
-    });
+    let (stop, served) = crate::server::spawn_serve(server_session, config);
     let (session, _client) = client(&endpoint, &prefix).await;
     let (pose, _publisher) = publish_until_pose(&session, &prefix).await;
     // The recorder subscribes on its own session callbacks: give the last pose time to arrive.
@@ -185,6 +178,43 @@ async fn serve_with_a_ros2_topic_and_a_recording_maps_the_cloud_and_records_its_
         pose.scan_seq
     );
     session.close().await.unwrap();
+}
+
+/// A server (the [`test_mapper`]) with a ROS 2 node, a client of it, and a publisher on a ROS 2
+/// key the node listens to.
+struct Bridged {
+    bridge: egomap::server::ros2::Ros2Bridge,
+    running: Running,
+    session: zenoh::Session,
+    client: egomap::server::client::Client,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+/// The server of `robot` on a unix socket in `dir` with the ROS 2 node of `ros2`, and a
+/// publisher on `key` once the node subscribes it.
+async fn bridged(dir: &std::path::Path, robot: &str, ros2: &Ros2Config, key: String) -> Bridged {
+    let endpoint = socket(dir, robot);
+    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let config = server_config(robot);
+    let prefix = config.key_prefix();
+    let bridge = start_bridge(&server_session, ros2, &prefix).await;
+    let options = egomap::server::ServerOptions {
+        ros2: Some(bridge.counters.clone()),
+        ..Default::default()
+    };
+    let running = Running::start_with(server_session.clone(), config, test_mapper(), options);
+    let (session, client) = client(&endpoint, &prefix).await;
+    let publisher = session.declare_publisher(key).await.unwrap();
+    while !publisher.matching_status().await.unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    Bridged {
+        bridge,
+        running,
+        session,
+        client,
+        publisher,
+    }
 }
 
 /// A `nav_msgs/Odometry` of `child` at x = `x`, in CDR.
@@ -214,28 +244,19 @@ fn odometry_cdr(x: f64, child: &str) -> Vec<u8> {
 /// Odometry reaches the server's `odom` input; nothing panics.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
-    use egomap::server::ServerOptions;
     let dir = tempfile::tempdir().unwrap();
-    let endpoint = socket(dir.path(), "rosodom");
-    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let config = server_config("rosodom");
-    let prefix = config.key_prefix();
     let ros2 = Ros2Config {
         odometry_topic: Some("/wheel/odom".into()),
         ..Ros2Config::default()
     };
-    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
-    let options = ServerOptions {
-        ros2: Some(bridge.counters.clone()),
-        ..Default::default()
-    };
-    let running = Running::start_with(server_session.clone(), config, test_mapper(), options);
-    let (session, client) = client(&endpoint, &prefix).await;
     let key = ODOMETRY.data_key(0, "/wheel/odom", Distro::Jazzy);
-    let publisher = session.declare_publisher(key.clone()).await.unwrap();
-    while !publisher.matching_status().await.unwrap().matching() {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
+    let Bridged {
+        bridge,
+        running,
+        session,
+        client,
+        publisher,
+    } = bridged(dir.path(), "rosodom", &ros2, key).await;
     let good = odometry_cdr(1.0, "base_link");
     publisher.put(good.clone()).await.unwrap();
     publisher
@@ -305,30 +326,22 @@ fn imu_cdr(stamp: f64, wz: f64) -> Vec<u8> {
 /// counted; nothing panics.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ros2_imu_reaches_the_imu_key_and_bad_ones_are_counted() {
-    use egomap::server::ServerOptions;
     use egomap::server::ros2::names::IMU;
     let dir = tempfile::tempdir().unwrap();
-    let endpoint = socket(dir.path(), "rosimu");
-    let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let config = server_config("rosimu");
-    let prefix = config.key_prefix();
     let ros2 = Ros2Config {
         imu_topic: Some("/imu/data".into()),
         ..Ros2Config::default()
     };
-    let bridge = start_bridge(&server_session, &ros2, &prefix).await;
-    let options = ServerOptions {
-        ros2: Some(bridge.counters.clone()),
-        ..Default::default()
-    };
-    let running = Running::start_with(server_session.clone(), config, test_mapper(), options);
-    let (session, client) = client(&endpoint, &prefix).await;
     let key = IMU.data_key(0, "/imu/data", Distro::Jazzy);
     assert!(key.ends_with(IMU.hash(Distro::Jazzy)), "{key}");
-    let publisher = session.declare_publisher(key).await.unwrap();
-    while !publisher.matching_status().await.unwrap().matching() {
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
+    let prefix = server_config("rosimu").key_prefix();
+    let Bridged {
+        bridge,
+        running,
+        session,
+        client,
+        publisher,
+    } = bridged(dir.path(), "rosimu", &ros2, key).await;
     for k in 0..10 {
         publisher.put(imu_cdr(0.005 * k as f64, 0.2)).await.unwrap();
     }

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::poses::{data_lines, expect_len, numbers};
-use super::{FormatError, IoError, read_file};
+use super::{FormatError, IoError, parse_text_file};
 use crate::scan::ImuSample;
 
 /// The header line.
@@ -63,13 +63,5 @@ pub fn parse_imu_csv(text: &str) -> Result<Vec<ImuSample>, FormatError> {
 
 /// Reads an IMU file (see [`parse_imu_csv`]).
 pub fn read_imu_csv(path: &Path) -> Result<Vec<ImuSample>, IoError> {
-    let bytes = read_file(path)?;
-    let text = std::str::from_utf8(&bytes).map_err(|_| {
-        FormatError::BadLine {
-            line: 1,
-            reason: "not a text file".into(),
-        }
-        .at(path)
-    })?;
-    parse_imu_csv(text).map_err(|reason| reason.at(path))
+    parse_text_file(path, parse_imu_csv)
 }

@@ -121,6 +121,23 @@ impl IoError {
 pub(crate) const MEMORY: &str = "<memory>";
 
 /// Reads a whole file, with the path in the error.
+/// Reads the text file at `path` and parses it with `parse`; a file that is not UTF-8 is
+/// refused as not a text file, and a parse error is attributed to `path`.
+pub(crate) fn parse_text_file<T>(
+    path: &Path,
+    parse: impl FnOnce(&str) -> Result<T, FormatError>,
+) -> Result<T, IoError> {
+    let bytes = read_file(path)?;
+    let text = std::str::from_utf8(&bytes).map_err(|_| {
+        FormatError::BadLine {
+            line: 1,
+            reason: "not a text file".into(),
+        }
+        .at(path)
+    })?;
+    parse(text).map_err(|reason| reason.at(path))
+}
+
 pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, IoError> {
     std::fs::read(path).map_err(|source| IoError::Read {
         path: path.to_path_buf(),

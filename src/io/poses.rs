@@ -54,15 +54,7 @@ impl PoseFormat {
 
 /// Reads a trajectory file.
 pub fn read_poses(path: &Path, format: PoseFormat) -> Result<Vec<StampedPose>, IoError> {
-    let bytes = read_file(path)?;
-    let text = std::str::from_utf8(&bytes).map_err(|_| {
-        FormatError::BadLine {
-            line: 1,
-            reason: "not a text file".into(),
-        }
-        .at(path)
-    })?;
-    parse_poses(text, format).map_err(|reason| reason.at(path))
+    super::parse_text_file(path, |text| parse_poses(text, format))
 }
 
 /// Parses trajectory text.

@@ -85,6 +85,23 @@ pub fn odometry() -> Vec<Vec<u8>> {
     vec![odom_sample().encode_to_vec()]
 }
 
+/// An IMU sample with its covariances, and one without.
+pub fn imu() -> Vec<Vec<u8>> {
+    let sample = egomap::ImuSample {
+        stamp_secs: 2.5,
+        angular_velocity: Vector3::new(0.1, -0.2, 0.3),
+        linear_acceleration: Vector3::new(0.0, 0.1, 9.81),
+    };
+    let bare = wire::imu_to_proto(&sample, "imu");
+    let full = proto::ImuSample {
+        angular_velocity_covariance: vec![1e-6; 9],
+        linear_acceleration_covariance: vec![1e-4; 9],
+        orientation_covariance: vec![0.0; 9],
+        ..bare.clone()
+    };
+    vec![bare.encode_to_vec(), full.encode_to_vec()]
+}
+
 pub fn poses() -> Vec<Vec<u8>> {
     let pose = proto::PoseEstimate {
         scan_seq: 4,

@@ -31,6 +31,11 @@ pub fn targets() -> Vec<Target> {
             seeds: seeds::odometry,
         },
         Target {
+            name: "wire_imu",
+            run: wire_imu,
+            seeds: seeds::imu,
+        },
+        Target {
             name: "wire_pose",
             run: wire_pose,
             seeds: seeds::poses,
@@ -96,6 +101,12 @@ fn wire_odom(input: &[u8]) -> String {
     let odom = handlers::decode_odom(input);
     outcome(odom, |o: OdomSample| {
         format!("ok {}", o.stamp_secs.is_finite())
+    })
+}
+
+fn wire_imu(input: &[u8]) -> String {
+    outcome(wire::decode_imu(input), |s| {
+        format!("ok {}", s.angular_velocity.norm().is_finite())
     })
 }
 

@@ -160,3 +160,44 @@ fn a_malformed_or_cut_imu_csv_is_an_error_naming_its_line() {
     let e = csv_error(&dir, "empty", "");
     assert!(e.contains("header"), "{e}");
 }
+
+#[test]
+fn egomap_sim_mcap_writes_the_imu_and_egomap_run_integrates_it() {
+    let dir = scratch("imu-cli");
+    let file = dir.join("flight.mcap");
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let sim = super::egomap(&[
+        &os("sim"),
+        &os("--format"),
+        &os("mcap"),
+        &os("--out"),
+        file.as_os_str(),
+        &os("--seconds"),
+        &os("2"),
+    ]);
+    let text = String::from_utf8_lossy(&sim.stdout).into_owned();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    assert!(text.contains("402 IMU samples"), "{text}");
+    let out = dir.join("run");
+    let run = super::egomap(&[
+        &os("run"),
+        file.as_os_str(),
+        &os("--out"),
+        out.as_os_str(),
+        &os("--no-recording"),
+    ]);
+    let text = String::from_utf8_lossy(&run.stdout).into_owned();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        text.contains("imu: 402 samples integrated") && text.contains("mount from the input"),
+        "{text}"
+    );
+}

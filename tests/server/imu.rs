@@ -5,7 +5,7 @@
 
 use egomap::pipeline::LocalMapper;
 use egomap::scan::ImuSample;
-use egomap::server::{PipelineMapper, pose_to_proto};
+use egomap::server::pose_to_proto;
 use egomap::sim::{
     ImuModel, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World, dataset_imu,
 };
@@ -44,17 +44,7 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
     let config = imu_config(&model);
 
     let dir = tempfile::tempdir().unwrap();
-    let endpoint = socket(dir.path(), "imu");
-    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let mapper = PipelineMapper::new(&config).expect("config");
-    let server = Running::start(session, server_config("imu"), mapper);
-    let (session, client) = client(&endpoint, "egomap/imu").await;
-    let poses = within(
-        "subscribe poses",
-        session.declare_subscriber("egomap/imu/pose"),
-    )
-    .await
-    .unwrap();
+    let (server, session, client, poses) = served_pipeline(dir.path(), "imu", "imu", &config).await;
     let publisher = scan_publisher(&session, "egomap/imu").await;
 
     let mut offline = LocalMapper::new(&config);
@@ -139,7 +129,6 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
 #[cfg(feature = "mcap")]
 #[tokio::test(flavor = "multi_thread")]
 async fn serve_records_the_imu_samples_it_receives_and_its_mount() {
-    use egomap::app::serve::{ServeOptions, serve};
     use egomap::io::mcap::read::{ReadOptions, leading_metadata, read_recording};
 
     let dir = tempfile::tempdir().unwrap();
@@ -151,13 +140,7 @@ async fn serve_records_the_imu_samples_it_receives_and_its_mount() {
     let mount = config.pipeline.imu.mount();
     let prefix = config.server.key_prefix();
     let server_session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let served = tokio::spawn(async move {
-        let shutdown = async move {
-            let _ = stopped.await;
-        };
-        serve(&server_session, &config, &ServeOptions::default(), shutdown).await
-    });
+    let (stop, served) = crate::server::spawn_serve(server_session, config);
     let (session, client) = client(&endpoint, &prefix).await;
     let publisher = scan_publisher(&session, &prefix).await;
     // The recorder subscribes on its own task, started with the server: give it time.

@@ -7,7 +7,7 @@ use egomap::assembler::{Assembler, AssemblerConfig, LaserInput};
 use egomap::io::mcap::read::{ReadOptions, Record, RecordingReader};
 use egomap::pipeline::LocalMapper;
 use egomap::server::client::LaserPublisher;
-use egomap::server::{Keys, PipelineMapper, pose_to_proto};
+use egomap::server::{Keys, pose_to_proto};
 use egomap::sim::{DatasetOptions, LaserOptions};
 use egomap::wire::proto;
 use prost::Message;
@@ -44,17 +44,8 @@ async fn served_lines_give_the_offline_runs_poses_to_the_bit() {
         .collect();
     assert_eq!(expected.len(), 6);
 
-    let endpoint = socket(dir.path(), "lines");
-    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let mapper = PipelineMapper::new(&config).expect("default config");
-    let server = Running::start(session, server_config("mav"), mapper);
-    let (session, client) = client(&endpoint, "egomap/mav").await;
-    let poses = within(
-        "subscribe poses",
-        session.declare_subscriber("egomap/mav/pose"),
-    )
-    .await
-    .unwrap();
+    let (server, session, client, poses) =
+        served_pipeline(dir.path(), "lines", "mav", &config).await;
     let keys = Keys::new("egomap/mav");
     let odom = scan_publisher(&session, "egomap/mav").await;
     let laser = within(

@@ -97,6 +97,55 @@ impl Running {
     }
 }
 
+/// The pose subscriber of a test client.
+pub type Poses =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// A server of the registration pipeline of `config` for `robot` on a unix socket `name` in
+/// `dir`, a client session connected to it with its client, and a subscriber of its poses.
+pub async fn served_pipeline(
+    dir: &Path,
+    name: &str,
+    robot: &str,
+    config: &egomap::Config,
+) -> (Running, zenoh::Session, Client, Poses) {
+    let endpoint = socket(dir, name);
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let mapper = egomap::server::PipelineMapper::new(config).expect("valid config");
+    let server = Running::start(session, server_config(robot), mapper);
+    let prefix = format!("egomap/{robot}");
+    let (session, client) = client(&endpoint, &prefix).await;
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber(format!("{prefix}/pose")),
+    )
+    .await
+    .unwrap();
+    (server, session, client, poses)
+}
+
+/// Runs `egomap serve` of `config` on `session` in a task until the sender is used (or
+/// dropped); the task gives its report.
+pub fn spawn_serve(
+    session: zenoh::Session,
+    config: egomap::Config,
+) -> (
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<
+        Result<egomap::app::serve::ServeReport, egomap::app::serve::ServeError>,
+    >,
+) {
+    let (stop, stopped) = oneshot::channel::<()>();
+    let served = tokio::spawn(async move {
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        let options = egomap::app::serve::ServeOptions::default();
+        egomap::app::serve::serve(&session, &config, &options, shutdown).await
+    });
+    (stop, served)
+}
+
 /// A server config for `robot` with a fast status.
 pub fn server_config(robot: &str) -> ServerConfig {
     ServerConfig {

@@ -2,7 +2,7 @@
 //! the very poses the offline pipeline computes from the same input (to the bit).
 
 use egomap::pipeline::LocalMapper;
-use egomap::server::{PipelineMapper, pose_to_proto};
+use egomap::server::pose_to_proto;
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use egomap::wire::{self, proto};
 use prost::Message;
@@ -29,17 +29,8 @@ async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
     let config = egomap::Config::default();
 
     let dir = tempfile::tempdir().unwrap();
-    let endpoint = socket(dir.path(), "pipeline");
-    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let mapper = PipelineMapper::new(&config).expect("default config");
-    let server = Running::start(session, server_config("sim"), mapper);
-    let (session, client) = client(&endpoint, "egomap/sim").await;
-    let poses = within(
-        "subscribe poses",
-        session.declare_subscriber("egomap/sim/pose"),
-    )
-    .await
-    .unwrap();
+    let (server, session, client, poses) =
+        served_pipeline(dir.path(), "pipeline", "sim", &config).await;
     let odom = within(
         "odom publisher",
         session
