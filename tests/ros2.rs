@@ -250,43 +250,37 @@ async fn bad_ros2_odometry_is_refused_and_counted_in_status() {
         ..Ros2Config::default()
     };
     let key = ODOMETRY.data_key(0, "/wheel/odom", Distro::Jazzy);
-    let Bridged {
-        bridge,
-        running,
-        session,
-        client,
-        publisher,
-    } = bridged(dir.path(), "rosodom", &ros2, key).await;
+    let b = bridged(dir.path(), "rosodom", &ros2, key).await;
     let good = odometry_cdr(1.0, "base_link");
-    publisher.put(good.clone()).await.unwrap();
-    publisher
+    b.publisher.put(good.clone()).await.unwrap();
+    b.publisher
         .put(good[..good.len() - 3].to_vec())
         .await
         .unwrap();
-    publisher
+    b.publisher
         .put(odometry_cdr(f64::NAN, "base_link"))
         .await
         .unwrap();
-    publisher
+    b.publisher
         .put(odometry_cdr(1.0, "camera_link"))
         .await
         .unwrap();
     let humble = ODOMETRY.data_key(0, "/wheel/odom", Distro::Humble);
-    session.put(humble, good).await.unwrap();
-    let counters = bridge.counters.clone();
+    b.session.put(humble, good).await.unwrap();
+    let counters = b.bridge.counters.clone();
     let read = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
     wait_until("every odometry is counted", || {
         read(&counters.forwarded) + counters.rejected() == 5
     })
     .await;
     assert_eq!(read(&counters.forwarded), 1);
-    let status = wait_for_status(&client, |s| s.odom_received == 1).await;
+    let status = wait_for_status(&b.client, |s| s.odom_received == 1).await;
     assert_eq!(status.ros2_rejected_cdr, 2, "{status:?}");
     assert_eq!(status.ros2_rejected_frame, 1);
     assert_eq!(status.ros2_rejected_type_hash, 1);
     assert_eq!(status.odom_received, 1);
-    drop(bridge);
-    running.stop().await;
+    drop(b.bridge);
+    b.running.stop().await;
 }
 
 /// A `sensor_msgs/Imu` turning at `wz` rad/s, stamped `stamp`, in CDR.
@@ -335,47 +329,44 @@ async fn a_ros2_imu_reaches_the_imu_key_and_bad_ones_are_counted() {
     let key = IMU.data_key(0, "/imu/data", Distro::Jazzy);
     assert!(key.ends_with(IMU.hash(Distro::Jazzy)), "{key}");
     let prefix = server_config("rosimu").key_prefix();
-    let Bridged {
-        bridge,
-        running,
-        session,
-        client,
-        publisher,
-    } = bridged(dir.path(), "rosimu", &ros2, key).await;
+    let b = bridged(dir.path(), "rosimu", &ros2, key).await;
     for k in 0..10 {
-        publisher.put(imu_cdr(0.005 * k as f64, 0.2)).await.unwrap();
+        b.publisher
+            .put(imu_cdr(0.005 * k as f64, 0.2))
+            .await
+            .unwrap();
     }
     let good = imu_cdr(1.0, 0.2);
-    publisher
+    b.publisher
         .put(good[..good.len() - 5].to_vec())
         .await
         .unwrap();
-    publisher.put(imu_cdr(1.0, f64::NAN)).await.unwrap();
+    b.publisher.put(imu_cdr(1.0, f64::NAN)).await.unwrap();
     let humble = IMU.data_key(0, "/imu/data", Distro::Humble);
-    session.put(humble, good).await.unwrap();
-    let counters = bridge.counters.clone();
+    b.session.put(humble, good).await.unwrap();
+    let counters = b.bridge.counters.clone();
     let read = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
     wait_until("every IMU sample is counted", || {
         read(&counters.forwarded) + counters.rejected() == 13
     })
     .await;
     assert_eq!(read(&counters.forwarded), 10);
-    let status = wait_for_status(&client, |s| s.imu_received == 10).await;
+    let status = wait_for_status(&b.client, |s| s.imu_received == 10).await;
     assert_eq!(status.ros2_rejected_cdr, 2, "{status:?}");
     assert_eq!(status.ros2_rejected_type_hash, 1);
     assert_eq!(status.imu_rejected, 0);
     // A scan takes the buffered samples to the mapper's gyro track.
-    let scans = crate::server::scan_publisher(&session, &prefix).await;
+    let scans = crate::server::scan_publisher(&b.session, &prefix).await;
     within(
         "put scan",
         scans.scan(&crate::server::room_scan(1), "sensor"),
     )
     .await
     .unwrap();
-    let status = wait_for_status(&client, |s| s.scans_processed == 1).await;
+    let status = wait_for_status(&b.client, |s| s.scans_processed == 1).await;
     assert_eq!(status.imu_accepted, 10, "{status:?}");
-    drop(bridge);
-    running.stop().await;
+    drop(b.bridge);
+    b.running.stop().await;
 }
 
 mod laser;

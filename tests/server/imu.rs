@@ -6,9 +6,7 @@
 use egomap::pipeline::LocalMapper;
 use egomap::scan::ImuSample;
 use egomap::server::pose_to_proto;
-use egomap::sim::{
-    ImuModel, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World, dataset_imu,
-};
+use egomap::sim::{ImuModel, dataset_imu};
 use egomap::wire::{self, proto};
 use prost::Message;
 
@@ -30,13 +28,7 @@ fn imu_config(model: &ImuModel) -> egomap::Config {
 #[tokio::test(flavor = "multi_thread")]
 async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_samples_are_counted()
 {
-    let sim = Simulation::new(
-        World::indoor(),
-        ScannerModel::new(ScannerKind::Rotating2d),
-        Trajectory::mav_flight("indoor", 3).expect("indoor flight"),
-        OdometryModel::default(),
-        3,
-    );
+    let sim = indoor_flight(3);
     let frames: Vec<_> = sim.frames(4.0).collect();
     assert!(frames.len() >= 6, "{} frames", frames.len());
     let model = dataset_imu();

@@ -97,6 +97,18 @@ impl Running {
     }
 }
 
+/// The simulated indoor MAV flight of `seed` with the rotating 2D scanner.
+pub fn indoor_flight(seed: u64) -> egomap::sim::Simulation {
+    use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+    Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", seed).expect("indoor flight"),
+        OdometryModel::default(),
+        seed,
+    )
+}
+
 /// The pose subscriber of a test client.
 pub type Poses =
     zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;

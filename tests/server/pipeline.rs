@@ -3,7 +3,6 @@
 
 use egomap::pipeline::LocalMapper;
 use egomap::server::pose_to_proto;
-use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use egomap::wire::{self, proto};
 use prost::Message;
 
@@ -17,13 +16,7 @@ fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
-    let sim = Simulation::new(
-        World::indoor(),
-        ScannerModel::new(ScannerKind::Rotating2d),
-        Trajectory::mav_flight("indoor", 7).expect("indoor flight"),
-        OdometryModel::default(),
-        7,
-    );
+    let sim = indoor_flight(7);
     let frames: Vec<_> = sim.frames(2.0).collect();
     assert!(frames.len() >= 3, "{} frames", frames.len());
     let config = egomap::Config::default();
