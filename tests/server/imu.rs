@@ -5,17 +5,11 @@
 
 use egomap::pipeline::LocalMapper;
 use egomap::scan::ImuSample;
-use egomap::server::pose_to_proto;
 use egomap::sim::{ImuModel, dataset_imu};
 use egomap::wire::{self, proto};
 use prost::Message;
 
 use super::*;
-
-fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
-    pose.timings = None;
-    pose
-}
 
 /// The pipeline configured for `model`'s mount.
 fn imu_config(model: &ImuModel) -> egomap::Config {
@@ -84,15 +78,7 @@ async fn served_imu_and_scans_without_odometry_give_the_librarys_poses_and_bad_s
         let served = proto::PoseEstimate::decode(&*sample.payload().to_bytes()).unwrap();
         offline.add_imu(&batch);
         let expected = offline.process(&frame.scan, &[]).expect("offline pipeline");
-        let (served, expected) = (
-            without_timings(served),
-            without_timings(pose_to_proto(&expected)),
-        );
-        assert_eq!(
-            served.encode_to_vec(),
-            expected.encode_to_vec(),
-            "scan {k}: {served:?} vs {expected:?}"
-        );
+        assert_served_pose(served, &expected, &format!("scan {k}"));
     }
     let report = offline.imu_report();
     assert_eq!(report.out_of_order, out_of_order);

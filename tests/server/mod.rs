@@ -109,6 +109,29 @@ pub fn indoor_flight(seed: u64) -> egomap::sim::Simulation {
     )
 }
 
+/// Asserts that the pose a server published for scan `what` is the library's `expected`, bit
+/// for bit but for the wall-clock timings (compared as bytes: a NaN residual equals itself).
+pub fn assert_served_pose(
+    served: egomap::wire::proto::PoseEstimate,
+    expected: &egomap::pipeline::PoseEstimate,
+    what: &str,
+) {
+    use prost::Message;
+    let strip = |mut pose: egomap::wire::proto::PoseEstimate| {
+        pose.timings = None;
+        pose
+    };
+    let (served, expected) = (
+        strip(served),
+        strip(egomap::server::pose_to_proto(expected)),
+    );
+    assert_eq!(
+        served.encode_to_vec(),
+        expected.encode_to_vec(),
+        "{what}: {served:?} vs {expected:?}"
+    );
+}
+
 /// The pose subscriber of a test client.
 pub type Poses =
     zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;

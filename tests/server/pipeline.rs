@@ -2,17 +2,10 @@
 //! the very poses the offline pipeline computes from the same input (to the bit).
 
 use egomap::pipeline::LocalMapper;
-use egomap::server::pose_to_proto;
 use egomap::wire::{self, proto};
 use prost::Message;
 
 use super::*;
-
-/// A pose without its wall-clock timings (the only field that differs between two runs).
-fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
-    pose.timings = None;
-    pose
-}
 
 #[tokio::test(flavor = "multi_thread")]
 async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
@@ -51,17 +44,7 @@ async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
         let expected = offline
             .process(&frame.scan, &frame.odom)
             .expect("offline pipeline");
-        // Compared as bytes: bit-exact, and a NaN residual (first scan) equals itself.
-        let (served, expected) = (
-            without_timings(served),
-            without_timings(pose_to_proto(&expected)),
-        );
-        assert_eq!(
-            served.encode_to_vec(),
-            expected.encode_to_vec(),
-            "scan {}: {served:?} vs {expected:?}",
-            frame.scan.seq
-        );
+        assert_served_pose(served, &expected, &format!("scan {}", frame.scan.seq));
     }
     let status = within("status", client.status()).await.unwrap();
     assert_eq!(status.scans_processed, frames.len() as u64);
