@@ -185,9 +185,6 @@ fn apply_imu_mount(config: &mut Config, mount: &ImuMount) -> String {
         return format!("configured, as the input says: {said}");
     }
     let configured = imu.mount();
-    tracing::warn!(
-        "the configured IMU mount differs from the input's ({said}); the configured one is used"
-    );
     format!(
         "configured: xyz {:?} m, rpy {:?}° (the input says {said})",
         configured.sensor_from_imu_xyz_m, configured.sensor_from_imu_rpy_deg
