@@ -54,15 +54,7 @@ impl PoseFormat {
 
 /// Reads a trajectory file.
 pub fn read_poses(path: &Path, format: PoseFormat) -> Result<Vec<StampedPose>, IoError> {
-    let bytes = read_file(path)?;
-    let text = std::str::from_utf8(&bytes).map_err(|_| {
-        FormatError::BadLine {
-            line: 1,
-            reason: "not a text file".into(),
-        }
-        .at(path)
-    })?;
-    parse_poses(text, format).map_err(|reason| reason.at(path))
+    super::parse_text_file(path, |text| parse_poses(text, format))
 }
 
 /// Parses trajectory text.
@@ -75,14 +67,18 @@ pub fn parse_poses(text: &str, format: PoseFormat) -> Result<Vec<StampedPose>, F
 }
 
 /// Non-empty, non-comment lines with their 1-based numbers.
-fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+pub(crate) fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     text.lines()
         .enumerate()
         .map(|(k, l)| (k + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
 }
 
-fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, FormatError> {
+pub(crate) fn numbers(
+    line_no: usize,
+    line: &str,
+    sep: Option<char>,
+) -> Result<Vec<f64>, FormatError> {
     let tokens: Vec<&str> = match sep {
         Some(c) => line
             .split(c)
@@ -104,7 +100,7 @@ fn numbers(line_no: usize, line: &str, sep: Option<char>) -> Result<Vec<f64>, Fo
         .collect()
 }
 
-fn expect_len(line_no: usize, values: &[f64], n: usize) -> Result<(), FormatError> {
+pub(crate) fn expect_len(line_no: usize, values: &[f64], n: usize) -> Result<(), FormatError> {
     if values.len() == n {
         return Ok(());
     }

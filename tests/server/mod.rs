@@ -5,6 +5,7 @@ mod bad_input;
 mod distribution;
 mod foxglove;
 mod hardening;
+mod imu;
 mod lines;
 mod monitor;
 mod pipeline;
@@ -94,6 +95,90 @@ impl Running {
             .expect("server task")
             .expect("server result")
     }
+}
+
+/// The simulated indoor MAV flight of `seed` with the rotating 2D scanner.
+pub fn indoor_flight(seed: u64) -> egomap::sim::Simulation {
+    use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+    Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        Trajectory::mav_flight("indoor", seed).expect("indoor flight"),
+        OdometryModel::default(),
+        seed,
+    )
+}
+
+/// Asserts that the pose a server published for scan `what` is the library's `expected`, bit
+/// for bit but for the wall-clock timings (compared as bytes: a NaN residual equals itself).
+pub fn assert_served_pose(
+    served: egomap::wire::proto::PoseEstimate,
+    expected: &egomap::pipeline::PoseEstimate,
+    what: &str,
+) {
+    use prost::Message;
+    let strip = |mut pose: egomap::wire::proto::PoseEstimate| {
+        pose.timings = None;
+        pose
+    };
+    let (served, expected) = (
+        strip(served),
+        strip(egomap::server::pose_to_proto(expected)),
+    );
+    assert_eq!(
+        served.encode_to_vec(),
+        expected.encode_to_vec(),
+        "{what}: {served:?} vs {expected:?}"
+    );
+}
+
+/// The pose subscriber of a test client.
+pub type Poses =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// A server of the registration pipeline of `config` for `robot` on a unix socket `name` in
+/// `dir`, a client session connected to it with its client, and a subscriber of its poses.
+pub async fn served_pipeline(
+    dir: &Path,
+    name: &str,
+    robot: &str,
+    config: &egomap::Config,
+) -> (Running, zenoh::Session, Client, Poses) {
+    let endpoint = socket(dir, name);
+    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
+    let mapper = egomap::server::PipelineMapper::new(config).expect("valid config");
+    let server = Running::start(session, server_config(robot), mapper);
+    let prefix = format!("egomap/{robot}");
+    let (session, client) = client(&endpoint, &prefix).await;
+    let poses = within(
+        "subscribe poses",
+        session.declare_subscriber(format!("{prefix}/pose")),
+    )
+    .await
+    .unwrap();
+    (server, session, client, poses)
+}
+
+/// Runs `egomap serve` of `config` on `session` in a task until the sender is used (or
+/// dropped); the task gives its report.
+pub fn spawn_serve(
+    session: zenoh::Session,
+    config: egomap::Config,
+) -> (
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<
+        Result<egomap::app::serve::ServeReport, egomap::app::serve::ServeError>,
+    >,
+) {
+    let (stop, stopped) = oneshot::channel::<()>();
+    let served = tokio::spawn(async move {
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        let options = egomap::app::serve::ServeOptions::default();
+        egomap::app::serve::serve(&session, &config, &options, shutdown).await
+    });
+    (stop, served)
 }
 
 /// A server config for `robot` with a fast status.

@@ -2,44 +2,21 @@
 //! the very poses the offline pipeline computes from the same input (to the bit).
 
 use egomap::pipeline::LocalMapper;
-use egomap::server::{PipelineMapper, pose_to_proto};
-use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use egomap::wire::{self, proto};
 use prost::Message;
 
 use super::*;
 
-/// A pose without its wall-clock timings (the only field that differs between two runs).
-fn without_timings(mut pose: proto::PoseEstimate) -> proto::PoseEstimate {
-    pose.timings = None;
-    pose
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
-    let sim = Simulation::new(
-        World::indoor(),
-        ScannerModel::new(ScannerKind::Rotating2d),
-        Trajectory::mav_flight("indoor", 7).expect("indoor flight"),
-        OdometryModel::default(),
-        7,
-    );
+    let sim = indoor_flight(7);
     let frames: Vec<_> = sim.frames(2.0).collect();
     assert!(frames.len() >= 3, "{} frames", frames.len());
     let config = egomap::Config::default();
 
     let dir = tempfile::tempdir().unwrap();
-    let endpoint = socket(dir.path(), "pipeline");
-    let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let mapper = PipelineMapper::new(&config).expect("default config");
-    let server = Running::start(session, server_config("sim"), mapper);
-    let (session, client) = client(&endpoint, "egomap/sim").await;
-    let poses = within(
-        "subscribe poses",
-        session.declare_subscriber("egomap/sim/pose"),
-    )
-    .await
-    .unwrap();
+    let (server, session, client, poses) =
+        served_pipeline(dir.path(), "pipeline", "sim", &config).await;
     let odom = within(
         "odom publisher",
         session
@@ -67,17 +44,7 @@ async fn served_poses_equal_the_offline_pipeline_to_the_bit() {
         let expected = offline
             .process(&frame.scan, &frame.odom)
             .expect("offline pipeline");
-        // Compared as bytes: bit-exact, and a NaN residual (first scan) equals itself.
-        let (served, expected) = (
-            without_timings(served),
-            without_timings(pose_to_proto(&expected)),
-        );
-        assert_eq!(
-            served.encode_to_vec(),
-            expected.encode_to_vec(),
-            "scan {}: {served:?} vs {expected:?}",
-            frame.scan.seq
-        );
+        assert_served_pose(served, &expected, &format!("scan {}", frame.scan.seq));
     }
     let status = within("status", client.status()).await.unwrap();
     assert_eq!(status.scans_processed, frames.len() as u64);

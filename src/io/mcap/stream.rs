@@ -14,6 +14,9 @@ use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Channel, McapError};
 
+/// One MCAP metadata record: its name and its map.
+pub type MetadataRecord = (String, std::collections::BTreeMap<String, String>);
+
 /// A length prefix (or fixed field) of a record that does not fit in the record's bytes.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error(
@@ -208,6 +211,8 @@ pub(crate) struct Messages<R> {
     past_data_end: bool,
     done: bool,
     data: Vec<u8>,
+    /// The metadata records passed so far (name, map).
+    metadata: Vec<MetadataRecord>,
 }
 
 impl<R: Read> Messages<R> {
@@ -221,6 +226,7 @@ impl<R: Read> Messages<R> {
             past_data_end: false,
             done: false,
             data: Vec::new(),
+            metadata: Vec::new(),
         }
     }
 
@@ -252,6 +258,7 @@ impl<R: Read> Messages<R> {
                 &mut self.past_data_end,
                 (record, opcode, body),
                 &mut self.data,
+                &mut self.metadata,
             );
             match linked {
                 Ok(None) => {}
@@ -270,6 +277,11 @@ impl<R: Read> Messages<R> {
         }
         self.done = true;
         None
+    }
+
+    /// The metadata records passed so far, taken out.
+    pub(crate) fn take_metadata(&mut self) -> Vec<MetadataRecord> {
+        std::mem::take(&mut self.metadata)
     }
 }
 
@@ -296,6 +308,7 @@ fn link(
     past_data_end: &mut bool,
     (index, opcode, body): (u64, u8, &[u8]),
     data: &mut Vec<u8>,
+    metadata: &mut Vec<MetadataRecord>,
 ) -> Result<Option<(Arc<Channel<'static>>, u64)>, StreamError> {
     check_record(opcode, body)
         .map_err(|e| StreamError::Length(RecordLengthError { record: index, ..e }))?;
@@ -319,6 +332,10 @@ fn link(
         }
         Record::DataEnd(_) => {
             *past_data_end = true;
+            Ok(())
+        }
+        Record::Metadata(m) => {
+            metadata.push((m.name, m.metadata));
             Ok(())
         }
         _ => Ok(()),
