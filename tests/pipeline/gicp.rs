@@ -230,7 +230,8 @@ fn gicp_balm_sequence_uses_the_knn_fallback() {
 fn the_pose_on_the_wire_says_where_the_covariances_came_from() {
     // Three car scans each: the simulator's own places, rings only, no topology at all, and the
     // mixture (which uses no per-point neighbourhoods).
-    let cases: [(Method, fn(&mut ScanPoint), proto::Neighbourhoods); 4] = [
+    type Strip = fn(&mut ScanPoint);
+    let cases: [(Method, Strip, proto::Neighbourhoods); 4] = [
         (
             Method::TopologicalGicp,
             |_| {},

@@ -241,9 +241,12 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
     assert!(output.status.success(), "{output:?}");
     let cloud = egomap::io::pcd::read_pcd(&file).unwrap();
     assert_eq!(cloud.positions.len(), points.len());
-    let output = within("query global-map --out x.txt", query(at(&["--out", "x.txt"])))
-        .await
-        .unwrap();
+    let output = within(
+        "query global-map --out x.txt",
+        query(at(&["--out", "x.txt"])),
+    )
+    .await
+    .unwrap();
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains(".ply or .pcd"));
 
