@@ -51,6 +51,7 @@ pub fn pose_to_proto(estimate: &PoseEstimate) -> proto::PoseEstimate {
             iterations: r.iterations as u32,
             termination: match estimate.source {
                 PoseSource::OdometryGate => proto::Termination::OdometryGate,
+                PoseSource::Relocalised => proto::Termination::Relocalised,
                 _ => termination(r.termination),
             } as i32,
             inliers: r.inliers as u32,

@@ -5,8 +5,9 @@ use egomap::Config;
 use egomap::io::frames::read_frame;
 use egomap::io::poses::{PoseFormat, read_poses};
 use egomap::math::{Pose, se3};
-use egomap::pipeline::{LocalMapper, ProcessError};
+use egomap::pipeline::{LocalMapper, PoseSource, ProcessError};
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::wire::proto;
 
 use super::metrics::{ate_rmse, median, rpe};
 use super::sim_runs::mav;
@@ -251,6 +252,15 @@ fn lost_flight(
         match mapper.process(&scan, &frame.odom) {
             Ok(e) => {
                 let (dt, dr) = se3::magnitude(&(truth.inverse() * e.world_from_sensor));
+                // A client sees how the pose was found in the pose message's termination.
+                let termination = egomap::wire::pose_to_proto(&e)
+                    .registration
+                    .map(|r| r.termination());
+                if e.source == PoseSource::Relocalised {
+                    assert_eq!(termination, Some(proto::Termination::Relocalised));
+                } else {
+                    assert_ne!(termination, Some(proto::Termination::Relocalised));
+                }
                 out.push((k, e.source.name().to_owned(), dt, dr.to_degrees()));
             }
             Err(e) => {
