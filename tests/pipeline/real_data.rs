@@ -214,9 +214,9 @@ fn fast_gicp_pair_robustness_sweep() {
     assert!(total >= 95, "success {total}/100");
 }
 
-/// The same sweep on a simulated VLP-16 pair (two static scans 0.4 m and 5° apart, outdoor).
-#[test]
-fn simulated_pair_robustness_sweep() {
+/// A simulated VLP-16 pair: two static scans 0.4 m and 5° apart, outdoor; (source, target,
+/// target_from_source).
+fn simulated_vlp16_pair() -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Pose) {
     use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
     let scan_from = |pose: Pose| {
         let sim = Simulation::new(
@@ -243,8 +243,68 @@ fn simulated_pair_robustness_sweep() {
         0.0,
         5f64.to_radians(),
     ));
-    let (target, source) = (scan_from(a), scan_from(b));
-    let reference = a.inverse() * b;
+    (scan_from(b), scan_from(a), a.inverse() * b)
+}
+
+/// The same sweep on the simulated VLP-16 pair.
+#[test]
+fn simulated_pair_robustness_sweep() {
+    let (source, target, reference) = simulated_vlp16_pair();
     let total = robustness_sweep("sim", &source, &target, &reference, 7);
     assert!(total >= 95, "success {total}/100");
+}
+
+/// Issue 12's wide basin: `align_robust` (local registration, then global registration when
+/// local does not verify) from `trials` seeded offsets uniform in magnitude up to 2 m and 45°
+/// (random directions) around `reference`; how many end within 5 cm / 0.5°.
+fn robust_sweep(
+    name: &str,
+    (source, target, reference): &(Vec<Vector3<f64>>, Vec<Vector3<f64>>, Pose),
+    trials: usize,
+) -> usize {
+    use rand::{Rng, SeedableRng};
+    let config = egomap::Config::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut ok = 0;
+    for _ in 0..trials {
+        let s: f64 = rng.random();
+        let mut dir = || {
+            Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            )
+            .normalize()
+        };
+        let (t, r) = (dir() * s * 2.0, dir() * s * 45f64.to_radians());
+        let init = se3::exp(&egomap::math::Twist::new(t.x, t.y, t.z, r.x, r.y, r.z)) * reference;
+        let (pose, _, _) = egomap::registration::align_robust(
+            source,
+            target,
+            &init,
+            &config.map,
+            &config.registration,
+            config.pipeline.retry_inlier_fraction,
+        );
+        let (dt, dr) = se3::magnitude(&(reference.inverse() * pose));
+        ok += usize::from(dt <= 0.05 && dr.to_degrees() <= 0.5);
+    }
+    println!("{name}: robust alignment from offsets up to 2 m / 45°: {ok}/{trials}");
+    ok
+}
+
+/// ≥ 95 % success from offsets up to 2 m / 45° on the real fast_gicp pair and the simulated
+/// VLP-16 pair (`cargo bench --bench sweep` draws the curve out to 5 m / 180°).
+#[test]
+fn robust_alignment_from_offsets_up_to_two_metres_and_45_degrees() {
+    let trials = 20;
+    let mut pairs = vec![("sim", simulated_vlp16_pair())];
+    match fast_gicp_pair() {
+        Some(pair) => pairs.push(("fast_gicp", pair)),
+        None => println!("skipped the real pair: no fast_gicp_pair in EGOMAP_TEST_DATA"),
+    }
+    for (name, pair) in &pairs {
+        let ok = robust_sweep(name, pair, trials);
+        assert!(ok * 100 >= trials * 95, "{name}: {ok}/{trials}");
+    }
 }
