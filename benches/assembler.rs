@@ -5,7 +5,8 @@
 //!   a fresh assembler (its first scan: buffers grow as it goes);
 //! - `steady_5s_first_echo`: 5 s of lines (200 lines, 10 scans) at a time through one
 //!   assembler that lives on, as a server runs it (30 s of flight, then a new assembler): each
-//!   line a fresh allocation, freed once assembled, each scan dropped once popped. (Until
+//!   line a fresh allocation (made before the clock starts), freed once assembled, each scan
+//!   dropped once popped; `_with_copy` also times the copy of every line. (Until
 //!   session 8 a fresh assembler took every 5 s, so every tenth scan was a first scan, growing
 //!   from nothing: copies and fresh pages that a running server does not see.)
 //!
@@ -101,36 +102,50 @@ fn half_rotation(c: &mut Criterion<cpu_time::ThreadCpuTime>) {
         .filter(|i| matches!(i, LaserInput::Line(_)))
         .count();
     group.throughput(Throughput::Elements(lines as u64));
-    // Lines arrive one at a time, as from a transport: each is a fresh allocation (a clone
-    // here, about what decoding costs) freed once assembled. Made all at once in the setup
-    // and freed in the routine instead, the allocator returns and refaults megabytes per
-    // batch (a third of the time in the kernel), which no server sees.
-    let mut assembler = Assembler::new(config.clone()).unwrap();
-    let mut next = 0;
-    group.bench_function("steady_5s_first_echo", |b| {
-        b.iter_custom(|iters| {
-            let clock = cpu_time::ThreadCpuTime::default();
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
-                if next == 0 {
-                    assembler = Assembler::new(config.clone()).unwrap();
-                }
-                let start = clock.start();
-                let mut scans = 0;
-                for input in &chunks[next] {
-                    assembler.push(input.clone()).unwrap();
-                    while let Some(scan) = assembler.pop_scan() {
-                        scans += 1;
-                        drop(black_box(scan));
+    // Each line is a fresh allocation, freed by the assembler once assembled, as from a
+    // transport. `steady_5s_first_echo` times the assembler alone: the chunk's copies are made
+    // before the clock starts. `steady_5s_first_echo_with_copy` times the copy of each line
+    // too (a clone per push, about what decoding costs a server before the assembler).
+    for (name, copy_timed) in [
+        ("steady_5s_first_echo", false),
+        ("steady_5s_first_echo_with_copy", true),
+    ] {
+        let mut assembler = Assembler::new(config.clone()).unwrap();
+        let mut next = 0;
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let clock = cpu_time::ThreadCpuTime::default();
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    if next == 0 {
+                        assembler = Assembler::new(config.clone()).unwrap();
                     }
+                    let mut scans = 0;
+                    let mut feed = |input: LaserInput| {
+                        assembler.push(input).unwrap();
+                        while let Some(scan) = assembler.pop_scan() {
+                            scans += 1;
+                            drop(black_box(scan));
+                        }
+                    };
+                    let start = if copy_timed {
+                        let start = clock.start();
+                        chunks[next].iter().for_each(|input| feed(input.clone()));
+                        start
+                    } else {
+                        let copies = chunks[next].clone();
+                        let start = clock.start();
+                        copies.into_iter().for_each(&mut feed);
+                        start
+                    };
+                    total += clock.end(start);
+                    black_box(scans);
+                    next = (next + 1) % chunks.len();
                 }
-                black_box(scans);
-                total += clock.end(start);
-                next = (next + 1) % chunks.len();
-            }
-            total
+                total
+            });
         });
-    });
+    }
     group.finish();
 }
 
