@@ -48,6 +48,49 @@ fn indoor_run(
     run_offline(config, inputs.into_iter(), Some(&gt), options, |_| {}).unwrap()
 }
 
+/// The pixels of a PNG file, decoded: width, height and RGB per pixel.
+fn rgb_pixels(path: &std::path::Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let file = std::fs::File::open(path).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let mut bytes = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut bytes).unwrap();
+    assert_eq!(info.bit_depth, png::BitDepth::Eight, "{}", path.display());
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{:?}", info.color_type);
+    let pixels = bytes[..info.buffer_size()]
+        .chunks_exact(channels)
+        .map(|p| [p[0], p[1], p[2]])
+        .collect();
+    (info.width, info.height, pixels)
+}
+
+/// How often the points' colours (the height scale, [`egomap::plot::turbo`]) and the
+/// egocentric path's colour appear in `map_global.png` left of its colour bar.
+fn global_map_colours(path: &std::path::Path) -> (usize, usize) {
+    let (width, height, pixels) = rgb_pixels(path);
+    assert_eq!((width, height), (1100, 1000), "map_global.png's size");
+    let palette: std::collections::HashSet<[u8; 3]> = (0..=10_000)
+        .map(|k| egomap::plot::turbo(k as f64, 0.0, 10_000.0))
+        .map(|c| [c.0, c.1, c.2])
+        .collect();
+    let egocentric = egomap::plot::EGOCENTRIC_PATH;
+    let bar_px = 120;
+    let map_area = pixels
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| (*i as u32 % width) < width - bar_px)
+        .map(|(_, p)| p);
+    map_area.fold((0, 0), |(points, path), p| {
+        let is_path = *p == [egocentric.0, egocentric.1, egocentric.2];
+        (
+            points + palette.contains(p) as usize,
+            path + is_path as usize,
+        )
+    })
+}
+
 fn options(dir: &std::path::Path) -> RunOptions {
     let mut options = RunOptions::new(dir);
     options.slam = true;
@@ -120,6 +163,15 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
     let text = std::fs::read_to_string(dir.path().join("trajectory_slam.tum")).unwrap();
     let poses = text.lines().filter(|l| !l.starts_with('#')).count();
     assert_eq!(poses, summary.trajectory.len());
+    // map_global.png: the global map's points in their height colours, under the optimised
+    // trajectory and the drifted egocentric one (visible beside it); the summary names it.
+    let (point_pixels, egocentric_pixels) = global_map_colours(&dir.path().join("map_global.png"));
+    assert!(point_pixels > 10_000, "{point_pixels} pixels of points");
+    assert!(
+        egocentric_pixels > 50,
+        "{egocentric_pixels} pixels of the egocentric path"
+    );
+    assert!(summary.to_string().contains("map_global.png"), "{summary}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("metrics.json")).unwrap())
             .unwrap();
@@ -148,12 +200,14 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
 #[test]
 fn slam_keeps_an_accurate_egocentric_trajectory_accurate() {
     let dir = tempfile::tempdir().unwrap();
-    let summary = indoor_run(
-        OdometryModel::default(),
-        1.2,
-        &options(dir.path()),
-        &Config::default(),
-    );
+    // A height slice above the building: map_global.png shows the paths and no point.
+    let options = RunOptions {
+        map_slice: Some((50.0, 51.0)),
+        ..options(dir.path())
+    };
+    let summary = indoor_run(OdometryModel::default(), 1.2, &options, &Config::default());
+    let (point_pixels, _) = global_map_colours(&dir.path().join("map_global.png"));
+    assert_eq!(point_pixels, 0, "points outside the slice drawn");
     let ego = summary.outputs.metrics.ate_rmse_m.unwrap();
     let slam = summary.slam.as_ref().unwrap();
     println!("ego ATE {ego:.3} m, slam {slam:?}");

@@ -41,8 +41,7 @@ pub fn map_cells(map: &MultiResMap) -> Vec<MapCell> {
 /// world frame), e.g. between floor and ceiling so that walls show from above; `None`: every
 /// height.
 pub fn map_cells_in(map: &MultiResMap, slice: Option<(f64, f64)>) -> Vec<MapCell> {
-    let in_slice =
-        |c: &crate::map::OccupiedCell| slice.is_none_or(|(lo, hi)| (lo..=hi).contains(&c.centre.z));
+    let in_slice = |c: &crate::map::OccupiedCell| in_slice(slice, c.centre.z);
     let finer_holds = |level: usize, p: &nalgebra::Vector3<f64>| {
         (0..level).any(|finer| map.contains_key(finer, map.cell_key(finer, p)))
     };
@@ -57,6 +56,28 @@ pub fn map_cells_in(map: &MultiResMap, slice: Option<(f64, f64)>) -> Vec<MapCell
         .map(|(_, c)| MapCell {
             center: c.centre,
             size: c.size,
+        })
+        .collect()
+}
+
+/// `true` when the height `z` (m, world frame) lies in `slice` (`[z_min, z_max]`; `None`: every
+/// height).
+fn in_slice(slice: Option<(f64, f64)>, z: f64) -> bool {
+    slice.is_none_or(|(lo, hi)| (lo..=hi).contains(&z))
+}
+
+/// The cells of `map_global.png`: each point of the global map (voxel centroids, world frame)
+/// as a cell of edge `voxel_m`, only those in the height `slice` as [`map_cells_in`] takes them.
+pub(crate) fn point_cells(
+    points_in_world: &[nalgebra::Vector3<f64>],
+    voxel_m: f64,
+    slice: Option<(f64, f64)>,
+) -> Vec<MapCell> {
+    (points_in_world.iter())
+        .filter(|p| in_slice(slice, p.z))
+        .map(|&center| MapCell {
+            center,
+            size: voxel_m,
         })
         .collect()
 }

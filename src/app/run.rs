@@ -1,7 +1,7 @@
 //! The offline runner (`egomap run`, offline `egomap replay`): the scans of any source (a
 //! folder of frames, a sim dataset, an MCAP file) through a fresh pipeline, at full speed or
-//! paced at a rate, into `trajectory.tum`, `metrics.json`, `trajectory.png`, `map.png`, a
-//! summary and, with the `mcap` feature, a recording with the map and trajectory for Foxglove.
+//! paced at a rate, into `trajectory.tum`, `metrics.json`, `trajectory.png`, `map.png` (with
+//! `--slam` also `trajectory_slam.tum` and `map_global.png`), a summary and, with the `mcap` feature, a recording with the map and trajectory for Foxglove.
 
 #[cfg(feature = "mcap")]
 mod recording;
@@ -46,11 +46,11 @@ pub struct RunOptions {
     /// Also write the final map to this folder: `map.ply` and `map.pcd` (`egomap run
     /// --save-map DIR`, see [`crate::io::map_export`]).
     pub save_map: Option<PathBuf>,
-    /// Draw `map.png` from this height slice only (`[z_min, z_max]`, m, world frame): walls
-    /// under a ceiling show from above. `None`: every height.
+    /// Draw `map.png` (and `map_global.png`) from this height slice only (`[z_min, z_max]`, m,
+    /// world frame): walls under a ceiling show from above. `None`: every height.
     pub map_slice: Option<(f64, f64)>,
     /// Run the allocentric layer too (`--slam`, or `slam.enabled` in the config): writes
-    /// `trajectory_slam.tum` and the `slam` section of `metrics.json`.
+    /// `trajectory_slam.tum`, `map_global.png` and the `slam` section of `metrics.json`.
     pub slam: bool,
     /// Insert scans at the odometry prior's poses without registration (`--no-registration`,
     /// as `egomap serve`).
@@ -301,7 +301,7 @@ pub fn run_offline<E: Into<RunError>>(
     )?;
     super::outputs::write_run_files(&options.out_dir, &log, config)?;
     let slam = match slam {
-        Some(s) => Some(s.finish(&options.out_dir, &log, ground_truth)?),
+        Some(s) => Some(s.finish(&options.out_dir, &log, ground_truth, options.map_slice)?),
         None => None,
     };
     if let Some(dir) = &options.save_map {
@@ -448,10 +448,10 @@ impl fmt::Display for RunSummary {
         if let Some(w) = &self.warning {
             writeln!(f, "  warning: {w}")?;
         }
-        let pictures = if self.accepted() > 0 {
-            ", trajectory.png, map.png"
-        } else {
-            " (no pictures: no scan got a pose)"
+        let pictures = match (self.accepted() > 0, self.slam.is_some()) {
+            (true, true) => ", trajectory.png, map.png, map_global.png",
+            (true, false) => ", trajectory.png, map.png",
+            (false, _) => " (no pictures: no scan got a pose)",
         };
         let slam = if self.slam.is_some() {
             ", trajectory_slam.tum"

@@ -1,5 +1,6 @@
 //! Pictures of a run: `trajectory.png` (estimate against ground truth, top view, height and
-//! error over time) and `map.png` (occupied cells from above, height-coloured, with the path);
+//! error over time), `map.png` (occupied cells from above, height-coloured, with the path) and
+//! `map_global.png` (the global map of `--slam` the same way, optimised and egocentric paths);
 //! small multiples of curves ([`panels_png`]) for experiments.
 //!
 //! Text needs a TrueType font, found at run time (`EGOMAP_FONT`, else DejaVu, Liberation or
@@ -16,7 +17,9 @@ mod trajectory;
 pub use colour::turbo;
 pub use curves::{Curve, Panel, SharedAxes, panels_png};
 pub use font::labels_available;
-pub use map::{MapCell, map_png, map_png_with};
+pub use map::{
+    EGOCENTRIC_PATH, MapCell, global_map_png, global_map_png_with, map_png, map_png_with,
+};
 pub use trajectory::{trajectory_png, trajectory_png_with};
 
 use std::path::{Path, PathBuf};

@@ -217,8 +217,8 @@ impl<M: Mapper> Mapping<M> {
         let limits = self.ctx.config.limits.clone();
         let done = control(&mut self.mapper, endpoint, &limits, request)?;
         if done.reset {
-            if let Some(tap) = self.tap.as_mut() {
-                tap.reset();
+            if let (Some(tap), Some(link)) = (self.tap.as_mut(), self.ctx.slam.as_ref()) {
+                tap.reset(link);
             }
             self.id = StateId::default();
             self.occupied.clear();

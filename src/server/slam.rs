@@ -11,8 +11,11 @@
 //! keyframes it answers `global/map` requests (its job lane, refused when full). Obstacle
 //! queries are answered from the egocentric map's state and never touch it.
 //!
-//! A `control/reset` restarts the trajectory in a new odometry frame: the keyframes taken after
-//! it carry the next epoch, and the first of them starts a new graph.
+//! A `control/reset` restarts the trajectory in a new odometry frame: the mapping thread raises
+//! the link's epoch, and the SLAM thread, when it next wakes (a keyframe or a `global/map`
+//! request), starts a new graph; keyframes of the old epoch still queued are not added. The
+//! graph's `status` figures start again with it, the refusals keep counting
+//! (`SlamLink::start_epoch`).
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -88,7 +91,9 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
         epoch: 0,
     };
     loop {
-        match link.inbox.wait() {
+        let next = link.inbox.wait();
+        thread.catch_up(link);
+        match next {
             Next::Scan(captured) => {
                 thread.keyframe(link, captured);
                 link.pending.fetch_sub(1, Ordering::AcqRel);
@@ -104,11 +109,26 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
 }
 
 impl SlamThread {
-    /// Adds the keyframe, publishes it, closes its loops and optimises when one was added.
+    /// After a `control/reset`: an empty graph of the mapping thread's epoch.
+    fn catch_up(&mut self, link: &SlamLink<Job>) {
+        let epoch = link.epoch();
+        if epoch != self.epoch {
+            self.slam = link.empty.clone();
+            self.epoch = epoch;
+            link.start_epoch(epoch, &self.slam);
+        }
+    }
+
+    /// Adds the keyframe, publishes it, closes its loops and optimises when one was added; one
+    /// of an epoch before a reset is left out (its graph is gone).
     fn keyframe(&mut self, link: &SlamLink<Job>, captured: Captured) {
         if captured.epoch != self.epoch {
-            self.slam = link.empty.clone();
-            self.epoch = captured.epoch;
+            tracing::debug!(
+                "slam: a keyframe of epoch {} after the reset to {}: not added",
+                captured.epoch,
+                self.epoch
+            );
+            return;
         }
         let config = self.slam.config();
         let added = match captured.copy.into_keyframe(config) {

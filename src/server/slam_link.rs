@@ -41,8 +41,37 @@ pub(crate) struct Captured {
 /// What the SLAM thread last reported.
 #[derive(Default)]
 struct Gauges {
+    /// The epoch of the graph `stats` describe.
+    epoch: u64,
+    /// The current graph's counters.
     stats: SlamStats,
+    /// The current graph's last optimisation (ms, 0 before its first).
     last_optimisation_ms: f64,
+    /// Refusals in the graphs of earlier epochs (the `status` counters that are cumulative).
+    earlier: Refusals,
+}
+
+/// The refusals of a graph: events that `status` counts since the start, across resets.
+#[derive(Clone, Copy, Debug, Default)]
+struct Refusals {
+    keyframes: usize,
+    loops: usize,
+}
+
+impl Refusals {
+    fn of(stats: &SlamStats) -> Self {
+        Self {
+            keyframes: stats.keyframes_rejected,
+            loops: stats.loop_closures_rejected,
+        }
+    }
+
+    fn add(self, other: Self) -> Self {
+        Self {
+            keyframes: self.keyframes + other.keyframes,
+            loops: self.loops + other.loops,
+        }
+    }
 }
 
 /// The lane between the mapping thread, the network callbacks and the SLAM thread, and what the
@@ -59,6 +88,10 @@ pub(crate) struct SlamLink<J> {
     /// lowered when the queue dropped one), lowered by the SLAM thread once one is done and
     /// reported. 0 means the reported gauges are final for what was queued.
     pub(crate) pending: AtomicU64,
+    /// The epoch the mapping thread is in (`control/reset`s so far): raised by
+    /// [`KeyframeTap::reset`] before any keyframe of the new epoch is queued, so the SLAM thread
+    /// and `status` know of a reset before the next keyframe arrives.
+    epoch: AtomicU64,
 }
 
 impl<J> SlamLink<J> {
@@ -75,6 +108,7 @@ impl<J> SlamLink<J> {
             gauges: Mutex::default(),
             copies_refused: AtomicU64::new(0),
             pending: AtomicU64::new(0),
+            epoch: AtomicU64::new(0),
         })
     }
 
@@ -87,6 +121,12 @@ impl<J> SlamLink<J> {
         }
     }
 
+    /// The epoch the mapping thread is in: the SLAM thread's graph must be of it.
+    pub(crate) fn epoch(&self) -> u64 {
+        self.epoch.load(Ordering::Acquire)
+    }
+
+    /// The SLAM thread's graph after a keyframe or an optimisation.
     pub(crate) fn report(&self, slam: &Slam, last_optimisation_ms: Option<f64>) {
         let mut gauges = self.gauges.lock().unwrap_or_else(|p| p.into_inner());
         gauges.stats = slam.stats();
@@ -95,19 +135,33 @@ impl<J> SlamLink<J> {
         }
     }
 
-    /// Writes the `slam_*` fields of `status`.
+    /// The SLAM thread dropped the graph of the last epoch for an empty one (`fresh`) of
+    /// `epoch`: its refusals are kept, its graph's figures start again.
+    pub(crate) fn start_epoch(&self, epoch: u64, fresh: &Slam) {
+        let mut gauges = self.gauges.lock().unwrap_or_else(|p| p.into_inner());
+        gauges.earlier = gauges.earlier.add(Refusals::of(&gauges.stats));
+        gauges.stats = fresh.stats();
+        gauges.last_optimisation_ms = 0.0;
+        gauges.epoch = epoch;
+    }
+
+    /// Writes the `slam_*` fields of `status`: the current graph's figures (0 after a reset the
+    /// SLAM thread has not yet taken up: the new graph is empty), the refusals since the start.
     pub(crate) fn fill_status(&self, status: &mut proto::Status) {
         let gauges = self.gauges.lock().unwrap_or_else(|p| p.into_inner());
-        let s = &gauges.stats;
-        status.slam_keyframes = s.keyframes as u32;
-        status.slam_edges = s.edges as u32;
-        status.slam_loops_accepted = s.loop_closures_accepted as u64;
-        status.slam_loops_rejected = s.loop_closures_rejected as u64;
-        status.slam_loops_switched_off = s.loop_closures_switched_off as u64;
+        let refused = gauges.earlier.add(Refusals::of(&gauges.stats));
+        status.slam_loops_rejected = refused.loops as u64;
         status.slam_keyframes_rejected =
-            s.keyframes_rejected as u64 + self.copies_refused.load(Ordering::Relaxed);
-        status.slam_optimisations = s.optimisations as u64;
-        status.slam_last_optimisation_ms = gauges.last_optimisation_ms;
+            refused.keyframes as u64 + self.copies_refused.load(Ordering::Relaxed);
+        if gauges.epoch == self.epoch() {
+            let s = &gauges.stats;
+            status.slam_keyframes = s.keyframes as u32;
+            status.slam_edges = s.edges as u32;
+            status.slam_loops_accepted = s.loop_closures_accepted as u64;
+            status.slam_loops_switched_off = s.loop_closures_switched_off as u64;
+            status.slam_optimisations = s.optimisations as u64;
+            status.slam_last_optimisation_ms = gauges.last_optimisation_ms;
+        }
         drop(gauges);
         status.slam_keyframes_dropped = self.inbox.scans_dropped();
         status.slam_queue_depth = self.pending.load(Ordering::Acquire) as u32;
@@ -165,9 +219,11 @@ impl KeyframeTap {
         }
     }
 
-    /// The map was reset: the next keyframe starts a new graph.
-    pub(crate) fn reset(&mut self) {
+    /// The map was reset: the next keyframe starts a new graph; the SLAM thread drops the old
+    /// one when it next wakes (its keyframes still queued are not added).
+    pub(crate) fn reset<J>(&mut self, link: &SlamLink<J>) {
         self.epoch += 1;
         self.last = None;
+        link.epoch.store(self.epoch, Ordering::Release);
     }
 }

@@ -1,14 +1,17 @@
 //! The allocentric layer in the server (issue 17): a simulated flight that returns through its
 //! rooms, sent to a server with SLAM on; `global/keyframes` and `global/trajectory` arrive,
-//! `global/map` answers, bad requests get error replies.
+//! `global/map` answers, bad requests get error replies, `control/reset` starts a new graph.
 
 use std::f64::consts::PI;
 
 use egomap::math::Pose;
+use egomap::server::client::{Client, ScanPublisher};
 use egomap::server::handlers::Request;
 use egomap::server::query::global_map::{self, GraphState};
 use egomap::server::{Endpoint, QueryLimits, ServerOptions, SlamSetup};
-use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
+use egomap::sim::{
+    OdometryModel, ScannerKind, ScannerModel, SimFrame, Simulation, Trajectory, World,
+};
 use egomap::slam::Slam;
 use egomap::wire::{self, proto};
 use prost::Message;
@@ -34,12 +37,7 @@ fn points_of(map: &proto::GlobalMap) -> Vec<[f32; 3]> {
 }
 
 /// The next `count` messages of `subscriber`, decoded, and then nothing more queued.
-async fn receive<M: Message + Default>(
-    subscriber: &zenoh::pubsub::Subscriber<
-        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
-    >,
-    count: usize,
-) -> Vec<M> {
+async fn receive<M: Message + Default>(subscriber: &Received, count: usize) -> Vec<M> {
     let mut out = Vec::new();
     for _ in 0..count {
         let sample = within("a global message", subscriber.recv_async())
@@ -54,13 +52,48 @@ async fn receive<M: Message + Default>(
     out
 }
 
+/// A subscriber with its queue of samples.
+type Received =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Sends each frame's odometry and scan, waits for its pose and paces itself on the SLAM
+/// thread so that no keyframe is dropped (the server never waits for it; a robot faster than
+/// the graph loses keyframes, counted); the scans sent.
+async fn fly(
+    frames: impl Iterator<Item = SimFrame>,
+    odom: &zenoh::pubsub::Publisher<'_>,
+    scans: &ScanPublisher,
+    poses: &Received,
+    client: &Client,
+) -> u64 {
+    let mut sent = 0;
+    for frame in frames {
+        for sample in &frame.odom {
+            let msg = proto::OdometrySample::from(sample);
+            within("put odom", odom.put(msg.encode_to_vec()))
+                .await
+                .unwrap();
+        }
+        let msg = wire::scan_to_proto(&frame.scan, "sensor");
+        within("put scan", scans.put(msg.encode_to_vec()))
+            .await
+            .unwrap();
+        within("pose arrives", poses.recv_async()).await.unwrap();
+        sent += 1;
+        wait_for_status(client, |s| s.slam_queue_depth <= 2).await;
+    }
+    sent
+}
+
 fn decoded_pose(pose: Option<&proto::Pose>) -> Pose {
     Pose::try_from(pose.expect("pose present")).expect("valid pose")
 }
 
 /// The indoor flight of `tests/slam.rs` (1.3 periods, a drifting odometry prior) mapped at the
 /// odometry's poses by a server with SLAM on: the loop back into the first rooms closes, the
-/// optimised trajectory is published, and the global map is a non-empty decodable answer.
+/// optimised trajectory is published, and the global map is a non-empty decodable answer. Then
+/// `control/reset`: the graph's figures in `status` restart, the refusals keep counting, and
+/// `global/map` and `global/keyframes` carry the next epoch.
 #[tokio::test(flavor = "multi_thread")]
 async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_and_map() {
     let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
@@ -85,7 +118,11 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
         slam: Some(setup(&config)),
         ..ServerOptions::default()
     };
-    let server = Running::start_with(session, server_config("slam"), mapper, options);
+    let server_config = egomap::server::ServerConfig {
+        allow_control: true,
+        ..server_config("slam")
+    };
+    let server = Running::start_with(session, server_config, mapper, options);
     let (session, client) = client(&endpoint, "egomap/slam").await;
     let subscribe = |key: &'static str| session.declare_subscriber(key);
     let poses = within("subscribe pose", subscribe("egomap/slam/pose"))
@@ -113,24 +150,7 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
     .unwrap();
     let scans = scan_publisher(&session, "egomap/slam").await;
 
-    let mut sent = 0;
-    for frame in sim.frames(seconds) {
-        for sample in &frame.odom {
-            let msg = proto::OdometrySample::from(sample);
-            within("put odom", odom.put(msg.encode_to_vec()))
-                .await
-                .unwrap();
-        }
-        let msg = wire::scan_to_proto(&frame.scan, "sensor");
-        within("put scan", scans.put(msg.encode_to_vec()))
-            .await
-            .unwrap();
-        within("pose arrives", poses.recv_async()).await.unwrap();
-        sent += 1;
-        // The test paces itself on the SLAM thread so that no keyframe is dropped (the server
-        // never waits for it; a robot faster than the graph loses keyframes, counted).
-        wait_for_status(&client, |s| s.slam_queue_depth <= 2).await;
-    }
+    let sent = fly(sim.frames(seconds), &odom, &scans, &poses, &client).await;
     let status = wait_for_status(&client, |s| {
         s.scans_processed == sent && s.slam_queue_depth == 0
     })
@@ -241,9 +261,12 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
     assert!(output.status.success(), "{output:?}");
     let cloud = egomap::io::pcd::read_pcd(&file).unwrap();
     assert_eq!(cloud.positions.len(), points.len());
-    let output = within("query global-map --out x.txt", query(at(&["--out", "x.txt"])))
-        .await
-        .unwrap();
+    let output = within(
+        "query global-map --out x.txt",
+        query(at(&["--out", "x.txt"])),
+    )
+    .await
+    .unwrap();
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains(".ply or .pcd"));
 
@@ -284,9 +307,78 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
         .unwrap();
     assert_eq!(again.points_xyz, map.points_xyz);
 
+    // control/reset: a new graph at once (before its first keyframe).
+    within("reset", client.reset()).await.unwrap();
+    let reset = within("status after the reset", client.status())
+        .await
+        .unwrap();
+    let graph = |s: &proto::Status| {
+        (
+            s.slam_keyframes,
+            s.slam_edges,
+            s.slam_loops_accepted,
+            s.slam_loops_switched_off,
+            s.slam_optimisations,
+            s.slam_last_optimisation_ms,
+        )
+    };
+    let refusals = |s: &proto::Status| {
+        (
+            s.slam_loops_rejected,
+            s.slam_keyframes_rejected,
+            s.slam_keyframes_dropped,
+        )
+    };
+    assert_eq!(graph(&reset), (0, 0, 0, 0, 0, 0.0), "{reset:?}");
+    assert_eq!(refusals(&reset), refusals(&status), "{reset:?}");
+    let empty = within(
+        "global map after the reset",
+        client.global_map(&Default::default()),
+    )
+    .await
+    .unwrap();
+    assert_eq!((empty.epoch, empty.keyframes), (map.epoch + 1, 0));
+    assert!(empty.points_xyz.is_empty());
+    // The flight goes on in the new odometry frame: a new graph grows, ids from 0 again.
+    let more = sim.frames(seconds + 8.0).skip(sent as usize);
+    let sent = sent + fly(more, &odom, &scans, &poses, &client).await;
+    let after = wait_for_status(&client, |s| {
+        s.scans_processed == sent && s.slam_queue_depth == 0
+    })
+    .await;
+    println!("status after the reset and 8 s more: {after:?}");
+    assert!(
+        (1..status.slam_keyframes).contains(&after.slam_keyframes),
+        "{after:?}"
+    );
+    let edges = after.slam_keyframes as u64 - 1 + after.slam_loops_accepted;
+    assert_eq!(
+        after.slam_edges as u64, edges,
+        "the new graph's edges: {after:?}"
+    );
+    let (was, now) = (refusals(&status), refusals(&after));
+    assert!(now.0 >= was.0 && now.1 >= was.1 && now.2 >= was.2, "{after:?}");
+    let announced: Vec<proto::KeyframeAdded> =
+        receive(&keyframes, after.slam_keyframes as usize).await;
+    for (i, added) in announced.iter().enumerate() {
+        let keyframe = added.keyframe.as_ref().unwrap();
+        assert_eq!((added.epoch, keyframe.id as usize), (map.epoch + 1, i));
+    }
+    let grown = within(
+        "global map of the new graph",
+        client.global_map(&Default::default()),
+    )
+    .await
+    .unwrap();
+    assert_eq!(
+        (grown.epoch, grown.keyframes),
+        (map.epoch + 1, after.slam_keyframes)
+    );
+    assert!(!grown.points_xyz.is_empty());
+
     drop(session);
     let report = server.stop().await;
-    assert_eq!(report.status.slam_keyframes, status.slam_keyframes);
+    assert_eq!(report.status.slam_keyframes, after.slam_keyframes);
 }
 
 /// Without the layer `global/map` says so; the status counts nothing of it.

@@ -1,8 +1,8 @@
 //! `egomap run --slam`: the allocentric layer beside the offline runner. Each accepted scan may
 //! become a keyframe; each keyframe looks for loop closures and the graph is optimised when one
 //! is added (each optimised trajectory goes into `recording.mcap`); at the end the graph is
-//! optimised once more, `trajectory_slam.tum` is written next
-//! to `trajectory.tum` and `metrics.json` gets a `slam` section.
+//! optimised once more, `trajectory_slam.tum` is written next to `trajectory.tum`,
+//! `map_global.png` next to `map.png` and `metrics.json` gets a `slam` section.
 
 use std::io::Write;
 use std::path::Path;
@@ -10,7 +10,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::super::RunError;
-use super::super::outputs::RunLog;
+use super::super::outputs::{RunLog, point_cells};
 use super::super::source::GroundTruth;
 use crate::eval::{Accuracy, MAX_DT_SECS, match_poses};
 use crate::pipeline::{LocalMapper, PoseEstimate};
@@ -104,13 +104,15 @@ impl RunSlam {
         self.optimise()
     }
 
-    /// `trajectory_slam.tum` and the `slam` section of `metrics.json` (after
+    /// `trajectory_slam.tum`, `map_global.png` (when a scan got a pose; from the height
+    /// `map_slice` as `map.png`) and the `slam` section of `metrics.json` (after
     /// [`RunSlam::settle`]).
     pub(super) fn finish(
         self,
         dir: &Path,
         log: &RunLog,
         ground_truth: Option<&GroundTruth>,
+        map_slice: Option<(f64, f64)>,
     ) -> Result<SlamMetrics, RunError> {
         let corrected = self.slam.correct(&log.trajectory);
         let path = dir.join("trajectory_slam.tum");
@@ -119,6 +121,9 @@ impl RunSlam {
             crate::io::poses::format_tum(&corrected)
         );
         std::fs::write(&path, text).map_err(|e| RunError::io(&path, e))?;
+        if !log.trajectory.is_empty() {
+            self.draw(&dir.join("map_global.png"), log, &corrected, map_slice)?;
+        }
         let metrics = SlamMetrics {
             stats: self.slam.stats(),
             optimisation_failures: self.failures,
@@ -128,6 +133,24 @@ impl RunSlam {
         };
         add_to_metrics(&dir.join("metrics.json"), &metrics)?;
         Ok(metrics)
+    }
+
+    /// `map_global.png`: the global map fused at the keyframes' own voxel
+    /// (`slam.keyframe_voxel_m`: the fusion coarsens nothing), the corrected trajectory over
+    /// the egocentric one.
+    fn draw(
+        &self,
+        path: &Path,
+        log: &RunLog,
+        corrected: &[StampedPose],
+        map_slice: Option<(f64, f64)>,
+    ) -> Result<(), RunError> {
+        let voxel_m = self.slam.config().keyframe_voxel_m;
+        let cells = point_cells(&self.slam.global_map(voxel_m), voxel_m, map_slice);
+        let poses = |t: &[StampedPose]| t.iter().map(|p| p.world_from_sensor).collect::<Vec<_>>();
+        let (optimised, egocentric) = (poses(corrected), poses(&log.trajectory));
+        crate::plot::global_map_png(path, &cells, &optimised, &egocentric)?;
+        Ok(())
     }
 }
 

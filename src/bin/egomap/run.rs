@@ -51,12 +51,12 @@ pub struct RunArgs {
     /// log-odds) and map.pcd.
     #[arg(long, value_name = "DIR")]
     save_map: Option<PathBuf>,
-    /// Draw map.png from the cells between these heights only (m, world frame), e.g.
-    /// `--map-slice 0.3 2.2` for the walls of a storey under its ceiling.
+    /// Draw map.png (and with --slam map_global.png) from the cells between these heights only
+    /// (m, world frame), e.g. `--map-slice 0.3 2.2` for the walls of a storey under its ceiling.
     #[arg(long, num_args = 2, value_names = ["Z_MIN", "Z_MAX"], allow_negative_numbers = true)]
     map_slice: Option<Vec<f64>>,
     /// Also run the allocentric layer (keyframes, loop closures, pose graph, `[slam]`): writes
-    /// trajectory_slam.tum and a `slam` section in metrics.json.
+    /// trajectory_slam.tum, map_global.png and a `slam` section in metrics.json.
     #[arg(long)]
     slam: bool,
     /// Insert scans at the odometry prior's poses, without registration (as `egomap serve
