@@ -138,7 +138,19 @@ fn map_pictures_with_and_without_text() {
         };
         plot::map_png_with(&file, &yard(), &path, &options).unwrap();
         assert_png(&file);
+        // map_global.png: the same drawing with the drifted path under the true one.
+        let drifted: Vec<Pose> = drifted(&spiral(150))
+            .iter()
+            .map(|p| p.world_from_sensor)
+            .collect();
+        let file = out(&format!("map_global_yard_labels_{labels}.png"));
+        plot::global_map_png_with(&file, &yard(), &path, &drifted, &options).unwrap();
+        assert_png(&file);
     }
+    assert!(matches!(
+        plot::global_map_png(&out("map_global_empty.png"), &[], &[], &[]),
+        Err(PlotError::Empty { .. })
+    ));
     let flat = [MapCell {
         center: Vector3::new(1.0, 2.0, 0.0),
         size: 1.0,

@@ -13,7 +13,7 @@ use egomap::sim::{
     OdometryModel, ScannerKind, ScannerModel, SimFrame, Simulation, Trajectory, World,
 };
 use egomap::slam::Slam;
-use egomap::wire::{self, proto};
+use egomap::wire::proto;
 use prost::Message;
 
 use super::bad_input::assert_error;
@@ -61,21 +61,16 @@ type Received =
 /// the graph loses keyframes, counted); the scans sent.
 async fn fly(
     frames: impl Iterator<Item = SimFrame>,
-    odom: &zenoh::pubsub::Publisher<'_>,
-    scans: &ScanPublisher,
+    sensor: &ScanPublisher,
     poses: &Received,
     client: &Client,
 ) -> u64 {
     let mut sent = 0;
     for frame in frames {
         for sample in &frame.odom {
-            let msg = proto::OdometrySample::from(sample);
-            within("put odom", odom.put(msg.encode_to_vec()))
-                .await
-                .unwrap();
+            within("put odom", sensor.odom(sample)).await.unwrap();
         }
-        let msg = wire::scan_to_proto(&frame.scan, "sensor");
-        within("put scan", scans.put(msg.encode_to_vec()))
+        within("put scan", sensor.scan(&frame.scan, "sensor"))
             .await
             .unwrap();
         within("pose arrives", poses.recv_async()).await.unwrap();
@@ -140,17 +135,9 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
     )
     .await
     .unwrap();
-    let odom = within(
-        "odom publisher",
-        session
-            .declare_publisher("egomap/slam/odom")
-            .congestion_control(zenoh::qos::CongestionControl::Block),
-    )
-    .await
-    .unwrap();
     let scans = scan_publisher(&session, "egomap/slam").await;
 
-    let sent = fly(sim.frames(seconds), &odom, &scans, &poses, &client).await;
+    let sent = fly(sim.frames(seconds), &scans, &poses, &client).await;
     let status = wait_for_status(&client, |s| {
         s.scans_processed == sent && s.slam_queue_depth == 0
     })
@@ -341,7 +328,7 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
     assert!(empty.points_xyz.is_empty());
     // The flight goes on in the new odometry frame: a new graph grows, ids from 0 again.
     let more = sim.frames(seconds + 8.0).skip(sent as usize);
-    let sent = sent + fly(more, &odom, &scans, &poses, &client).await;
+    let sent = sent + fly(more, &scans, &poses, &client).await;
     let after = wait_for_status(&client, |s| {
         s.scans_processed == sent && s.slam_queue_depth == 0
     })
@@ -357,7 +344,10 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
         "the new graph's edges: {after:?}"
     );
     let (was, now) = (refusals(&status), refusals(&after));
-    assert!(now.0 >= was.0 && now.1 >= was.1 && now.2 >= was.2, "{after:?}");
+    assert!(
+        now.0 >= was.0 && now.1 >= was.1 && now.2 >= was.2,
+        "{after:?}"
+    );
     let announced: Vec<proto::KeyframeAdded> =
         receive(&keyframes, after.slam_keyframes as usize).await;
     for (i, added) in announced.iter().enumerate() {
