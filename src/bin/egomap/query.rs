@@ -212,10 +212,12 @@ async fn ask(client: &Client, what: &QueryKind, json: bool) -> Result<String> {
                 voxel_m: voxel.unwrap_or(0.0),
                 r#box,
             };
+            // The file name is checked before the server is asked.
+            let format = path.as_deref().map(map_format).transpose()?;
             let map = client.global_map(&request).await?;
-            match path {
-                Some(path) => write_global_map(&map, path)?,
-                None => out::global_map(&map, json),
+            match (path, format) {
+                (Some(path), Some(format)) => write_global_map(&map, path, format)?,
+                _ => out::global_map(&map, json),
             }
         }
         QueryKind::Status => out::status(&client.status().await?, json),
@@ -236,10 +238,8 @@ async fn export(
     path: &std::path::Path,
     surfels: bool,
 ) -> Result<String> {
-    use egomap::io::map_export::{MapFormat, snapshot_points, write_map};
-    let Some(format) = MapFormat::of_path(path) else {
-        bail!("{}: the file name must end in .ply or .pcd", path.display());
-    };
+    use egomap::io::map_export::{snapshot_points, write_map};
+    let format = map_format(path)?;
     let content = if surfels {
         proto::SnapshotContent::Surfels
     } else {
@@ -262,12 +262,21 @@ async fn export(
     ))
 }
 
+/// The map file format of `path` by its extension.
+fn map_format(path: &std::path::Path) -> Result<egomap::io::map_export::MapFormat> {
+    match egomap::io::map_export::MapFormat::of_path(path) {
+        Some(format) => Ok(format),
+        None => bail!("{}: the file name must end in .ply or .pcd", path.display()),
+    }
+}
+
 /// `query global-map --out FILE`: the fused points written to FILE.
-fn write_global_map(map: &proto::GlobalMap, path: &std::path::Path) -> Result<String> {
-    use egomap::io::map_export::{MapFormat, MapPoint, write_map};
-    let Some(format) = MapFormat::of_path(path) else {
-        bail!("{}: the file name must end in .ply or .pcd", path.display());
-    };
+fn write_global_map(
+    map: &proto::GlobalMap,
+    path: &std::path::Path,
+    format: egomap::io::map_export::MapFormat,
+) -> Result<String> {
+    use egomap::io::map_export::{MapPoint, write_map};
     let points: Vec<MapPoint> = map
         .points_xyz
         .chunks_exact(3)
