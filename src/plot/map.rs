@@ -221,6 +221,7 @@ fn draw_bar(area: &Area, z: (f64, f64), options: &PlotOptions) -> DrawResult {
             .disable_x_mesh()
             .disable_y_mesh()
             .x_labels(0)
+            .y_label_formatter(&|z| format!("{z:.2}"))
             .label_style((options.family(), 14))
             .draw()?;
     }
