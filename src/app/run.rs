@@ -1,7 +1,8 @@
 //! The offline runner (`egomap run`, offline `egomap replay`): the scans of any source (a
 //! folder of frames, a sim dataset, an MCAP file) through a fresh pipeline, at full speed or
 //! paced at a rate, into `trajectory.tum`, `metrics.json`, `trajectory.png`, `map.png` (with
-//! `--slam` also `trajectory_slam.tum` and `map_global.png`), a summary and, with the `mcap` feature, a recording with the map and trajectory for Foxglove.
+//! `--slam` also `trajectory_slam.tum` and `map_global.png`), a summary and, with the `mcap`
+//! feature, a recording with the map and trajectory for Foxglove.
 
 #[cfg(feature = "mcap")]
 mod recording;

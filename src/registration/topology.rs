@@ -78,7 +78,8 @@ pub fn rings_without_columns(lines: &[LineBeam]) -> bool {
 pub fn azimuth_columns(points: &[Vector3<f64>], lines: &[LineBeam]) -> Vec<LineBeam> {
     use std::f64::consts::{PI, TAU};
     let azimuth = |p: &Vector3<f64>| p.y.atan2(p.x);
-    let mut per_ring = vec![0usize; usize::from(u16::MAX) + 1];
+    let rings = lines.iter().map(|l| usize::from(l.ring)).max().unwrap_or(0) + 1;
+    let mut per_ring = vec![0usize; rings];
     for l in lines {
         per_ring[usize::from(l.ring)] += 1;
     }

@@ -1,6 +1,7 @@
-//! Scans of an MCAP file as pipeline inputs: each scan with the odometry and IMU samples that
-//! came before it in the file (and the IMU's mount from the `egomap.imu` metadata record) (our `egomap.v1.Scan` channels or ROS 2 `PointCloud2`), and the scans
-//! assembled from a rotating 2D laser's lines and rotator readings (`egomap.v1.LaserLine`,
+//! Scans of an MCAP file as pipeline inputs (our `egomap.v1.Scan` channels or ROS 2
+//! `PointCloud2`), each with the odometry and IMU samples that came before it in the file (and
+//! the IMU's mount from the `egomap.imu` metadata record), and the scans assembled from a
+//! rotating 2D laser's lines and rotator readings (`egomap.v1.LaserLine`,
 //! `egomap.v1.RotatorAngle`).
 
 use std::collections::VecDeque;

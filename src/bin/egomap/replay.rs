@@ -17,7 +17,8 @@ pub struct ReplayArgs {
     /// As fast as possible (the default for offline replay).
     #[arg(long)]
     pub max_speed: bool,
-    /// Publish the scans (and odometry and IMU samples) over Zenoh to a server instead of processing them here.
+    /// Publish the scans (and odometry and IMU samples) over Zenoh to a server instead of
+    /// processing them here.
     #[arg(long)]
     pub publish: bool,
     /// Key prefix to publish under (with `--publish`).

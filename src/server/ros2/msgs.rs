@@ -1,8 +1,9 @@
 //! The ROS 2 messages egomap writes, as serde structs in the field order of their `.msg`
 //! definitions, encoded by the `cdr` crate (little-endian XCDR1 with its 4-byte encapsulation
 //! header, as rmw_zenoh sends them); and the ones it reads besides PointCloud2,
-//! `nav_msgs/msg/Odometry` and `sensor_msgs/msg/Imu`, decoded by a bounds-checked reader (the `cdr` crate allocates a
-//! string's claimed length before checking it, so it never sees bytes from the network).
+//! `nav_msgs/msg/Odometry` and `sensor_msgs/msg/Imu`, decoded by a bounds-checked reader (the
+//! `cdr` crate allocates a string's claimed length before checking it, so it never sees bytes
+//! from the network).
 
 use serde::ser::{Serialize, SerializeTuple, Serializer};
 
