@@ -68,6 +68,30 @@ impl ScanMotion {
         })
     }
 
+    /// The instants `τ` at which the motion is tabulated over a scan of `duration_secs`
+    /// (one, `0`, for a scan without duration).
+    pub fn instants(duration_secs: f64) -> Vec<f64> {
+        if !(duration_secs.is_finite() && duration_secs > 0.0) {
+            return vec![0.0];
+        }
+        (0..=TABLE_STEPS)
+            .map(|k| duration_secs * k as f64 / TABLE_STEPS as f64)
+            .collect()
+    }
+
+    /// The motion tabulated at [`ScanMotion::instants`] of `duration_secs`; no motion when
+    /// `table` does not have one pose per instant.
+    pub fn from_table(duration_secs: f64, table: Vec<Pose>) -> Self {
+        if table.len() != Self::instants(duration_secs).len() || table.len() == 1 {
+            return Self::identity();
+        }
+        Self {
+            duration_secs,
+            affine: table.iter().map(affine_of).collect(),
+            table,
+        }
+    }
+
     /// The same translation with the rotation `rotation(τ)` where it is known.
     pub fn with_rotation(
         &self,
@@ -94,8 +118,9 @@ impl ScanMotion {
         if !(duration_secs.is_finite() && duration_secs > 0.0) {
             return Self::identity();
         }
-        let table: Vec<Pose> = (0..=TABLE_STEPS)
-            .map(|k| motion(duration_secs * k as f64 / TABLE_STEPS as f64))
+        let table: Vec<Pose> = Self::instants(duration_secs)
+            .into_iter()
+            .map(motion)
             .collect();
         Self {
             duration_secs,

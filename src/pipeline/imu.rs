@@ -1,7 +1,10 @@
 //! The IMU prior: gyro samples integrated into the IMU's attitude over time, so that the
-//! rotation between any two instants they cover is known (DESIGN.md §8). The accelerometer is
-//! not integrated (a MEMS accelerometer's bias doubles into metres within seconds); translation
-//! comes from odometry or constant velocity.
+//! rotation between any two instants they cover is known (DESIGN.md §8). The track also keeps
+//! the specific force of every sample, rotated into the track's frame and integrated once and
+//! twice over any interval it covers ([`AttitudeTrack::force_integrals`]): the velocity change
+//! that [`super::inertial`] adds to the registered poses, over one step at a time (a MEMS
+//! accelerometer's bias, integrated blindly, doubles into metres within seconds; over half a
+//! second between two registered poses it is millimetres).
 //!
 //! Bad samples never reach the track: a sample that is not finite or not after the last one is
 //! skipped and counted; a gap longer than [`ImuConfig::max_gap_secs`] ends the track (the
@@ -164,13 +167,35 @@ impl ImuReport {
     }
 }
 
+/// One integrated sample.
+#[derive(Clone, Copy, Debug)]
+struct Tracked {
+    stamp: f64,
+    /// `track_from_imu` at the stamp.
+    attitude: UnitQuaternion<f64>,
+    /// Angular velocity (rad/s, IMU frame).
+    omega: Vector3<f64>,
+    /// Specific force (m/s², IMU frame).
+    force: Vector3<f64>,
+}
+
+/// The specific force over an interval `[from, to]`, in the track's frame: `dv = ∫ f dτ` and
+/// `dp = ∫∫ f dτ ds` (gravity not removed: the caller adds `g·Δt` and `½ g Δt²`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceIntegrals {
+    /// Velocity change (m/s).
+    pub dv: Vector3<f64>,
+    /// Position change from rest (m).
+    pub dp: Vector3<f64>,
+}
+
 /// The gyro integrated over time: `track_from_imu(t)` at each sample.
 #[derive(Clone, Debug)]
 pub struct AttitudeTrack {
     config: ImuConfig,
-    sensor_from_imu: UnitQuaternion<f64>,
-    /// `(stamp, track_from_imu, ω)` per sample, increasing stamps.
-    samples: Vec<(f64, UnitQuaternion<f64>, Vector3<f64>)>,
+    sensor_from_imu: Pose,
+    /// Increasing stamps.
+    samples: Vec<Tracked>,
     last_stamp: Option<f64>,
     repeats: (Vector3<f64>, u32),
     report: ImuReport,
@@ -186,7 +211,7 @@ impl AttitudeTrack {
     /// An empty track with `config`'s extrinsic and limits.
     pub fn new(config: &ImuConfig) -> Self {
         Self {
-            sensor_from_imu: config.sensor_from_imu().rotation,
+            sensor_from_imu: config.sensor_from_imu(),
             config: config.clone(),
             samples: Vec::new(),
             last_stamp: None,
@@ -234,13 +259,14 @@ impl AttitudeTrack {
             return;
         }
         let next = match self.samples.last() {
-            Some(&(t, q, w)) if s.stamp_secs - t <= self.config.max_gap_secs => {
-                let dt = s.stamp_secs - t;
-                q * UnitQuaternion::from_scaled_axis((w + s.angular_velocity) * 0.5 * dt)
+            Some(l) if s.stamp_secs - l.stamp <= self.config.max_gap_secs => {
+                let dt = s.stamp_secs - l.stamp;
+                l.attitude
+                    * UnitQuaternion::from_scaled_axis((l.omega + s.angular_velocity) * 0.5 * dt)
             }
-            Some(&(t, _, _)) => {
+            Some(l) => {
                 tracing::warn!(
-                    gap_secs = s.stamp_secs - t,
+                    gap_secs = s.stamp_secs - l.stamp,
                     "IMU gap: the attitude track restarts (constant velocity meanwhile)"
                 );
                 self.report.gaps += 1;
@@ -249,26 +275,55 @@ impl AttitudeTrack {
             }
             None => UnitQuaternion::identity(),
         };
-        self.samples.push((s.stamp_secs, next, s.angular_velocity));
+        self.samples.push(Tracked {
+            stamp: s.stamp_secs,
+            attitude: next,
+            omega: s.angular_velocity,
+            force: s.linear_acceleration,
+        });
         self.report.accepted += 1;
         let keep_from = s.stamp_secs - KEEP_SECS;
-        let first_kept = self.samples.partition_point(|x| x.0 < keep_from);
+        let first_kept = self.samples.partition_point(|x| x.stamp < keep_from);
         self.samples.drain(..first_kept);
+    }
+
+    /// `true` when the track covers `t` (up to the extrapolation beyond its last sample).
+    fn covers(&self, t: f64) -> bool {
+        match (self.samples.first(), self.samples.last()) {
+            (Some(first), Some(last)) => first.stamp <= t && t <= last.stamp + EXTRAPOLATE_SECS,
+            _ => false,
+        }
     }
 
     /// `track_from_imu` at `t`: interpolated between samples, extrapolated a little beyond.
     fn at(&self, t: f64) -> Option<UnitQuaternion<f64>> {
-        let (first, last) = (self.samples.first()?, self.samples.last()?);
-        if t < first.0 || t > last.0 + EXTRAPOLATE_SECS {
+        if !self.covers(t) {
             return None;
         }
-        if t >= last.0 {
-            return Some(last.1 * UnitQuaternion::from_scaled_axis(last.2 * (t - last.0)));
+        let last = self.samples.last()?;
+        if t >= last.stamp {
+            let turn = UnitQuaternion::from_scaled_axis(last.omega * (t - last.stamp));
+            return Some(last.attitude * turn);
         }
-        let k = self.samples.partition_point(|x| x.0 <= t);
+        let k = self.samples.partition_point(|x| x.stamp <= t);
         let (a, b) = (&self.samples[k - 1], &self.samples[k]);
-        let s = (t - a.0) / (b.0 - a.0);
-        Some(a.1.slerp(&b.1, s))
+        let s = (t - a.stamp) / (b.stamp - a.stamp);
+        Some(a.attitude.slerp(&b.attitude, s))
+    }
+
+    /// The specific force at `t` in the track's frame (interpolated; the last one held beyond).
+    fn track_force(&self, t: f64) -> Option<Vector3<f64>> {
+        let attitude = self.at(t)?;
+        let k = self.samples.partition_point(|x| x.stamp <= t);
+        let force = match (
+            k.checked_sub(1).map(|i| &self.samples[i]),
+            self.samples.get(k),
+        ) {
+            (Some(a), Some(b)) => a.force.lerp(&b.force, (t - a.stamp) / (b.stamp - a.stamp)),
+            (Some(a), None) => a.force,
+            (None, _) => return None,
+        };
+        Some(attitude * force)
     }
 
     /// The sensor's rotation from `from` to `to` (`sensor(from)_from_sensor(to)`), when the
@@ -276,7 +331,62 @@ impl AttitudeTrack {
     pub fn sensor_rotation(&self, from: f64, to: f64) -> Option<UnitQuaternion<f64>> {
         let (a, b) = (self.at(from)?, self.at(to)?);
         let imu = a.inverse() * b;
-        Some(self.sensor_from_imu * imu * self.sensor_from_imu.inverse())
+        let r = self.sensor_from_imu.rotation;
+        Some(r * imu * r.inverse())
+    }
+
+    /// `sensor_from_imu` of the configuration.
+    pub fn sensor_from_imu(&self) -> &Pose {
+        &self.sensor_from_imu
+    }
+
+    /// `world_from_track`, given the IMU's sensor at `t` in the world at `world_from_sensor`.
+    pub fn world_from_track(
+        &self,
+        t: f64,
+        world_from_sensor: &UnitQuaternion<f64>,
+    ) -> Option<UnitQuaternion<f64>> {
+        Some(world_from_sensor * self.sensor_from_imu.rotation * self.at(t)?.inverse())
+    }
+
+    /// The specific force integrated from `from` to each of `times` (ascending, none before
+    /// `from`), in the track's frame, when the track covers them all: the samples' forces
+    /// interpolated linearly between samples, integrated exactly for that.
+    pub fn force_integrals(&self, from: f64, times: &[f64]) -> Option<Vec<ForceIntegrals>> {
+        let end = *times.last()?;
+        if !(self.covers(from) && self.covers(end)) || times[0] < from {
+            return None;
+        }
+        let (mut t, mut a) = (from, self.track_force(from)?);
+        let mut now = ForceIntegrals {
+            dv: Vector3::zeros(),
+            dp: Vector3::zeros(),
+        };
+        let mut next_sample = self.samples.partition_point(|x| x.stamp <= from);
+        let mut out = Vec::with_capacity(times.len());
+        for &target in times {
+            if target < t {
+                return None;
+            }
+            loop {
+                let stop = match self.samples.get(next_sample) {
+                    Some(s) if s.stamp < target => {
+                        next_sample += 1;
+                        s.stamp
+                    }
+                    _ => target,
+                };
+                let (h, b) = (stop - t, self.track_force(stop)?);
+                now.dp += now.dv * h + (a * 2.0 + b) * (h * h / 6.0);
+                now.dv += (a + b) * (h / 2.0);
+                (t, a) = (stop, b);
+                if stop == target {
+                    break;
+                }
+            }
+            out.push(now);
+        }
+        Some(out)
     }
 }
 

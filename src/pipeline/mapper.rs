@@ -5,6 +5,7 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 use super::deskew::{ScanMotion, transform_points};
 use super::estimate::StageClock;
 use super::imu::{AttitudeTrack, ImuReport};
+use super::motion::MAX_BLIND_STEP_SECS;
 use super::preprocess::{Preprocessed, crop, is_collapsed};
 use super::robust::{self, Verified};
 use super::stamps::{StampWindow, Verdict};
@@ -39,7 +40,18 @@ pub struct LocalMapper {
     refused_in_row: usize,
     /// Global registrations run for re-localisation, and those that were accepted.
     relocalisation: (u64, u64),
+    /// The first scan, while it is the only one in the map and was deskewed without knowing
+    /// the motion over it (no odometry): the second scan settles it ([`LocalMapper::settle`]).
+    first: Option<Scan>,
 }
+
+/// [`LocalMapper::settle`] re-registers the second scan at most this many times.
+const SETTLE_ROUNDS: usize = 4;
+/// ... and stops when the pose moved less than this (m, rad).
+const SETTLED: (f64, f64) = (0.002, 0.0005);
+/// A round that moves the pose further than this is a wrong minimum (m, rad): the deskew moves
+/// a point by at most the distance travelled over a scan.
+const SETTLE_MAX_MOVE: (f64, f64) = (0.5, 0.1);
 
 /// The pose a scan is inserted at, and why.
 struct Accepted {
@@ -76,6 +88,7 @@ impl LocalMapper {
             odometry_rejected: 0,
             refused_in_row: 0,
             relocalisation: (0, 0),
+            first: None,
         }
     }
 
@@ -135,7 +148,8 @@ impl LocalMapper {
         let odometry_rejected = self.check_stamp(scan, odom)?;
         let cropped = clock.time(|t| &mut t.preprocess_secs, || self.preprocess(scan));
         let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
-        let (points, motion) = clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
+        let (mut points, mut motion) =
+            clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
         self.check_points(scan.seq, &points)?;
         let (verified, global) = clock.time(
             |t| &mut t.register_secs,
@@ -150,7 +164,7 @@ impl LocalMapper {
             },
         );
         let mut registration = verified.map(|v| v.best.result);
-        let accepted = match self.accept(scan.seq, &prediction, verified.as_ref()) {
+        let mut accepted = match self.accept(scan.seq, &prediction, verified.as_ref()) {
             Ok(accepted) if global => {
                 self.history.forget_velocity();
                 Accepted {
@@ -176,12 +190,40 @@ impl LocalMapper {
             }
         };
         self.refused_in_row = 0;
+        if accepted.source == PoseSource::Registration
+            && let Some(first) = self.first.take()
+        {
+            clock.time(
+                |t| &mut t.register_secs,
+                || {
+                    self.settle(
+                        &first,
+                        scan,
+                        &cropped,
+                        &mut accepted,
+                        &mut points,
+                        &mut motion,
+                    )
+                },
+            );
+        }
         let map_update = clock.time(
             |t| &mut t.update_map_secs,
             || self.update_map(scan, &points, &motion, &accepted.pose),
         )?;
         let centre = accepted.pose.translation.vector;
         clock.time(|t| &mut t.recentre_secs, || self.map.recentre(&centre));
+        if self.scans_accepted == 0
+            && self.registering
+            && self.config.deskew
+            && !self
+                .history
+                .odometry_covers_scan(scan.stamp_secs, duration(&cropped))
+        {
+            self.first = Some(scan.clone());
+        } else {
+            self.first = None;
+        }
         self.history.accept(scan.stamp_secs, accepted.pose);
         self.scans_accepted += 1;
         Ok(PoseEstimate {
@@ -282,13 +324,8 @@ impl LocalMapper {
 
     /// Deskew: every point into the sensor frame at the stamp, with the motion over the scan.
     fn deskew(&self, scan: &Scan, cropped: &Preprocessed) -> (Vec<Vector3<f64>>, ScanMotion) {
-        let duration = cropped
-            .points
-            .iter()
-            .map(|p| f64::from(p.time_offset_secs))
-            .fold(0.0, f64::max);
         let motion = if self.config.deskew {
-            self.history.scan_motion(scan.stamp_secs, duration)
+            self.history.scan_motion(scan.stamp_secs, duration(cropped))
         } else {
             ScanMotion::identity()
         };
@@ -493,6 +530,96 @@ impl LocalMapper {
         outside.then(|| Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)))
     }
 
+    /// The second scan settles the first one: without odometry nothing was known of the motion
+    /// over the first scan when it was inserted (zero velocity: smeared by the distance the
+    /// robot moved over it), and the second scan was registered against that smear. Now that
+    /// the two poses bound the first scan, it is deskewed again between them (the IMU's path
+    /// when there is one, else constant velocity), the map rebuilt from it, and the second scan
+    /// deskewed again with the velocity now known and registered again from its pose, until
+    /// the pose settles ([`SETTLE_ROUNDS`], [`SETTLED`]). A round whose registration does not
+    /// pass verification, or moves the pose further than [`SETTLE_MAX_MOVE`], ends it with the
+    /// last pose and map that were right.
+    fn settle(
+        &mut self,
+        first: &Scan,
+        scan: &Scan,
+        cropped: &Preprocessed,
+        accepted: &mut Accepted,
+        points: &mut Vec<Vector3<f64>>,
+        motion: &mut ScanMotion,
+    ) {
+        let Some(&(first_stamp, first_pose)) = self.history.last() else {
+            return;
+        };
+        if scan.stamp_secs - first_stamp > MAX_BLIND_STEP_SECS {
+            return;
+        }
+        let first_cropped = self.preprocess(first);
+        let lines = line_beams(&cropped.points);
+        // One attempt from the pose a round starts from: the retries' other hypotheses would
+        // search a map of one scan for minima far from a pose that is already right within the
+        // smear.
+        let single = PipelineConfig {
+            retry: false,
+            ..self.config.clone()
+        };
+        for round in 0..SETTLE_ROUNDS {
+            let mut history = self.history.clone();
+            history.accept(scan.stamp_secs, accepted.pose);
+            let first_motion =
+                history.motion_between_last_two(first_stamp, duration(&first_cropped));
+            let first_points = first_motion.deskew(&first_cropped.points);
+            let mut map = MultiResMap::new(self.map.config().clone());
+            std::mem::swap(&mut self.map, &mut map);
+            self.map.recentre(&first_pose.translation.vector);
+            let scans_accepted = std::mem::replace(&mut self.scans_accepted, 0);
+            let rebuilt = self.update_map(first, &first_points, &first_motion, &first_pose);
+            self.scans_accepted = scans_accepted;
+            self.map.recentre(&accepted.pose.translation.vector);
+            let second_motion = history.scan_motion(scan.stamp_secs, duration(cropped));
+            let second_points = second_motion.deskew(&cropped.points);
+            let prediction = Prediction {
+                pose: accepted.pose,
+                from_odometry: false,
+                blind: false,
+            };
+            let registered = rebuilt
+                .ok()
+                .map(|_| {
+                    robust::register(
+                        &self.registration,
+                        &self.map,
+                        &second_points,
+                        Some(&lines),
+                        &prediction,
+                        None,
+                        &single,
+                    )
+                })
+                .filter(|v| v.best.result.termination.is_usable());
+            let Some(registered) = registered else {
+                // Back to the map the second scan was registered against.
+                std::mem::swap(&mut self.map, &mut map);
+                tracing::debug!(round, "settling the first scan: a round did not verify");
+                return;
+            };
+            let pose = registered.best.result.world_from_sensor;
+            let (dt, dr) = se3::magnitude(&(accepted.pose.inverse() * pose));
+            tracing::debug!(round, dt, dr, "settling the first scan");
+            if dt > SETTLE_MAX_MOVE.0 || dr > SETTLE_MAX_MOVE.1 {
+                std::mem::swap(&mut self.map, &mut map);
+                return;
+            }
+            accepted.pose = pose;
+            accepted.covariance = registered.best.result.covariance;
+            *points = second_points;
+            *motion = second_motion;
+            if dt < SETTLED.0 && dr < SETTLED.1 {
+                return;
+            }
+        }
+    }
+
     /// Update the map: insert the points with occupancy at `pose`.
     fn update_map(
         &mut self,
@@ -526,6 +653,15 @@ impl LocalMapper {
             None => Ok(report),
         }
     }
+}
+
+/// The time the points of a scan span (s).
+fn duration(cropped: &Preprocessed) -> f64 {
+    cropped
+        .points
+        .iter()
+        .map(|p| f64::from(p.time_offset_secs))
+        .fold(0.0, f64::max)
 }
 
 /// The topology of the deskewed points (the preprocessed points' rings and beams, in order).

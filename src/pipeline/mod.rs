@@ -5,6 +5,7 @@ mod config;
 pub mod deskew;
 mod estimate;
 pub mod imu;
+mod inertial;
 mod mapper;
 mod motion;
 pub mod preprocess;

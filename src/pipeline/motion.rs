@@ -6,6 +6,7 @@ use std::collections::VecDeque;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::imu::AttitudeTrack;
+use super::inertial::Inertial;
 use crate::math::{Pose, se3};
 use crate::pipeline::deskew::{ScanMotion, body_velocity, odometry_at};
 use crate::scan::OdomSample;
@@ -58,6 +59,8 @@ pub struct MotionHistory {
     odom: Vec<OdomSample>,
     /// The gyro's attitude track (empty without an IMU).
     pub(super) imu: AttitudeTrack,
+    /// The accelerometer's translation between accepted poses.
+    inertial: Inertial,
 }
 
 impl MotionHistory {
@@ -77,6 +80,7 @@ impl MotionHistory {
         while self.poses.len() > 1 {
             self.poses.pop_front();
         }
+        self.inertial.forget_velocity();
     }
 
     /// Appends odometry samples that are newer than the ones held.
@@ -94,6 +98,8 @@ impl MotionHistory {
         while self.poses.len() > 2 {
             self.poses.pop_front();
         }
+        self.inertial
+            .accept(&self.imu, stamp_secs, world_from_sensor);
         let keep_from = stamp_secs - ODOM_KEEP_SECS;
         let first_kept = self
             .odom
@@ -104,7 +110,8 @@ impl MotionHistory {
 
     /// The predicted `world_from_sensor` at `stamp_secs`: odometry increment, else constant
     /// velocity, else the last pose, else the identity (the first scan defines the world).
-    /// With an IMU covering the step, its rotation replaces the rotation of either.
+    /// With an IMU covering the step, its rotation replaces the rotation of either, and without
+    /// odometry its accelerometer ([`super::inertial`]) the translation of constant velocity.
     pub fn predict(&self, stamp_secs: f64) -> Prediction {
         let Some(&(last_stamp, last_pose)) = self.last() else {
             return Prediction::other(Pose::identity());
@@ -119,9 +126,18 @@ impl MotionHistory {
             };
         }
         if let Some(r) = gyro {
-            let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
-            let t = last_pose.translation.vector + v * (stamp_secs - last_stamp);
-            return Prediction::other(Pose::from_parts(t.into(), last_pose.rotation * r));
+            let rotation = last_pose.rotation * r;
+            let t = self
+                .inertial
+                .sensor_positions(&self.imu, &[stamp_secs], |_| rotation)
+                .map_or_else(
+                    || {
+                        let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
+                        last_pose.translation.vector + v * (stamp_secs - last_stamp)
+                    },
+                    |p| p[0],
+                );
+            return Prediction::other(Pose::from_parts(t.into(), rotation));
         }
         let step_secs = stamp_secs - last_stamp;
         if step_secs > MAX_BLIND_STEP_SECS {
@@ -185,19 +201,80 @@ impl MotionHistory {
             return m;
         }
         if gyro_covers {
-            // Translation: the world velocity in the sensor frame at the stamp (predicted).
-            let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
-            let rotation = self.predict(stamp_secs).pose.rotation;
-            let v_sensor = rotation.inverse() * v;
-            return ScanMotion::from_parts(duration_secs, |tau| {
-                let r = self.imu.sensor_rotation(stamp_secs, stamp_secs + tau);
-                (v_sensor * tau, r.unwrap_or_else(UnitQuaternion::identity))
-            });
+            let start = self.predict(stamp_secs).pose.rotation;
+            let turn = |tau: f64| {
+                self.imu
+                    .sensor_rotation(stamp_secs, stamp_secs + tau)
+                    .unwrap_or_else(UnitQuaternion::identity)
+            };
+            // Translation: the accelerometer's positions over the scan, else the world velocity
+            // in the sensor frame at the stamp (predicted).
+            let instants = ScanMotion::instants(duration_secs);
+            let times: Vec<f64> = instants.iter().map(|tau| stamp_secs + tau).collect();
+            if let Some(p) = self
+                .inertial
+                .sensor_positions(&self.imu, &times, |t| start * turn(t - stamp_secs))
+            {
+                let table = instants
+                    .iter()
+                    .zip(&p)
+                    .map(|(&tau, p_tau)| {
+                        let t = start.inverse() * (p_tau - p[0]);
+                        Pose::from_parts(t.into(), turn(tau))
+                    })
+                    .collect();
+                return ScanMotion::from_table(duration_secs, table);
+            }
+            let v_sensor = start.inverse() * self.world_velocity().unwrap_or_else(Vector3::zeros);
+            return ScanMotion::from_parts(duration_secs, |tau| (v_sensor * tau, turn(tau)));
         }
         match self.velocity() {
             Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
             None => ScanMotion::identity(),
         }
+    }
+
+    /// The motion over a scan of `duration_secs` starting at `stamp_secs`, the stamp of the
+    /// last but one accepted pose, as the last two accepted poses bound it: the path between
+    /// them that the IMU says (gyro rotation, accelerometer translation), else constant velocity
+    /// from one to the other. For a scan that was inserted before the motion over it was known.
+    pub fn motion_between_last_two(&self, stamp_secs: f64, duration_secs: f64) -> ScanMotion {
+        let (Some(first), Some(last)) = (self.poses.front(), self.poses.back()) else {
+            return ScanMotion::identity();
+        };
+        let start = first.1.rotation;
+        let turn = |tau: f64| self.imu.sensor_rotation(stamp_secs, stamp_secs + tau);
+        let instants = ScanMotion::instants(duration_secs);
+        let times: Vec<f64> = instants.iter().map(|tau| stamp_secs + tau).collect();
+        let turns: Option<Vec<UnitQuaternion<f64>>> = instants.iter().map(|&t| turn(t)).collect();
+        let positions = turns.as_ref().and_then(|turns| {
+            let rotation = |t: f64| {
+                let k = times.partition_point(|&x| x < t).min(turns.len() - 1);
+                start * turns[k]
+            };
+            self.inertial
+                .sensor_positions_between(&self.imu, &times, rotation)
+        });
+        if let (Some(turns), Some(p)) = (turns, positions)
+            && first.0 == stamp_secs
+            && last.0 > stamp_secs
+        {
+            let table = turns
+                .into_iter()
+                .zip(&p)
+                .map(|(r, p_tau)| Pose::from_parts((start.inverse() * (p_tau - p[0])).into(), r))
+                .collect();
+            return ScanMotion::from_table(duration_secs, table);
+        }
+        match self.velocity() {
+            Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
+            None => ScanMotion::identity(),
+        }
+    }
+
+    /// `true` when the odometry covers a scan of `duration_secs` from `stamp_secs`.
+    pub fn odometry_covers_scan(&self, stamp_secs: f64, duration_secs: f64) -> bool {
+        self.odometry_covers(stamp_secs, stamp_secs + duration_secs)
     }
 
     /// `true` when the odometry samples span `[from, to]` (up to the extrapolation margin) with

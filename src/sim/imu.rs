@@ -3,8 +3,14 @@
 //!
 //! The true angular velocity and specific force come from the trajectory by central differences
 //! of the IMU's own pose (`world_from_imu = world_from_sensor · sensor_from_imu`, so the lever
-//! arm is included): `ω = log(R(t−h)ᵀ R(t+h)) / 2h` in the IMU frame,
-//! `f = R(t)ᵀ (p̈(t) + g)` with `g = 9.81 m/s²` up.
+//! arm is included): `ω = log(R(t−h)ᵀ R(t+h)) / 2h` in the IMU frame, `h` = 1 ms, and
+//! `f = R(t)ᵀ (p̈(t) + g)` with `g = 9.81 m/s²` up, where `p̈(t)` is the second difference over
+//! one sample period `T` on either side, `(p(t+T) − 2p(t) + p(t−T)) / T²`: the acceleration
+//! averaged over the samples' period, as an accelerometer's filter averages it. Summed over the
+//! samples it gives the IMU's change of velocity exactly, also where the platform's rotation
+//! rate jumps (the tilt follows the path's acceleration, which has kinks at the spline's knots,
+//! and the lever arm turns such a jump into a jolt of the IMU's velocity that a 1 ms difference
+//! samples as a spike or misses).
 
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -116,8 +122,9 @@ impl ImuModel {
         ))
         .fixed_rows::<3>(3)
             / (2.0 * H);
-        let p = |pose: &Pose| pose.translation.vector;
-        let accel = (p(&after) - 2.0 * p(&now) + p(&before)) / (H * H);
+        let p = |t: f64| pose(t).translation.vector;
+        let period = 1.0 / self.rate_hz;
+        let accel = (p(t + period) - 2.0 * p(t) + p(t - period)) / (period * period);
         let force = now.rotation.inverse() * (accel + Vector3::new(0.0, 0.0, GRAVITY));
         (omega.into_owned(), force)
     }

@@ -1,0 +1,366 @@
+//! Translation from the accelerometer, between registered poses (no odometry; DESIGN.md §8).
+//!
+//! Constant velocity is wrong by `½ a Δt²` wherever the robot accelerates: for a multicopter at
+//! 2 Hz that is decimetres at every stop and turn, and the deskew of the next scan carries the
+//! same error. The accelerometer measures the change of velocity that constant velocity misses;
+//! what it cannot measure, the velocity itself and the direction of gravity in the map's world
+//! frame (the first scan's sensor frame, tilted as the robot was), comes from the registered
+//! poses. With the IMU's world positions `p`, the span `Δ` from an earlier accepted scan to the
+//! last one ([`STRIDE`] scans back), and the specific force integrated over it in the world
+//! (`dv`, `dp`, see [`AttitudeTrack::force_integrals`]):
+//!
+//! - `p_k = p_{k−1} + v_{k−1} Δ + ½ g Δ² + dp` and `v_k = v_{k−1} + g Δ + dv`, so the velocity
+//!   at the last accepted scan is `v_k = (p_k − p_{k−1} − ½ g Δ² − dp) / Δ + g Δ + dv`;
+//! - two spans `A`, `B` in a row give one estimate of gravity (equating the velocity at their
+//!   common pose): `½ g (Δ_A + Δ_B) = (p_k − p_{k−1}) / Δ_B − (p_{k−1} − p_{k−2}) / Δ_A
+//!   − dp_B / Δ_B − dv_A + dp_A / Δ_A`. Gravity is the median (per axis) of the last
+//!   [`GRAVITY_ESTIMATES`], and before the first one the accelerometer's mean over the last
+//!   second (the robot taken as unaccelerated). An estimate far from standard gravity or from
+//!   the gravity known so far (a wrong pose) is dropped.
+//!
+//! The accelerometer's bias enters as `½ b Δt²` over one span only: 6 mm over half a second at
+//! 0.05 m/s².
+
+use std::collections::VecDeque;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::imu::AttitudeTrack;
+use crate::math::Pose;
+
+/// Standard gravity (m/s²).
+const GRAVITY: f64 = 9.806_65;
+/// Gravity estimates further than this from [`GRAVITY`] or from the gravity known so far are a
+/// wrong pose (m/s²).
+const GRAVITY_TOLERANCE: f64 = 1.0;
+/// Gravity is the mean of this many recent estimates.
+const GRAVITY_ESTIMATES: usize = 40;
+/// Spans longer than this are not integrated (s): the bias's `½ b Δt²` grows with the square.
+const MAX_SPAN_SECS: f64 = 1.25;
+/// Velocity and gravity come from spans of this many accepted scans: an error that alternates
+/// from scan to scan (each scan's deskew taking the velocity of the step before) cancels over
+/// two steps, where over one it would double in the velocity and quadruple in gravity.
+const STRIDE: usize = 2;
+/// Accepted poses kept: two spans of [`STRIDE`].
+const KEPT_POSES: usize = 2 * STRIDE + 1;
+/// Before the first estimate, gravity is the mean specific force over this long (s).
+const GUESS_WINDOW_SECS: f64 = 1.0;
+
+/// The last accepted poses and the gravity estimated from them.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Inertial {
+    /// `(stamp, world_from_sensor)` of the last [`KEPT_POSES`] accepted scans, oldest first.
+    poses: VecDeque<(f64, Pose)>,
+    /// Recent estimates of gravity in the world frame (m/s², pointing down).
+    gravity: VecDeque<Vector3<f64>>,
+}
+
+/// What the accelerometer and the last two poses say at the last accepted scan.
+struct State {
+    stamp: f64,
+    /// `world_from_track` at the last accepted pose.
+    world_from_track: UnitQuaternion<f64>,
+    /// The IMU's world position and velocity.
+    position: Vector3<f64>,
+    velocity: Vector3<f64>,
+    gravity: Vector3<f64>,
+}
+
+impl Inertial {
+    /// Records an accepted pose; five in a row covered by the track estimate gravity, kept
+    /// when it is near standard gravity and near the gravity known so far
+    /// ([`GRAVITY_TOLERANCE`]).
+    pub fn accept(&mut self, track: &AttitudeTrack, stamp: f64, pose: Pose) {
+        self.poses.push_back((stamp, pose));
+        while self.poses.len() > KEPT_POSES {
+            self.poses.pop_front();
+        }
+        let Some(g) = self.gravity_of_last_steps(track) else {
+            return;
+        };
+        let known = track
+            .world_from_track(stamp, &pose.rotation)
+            .and_then(|r| self.gravity(track, stamp, &r));
+        let near = |reference: Vector3<f64>| (g - reference).norm() <= GRAVITY_TOLERANCE;
+        let kept = (g.norm() - GRAVITY).abs() <= GRAVITY_TOLERANCE && known.is_some_and(near);
+        tracing::debug!(stamp, ?g, ?known, kept, "gravity estimate");
+        if kept {
+            self.gravity.push_back(g);
+            while self.gravity.len() > GRAVITY_ESTIMATES {
+                self.gravity.pop_front();
+            }
+        }
+    }
+
+    /// Forgets all but the last pose (the velocity is unknown after a jump of the clock).
+    pub fn forget_velocity(&mut self) {
+        while self.poses.len() > 1 {
+            self.poses.pop_front();
+        }
+    }
+
+    /// Gravity in the world frame: the estimates' median, else the mean specific force over the
+    /// last [`GUESS_WINDOW_SECS`] before `stamp` rotated by `world_from_track`, negated.
+    fn gravity(
+        &self,
+        track: &AttitudeTrack,
+        stamp: f64,
+        world_from_track: &UnitQuaternion<f64>,
+    ) -> Option<Vector3<f64>> {
+        if !self.gravity.is_empty() {
+            let median = |axis: usize| {
+                let mut values: Vec<f64> = self.gravity.iter().map(|g| g[axis]).collect();
+                values.sort_by(f64::total_cmp);
+                values[values.len() / 2]
+            };
+            return Some(Vector3::new(median(0), median(1), median(2)));
+        }
+        let from = stamp - GUESS_WINDOW_SECS;
+        let dv = track.force_integrals(from, &[stamp])?[0].dv;
+        Some(-(world_from_track * dv) / GUESS_WINDOW_SECS)
+    }
+
+    /// The IMU's world position for `world_from_sensor`.
+    fn imu_position(track: &AttitudeTrack, world_from_sensor: &Pose) -> Vector3<f64> {
+        (world_from_sensor * track.sensor_from_imu())
+            .translation
+            .vector
+    }
+
+    /// The IMU's world position and stamp of the pose `back` accepted scans before the last.
+    fn back(&self, track: &AttitudeTrack, back: usize) -> Option<(f64, Vector3<f64>)> {
+        let k = self.poses.len().checked_sub(back + 1)?;
+        let (t, pose) = self.poses.get(k)?;
+        Some((*t, Self::imu_position(track, pose)))
+    }
+
+    /// One gravity estimate from the last two spans of [`STRIDE`] steps each (five poses),
+    /// when the track covers them.
+    fn gravity_of_last_steps(&self, track: &AttitudeTrack) -> Option<Vector3<f64>> {
+        let [(t0, p0), (t1, p1), (t2, p2)] = [
+            self.back(track, 2 * STRIDE)?,
+            self.back(track, STRIDE)?,
+            self.back(track, 0)?,
+        ];
+        let (da, db) = (t1 - t0, t2 - t1);
+        if !(da > 0.0 && db > 0.0 && da <= MAX_SPAN_SECS && db <= MAX_SPAN_SECS) {
+            return None;
+        }
+        let last = self.poses.back()?;
+        let world_from_track = track.world_from_track(last.0, &last.1.rotation)?;
+        let a = track.force_integrals(t0, &[t1])?[0];
+        let b = track.force_integrals(t1, &[t2])?[0];
+        let (dva, dpa, dpb) = (
+            world_from_track * a.dv,
+            world_from_track * a.dp,
+            world_from_track * b.dp,
+        );
+        let rhs = (p2 - p1) / db - (p1 - p0) / da - dpb / db - dva + dpa / da;
+        Some(rhs * (2.0 / (da + db)))
+    }
+
+    /// The IMU's state at the last accepted scan, from the last pose and the one [`STRIDE`]
+    /// scans before it (the one just before when that is all there is).
+    fn state(&self, track: &AttitudeTrack) -> Option<State> {
+        let (t1, p1) = self.back(track, 0)?;
+        let (t0, p0) = self
+            .back(track, STRIDE)
+            .filter(|(t0, _)| t1 - t0 <= MAX_SPAN_SECS)
+            .or_else(|| self.back(track, 1))?;
+        let dt = t1 - t0;
+        if !(dt > 0.0 && dt <= MAX_SPAN_SECS) {
+            return None;
+        }
+        let last = self.poses.back()?;
+        let world_from_track = track.world_from_track(t1, &last.1.rotation)?;
+        let gravity = self.gravity(track, t1, &world_from_track)?;
+        let step = track.force_integrals(t0, &[t1])?[0];
+        let v0 = (p1 - p0 - gravity * (0.5 * dt * dt) - world_from_track * step.dp) / dt;
+        Some(State {
+            stamp: t1,
+            world_from_track,
+            position: p1,
+            velocity: v0 + gravity * dt + world_from_track * step.dv,
+            gravity,
+        })
+    }
+
+    /// The sensor's world positions at `times` (ascending, from the last but one accepted scan
+    /// to the last one), for the sensor's world rotations `rotation(t)` there: the path between
+    /// the two poses that the accelerometer says; `None` before two poses or where the track
+    /// does not cover the times.
+    pub fn sensor_positions_between(
+        &self,
+        track: &AttitudeTrack,
+        times: &[f64],
+        rotation: impl Fn(f64) -> UnitQuaternion<f64>,
+    ) -> Option<Vec<Vector3<f64>>> {
+        let (t0, p0) = self.back(track, 1)?;
+        let (t1, p1) = self.back(track, 0)?;
+        let dt = t1 - t0;
+        if !(dt > 0.0 && dt <= MAX_SPAN_SECS) {
+            return None;
+        }
+        let last = self.poses.back()?;
+        let world_from_track = track.world_from_track(t1, &last.1.rotation)?;
+        let gravity = self.gravity(track, t1, &world_from_track)?;
+        let step = track.force_integrals(t0, &[t1])?[0];
+        let v0 = (p1 - p0 - gravity * (0.5 * dt * dt) - world_from_track * step.dp) / dt;
+        let integrals = track.force_integrals(t0, times)?;
+        let lever = track.sensor_from_imu().translation.vector;
+        Some(
+            times
+                .iter()
+                .zip(integrals)
+                .map(|(&t, f)| {
+                    let h = t - t0;
+                    let imu = p0 + v0 * h + gravity * (0.5 * h * h) + world_from_track * f.dp;
+                    imu - rotation(t) * lever
+                })
+                .collect(),
+        )
+    }
+
+    /// The sensor's world positions at `times` (ascending, after the last accepted scan), for
+    /// the sensor's world rotations `rotation(t)` there; `None` before two accepted poses or
+    /// where the track does not cover the times.
+    pub fn sensor_positions(
+        &self,
+        track: &AttitudeTrack,
+        times: &[f64],
+        rotation: impl Fn(f64) -> UnitQuaternion<f64>,
+    ) -> Option<Vec<Vector3<f64>>> {
+        let s = self.state(track)?;
+        tracing::debug!(stamp = s.stamp, v = ?s.velocity, g = ?s.gravity, "inertial state");
+        let integrals = track.force_integrals(s.stamp, times)?;
+        let lever = track.sensor_from_imu().translation.vector;
+        Some(
+            times
+                .iter()
+                .zip(integrals)
+                .map(|(&t, f)| {
+                    let h = t - s.stamp;
+                    let imu = s.position
+                        + s.velocity * h
+                        + s.gravity * (0.5 * h * h)
+                        + s.world_from_track * f.dp;
+                    imu - rotation(t) * lever
+                })
+                .collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::ImuConfig;
+    use crate::scan::ImuSample;
+
+    /// A platform tilted by `tilt` about x, moving with velocity `v0` and acceleration `accel`
+    /// (world), its IMU at `lever` in the sensor frame turned by 90° about z; samples at 200 Hz.
+    struct Platform {
+        tilt: UnitQuaternion<f64>,
+        v0: Vector3<f64>,
+        accel: Vector3<f64>,
+    }
+
+    /// A gyro at rest whose readings differ (identical ones in a row are a stuck gyro).
+    fn still(k: usize) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, 1e-12 * k as f64)
+    }
+
+    impl Platform {
+        fn world_from_sensor(&self, t: f64) -> Pose {
+            let p = self.v0 * t + self.accel * (0.5 * t * t);
+            Pose::from_parts(p.into(), self.tilt)
+        }
+    }
+
+    #[test]
+    fn positions_follow_an_accelerating_tilted_platform() {
+        let config = ImuConfig {
+            sensor_from_imu_xyz_m: [0.1, -0.05, 0.2],
+            sensor_from_imu_rpy_deg: [0.0, 0.0, 90.0],
+            ..ImuConfig::default()
+        };
+        let mut track = AttitudeTrack::new(&config);
+        let platform = Platform {
+            tilt: UnitQuaternion::from_euler_angles(0.2, -0.1, 0.3),
+            v0: Vector3::new(1.0, 0.2, 0.0),
+            accel: Vector3::new(0.0, 0.8, -0.3),
+        };
+        let world_from_imu_rotation = platform.tilt * config.sensor_from_imu().rotation;
+        let force = world_from_imu_rotation.inverse() * (platform.accel + Vector3::z() * GRAVITY);
+        for k in 0..=600 {
+            track.add(&ImuSample {
+                stamp_secs: k as f64 * 0.005,
+                angular_velocity: still(k),
+                linear_acceleration: force,
+            });
+        }
+        let mut inertial = Inertial::default();
+        // Before two poses: nothing.
+        inertial.accept(&track, 0.25, platform.world_from_sensor(0.25));
+        assert!(
+            inertial
+                .sensor_positions(&track, &[1.2], |_| platform.tilt)
+                .is_none()
+        );
+        // Two to four poses: gravity from the accelerometer (wrong by the acceleration), then
+        // five: gravity from the poses, exact.
+        for t in [0.5, 0.75, 1.0] {
+            inertial.accept(&track, t, platform.world_from_sensor(t));
+        }
+        assert!(inertial.gravity.is_empty());
+        let guessed = inertial
+            .sensor_positions(&track, &[2.0], |_| platform.tilt)
+            .unwrap()[0];
+        inertial.accept(&track, 1.25, platform.world_from_sensor(1.25));
+        assert_eq!(inertial.gravity.len(), 1);
+        let g = inertial.gravity[0];
+        assert!((g - Vector3::new(0.0, 0.0, -GRAVITY)).norm() < 1e-6, "{g}");
+        let truth = platform.world_from_sensor(2.0).translation.vector;
+        assert!(
+            (guessed - truth).norm() > 0.01,
+            "the guess is off by the acceleration"
+        );
+        let times = [1.4, 1.8, 2.0];
+        let got = inertial
+            .sensor_positions(&track, &times, |_| platform.tilt)
+            .unwrap();
+        for (t, p) in times.iter().zip(got) {
+            let truth = platform.world_from_sensor(*t).translation.vector;
+            assert!((p - truth).norm() < 1e-6, "{t}: {p} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn a_wrong_pose_gives_no_gravity_estimate() {
+        let mut track = AttitudeTrack::new(&ImuConfig::default());
+        for k in 0..=600 {
+            track.add(&ImuSample {
+                stamp_secs: k as f64 * 0.005,
+                angular_velocity: still(k),
+                linear_acceleration: Vector3::z() * GRAVITY,
+            });
+        }
+        let mut inertial = Inertial::default();
+        let at =
+            |x: f64| Pose::from_parts(Vector3::new(x, 0.0, 0.0).into(), UnitQuaternion::identity());
+        for t in [0.25, 0.5, 0.75, 1.0] {
+            inertial.accept(&track, t, at(0.0));
+        }
+        // A jump of 1 m in a quarter second from rest: an acceleration the IMU did not feel.
+        inertial.accept(&track, 1.25, at(1.0));
+        assert!(inertial.gravity_of_last_steps(&track).is_some());
+        assert!(inertial.gravity.is_empty());
+        inertial.accept(&track, 1.5, at(1.0));
+        assert!(inertial.gravity.is_empty(), "the next span is as wrong");
+        // At rest again: right estimates are kept.
+        for t in [1.75, 2.0, 2.25] {
+            inertial.accept(&track, t, at(1.0));
+        }
+        assert_eq!(inertial.gravity.len(), 1);
+    }
+}
