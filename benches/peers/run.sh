@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Side-by-side comparison on the same files, single thread:
-#   KISS-ICP on the 18 BALM keyframes (time per frame, RPE median),
-#   small_gicp GICP on the fast_gicp pair (time, error against relative.txt),
-#   egomap `run` and `align` on the same files.
+# Side-by-side comparison on the same files, single thread, no prior:
+#   BALM 24-41 at every frame, every 2nd and every 3rd frame: egomap `run` (on a folder of
+#   links to those frames), KISS-ICP, small_gicp pairwise from identity and small_gicp as
+#   odometry (steps within 5 cm / 0.5 deg, RPE median, time per frame);
+#   small_gicp GICP and egomap `align` on the fast_gicp pair (time, error against relative.txt).
 # Usage: benches/peers/run.sh [DATA_DIR]   (default ../shared/data)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -14,26 +15,31 @@ if [ ! -x "$VENV/bin/python" ]; then
     "$VENV/bin/pip" install --quiet kiss-icp small-gicp numpy
 fi
 cargo build --release --no-default-features --bin egomap >/dev/null
-BIN=target/release/egomap
+BIN="${CARGO_TARGET_DIR:-target}/release/egomap"
 OUT=$(mktemp -d)
-"$BIN" run "$DATA/balm_realworld" --out "$OUT/balm" --gt "$DATA/balm_realworld/alidarPose.csv" --gt-format balm >/dev/null
+trap 'rm -rf "$OUT"' EXIT
+for STEP in 1 2 3; do
+    mkdir "$OUT/frames$STEP"
+    for I in $(seq 24 "$STEP" 41); do
+        ln -s "$DATA/balm_realworld/full$I.pcd" "$OUT/frames$STEP/full$I.pcd"
+    done
+    "$BIN" run "$OUT/frames$STEP" --out "$OUT/every$STEP" --no-recording \
+        --gt "$DATA/balm_realworld/alidarPose.csv" --gt-format balm >/dev/null
+done
 PAIR_MS=()
 for _ in 1 2 3 4 5; do
     "$BIN" align "$DATA/fast_gicp_pair/251371071.pcd" "$DATA/fast_gicp_pair/251370668.pcd" --json > "$OUT/pair.json"
     PAIR_MS+=("$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["time_ms"])' "$OUT/pair.json")")
 done
-OURS=$("$VENV/bin/python" - "$OUT/balm/metrics.json" "$OUT/pair.json" "$DATA/fast_gicp_pair/relative.txt" "${PAIR_MS[@]}" <<'PY'
+OURS=$("$VENV/bin/python" - "$OUT/pair.json" "$DATA/fast_gicp_pair/relative.txt" "${PAIR_MS[@]}" <<'PY'
 import json, sys, numpy as np
-m = json.load(open(sys.argv[1]))
-pair = json.load(open(sys.argv[2]))
-ref = np.loadtxt(sys.argv[3])
+pair = json.load(open(sys.argv[1]))
+ref = np.loadtxt(sys.argv[2])
 e = np.linalg.inv(ref) @ np.array(pair["T_target_source"])
 rot = np.degrees(np.arccos(np.clip((np.trace(e[:3, :3]) - 1) / 2, -1, 1)))
 print(json.dumps({
-    "balm_ms": m["register_and_update_ms"]["median"], "balm_t": m["rpe_trans_median_m"],
-    "balm_r": m["rpe_rot_median_deg"], "pair_ms": float(np.median([float(x) for x in sys.argv[4:]])),
+    "pair_ms": float(np.median([float(x) for x in sys.argv[3:]])),
     "pair_t": float(np.linalg.norm(e[:3, 3])), "pair_r": float(rot)}))
 PY
 )
-"$VENV/bin/python" benches/peers/peers.py "$DATA" "$OURS"
-rm -rf "$OUT"
+"$VENV/bin/python" benches/peers/peers.py "$DATA" "$OURS" "$OUT"
