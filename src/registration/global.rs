@@ -10,6 +10,8 @@
 //!    voxels; the few best distinct hypotheses are refitted on their inliers.
 //! 4. Each hypothesis is refined by the normal registration against the target's surfels and
 //!    verified ([`super::verify`]); the best verified one is the answer.
+//! 5. The answer is polished by point-to-plane on the source's points at full resolution, not
+//!    on the voxel subset, whose grid moves with the source's frame.
 //!
 //! Deterministic for a given [`GlobalConfig::seed`].
 
@@ -19,7 +21,10 @@ use nalgebra::{Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3
 use rand::{Rng, SeedableRng};
 
 use super::features::{Descriptor, FeatureRadii, Keypoints, fpfh};
-use super::{GlobalConfig, Registration, RegistrationResult, SurfelMap, Verification, verify};
+use super::{
+    GlobalConfig, Method, Registration, RegistrationConfig, RegistrationResult, SurfelMap,
+    Verification, verify,
+};
 use crate::math::{Pose, se3};
 
 /// What global registration found.
@@ -99,7 +104,7 @@ pub fn align_global<M: SurfelMap + ?Sized>(
         }
     }
     let best = best?;
-    let result = polish(registration, target, source, &best.result);
+    let result = polish(&full_resolution(registration), target, source, &best.result);
     let verification = verify(target, source, &result.world_from_sensor, sigma);
     Some(GlobalAlignment {
         target_from_source: result.world_from_sensor,
@@ -108,6 +113,21 @@ pub fn align_global<M: SurfelMap + ?Sized>(
         secs: start.elapsed().as_secs_f64(),
         ..best
     })
+}
+
+/// The final refinement's registration: point-to-plane on the source's points at full
+/// resolution (an even stride down to `max_refine_points`, no voxel subset). The voxel subset
+/// is taken on the source's own grid, so where the pair constrains a direction weakly the
+/// minimum moves with the source's frame: on the fast_gicp pair moved by 100 random offsets
+/// 0.7–7.5 cm and 0.26–0.30° from `relative.txt` (85 within 5 cm / 0.5°) after the voxel
+/// subset, 1.0–3.8 cm and 0.12° after the full points (100); simulated pairs 84 → 94 of 100.
+fn full_resolution(registration: &Registration) -> Registration {
+    let config = RegistrationConfig {
+        method: Method::PointToPlane,
+        point_voxel_m: None,
+        ..registration.config().clone()
+    };
+    Registration::new(config, registration.geometry().clone())
 }
 
 /// `first` (a registration of `source`) repeated from its own result while that moves it by

@@ -1,7 +1,7 @@
 //! Global registration without an initial guess (issue 12 item 3): seeded trials on the real
 //! fast_gicp pair and on simulated pairs, the source moved by up to 10 m, any yaw and up to 10°
-//! of roll and pitch. CI runs 20 trials each; the `#[ignore]`d tests run the 100 of the issue
-//! (`cargo test --release --test tests global_100 -- --ignored --nocapture`).
+//! of roll and pitch: the 100 trials of the issue each, about a minute together in release
+//! (`cargo test --release --test tests global_100 -- --nocapture`).
 
 use egomap::Config;
 use egomap::math::{Pose, se3};
@@ -146,36 +146,22 @@ fn sim_trials(n: usize) -> (usize, usize) {
     trials("sim", n, 13, sim_pair)
 }
 
-/// On the real pair the global stage finds the right basin every time (rotation 0.24–0.30°
-/// from `relative.txt`, itself a registration result good to a few cm), but the refinement's
-/// translation scatters 1–7.5 cm with the source's voxel grid (the pair is weakly constrained
-/// along one direction): measured 15 of 20 within 5 cm, 20 of 20 within 10 cm.
+/// The issue's 100 trials on the real pair. The global stage finds the right basin every time;
+/// the final refinement on the full points puts the rotation 0.12° from `relative.txt` (itself
+/// a registration result good to a few cm) and the translation 1.0–3.8 cm: 100 of 100 within
+/// 5 cm / 0.5° (85 when the refinement saw the voxel subset, whose grid moves with the source).
 #[test]
-fn global_fast_gicp_pair_20_trials() {
-    if let Some((ok, near)) = fast_gicp_trials(20) {
-        assert!(ok >= 15, "{ok} of 20 within 5 cm");
-        assert!(near >= 19, "{near} of 20 within 10 cm");
-    }
-}
-
-#[test]
-fn global_simulated_pairs_20_trials() {
-    let (ok, _) = sim_trials(20);
-    assert!(ok >= 18, "{ok} of 20");
-}
-
-/// The issue's 100 trials on the real pair (about a minute in release).
-#[test]
-#[ignore = "issue 12, open: 85 of 100 within 5 cm / 0.5 deg (all 100 within 10 cm), 446 ms a call (session 5); the issue asks 90"]
 fn global_100_fast_gicp_pair() {
-    if let Some((ok, _)) = fast_gicp_trials(100) {
-        assert!(ok >= 90, "{ok} of 100");
+    if let Some((ok, near)) = fast_gicp_trials(100) {
+        assert!(ok >= 95, "{ok} of 100 within 5 cm");
+        assert_eq!(near, 100, "{near} of 100 within 10 cm");
     }
 }
 
-/// The issue's 100 trials on simulated pairs.
+/// The issue's 100 trials on simulated pairs: 94 of 100 (84 with the voxel subset's
+/// refinement); the six others are five wrong hypotheses of the symmetric indoor world (1–12 m,
+/// 90° or 180° off) and one 0.68° off.
 #[test]
-#[ignore = "issue 12, open: 84 of 100 within 5 cm / 0.5 deg (87 within 10 cm), 242 ms a call (session 5); the issue asks 90"]
 fn global_100_simulated_pairs() {
     let (ok, _) = sim_trials(100);
     assert!(ok >= 90, "{ok} of 100");
