@@ -163,9 +163,8 @@ def egomap_run(runs, step, gt):
     metrics = json.loads((out / "metrics.json").read_text())
     est = [next((p for t, p in traj.items() if abs(t - gt[i][1]) < 1e-3), None)
            for i in frames(step)]
-    cell = score([gt[i][0] for i in frames(step)], est, [0.0])
-    cell["ms"] = metrics["register_and_update_ms"]["median"]
-    return cell
+    return score([gt[i][0] for i in frames(step)], est,
+                 [metrics["register_and_update_ms"]["median"]])
 
 
 def small_gicp_pair(pair):
