@@ -2,7 +2,8 @@
 //! scan, `p₀ = sensor0_from_sensor(τ) · p(τ)`.
 //!
 //! The motion comes from the odometry prior (its samples interpolated in SE(3)) or, without one,
-//! from constant velocity of the previous two estimates.
+//! from constant velocity of the previous two estimates, or from the IMU (see
+//! `src/pipeline/motion.rs`).
 
 use glam::{Affine3A, Vec3A};
 use nalgebra::Vector3;

@@ -119,7 +119,8 @@ impl LocalMapper {
         self.relocalisation
     }
 
-    /// Adds IMU samples (the IMU prior: gyro rotation for the prediction and the deskew); hand
+    /// Adds IMU samples (the IMU prior: gyro rotation for the prediction and the deskew, and
+    /// without odometry the accelerometer's translation, `src/pipeline/inertial.rs`); hand
     /// them over before the scans they cover. Bad samples are skipped and counted
     /// ([`LocalMapper::imu_report`]).
     pub fn add_imu(&mut self, samples: &[ImuSample]) {

@@ -1,5 +1,7 @@
 //! The motion model: prediction of the next pose and of the motion over a scan, from the
-//! odometry prior when it is given, otherwise from constant velocity of the last two estimates.
+//! odometry prior when it is given, otherwise from constant velocity of the last two estimates;
+//! an IMU's gyro replaces the rotation of either, and without odometry its accelerometer the
+//! translation of constant velocity ([`super::inertial`]).
 
 use std::collections::VecDeque;
 
