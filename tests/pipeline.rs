@@ -10,4 +10,4 @@ mod metrics;
 mod odometry_only;
 mod real_data;
 mod robust;
-mod sim_runs;
+pub(crate) mod sim_runs;

@@ -4,12 +4,14 @@
 use std::f64::consts::PI;
 
 use egomap::Config;
-use egomap::app::{GroundTruth, RunOptions, RunSummary, ScanInput, run_offline};
+use egomap::app::{RunOptions, RunSummary};
 use egomap::math::Pose;
 use egomap::sim::{OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World};
 use egomap::slam::{Keyframe, KeyframeError, Slam, SlamError};
-use egomap::trajectory::StampedPose;
 use nalgebra::{Matrix6, Vector3};
+
+mod long_runs;
+mod truth;
 
 /// The indoor flight for `loops` periods, scans with the odometry prior of `odometry`.
 fn indoor_run(
@@ -27,25 +29,7 @@ fn indoor_run(
         odometry,
         3,
     );
-    let mut truth = Vec::new();
-    let inputs: Vec<Result<ScanInput, egomap::app::RunError>> = sim
-        .frames(seconds)
-        .enumerate()
-        .map(|(i, f)| {
-            truth.push(StampedPose {
-                stamp_secs: Some(f.scan.stamp_secs),
-                world_from_sensor: f.gt_world_from_sensor,
-            });
-            Ok(ScanInput {
-                scan: f.scan,
-                odom: f.odom,
-                imu: Vec::new(),
-                name: format!("scan {i}"),
-            })
-        })
-        .collect();
-    let gt = GroundTruth::from(truth);
-    run_offline(config, inputs.into_iter(), Some(&gt), options, |_| {}).unwrap()
+    truth::SimRun::new(&sim, seconds, 1, options, config).summary
 }
 
 /// The pixels of a PNG file, decoded: width, height and RGB per pixel.

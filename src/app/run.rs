@@ -106,6 +106,9 @@ pub struct RunSummary {
     pub warning: Option<RunError>,
     /// The allocentric layer's section of `metrics.json`, when it ran.
     pub slam: Option<SlamMetrics>,
+    /// The allocentric layer at the end of the run (keyframes, graph, loop attempts), when it
+    /// ran.
+    pub slam_layer: Option<crate::slam::Slam>,
     /// What became of the IMU samples (all 0 without an IMU).
     pub imu: ImuReport,
     /// Where the IMU mount the run used came from, when the input has an IMU and says its
@@ -301,9 +304,13 @@ pub fn run_offline<E: Into<RunError>>(
         &map_cells_in(mapper.map(), options.map_slice),
     )?;
     super::outputs::write_run_files(&options.out_dir, &log, config)?;
-    let slam = match slam {
-        Some(s) => Some(s.finish(&options.out_dir, &log, ground_truth, options.map_slice)?),
-        None => None,
+    let (slam, slam_layer) = match slam {
+        Some(s) => {
+            let (metrics, layer) =
+                s.finish(&options.out_dir, &log, ground_truth, options.map_slice)?;
+            (Some(metrics), Some(layer))
+        }
+        None => (None, None),
     };
     if let Some(dir) = &options.save_map {
         save_map(dir, mapper.map())?;
@@ -328,6 +335,7 @@ pub fn run_offline<E: Into<RunError>>(
         skipped: log.skipped,
         warning: None,
         slam,
+        slam_layer,
         imu: mapper.imu_report(),
         imu_mount: None,
     })

@@ -85,7 +85,7 @@ pub struct DatasetOptions {
     pub seconds: f64,
     /// Seed of the path variation, range noise, dropouts and odometry noise.
     pub seed: u64,
-    /// `"indoor"`, `"outdoor"` or `"mixed"`.
+    /// `"indoor"`, `"outdoor"`, `"mixed"` or `"identical_rooms"`.
     pub world: String,
     /// The scanner (with its default model).
     pub scanner: ScannerKind,
@@ -131,7 +131,7 @@ impl DatasetOptions {
         let mut world = World::by_name(&self.world)
             .ok_or_else(|| SimError::UnknownWorld(self.world.clone()))?;
         if self.walking_people {
-            if self.world == "outdoor" {
+            if !matches!(self.world.as_str(), "indoor" | "mixed") {
                 let reason = "people walk only in the storey of the indoor and mixed worlds";
                 return Err(SimError::InvalidOption {
                     option: "walking_people",

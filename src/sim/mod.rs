@@ -3,7 +3,7 @@
 //!
 //! - [`World`]: planes, boxes (axis-aligned and oriented), cylinders and spheres behind a
 //!   uniform grid, exact ray intersection, optional [`MovingObstacle`]s. Built-in worlds:
-//!   `indoor`, `outdoor`, `mixed` (see `worlds.rs` for their layout).
+//!   `indoor`, `outdoor`, `mixed`, `identical_rooms` (see `worlds.rs` for their layout).
 //! - [`ScannerModel`]: the rotating Hokuyo-like 2D laser of the MAV papers (20 lines of 1080
 //!   beams per half turn, 2 Hz), VLP-16-like and OS1-64-like spinning lidars (10 Hz).
 //! - [`Trajectory`]: closed-loop MAV flights and a car drive, ground truth at any time.
@@ -56,6 +56,7 @@ pub use shape::{Cylinder, OrientedBox, Plane, Shape, Sphere};
 pub use simulation::{SimFrame, Simulation};
 pub use trajectory::Trajectory;
 pub use world::{DEFAULT_REFLECTIVITY, Hit, MovingObstacle, World};
+pub use worlds::IDENTICAL_ROOM_WIDTH_M;
 
 /// Why a simulation or dataset could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -127,3 +127,25 @@ pub(crate) fn road_loop() -> (Vec<Waypoint>, FlightPlan) {
     };
     (waypoints, plan)
 }
+
+/// Down the corridor of the identical rooms and back: east along its south side (y 4.7), a
+/// hover and turn at the east end, west along its north side (y 5.3), a hover and turn at
+/// the west end. Every room's door passes on both legs.
+pub(crate) fn identical_rooms_flight() -> (Vec<Waypoint>, FlightPlan) {
+    let waypoints = vec![
+        hover(2.0, 4.8, 1.3, 1.0, 0.0),
+        wp(8.0, 4.7, 1.5),
+        wp(16.0, 4.7, 1.3),
+        hover(22.0, 4.8, 1.4, 1.0, 0.0),
+        wp(22.0, 5.2, 1.4),
+        wp(16.0, 5.3, 1.6),
+        wp(8.0, 5.3, 1.3),
+        wp(2.0, 5.2, 1.4),
+    ];
+    let plan = FlightPlan {
+        spacing_m: 0.5,
+        speed_mps: 1.0,
+        wobble_m: [0.06, 0.08],
+    };
+    (waypoints, plan)
+}

@@ -69,7 +69,8 @@ impl Trajectory {
         }
     }
 
-    /// A multicopter flight through the named world (`"indoor"`, `"outdoor"`, `"mixed"`):
+    /// A multicopter flight through the named world (`"indoor"`, `"outdoor"`, `"mixed"`,
+    /// `"identical_rooms"`):
     /// a closed loop through doors (indoors) with hovering, yaw rates up to 90°/s and the tilt
     /// a multicopter needs for its accelerations. `seed` varies the path by a few centimetres
     /// (indoors) to decimetres (outdoors).
@@ -78,6 +79,7 @@ impl Trajectory {
             "indoor" => paths::indoor_flight(),
             "outdoor" => paths::outdoor_flight(),
             "mixed" => paths::mixed_flight(),
+            "identical_rooms" => paths::identical_rooms_flight(),
             other => return Err(SimError::UnknownWorld(other.to_owned())),
         };
         Ok(Self {

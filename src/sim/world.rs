@@ -88,18 +88,20 @@ impl World {
         }
     }
 
-    /// The built-in world of that name: `"indoor"`, `"outdoor"` or `"mixed"`.
+    /// The built-in world of that name: `"indoor"`, `"outdoor"`, `"mixed"` or
+    /// `"identical_rooms"`.
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
             "indoor" => Some(Self::indoor()),
             "outdoor" => Some(Self::outdoor()),
             "mixed" => Some(Self::mixed()),
+            "identical_rooms" => Some(Self::identical_rooms()),
             _ => None,
         }
     }
 
     /// The names [`World::by_name`] accepts.
-    pub const NAMES: [&'static str; 3] = ["indoor", "outdoor", "mixed"];
+    pub const NAMES: [&'static str; 4] = ["indoor", "outdoor", "mixed", "identical_rooms"];
 
     /// Adds an obstacle that moves (it is not part of the grid; each ray tests it).
     pub fn add_moving(&mut self, obstacle: MovingObstacle) {

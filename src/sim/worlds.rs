@@ -7,6 +7,9 @@
 //!   48 m × 44 m road loop.
 //! - `mixed`: the indoor storey standing in a yard (trees, poles, sheds, a garage, a ramp, a
 //!   garden wall), doors open at both corridor ends.
+//! - `identical_rooms`: a closed corridor (24 m × 1.8 m) between two rows of six identical
+//!   furnished rooms (4 m × 3.9 m), every room's door and furniture at the same place in it:
+//!   the seed's self-similar "parallel aisles", where a loop closure can match the wrong room.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -201,6 +204,28 @@ fn storey_furniture(p: &mut Parts) {
     p.aabb([10.0, 5.1, 0.0], [10.6, 5.4, 1.2], METAL);
 }
 
+/// Width of one room of the `identical_rooms` world along its corridor (m): the period of
+/// the world's self-similarity.
+pub const IDENTICAL_ROOM_WIDTH_M: f64 = 4.0;
+/// Rooms on each side of the `identical_rooms` corridor.
+const IDENTICAL_ROOMS: usize = 6;
+
+/// One room of the `identical_rooms` world, its west wall at `x0`: a door to the corridor and
+/// the same furniture in each (south rooms `north = false`, y 0.1..3.9; north rooms y
+/// 6.1..9.9, the same layout mirrored across the corridor).
+fn identical_room(p: &mut Parts, x0: f64, north: bool) {
+    let y = |d: f64| if north { 10.0 - d } else { d };
+    let (door_wall, door) = (y(4.0), [x0 + 2.6, x0 + 3.6]);
+    let half = WALL_M / 2.0;
+    wall(p, true, [x0 + half, x0 + 4.0 - half], [door_wall - half, door_wall + half], &[door]);
+    let (a, b) = (y(1.0), y(1.8));
+    table(p, [x0 + 0.8, a.min(b)], [x0 + 2.2, a.max(b)]);
+    let (a, b) = (y(0.1), y(0.6));
+    p.aabb([x0 + 2.9, a.min(b), 0.0], [x0 + 3.8, a.max(b), 1.8], WOOD);
+    p.standing([x0 + 0.8, y(3.0), 0.0], [0.6, 0.6, 0.7], 0.3, WOOD);
+    p.cylinder(x0 + 3.2, y(2.6), 0.2, 1.1, METAL);
+}
+
 /// Terrain of the outdoor world: flat ground with a hill that the south road crosses
 /// (ramps up over x 8..18 to 1.2 m, a plateau to x 26, down to x 34, over y −22..−6).
 pub(crate) fn outdoor_terrain() -> Vec<Shape> {
@@ -296,6 +321,32 @@ impl World {
         p.standing([-5.0, 2.0, 0.0], [1.0, 1.0, 1.0], 0.2, WOOD);
         p.standing([22.0, 10.0, 0.0], [2.0, 1.0, 1.2], -0.4, METAL);
         p.build("mixed")
+    }
+
+    /// A closed corridor (x 0..24 m, y 4..6) between two rows of six identical furnished
+    /// rooms, 3 m high ([`IDENTICAL_ROOM_WIDTH_M`] apart along the corridor).
+    pub fn identical_rooms() -> Self {
+        let mut p = Parts::default();
+        p.flat_ground();
+        let (half, length) = (WALL_M / 2.0, IDENTICAL_ROOM_WIDTH_M * IDENTICAL_ROOMS as f64);
+        wall(&mut p, true, [-half, length + half], [-half, half], &[]);
+        wall(&mut p, true, [-half, length + half], [10.0 - half, 10.0 + half], &[]);
+        for k in 0..=IDENTICAL_ROOMS {
+            let x = [-half, half].map(|d| IDENTICAL_ROOM_WIDTH_M * k as f64 + d);
+            if k == 0 || k == IDENTICAL_ROOMS {
+                wall(&mut p, false, [half, 10.0 - half], x, &[]);
+            } else {
+                wall(&mut p, false, [half, 4.0 - half], x, &[]);
+                wall(&mut p, false, [6.0 + half, 10.0 - half], x, &[]);
+            }
+        }
+        for k in 0..IDENTICAL_ROOMS {
+            for north in [false, true] {
+                identical_room(&mut p, IDENTICAL_ROOM_WIDTH_M * k as f64, north);
+            }
+        }
+        p.aabb([-half, -half, STOREY_HEIGHT_M], [length + half, 10.0 + half, 3.2], WALL);
+        p.build("identical_rooms")
     }
 
     /// Adds two people walking to and fro inside the storey (the `indoor` and `mixed` worlds):

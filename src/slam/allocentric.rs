@@ -6,12 +6,11 @@
 //! [`Slam::optimise`] take `&mut self` and own all their data, so a `Slam` can live on its own
 //! thread fed keyframes through a bounded channel (the server does: `server::slam`).
 
-use nalgebra::Matrix6;
 use serde::Serialize;
 
 use super::edge::{Edge, EdgeKind, information_of, isotropic_covariance, right_covariance};
 use super::graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};
-use super::loops::{LoopRejection, check_match, register_keyframes};
+use super::loops::{KeyframeMatch, LoopRejection, check_match, register_keyframes};
 use super::{Keyframe, KeyframeError, SlamConfig};
 use crate::config::ConfigError;
 use crate::map::MapConfig;
@@ -60,10 +59,31 @@ pub struct SlamStats {
     pub optimisation_ms_max: f64,
     /// Total time of loop-candidate registrations (ms).
     pub loop_registration_ms_total: f64,
+    /// Odometry edges whose relative pose came from registering the new keyframe against the
+    /// previous one (`slam.odometry_registration`); the others keep the egocentric one.
+    pub odometry_edges_registered: usize,
+    /// Total time of those registrations (ms).
+    pub odometry_registration_ms_total: f64,
 }
 
+/// One loop candidate registered, and what became of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopAttempt {
+    /// The earlier keyframe (the edge's `from`).
+    pub from: usize,
+    /// The newer keyframe (the edge's `to`).
+    pub to: usize,
+    /// `from_from_to` as registration found it; `None` when it could not run.
+    pub registered: Option<Pose>,
+    /// The loop edge's index in the graph when accepted, else why it was refused.
+    pub outcome: Result<usize, LoopRejection>,
+}
+
+/// Loop attempts kept for inspection ([`Slam::loop_attempts`]); older ones are dropped.
+const LOOP_ATTEMPTS_KEPT: usize = 10_000;
+
 /// The allocentric layer: keyframes, pose graph, loop closure.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct Slam {
     config: SlamConfig,
     map: MapConfig,
@@ -75,6 +95,16 @@ pub struct Slam {
     /// Path length at the last accepted closure.
     closure_path_m: f64,
     stats: SlamStats,
+    attempts: std::collections::VecDeque<LoopAttempt>,
+}
+
+impl std::fmt::Debug for Slam {
+    /// The counters only (the keyframes' points would fill pages).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Slam")
+            .field("stats", &self.stats())
+            .finish_non_exhaustive()
+    }
 }
 
 impl Slam {
@@ -94,6 +124,7 @@ impl Slam {
             path_m: Vec::new(),
             closure_path_m: 0.0,
             stats: SlamStats::default(),
+            attempts: std::collections::VecDeque::new(),
         })
     }
 
@@ -117,6 +148,12 @@ impl Slam {
     /// The pose graph.
     pub fn graph(&self) -> &PoseGraph {
         &self.graph
+    }
+
+    /// The last loop candidates registered (at most 10 000), oldest first: which pair, what
+    /// registration found and whether the edge was added.
+    pub fn loop_attempts(&self) -> impl Iterator<Item = &LoopAttempt> {
+        self.attempts.iter()
     }
 
     /// Counters and times so far.
@@ -158,23 +195,25 @@ impl Slam {
                 return Err(e.into());
             }
         };
-        let world_from_new = match self.keyframes.last() {
-            None => keyframe.world_from_keyframe,
-            // The graph's estimate of the previous keyframe, moved by the odometry.
-            Some(last) => {
-                let prev = self.graph.poses()[self.keyframes.len() - 1];
-                prev * (last.world_from_keyframe.inverse() * keyframe.world_from_keyframe)
-            }
-        };
         let edge = match self.keyframes.last() {
             None => None,
             Some(last) => match self.odometry_edge(last, &keyframe) {
-                Ok(edge) => Some(edge),
+                Ok(prior) => {
+                    let (edge, ms, registered) = self.register_odometry(prior, last, &keyframe);
+                    self.stats.odometry_registration_ms_total += ms;
+                    self.stats.odometry_edges_registered += registered as usize;
+                    Some(edge)
+                }
                 Err(e) => {
                     self.stats.keyframes_rejected += 1;
                     return Err(e.into());
                 }
             },
+        };
+        // The graph's estimate of the previous keyframe, moved by the edge.
+        let world_from_new = match (&edge, self.keyframes.len().checked_sub(1)) {
+            (Some(edge), Some(prev)) => self.graph.poses()[prev] * edge.from_from_to,
+            _ => keyframe.world_from_keyframe,
         };
         let index = match self.graph.add_node_with_edge(world_from_new, edge) {
             Ok(index) => index,
@@ -221,6 +260,45 @@ impl Slam {
             kind: EdgeKind::Odometry,
             active: true,
         })
+    }
+
+    /// The odometry edge `prior` from `last` to `new`, its relative pose replaced by the
+    /// registration of `new` against `last` from it when `slam.odometry_registration` is on and
+    /// the match converges, verifies and corrects the prior by at most 3σ of its drift model
+    /// (else `prior`). Mapping at a drifting prior, the keyframes' own geometry then gives the
+    /// graph its relative motion instead of the prior's scale and yaw drift. Also the
+    /// registration's time (ms) and whether the match was used.
+    fn register_odometry(&self, prior: Edge, last: &Keyframe, new: &Keyframe) -> (Edge, f64, bool) {
+        let c = &self.config;
+        if !c.odometry_registration {
+            return (prior, 0.0, false);
+        }
+        let guess = prior.from_from_to;
+        let Ok(found) = register_keyframes(last, new, &guess, &self.map, &self.registration)
+        else {
+            return (prior, 0.0, false);
+        };
+        let ms = found.secs * 1e3;
+        let d = guess.translation.vector.norm();
+        let bound_m = 3.0 * (c.odometry_sigma_floor_m + c.odometry_sigma_fraction * d);
+        let bound_deg = 3.0 * (c.odometry_sigma_floor_deg + c.odometry_sigma_deg_per_m * d);
+        let min_inliers = c.loop_min_inlier_fraction;
+        if check_match(&found, &guess, min_inliers, bound_m, bound_deg).is_err() {
+            return (prior, ms, false);
+        }
+        let z = found.target_from_source;
+        let floor = isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
+        match information_of(&(right_covariance(&z, &found.covariance) + floor)) {
+            Some(information) => {
+                let edge = Edge {
+                    from_from_to: z,
+                    information,
+                    ..prior
+                };
+                (edge, ms, true)
+            }
+            None => (prior, ms, false),
+        }
     }
 
     /// Thins the keyframe with the most points (never the newest) until the bound holds.
@@ -281,44 +359,34 @@ impl Slam {
             return Err(LoopRejection::NoPoints);
         }
         self.stats.loop_candidates += 1;
-        let result = self.register_and_check(from, to);
-        let edge = result.and_then(|(z, covariance)| {
-            let c = &self.config;
-            let floor =
-                isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
-            let information = information_of(&(right_covariance(&z, &covariance) + floor))
-                .ok_or(LoopRejection::BadCovariance)?;
-            let edge = Edge {
-                from,
-                to,
-                from_from_to: z,
-                information,
-                kind: EdgeKind::Loop,
-                active: true,
-            };
-            self.graph
-                .add_edge(edge)
-                .map_err(|_| LoopRejection::BadCovariance)
-        });
-        match edge {
-            Ok(index) => {
+        let found = self.register(from, to);
+        let registered = found.as_ref().ok().map(|(f, _)| f.target_from_source);
+        let outcome = found.and_then(|(found, guess)| self.add_loop(from, to, &found, &guess));
+        match outcome {
+            Ok(_) => {
                 self.stats.loop_closures_accepted += 1;
                 self.closure_path_m = self.path_m[to.max(from)];
-                Ok(index)
             }
             Err(e) => {
                 tracing::debug!("slam: loop {from} → {to} refused: {e}");
                 self.stats.loop_closures_rejected += 1;
-                Err(e)
             }
         }
+        if self.attempts.len() == LOOP_ATTEMPTS_KEPT {
+            self.attempts.pop_front();
+        }
+        self.attempts.push_back(LoopAttempt {
+            from,
+            to,
+            registered,
+            outcome,
+        });
+        outcome
     }
 
-    fn register_and_check(
-        &mut self,
-        from: usize,
-        to: usize,
-    ) -> Result<(Pose, Matrix6<f64>), LoopRejection> {
+    /// Registers keyframe `to` against `from` from the current estimate: the match and the
+    /// guess it started from.
+    fn register(&mut self, from: usize, to: usize) -> Result<(KeyframeMatch, Pose), LoopRejection> {
         let poses = self.graph.poses();
         let guess = poses[from].inverse() * poses[to];
         let found = register_keyframes(
@@ -329,15 +397,40 @@ impl Slam {
             &self.registration,
         )?;
         self.stats.loop_registration_ms_total += found.secs * 1e3;
+        Ok((found, guess))
+    }
+
+    /// Checks a registered candidate and adds it as a loop edge; the edge's index.
+    fn add_loop(
+        &mut self,
+        from: usize,
+        to: usize,
+        found: &KeyframeMatch,
+        guess: &Pose,
+    ) -> Result<usize, LoopRejection> {
         let c = &self.config;
         check_match(
-            &found,
-            &guess,
+            found,
+            guess,
             c.loop_min_inlier_fraction,
             self.search_radius_m(),
             c.loop_max_correction_deg,
         )?;
-        Ok((found.target_from_source, found.covariance))
+        let (z, covariance) = (found.target_from_source, found.covariance);
+        let floor = isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
+        let information = information_of(&(right_covariance(&z, &covariance) + floor))
+            .ok_or(LoopRejection::BadCovariance)?;
+        let edge = Edge {
+            from,
+            to,
+            from_from_to: z,
+            information,
+            kind: EdgeKind::Loop,
+            active: true,
+        };
+        self.graph
+            .add_edge(edge)
+            .map_err(|_| LoopRejection::BadCovariance)
     }
 
     /// Optimises the graph; then switches off the loop edge of largest χ² while one exceeds

@@ -36,6 +36,10 @@ pub struct SlamConfig {
     pub odometry_sigma_deg_per_m: f64,
     /// Odometry edge: rotation σ floor (degrees).
     pub odometry_sigma_floor_deg: f64,
+    /// Odometry edge: register each new keyframe against the previous one from the egocentric
+    /// relative pose and use the match (when it verifies within 3σ of the drift model above,
+    /// with the loop edges' covariance floor) instead of the egocentric relative pose.
+    pub odometry_registration: bool,
     /// Loop candidates: keyframes within this distance of the newest in the current estimate
     /// (m)...
     pub loop_search_radius_m: f64,
@@ -77,6 +81,7 @@ impl Default for SlamConfig {
             odometry_sigma_floor_m: 0.01,
             odometry_sigma_deg_per_m: 0.2,
             odometry_sigma_floor_deg: 0.1,
+            odometry_registration: true,
             loop_search_radius_m: 3.0,
             loop_radius_growth: 0.05,
             loop_min_path_m: 10.0,

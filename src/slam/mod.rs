@@ -26,7 +26,7 @@ mod keyframe;
 pub mod loops;
 pub mod quality;
 
-pub use allocentric::{Slam, SlamError, SlamStats};
+pub use allocentric::{LoopAttempt, Slam, SlamError, SlamStats};
 pub use config::SlamConfig;
 pub use edge::{Edge, EdgeKind};
 pub use graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};

@@ -113,7 +113,7 @@ impl RunSlam {
         log: &RunLog,
         ground_truth: Option<&GroundTruth>,
         map_slice: Option<(f64, f64)>,
-    ) -> Result<SlamMetrics, RunError> {
+    ) -> Result<(SlamMetrics, Slam), RunError> {
         let corrected = self.slam.correct(&log.trajectory);
         let path = dir.join("trajectory_slam.tum");
         let text = format!(
@@ -132,7 +132,7 @@ impl RunSlam {
             accuracy: accuracy(&corrected, ground_truth),
         };
         add_to_metrics(&dir.join("metrics.json"), &metrics)?;
-        Ok(metrics)
+        Ok((metrics, self.slam))
     }
 
     /// `map_global.png`: the global map fused at the keyframes' own voxel

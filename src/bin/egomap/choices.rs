@@ -42,6 +42,9 @@ pub enum WorldArg {
     Outdoor,
     /// The indoor storey in a yard.
     Mixed,
+    /// A corridor between two rows of identical rooms (self-similar: wrong loops to refuse).
+    #[value(name = "identical_rooms")]
+    IdenticalRooms,
 }
 
 /// A simulated scanner.

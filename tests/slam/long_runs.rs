@@ -1,0 +1,187 @@
+//! Issue 17's acceptance on long runs and in a self-similar scene: a car driving ≥ 1 km of the
+//! outdoor road loop, a MAV flying ≥ 3 min of laps through the indoor rooms, and a flight down
+//! a corridor of identical rooms and back, all mapped at the 2 % drifting odometry prior.
+
+use std::f64::consts::PI;
+
+use egomap::Config;
+use egomap::sim::{
+    IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory,
+    World,
+};
+
+use super::options;
+use super::truth::{LoopReport, SimRun, is_false, loop_error};
+
+/// The drifting prior of the existing returning-flight test: 2 % scale, 0.1°/s yaw.
+fn drifting() -> OdometryModel {
+    OdometryModel {
+        yaw_drift_rad_per_s: 0.1 * PI / 180.0,
+        ..OdometryModel::default()
+    }
+}
+
+/// Prints a run's figures and asserts the acceptance: the egocentric trajectory drifted
+/// ≥ 0.5 m by the end, the SLAM trajectory's ATE ≤ 10 cm, no false loop active, and every
+/// revisit region of the ground truth closed by a loop edge.
+fn assert_long_run(name: &str, run: &SimRun) {
+    let summary = &run.summary;
+    let metrics = summary.slam.as_ref().unwrap();
+    let stats = &metrics.stats;
+    let report = LoopReport::new(run.slam(), &run.keyframe_truth());
+    let ego_ate = summary.outputs.metrics.ate_rmse_m.unwrap();
+    let slam_ate = metrics.accuracy.ate_rmse_m.unwrap();
+    let drift = run.final_drift_m();
+    let (map, odometry_map) = (
+        metrics.map_quality.unwrap(),
+        metrics.odometry_map_quality.unwrap(),
+    );
+    println!(
+        "{name}: {} scans in {:.1} s (wall {:.1} s); ego ATE {ego_ate:.3} m, final drift \
+         {drift:.2} m; slam ATE {slam_ate:.3} m; {} keyframes, {} odometry edges registered; \
+         loops {} candidates, {} accepted, {} rejected, {} switched off; optimisation {:.1} ms \
+         total, {:.1} ms max, loop registration {:.0} ms total; mean map entropy {:.3} \
+         (odometry-only {:.3}); {report:?}",
+        summary.accepted(),
+        summary.sensor_secs,
+        run.wall_secs,
+        stats.keyframes,
+        stats.odometry_edges_registered,
+        stats.loop_candidates,
+        stats.loop_closures_accepted,
+        stats.loop_closures_rejected,
+        stats.loop_closures_switched_off,
+        stats.optimisation_ms_total,
+        stats.optimisation_ms_max,
+        stats.loop_registration_ms_total,
+        map.mean_map_entropy,
+        odometry_map.mean_map_entropy,
+    );
+    assert!(drift >= 0.5, "{name}: the egocentric drift {drift:.2} m < 0.5 m");
+    assert!(slam_ate <= 0.10, "{name}: slam ATE {slam_ate:.3} m > 0.10 m");
+    assert_eq!(report.false_active_loops, 0, "{name}: {report:?}");
+    assert!(report.regions > 0, "{name}: no revisit: {report:?}");
+    assert_eq!(report.regions_closed, report.regions, "{name}: {report:?}");
+    assert!(
+        map.mean_map_entropy < odometry_map.mean_map_entropy,
+        "{name}: mean map entropy {map:?} vs odometry-only {odometry_map:?}"
+    );
+}
+
+/// The car drives ≥ 1 km (5.5 laps of the 184 m road loop at 5 m/s) with the VLP-16, every
+/// second scan fed (5 Hz).
+#[test]
+fn slam_closes_every_lap_of_a_1_km_drive() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.no_registration = true;
+    let mut config = crate::pipeline::sim_runs::car_config();
+    config.slam.keyframe_distance_m = 3.0;
+    config.slam.keyframe_window_secs = 1.0;
+    let trajectory = Trajectory::ground_vehicle(1);
+    let seconds = trajectory.period_secs().unwrap() * 5.6;
+    let sim = Simulation::new(
+        World::outdoor(),
+        ScannerModel::new(ScannerKind::Vlp16),
+        trajectory,
+        drifting(),
+        1,
+    );
+    let run = SimRun::new(&sim, seconds, 2, &options, &config);
+    let length_m: f64 = (run.truth.windows(2))
+        .map(|w| (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector).norm())
+        .sum();
+    println!("car: {length_m:.0} m driven");
+    assert!(length_m >= 1000.0, "{length_m} m");
+    assert_long_run("car 1 km", &run);
+}
+
+/// The MAV flies ≥ 3 min of laps of the indoor flight, through the same rooms each lap.
+#[test]
+fn slam_closes_every_return_of_a_3_minute_flight() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.no_registration = true;
+    let mut config = Config::default();
+    config.slam.keyframe_window_secs = 2.0;
+    let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
+    let laps = (180.0 / trajectory.period_secs().unwrap()).ceil();
+    let seconds = trajectory.period_secs().unwrap() * laps + 1.0;
+    let sim = Simulation::new(
+        World::indoor(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        trajectory,
+        drifting(),
+        3,
+    );
+    let run = SimRun::new(&sim, seconds, 1, &options, &config);
+    assert!(run.summary.sensor_secs >= 180.0, "{} s", run.summary.sensor_secs);
+    assert_long_run("MAV 3 min", &run);
+}
+
+/// Down the corridor of identical rooms and back, twice, with a search radius wider than a
+/// room and six candidates a keyframe, so that keyframes of the neighbouring rooms (4 m away)
+/// are registered as loop candidates: none that disagrees with the ground truth may stay in
+/// the graph, true ones must, and the SLAM trajectory must be no worse than the egocentric.
+#[test]
+fn slam_closes_no_false_loop_between_identical_rooms() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.no_registration = true;
+    let mut config = Config::default();
+    config.slam.keyframe_window_secs = 2.0;
+    config.slam.loop_search_radius_m = 1.5 * IDENTICAL_ROOM_WIDTH_M;
+    config.slam.loop_max_candidates = 6;
+    let trajectory = Trajectory::mav_flight("identical_rooms", 2).unwrap();
+    let seconds = trajectory.period_secs().unwrap() * 2.0;
+    let sim = Simulation::new(
+        World::identical_rooms(),
+        ScannerModel::new(ScannerKind::Rotating2d),
+        trajectory,
+        drifting(),
+        2,
+    );
+    let run = SimRun::new(&sim, seconds, 1, &options, &config);
+    let truth = run.keyframe_truth();
+    let slam = run.slam();
+    let room = |i: usize| (truth[i].translation.x / IDENTICAL_ROOM_WIDTH_M).floor() as i64;
+    let (mut wrong_room, mut wrong_room_accepted, mut false_matches, mut false_refused) =
+        (0, 0, 0, 0);
+    for attempt in slam.loop_attempts() {
+        let other_room = room(attempt.from) != room(attempt.to);
+        wrong_room += other_room as usize;
+        wrong_room_accepted += (other_room && attempt.outcome.is_ok()) as usize;
+        if let Some(z) = attempt.registered
+            && is_false(&truth, attempt.from, attempt.to, &z)
+        {
+            false_matches += 1;
+            false_refused += attempt.outcome.is_err() as usize;
+        }
+    }
+    let report = LoopReport::new(slam, &truth);
+    let worst = (super::truth::active_loops(slam).iter())
+        .map(|(from, to, z)| loop_error(&truth, *from, *to, z))
+        .fold((0.0f64, 0.0f64), |(m, d), (em, ed)| (m.max(em), d.max(ed)));
+    let ego = run.summary.outputs.metrics.ate_rmse_m.unwrap();
+    let metrics = run.summary.slam.as_ref().unwrap();
+    let slam_ate = metrics.accuracy.ate_rmse_m.unwrap();
+    println!(
+        "identical rooms: {:.0} s, wall {:.1} s; ego ATE {ego:.3} m, slam ATE {slam_ate:.3} m; \
+         {} candidates, {wrong_room} from another room ({wrong_room_accepted} accepted as \
+         correct), {false_matches} registrations disagreeing with the truth ({false_refused} \
+         refused, the rest switched off: {}); accepted {}, rejected {}; worst active loop \
+         error {:.3} m / {:.2}°; {report:?}",
+        run.summary.sensor_secs,
+        run.wall_secs,
+        metrics.stats.loop_candidates,
+        metrics.stats.loop_closures_switched_off,
+        metrics.stats.loop_closures_accepted,
+        metrics.stats.loop_closures_rejected,
+        worst.0,
+        worst.1,
+    );
+    assert!(wrong_room >= 10, "{wrong_room} candidates from another room");
+    assert_eq!(report.false_active_loops, 0, "{report:?}");
+    assert!(report.active_loops >= 5, "{report:?}");
+    assert!(slam_ate <= ego, "slam ATE {slam_ate:.3} m > egocentric {ego:.3} m");
+}
