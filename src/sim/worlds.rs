@@ -217,7 +217,13 @@ fn identical_room(p: &mut Parts, x0: f64, north: bool) {
     let y = |d: f64| if north { 10.0 - d } else { d };
     let (door_wall, door) = (y(4.0), [x0 + 2.6, x0 + 3.6]);
     let half = WALL_M / 2.0;
-    wall(p, true, [x0 + half, x0 + 4.0 - half], [door_wall - half, door_wall + half], &[door]);
+    wall(
+        p,
+        true,
+        [x0 + half, x0 + 4.0 - half],
+        [door_wall - half, door_wall + half],
+        &[door],
+    );
     let (a, b) = (y(1.0), y(1.8));
     table(p, [x0 + 0.8, a.min(b)], [x0 + 2.2, a.max(b)]);
     let (a, b) = (y(0.1), y(0.6));
@@ -328,9 +334,18 @@ impl World {
     pub fn identical_rooms() -> Self {
         let mut p = Parts::default();
         p.flat_ground();
-        let (half, length) = (WALL_M / 2.0, IDENTICAL_ROOM_WIDTH_M * IDENTICAL_ROOMS as f64);
+        let (half, length) = (
+            WALL_M / 2.0,
+            IDENTICAL_ROOM_WIDTH_M * IDENTICAL_ROOMS as f64,
+        );
         wall(&mut p, true, [-half, length + half], [-half, half], &[]);
-        wall(&mut p, true, [-half, length + half], [10.0 - half, 10.0 + half], &[]);
+        wall(
+            &mut p,
+            true,
+            [-half, length + half],
+            [10.0 - half, 10.0 + half],
+            &[],
+        );
         for k in 0..=IDENTICAL_ROOMS {
             let x = [-half, half].map(|d| IDENTICAL_ROOM_WIDTH_M * k as f64 + d);
             if k == 0 || k == IDENTICAL_ROOMS {
@@ -345,7 +360,11 @@ impl World {
                 identical_room(&mut p, IDENTICAL_ROOM_WIDTH_M * k as f64, north);
             }
         }
-        p.aabb([-half, -half, STOREY_HEIGHT_M], [length + half, 10.0 + half, 3.2], WALL);
+        p.aabb(
+            [-half, -half, STOREY_HEIGHT_M],
+            [length + half, 10.0 + half, 3.2],
+            WALL,
+        );
         p.build("identical_rooms")
     }
 

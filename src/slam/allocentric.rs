@@ -274,8 +274,7 @@ impl Slam {
             return (prior, 0.0, false);
         }
         let guess = prior.from_from_to;
-        let Ok(found) = register_keyframes(last, new, &guess, &self.map, &self.registration)
-        else {
+        let Ok(found) = register_keyframes(last, new, &guess, &self.map, &self.registration) else {
             return (prior, 0.0, false);
         };
         let ms = found.secs * 1e3;

@@ -6,8 +6,7 @@ use std::f64::consts::PI;
 
 use egomap::Config;
 use egomap::sim::{
-    IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory,
-    World,
+    IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World,
 };
 
 use super::options;
@@ -41,7 +40,7 @@ fn assert_long_run(name: &str, run: &SimRun) {
          {drift:.2} m; slam ATE {slam_ate:.3} m; {} keyframes, {} odometry edges registered; \
          loops {} candidates, {} accepted, {} rejected, {} switched off; optimisation {:.1} ms \
          total, {:.1} ms max, loop registration {:.0} ms total; mean map entropy {:.3} \
-         (odometry-only {:.3}); {report:?}",
+         (odometry-only {:.3})",
         summary.accepted(),
         summary.sensor_secs,
         run.wall_secs,
@@ -57,10 +56,30 @@ fn assert_long_run(name: &str, run: &SimRun) {
         map.mean_map_entropy,
         odometry_map.mean_map_entropy,
     );
-    assert!(drift >= 0.5, "{name}: the egocentric drift {drift:.2} m < 0.5 m");
-    assert!(slam_ate <= 0.10, "{name}: slam ATE {slam_ate:.3} m > 0.10 m");
+    assert!(
+        drift >= 0.5,
+        "{name}: the egocentric drift {drift:.2} m < 0.5 m"
+    );
+    assert!(
+        slam_ate <= 0.10,
+        "{name}: slam ATE {slam_ate:.3} m > 0.10 m"
+    );
     assert_eq!(report.false_active_loops, 0, "{name}: {report:?}");
     assert!(report.regions > 0, "{name}: no revisit: {report:?}");
+    println!(
+        "{name}: {} of {} ground-truth revisits (overlap ≥ 50 %, least {:.2}) got a loop edge \
+         (±1 keyframe); {} of {} revisit regions closed ({} directly, the rest through a pass \
+         in between); open: {:?}",
+        report.revisits_with_edge,
+        report.revisits,
+        report.min_overlap,
+        report.regions_closed,
+        report.regions,
+        report.regions_closed_directly,
+        (report.region_spans.iter())
+            .filter(|r| !r.closed)
+            .collect::<Vec<_>>(),
+    );
     assert_eq!(report.regions_closed, report.regions, "{name}: {report:?}");
     assert!(
         map.mean_map_entropy < odometry_map.mean_map_entropy,
@@ -89,7 +108,10 @@ fn slam_closes_every_lap_of_a_1_km_drive() {
     );
     let run = SimRun::new(&sim, seconds, 2, &options, &config);
     let length_m: f64 = (run.truth.windows(2))
-        .map(|w| (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector).norm())
+        .map(|w| {
+            (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector)
+                .norm()
+        })
         .sum();
     println!("car: {length_m:.0} m driven");
     assert!(length_m >= 1000.0, "{length_m} m");
@@ -115,7 +137,11 @@ fn slam_closes_every_return_of_a_3_minute_flight() {
         3,
     );
     let run = SimRun::new(&sim, seconds, 1, &options, &config);
-    assert!(run.summary.sensor_secs >= 180.0, "{} s", run.summary.sensor_secs);
+    assert!(
+        run.summary.sensor_secs >= 180.0,
+        "{} s",
+        run.summary.sensor_secs
+    );
     assert_long_run("MAV 3 min", &run);
 }
 
@@ -180,8 +206,16 @@ fn slam_closes_no_false_loop_between_identical_rooms() {
         worst.0,
         worst.1,
     );
-    assert!(wrong_room >= 10, "{wrong_room} candidates from another room");
+    assert!(
+        wrong_room >= 10,
+        "{wrong_room} candidates from another room"
+    );
     assert_eq!(report.false_active_loops, 0, "{report:?}");
     assert!(report.active_loops >= 5, "{report:?}");
-    assert!(slam_ate <= ego, "slam ATE {slam_ate:.3} m > egocentric {ego:.3} m");
+    assert!(report.regions > 0, "{report:?}");
+    assert_eq!(report.regions_closed, report.regions, "{report:?}");
+    assert!(
+        slam_ate <= ego,
+        "slam ATE {slam_ate:.3} m > egocentric {ego:.3} m"
+    );
 }

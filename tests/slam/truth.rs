@@ -81,7 +81,10 @@ impl SimRun {
     pub fn final_drift_m(&self) -> f64 {
         let (last, truth) = (self.summary.trajectory.last(), self.truth.last());
         let (last, truth) = (last.unwrap(), truth.unwrap());
-        assert_eq!(last.stamp_secs, truth.stamp_secs, "the last scan got a pose");
+        assert_eq!(
+            last.stamp_secs, truth.stamp_secs,
+            "the last scan got a pose"
+        );
         (last.world_from_sensor.translation.vector - truth.world_from_sensor.translation.vector)
             .norm()
     }
@@ -112,7 +115,8 @@ impl PointHash {
         let r2 = self.radius_m * self.radius_m;
         (0..27).any(|n| {
             let cell = [k[0] + n % 3 - 1, k[1] + (n / 3) % 3 - 1, k[2] + n / 9 - 1];
-            (self.cells.get(&cell)).is_some_and(|ps| ps.iter().any(|q| (q - p).norm_squared() <= r2))
+            (self.cells.get(&cell))
+                .is_some_and(|ps| ps.iter().any(|q| (q - p).norm_squared() <= r2))
         })
     }
 }
@@ -198,15 +202,21 @@ fn distance(a: &Pose, b: &Pose) -> f64 {
     (a.translation.vector - b.translation.vector).norm()
 }
 
-/// Revisits grouped into regions: a region is one return to one earlier pass, revisits whose
-/// later keyframes lie within 3 of each other and whose earlier ones within 6.
+/// Revisits (sorted by `later`) grouped into regions: a region is one return to one earlier
+/// pass, revisits whose later keyframes lie within 3 of each other and whose earlier ones
+/// within 6, the earlier ones all before the region's first later one, at most 20 later
+/// keyframes long (a lap repeated makes one diagonal of revisits through all laps: it is cut
+/// into stretches of 20 keyframes, each of which must be closed).
 pub fn regions(revisits: &[Revisit]) -> Vec<Vec<Revisit>> {
+    const MAX_REGION_KEYFRAMES: usize = 20;
     let mut regions: Vec<Vec<Revisit>> = Vec::new();
     for r in revisits {
         let joins = regions.iter_mut().rev().find(|region| {
-            region.iter().any(|q| {
-                r.later.abs_diff(q.later) <= 3 && r.earlier.abs_diff(q.earlier) <= 6
-            })
+            r.earlier < region[0].later
+                && r.later < region[0].later + MAX_REGION_KEYFRAMES
+                && region
+                    .iter()
+                    .any(|q| r.later.abs_diff(q.later) <= 3 && r.earlier.abs_diff(q.earlier) <= 6)
         });
         match joins {
             Some(region) => region.push(*r),
@@ -240,6 +250,16 @@ pub fn is_false(truth: &[Pose], from: usize, to: usize, from_from_to: &Pose) -> 
     m > FALSE_LOOP_M || deg > FALSE_LOOP_DEG
 }
 
+/// One revisit region: its later and earlier keyframes (first, last), its revisits, closed.
+#[derive(Debug)]
+#[allow(dead_code)] // printed
+pub struct RegionSpan {
+    pub later: (usize, usize),
+    pub earlier: (usize, usize),
+    pub revisits: usize,
+    pub closed: bool,
+}
+
 /// What the ground truth says of a run's loops.
 #[derive(Debug)]
 pub struct LoopReport {
@@ -247,11 +267,15 @@ pub struct LoopReport {
     pub revisits: usize,
     /// Revisits with an active loop edge between the same keyframes, ±1 keyframe.
     pub revisits_with_edge: usize,
-    /// Revisit regions, and those with at least one active loop edge in them.
+    /// Revisit regions; those joined to their earlier pass by an active loop edge directly;
+    /// those joined directly or through a pass in between at the same place.
     pub regions: usize,
+    pub regions_closed_directly: usize,
     pub regions_closed: usize,
-    /// The regions without an edge: (first later keyframe, first earlier one, revisits).
-    pub open_regions: Vec<(usize, usize, usize)>,
+    /// Every region: later keyframes, earlier keyframes (first, last), revisits, closed.
+    pub region_spans: Vec<RegionSpan>,
+    /// The least overlap of a revisit.
+    pub min_overlap: f64,
     /// Active loop edges, and those of them that are false.
     pub active_loops: usize,
     pub false_active_loops: usize,
@@ -267,22 +291,36 @@ impl LoopReport {
             })
         };
         let regions = regions(&revisits);
-        let closed = |region: &Vec<Revisit>| {
+        // Directly: a loop edge joins the region's later keyframes (±2) to its earlier pass
+        // (±2). Through a pass in between: a loop edge joins them to a keyframe between the
+        // two passes that the truth places within 2 m of the edge's later keyframe (the same
+        // place, visited in between; its own region joins it to the earlier pass).
+        let closes = |region: &[Revisit], direct: bool| {
             let (lo, hi) = span(region.iter().map(|r| r.later));
             let (elo, ehi) = span(region.iter().map(|r| r.earlier));
             loops.iter().any(|(from, to, _)| {
-                (lo.saturating_sub(2)..=hi + 2).contains(to)
-                    && (elo.saturating_sub(2)..=ehi + 2).contains(from)
+                let later = (lo.saturating_sub(2)..=hi + 2).contains(to);
+                let earlier = (elo.saturating_sub(2)..=ehi + 2).contains(from);
+                let between = *from > ehi + 2
+                    && *from < lo
+                    && distance(&truth[*from], &truth[*to]) <= MAX_REVISIT_DISTANCE_M;
+                later && (earlier || (!direct && between))
             })
         };
         Self {
             revisits: revisits.len(),
+            min_overlap: revisits.iter().map(|r| r.overlap).fold(1.0, f64::min),
             revisits_with_edge: revisits.iter().filter(|r| links(r, 1)).count(),
             regions: regions.len(),
-            regions_closed: regions.iter().filter(|g| closed(g)).count(),
-            open_regions: (regions.iter())
-                .filter(|g| !closed(g))
-                .map(|g| (g[0].later, g[0].earlier, g.len()))
+            regions_closed_directly: regions.iter().filter(|g| closes(g, true)).count(),
+            regions_closed: regions.iter().filter(|g| closes(g, false)).count(),
+            region_spans: (regions.iter())
+                .map(|g| RegionSpan {
+                    later: span(g.iter().map(|r| r.later)),
+                    earlier: span(g.iter().map(|r| r.earlier)),
+                    revisits: g.len(),
+                    closed: closes(g, false),
+                })
                 .collect(),
             active_loops: loops.len(),
             false_active_loops: (loops.iter())
