@@ -129,18 +129,18 @@ pub(crate) fn road_loop() -> (Vec<Waypoint>, FlightPlan) {
 }
 
 /// Down the corridor of the identical rooms and back: east along its south side (y 4.7), a
-/// hover and turn at the east end, west along its north side (y 5.3), a hover and turn at
-/// the west end. Every room's door passes on both legs.
+/// turn on the spot in two quarter turns with hovers at the east end, west along its north
+/// side (y 5.3), the same at the west end. Every room's door passes on both legs.
 pub(crate) fn identical_rooms_flight() -> (Vec<Waypoint>, FlightPlan) {
     let waypoints = vec![
         hover(2.0, 4.8, 1.3, 1.0, 0.0),
         wp(8.0, 4.7, 1.5),
         wp(16.0, 4.7, 1.3),
         hover(22.0, 4.8, 1.4, 1.0, 0.0),
-        wp(22.0, 5.2, 1.4),
+        hover(22.0, 5.2, 1.4, 1.0, 0.0),
         wp(16.0, 5.3, 1.6),
         wp(8.0, 5.3, 1.3),
-        wp(2.0, 5.2, 1.4),
+        hover(2.0, 5.2, 1.4, 1.0, 0.0),
     ];
     let plan = FlightPlan {
         spacing_m: 0.5,
