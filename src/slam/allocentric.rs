@@ -263,14 +263,19 @@ impl Slam {
     }
 
     /// The odometry edge `prior` from `last` to `new`, its relative pose replaced by the
-    /// registration of `new` against `last` from it when `slam.odometry_registration` is on and
-    /// the match converges, verifies and corrects the prior by at most 3σ of its drift model
-    /// (else `prior`). Mapping at a drifting prior, the keyframes' own geometry then gives the
-    /// graph its relative motion instead of the prior's scale and yaw drift. Also the
-    /// registration's time (ms) and whether the match was used.
+    /// registration of `new` against `last` from it when `slam.odometry_registration` is on,
+    /// the keyframes' poses carry no registration covariance (the egocentric poses are an
+    /// odometry prior's: a registered egocentric relative pose, scan to map, is the better
+    /// one) and the match converges, verifies and corrects the prior by at most 3σ of its
+    /// drift model (else `prior`). Mapping at a drifting prior, the keyframes' own geometry
+    /// then gives the graph its relative motion instead of the prior's scale and yaw drift.
+    /// Also the registration's time (ms) and whether the match was used.
     fn register_odometry(&self, prior: Edge, last: &Keyframe, new: &Keyframe) -> (Edge, f64, bool) {
         let c = &self.config;
-        if !c.odometry_registration {
+        let registered_egocentric = (last.covariance.iter())
+            .chain(new.covariance.iter())
+            .all(|v| v.is_finite());
+        if !c.odometry_registration || registered_egocentric {
             return (prior, 0.0, false);
         }
         let guess = prior.from_from_to;

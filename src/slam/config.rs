@@ -36,9 +36,10 @@ pub struct SlamConfig {
     pub odometry_sigma_deg_per_m: f64,
     /// Odometry edge: rotation σ floor (degrees).
     pub odometry_sigma_floor_deg: f64,
-    /// Odometry edge: register each new keyframe against the previous one from the egocentric
-    /// relative pose and use the match (when it verifies within 3σ of the drift model above,
-    /// with the loop edges' covariance floor) instead of the egocentric relative pose.
+    /// Odometry edge: when the egocentric poses carry no registration covariance (mapping at
+    /// an odometry prior), register each new keyframe against the previous one from the
+    /// egocentric relative pose and use the match (when it verifies within 3σ of the drift
+    /// model above, with the loop edges' covariance floor) instead of the egocentric one.
     pub odometry_registration: bool,
     /// Loop candidates: keyframes within this distance of the newest in the current estimate
     /// (m)...

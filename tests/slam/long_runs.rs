@@ -20,6 +20,28 @@ fn drifting() -> OdometryModel {
     }
 }
 
+/// `seconds` of `trajectory` through `world` with `scanner` and the drifting prior (seed
+/// `seed`), every `every`-th scan mapped at the prior, the layer on.
+fn drifting_run(
+    world: World,
+    scanner: ScannerKind,
+    trajectory: Trajectory,
+    (seconds, every, seed): (f64, usize, u64),
+    config: &Config,
+) -> SimRun {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.no_registration = true;
+    let sim = Simulation::new(
+        world,
+        ScannerModel::new(scanner),
+        trajectory,
+        drifting(),
+        seed,
+    );
+    SimRun::new(&sim, seconds, every, &options, config)
+}
+
 /// Prints a run's figures and asserts the acceptance: the egocentric trajectory drifted
 /// ≥ 0.5 m by the end, the SLAM trajectory's ATE ≤ 10 cm, no false loop active, and every
 /// revisit region of the ground truth closed by a loop edge.
@@ -38,8 +60,8 @@ fn assert_long_run(name: &str, run: &SimRun) {
     println!(
         "{name}: {} scans in {:.1} s (wall {:.1} s); ego ATE {ego_ate:.3} m, final drift \
          {drift:.2} m; slam ATE {slam_ate:.3} m; {} keyframes, {} odometry edges registered; \
-         loops {} candidates, {} accepted, {} rejected, {} switched off; optimisation {:.1} ms \
-         total, {:.1} ms max, loop registration {:.0} ms total; mean map entropy {:.3} \
+         loops {} candidates, {} accepted, {} rejected, {} switched off; {} optimisations, \
+         {:.1} ms total, {:.1} ms max, loop registration {:.0} ms total; mean map entropy {:.3} \
          (odometry-only {:.3})",
         summary.accepted(),
         summary.sensor_secs,
@@ -50,6 +72,7 @@ fn assert_long_run(name: &str, run: &SimRun) {
         stats.loop_closures_accepted,
         stats.loop_closures_rejected,
         stats.loop_closures_switched_off,
+        stats.optimisations,
         stats.optimisation_ms_total,
         stats.optimisation_ms_max,
         stats.loop_registration_ms_total,
@@ -91,22 +114,13 @@ fn assert_long_run(name: &str, run: &SimRun) {
 /// second scan fed (5 Hz).
 #[test]
 fn slam_closes_every_lap_of_a_1_km_drive() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut options = options(dir.path());
-    options.no_registration = true;
     let mut config = crate::pipeline::sim_runs::car_config();
     config.slam.keyframe_distance_m = 3.0;
     config.slam.keyframe_window_secs = 1.0;
     let trajectory = Trajectory::ground_vehicle(1);
     let seconds = trajectory.period_secs().unwrap() * 5.6;
-    let sim = Simulation::new(
-        World::outdoor(),
-        ScannerModel::new(ScannerKind::Vlp16),
-        trajectory,
-        drifting(),
-        1,
-    );
-    let run = SimRun::new(&sim, seconds, 2, &options, &config);
+    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
+    let run = drifting_run(world, scanner, trajectory, (seconds, 2, 1), &config);
     let length_m: f64 = (run.truth.windows(2))
         .map(|w| {
             (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector)
@@ -121,22 +135,13 @@ fn slam_closes_every_lap_of_a_1_km_drive() {
 /// The MAV flies ≥ 3 min of laps of the indoor flight, through the same rooms each lap.
 #[test]
 fn slam_closes_every_return_of_a_3_minute_flight() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut options = options(dir.path());
-    options.no_registration = true;
     let mut config = Config::default();
     config.slam.keyframe_window_secs = 2.0;
     let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
     let laps = (180.0 / trajectory.period_secs().unwrap()).ceil();
     let seconds = trajectory.period_secs().unwrap() * laps + 1.0;
-    let sim = Simulation::new(
-        World::indoor(),
-        ScannerModel::new(ScannerKind::Rotating2d),
-        trajectory,
-        drifting(),
-        3,
-    );
-    let run = SimRun::new(&sim, seconds, 1, &options, &config);
+    let (world, scanner) = (World::indoor(), ScannerKind::Rotating2d);
+    let run = drifting_run(world, scanner, trajectory, (seconds, 1, 3), &config);
     assert!(
         run.summary.sensor_secs >= 180.0,
         "{} s",
@@ -151,28 +156,19 @@ fn slam_closes_every_return_of_a_3_minute_flight() {
 /// the graph, true ones must, and the SLAM trajectory must be no worse than the egocentric.
 #[test]
 fn slam_closes_no_false_loop_between_identical_rooms() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut options = options(dir.path());
-    options.no_registration = true;
     let mut config = Config::default();
     config.slam.keyframe_window_secs = 2.0;
     config.slam.loop_search_radius_m = 1.5 * IDENTICAL_ROOM_WIDTH_M;
     config.slam.loop_max_candidates = 6;
     let trajectory = Trajectory::mav_flight("identical_rooms", 2).unwrap();
     let seconds = trajectory.period_secs().unwrap() * 2.0;
-    let sim = Simulation::new(
-        World::identical_rooms(),
-        ScannerModel::new(ScannerKind::Rotating2d),
-        trajectory,
-        drifting(),
-        2,
-    );
-    let run = SimRun::new(&sim, seconds, 1, &options, &config);
+    let (world, scanner) = (World::identical_rooms(), ScannerKind::Rotating2d);
+    let run = drifting_run(world, scanner, trajectory, (seconds, 1, 2), &config);
     let truth = run.keyframe_truth();
     let slam = run.slam();
     let room = |i: usize| (truth[i].translation.x / IDENTICAL_ROOM_WIDTH_M).floor() as i64;
-    let (mut wrong_room, mut wrong_room_accepted, mut false_matches, mut false_refused) =
-        (0, 0, 0, 0);
+    let (mut wrong_room, mut wrong_room_accepted, mut false_matches) = (0, 0, 0);
+    let mut false_refused = Vec::new();
     for attempt in slam.loop_attempts() {
         let other_room = room(attempt.from) != room(attempt.to);
         wrong_room += other_room as usize;
@@ -181,7 +177,9 @@ fn slam_closes_no_false_loop_between_identical_rooms() {
             && is_false(&truth, attempt.from, attempt.to, &z)
         {
             false_matches += 1;
-            false_refused += attempt.outcome.is_err() as usize;
+            if let Err(why) = attempt.outcome {
+                false_refused.push(why.to_string());
+            }
         }
     }
     let report = LoopReport::new(slam, &truth);
@@ -193,13 +191,14 @@ fn slam_closes_no_false_loop_between_identical_rooms() {
     let slam_ate = metrics.accuracy.ate_rmse_m.unwrap();
     println!(
         "identical rooms: {:.0} s, wall {:.1} s; ego ATE {ego:.3} m, slam ATE {slam_ate:.3} m; \
-         {} candidates, {wrong_room} from another room ({wrong_room_accepted} accepted as \
-         correct), {false_matches} registrations disagreeing with the truth ({false_refused} \
-         refused, the rest switched off: {}); accepted {}, rejected {}; worst active loop \
-         error {:.3} m / {:.2}°; {report:?}",
+         {} candidates, {wrong_room} from another room ({wrong_room_accepted} accepted, \
+         correct), {false_matches} registrations disagreeing with the truth ({} refused: \
+         {false_refused:?}; switched off in all: {}); accepted {}, rejected {}; worst active \
+         loop error {:.3} m / {:.2}°; {report:?}",
         run.summary.sensor_secs,
         run.wall_secs,
         metrics.stats.loop_candidates,
+        false_refused.len(),
         metrics.stats.loop_closures_switched_off,
         metrics.stats.loop_closures_accepted,
         metrics.stats.loop_closures_rejected,
