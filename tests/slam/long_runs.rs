@@ -140,6 +140,10 @@ fn slam_closes_every_return_of_a_3_minute_flight() {
     let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
     let laps = (180.0 / trajectory.period_secs().unwrap()).ceil();
     let seconds = trajectory.period_secs().unwrap() * laps + 1.0;
+    println!(
+        "MAV: {laps} laps of {:.1} s",
+        trajectory.period_secs().unwrap()
+    );
     let (world, scanner) = (World::indoor(), ScannerKind::Rotating2d);
     let run = drifting_run(world, scanner, trajectory, (seconds, 1, 3), &config);
     assert!(
@@ -191,12 +195,20 @@ fn slam_closes_no_false_loop_between_identical_rooms() {
     let slam_ate = metrics.accuracy.ate_rmse_m.unwrap();
     println!(
         "identical rooms: {:.0} s, wall {:.1} s; ego ATE {ego:.3} m, slam ATE {slam_ate:.3} m; \
+         {} keyframes, {} optimisations ({:.1} ms total, {:.1} ms max), mean map entropy {:.3} \
+         (odometry-only {:.3}); \
          {} candidates, {wrong_room} from another room ({wrong_room_accepted} accepted, \
          correct), {false_matches} registrations disagreeing with the truth ({} refused: \
          {false_refused:?}; switched off in all: {}); accepted {}, rejected {}; worst active \
          loop error {:.3} m / {:.2}°; {report:?}",
         run.summary.sensor_secs,
         run.wall_secs,
+        metrics.stats.keyframes,
+        metrics.stats.optimisations,
+        metrics.stats.optimisation_ms_total,
+        metrics.stats.optimisation_ms_max,
+        metrics.map_quality.unwrap().mean_map_entropy,
+        metrics.odometry_map_quality.unwrap().mean_map_entropy,
         metrics.stats.loop_candidates,
         false_refused.len(),
         metrics.stats.loop_closures_switched_off,
