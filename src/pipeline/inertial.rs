@@ -30,10 +30,16 @@ use crate::math::Pose;
 
 /// Standard gravity (m/s²).
 const GRAVITY: f64 = 9.806_65;
-/// Gravity estimates further than this from [`GRAVITY`] or from the gravity known so far are a
-/// wrong pose (m/s²).
+/// A gravity estimate whose magnitude is further than this from [`GRAVITY`] is a wrong pose
+/// (m/s²).
+const GRAVITY_NORM_TOLERANCE: f64 = 1.0;
+/// A gravity estimate further than this from the gravity known so far (the estimates' median,
+/// else the accelerometer's guess) is a wrong pose (m/s²). Checking only the magnitude until
+/// three were kept (the guess is off by the robot's acceleration) did no better: outdoors, ATE
+/// 24.8 / 21.6 / 83.6 / 18.0 cm against 16.1 / 19.7 / 93.9 / 17.9 cm on seeds 1–4, indoors and
+/// in the mixed world the same.
 const GRAVITY_TOLERANCE: f64 = 1.0;
-/// Gravity is the mean of this many recent estimates.
+/// Gravity is the median of this many recent estimates.
 const GRAVITY_ESTIMATES: usize = 40;
 /// Spans longer than this are not integrated (s): the bias's `½ b Δt²` grows with the square.
 const MAX_SPAN_SECS: f64 = 1.25;
@@ -68,8 +74,8 @@ struct State {
 
 impl Inertial {
     /// Records an accepted pose; five in a row covered by the track estimate gravity, kept
-    /// when it is near standard gravity and near the gravity known so far
-    /// ([`GRAVITY_TOLERANCE`]).
+    /// when its magnitude is near standard gravity ([`GRAVITY_NORM_TOLERANCE`]) and it is near
+    /// the gravity known so far ([`GRAVITY_TOLERANCE`]).
     pub fn accept(&mut self, track: &AttitudeTrack, stamp: f64, pose: Pose) {
         self.poses.push_back((stamp, pose));
         while self.poses.len() > KEPT_POSES {
@@ -82,7 +88,7 @@ impl Inertial {
             .world_from_track(stamp, &pose.rotation)
             .and_then(|r| self.gravity(track, stamp, &r));
         let near = |reference: Vector3<f64>| (g - reference).norm() <= GRAVITY_TOLERANCE;
-        let kept = (g.norm() - GRAVITY).abs() <= GRAVITY_TOLERANCE && known.is_some_and(near);
+        let kept = (g.norm() - GRAVITY).abs() <= GRAVITY_NORM_TOLERANCE && known.is_some_and(near);
         tracing::debug!(stamp, ?g, ?known, kept, "gravity estimate");
         if kept {
             self.gravity.push_back(g);
@@ -162,11 +168,19 @@ impl Inertial {
     /// The IMU's state at the last accepted scan, from the last pose and the one [`STRIDE`]
     /// scans before it (the one just before when that is all there is).
     fn state(&self, track: &AttitudeTrack) -> Option<State> {
+        let t1 = self.poses.back()?.0;
+        let back = match self.back(track, STRIDE) {
+            Some((t0, _)) if t1 - t0 <= MAX_SPAN_SECS => STRIDE,
+            _ => 1,
+        };
+        self.span_state(track, back, false)
+    }
+
+    /// The IMU's state at one end of the span from the pose `back` scans before the last one
+    /// to the last one (`at_start`: at the earlier pose), its velocity from the span.
+    fn span_state(&self, track: &AttitudeTrack, back: usize, at_start: bool) -> Option<State> {
+        let (t0, p0) = self.back(track, back)?;
         let (t1, p1) = self.back(track, 0)?;
-        let (t0, p0) = self
-            .back(track, STRIDE)
-            .filter(|(t0, _)| t1 - t0 <= MAX_SPAN_SECS)
-            .or_else(|| self.back(track, 1))?;
         let dt = t1 - t0;
         if !(dt > 0.0 && dt <= MAX_SPAN_SECS) {
             return None;
@@ -176,62 +190,28 @@ impl Inertial {
         let gravity = self.gravity(track, t1, &world_from_track)?;
         let step = track.force_integrals(t0, &[t1])?[0];
         let v0 = (p1 - p0 - gravity * (0.5 * dt * dt) - world_from_track * step.dp) / dt;
+        let (stamp, position, velocity) = if at_start {
+            (t0, p0, v0)
+        } else {
+            (t1, p1, v0 + gravity * dt + world_from_track * step.dv)
+        };
         Some(State {
-            stamp: t1,
+            stamp,
             world_from_track,
-            position: p1,
-            velocity: v0 + gravity * dt + world_from_track * step.dv,
+            position,
+            velocity,
             gravity,
         })
     }
 
-    /// The sensor's world positions at `times` (ascending, from the last but one accepted scan
-    /// to the last one), for the sensor's world rotations `rotation(t)` there: the path between
-    /// the two poses that the accelerometer says; `None` before two poses or where the track
-    /// does not cover the times.
-    pub fn sensor_positions_between(
-        &self,
+    /// The sensor's world positions at `times` (ascending, from `s`'s stamp on) that `s` and the
+    /// accelerometer say, for the sensor's world rotations `rotation(t)` there.
+    fn positions(
         track: &AttitudeTrack,
+        s: &State,
         times: &[f64],
         rotation: impl Fn(f64) -> UnitQuaternion<f64>,
     ) -> Option<Vec<Vector3<f64>>> {
-        let (t0, p0) = self.back(track, 1)?;
-        let (t1, p1) = self.back(track, 0)?;
-        let dt = t1 - t0;
-        if !(dt > 0.0 && dt <= MAX_SPAN_SECS) {
-            return None;
-        }
-        let last = self.poses.back()?;
-        let world_from_track = track.world_from_track(t1, &last.1.rotation)?;
-        let gravity = self.gravity(track, t1, &world_from_track)?;
-        let step = track.force_integrals(t0, &[t1])?[0];
-        let v0 = (p1 - p0 - gravity * (0.5 * dt * dt) - world_from_track * step.dp) / dt;
-        let integrals = track.force_integrals(t0, times)?;
-        let lever = track.sensor_from_imu().translation.vector;
-        Some(
-            times
-                .iter()
-                .zip(integrals)
-                .map(|(&t, f)| {
-                    let h = t - t0;
-                    let imu = p0 + v0 * h + gravity * (0.5 * h * h) + world_from_track * f.dp;
-                    imu - rotation(t) * lever
-                })
-                .collect(),
-        )
-    }
-
-    /// The sensor's world positions at `times` (ascending, after the last accepted scan), for
-    /// the sensor's world rotations `rotation(t)` there; `None` before two accepted poses or
-    /// where the track does not cover the times.
-    pub fn sensor_positions(
-        &self,
-        track: &AttitudeTrack,
-        times: &[f64],
-        rotation: impl Fn(f64) -> UnitQuaternion<f64>,
-    ) -> Option<Vec<Vector3<f64>>> {
-        let s = self.state(track)?;
-        tracing::debug!(stamp = s.stamp, v = ?s.velocity, g = ?s.gravity, "inertial state");
         let integrals = track.force_integrals(s.stamp, times)?;
         let lever = track.sensor_from_imu().translation.vector;
         Some(
@@ -248,6 +228,33 @@ impl Inertial {
                 })
                 .collect(),
         )
+    }
+
+    /// The sensor's world positions at `times` (ascending, from the last but one accepted scan
+    /// to the last one), for the sensor's world rotations `rotation(t)` there: the path between
+    /// the two poses that the accelerometer says; `None` before two poses or where the track
+    /// does not cover the times.
+    pub fn sensor_positions_between(
+        &self,
+        track: &AttitudeTrack,
+        times: &[f64],
+        rotation: impl Fn(f64) -> UnitQuaternion<f64>,
+    ) -> Option<Vec<Vector3<f64>>> {
+        Self::positions(track, &self.span_state(track, 1, true)?, times, rotation)
+    }
+
+    /// The sensor's world positions at `times` (ascending, after the last accepted scan), for
+    /// the sensor's world rotations `rotation(t)` there; `None` before two accepted poses or
+    /// where the track does not cover the times.
+    pub fn sensor_positions(
+        &self,
+        track: &AttitudeTrack,
+        times: &[f64],
+        rotation: impl Fn(f64) -> UnitQuaternion<f64>,
+    ) -> Option<Vec<Vector3<f64>>> {
+        let s = self.state(track)?;
+        tracing::debug!(stamp = s.stamp, v = ?s.velocity, g = ?s.gravity, "inertial state");
+        Self::positions(track, &s, times, rotation)
     }
 }
 
