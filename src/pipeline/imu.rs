@@ -12,7 +12,7 @@
 //! counted; a gyro that repeats bit-identical readings [`ImuConfig::stuck_samples`] times in a
 //! row is stuck: its samples are skipped and the track ends until the readings change.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
@@ -311,8 +311,9 @@ impl AttitudeTrack {
         Some(a.attitude.slerp(&b.attitude, s))
     }
 
-    /// The specific force at `t` in the track's frame (interpolated; the last one held beyond).
-    fn track_force(&self, t: f64) -> Option<Vector3<f64>> {
+    /// The specific force less `bias` at `t` in the track's frame (interpolated; the last one
+    /// held beyond).
+    fn track_force(&self, t: f64, bias: &Vector3<f64>) -> Option<Vector3<f64>> {
         let attitude = self.at(t)?;
         let k = self.samples.partition_point(|x| x.stamp <= t);
         let force = match (
@@ -323,7 +324,7 @@ impl AttitudeTrack {
             (Some(a), None) => a.force,
             (None, _) => return None,
         };
-        Some(attitude * force)
+        Some(attitude * (force - bias))
     }
 
     /// The sensor's rotation from `from` to `to` (`sensor(from)_from_sensor(to)`), when the
@@ -349,19 +350,51 @@ impl AttitudeTrack {
         Some(world_from_sensor * self.sensor_from_imu.rotation * self.at(t)?.inverse())
     }
 
-    /// The specific force integrated from `from` to each of `times` (ascending, none before
-    /// `from`), in the track's frame, when the track covers them all: the samples' forces
-    /// interpolated linearly between samples, integrated exactly for that.
-    pub fn force_integrals(&self, from: f64, times: &[f64]) -> Option<Vec<ForceIntegrals>> {
+    /// The specific force less `bias` (IMU frame) integrated from `from` to each of `times`
+    /// (ascending, none before `from`), in the track's frame, when the track covers them all:
+    /// the samples' forces interpolated linearly between samples, integrated exactly for that.
+    pub fn force_integrals(
+        &self,
+        from: f64,
+        times: &[f64],
+        bias: &Vector3<f64>,
+    ) -> Option<Vec<ForceIntegrals>> {
+        let zero = Vector3::zeros();
+        let integrals = self.integrate(from, times, zero, |t| self.track_force(t, bias))?;
+        Some(
+            integrals
+                .into_iter()
+                .map(|(dv, dp)| ForceIntegrals { dv, dp })
+                .collect(),
+        )
+    }
+
+    /// `∫ track_from_imu dτ` and `∫∫ track_from_imu dτ ds` from `from` to `to`: how a constant
+    /// force in the IMU's frame (a bias) enters [`ForceIntegrals::dv`] and `dp`.
+    pub fn attitude_integrals(&self, from: f64, to: f64) -> Option<(Matrix3<f64>, Matrix3<f64>)> {
+        let attitude = |t: f64| Some(self.at(t)?.to_rotation_matrix().into_inner());
+        self.integrate(from, &[to], Matrix3::zeros(), attitude)
+            .map(|v| v[0])
+    }
+
+    /// `value(t)` integrated once and twice from `from` to each of `times` (see
+    /// [`AttitudeTrack::force_integrals`]), linear between samples.
+    fn integrate<T>(
+        &self,
+        from: f64,
+        times: &[f64],
+        zero: T,
+        value: impl Fn(f64) -> Option<T>,
+    ) -> Option<Vec<(T, T)>>
+    where
+        T: Copy + std::ops::Add<Output = T> + std::ops::Mul<f64, Output = T>,
+    {
         let end = *times.last()?;
         if !(self.covers(from) && self.covers(end)) || times[0] < from {
             return None;
         }
-        let (mut t, mut a) = (from, self.track_force(from)?);
-        let mut now = ForceIntegrals {
-            dv: Vector3::zeros(),
-            dp: Vector3::zeros(),
-        };
+        let (mut t, mut a) = (from, value(from)?);
+        let (mut once, mut twice) = (zero, zero);
         let mut next_sample = self.samples.partition_point(|x| x.stamp <= from);
         let mut out = Vec::with_capacity(times.len());
         for &target in times {
@@ -376,15 +409,15 @@ impl AttitudeTrack {
                     }
                     _ => target,
                 };
-                let (h, b) = (stop - t, self.track_force(stop)?);
-                now.dp += now.dv * h + (a * 2.0 + b) * (h * h / 6.0);
-                now.dv += (a + b) * (h / 2.0);
+                let (h, b) = (stop - t, value(stop)?);
+                twice = twice + once * h + (a * 2.0 + b) * (h * h / 6.0);
+                once = once + (a + b) * (h / 2.0);
                 (t, a) = (stop, b);
                 if stop == target {
                     break;
                 }
             }
-            out.push(now);
+            out.push((once, twice));
         }
         Some(out)
     }

@@ -23,7 +23,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
 
 use super::imu::AttitudeTrack;
 use crate::math::Pose;
@@ -41,6 +41,16 @@ const GRAVITY_NORM_TOLERANCE: f64 = 1.0;
 const GRAVITY_TOLERANCE: f64 = 1.0;
 /// Gravity is the median of this many recent estimates.
 const GRAVITY_ESTIMATES: usize = 40;
+/// Gravity and the bias are solved together from this many estimates on (ten seconds of a
+/// 2 Hz scanner).
+const BIAS_MIN_ESTIMATES: usize = 20;
+/// The bias's prior, `(σ_g / σ_b)²`: an estimate's gravity scatters by about 0.05 m/s², and the
+/// bias is taken as 0.05 m/s² (the simulated MEMS accelerometer's per axis). Measured on the
+/// flights (60 s, seeds 0–4), against no bias: ATE summed over the seeds 41 / 18 / 163 cm against
+/// 53 / 19 / 163 cm (indoor / mixed / outdoor), RPE medians 0.7–0.9 cm against 0.9–1.0 cm
+/// indoors; a weaker prior (0.25, from 10 estimates on) made one outdoor seed 70 cm off instead
+/// of 14.
+const BIAS_PRIOR: f64 = 1.0;
 /// Spans longer than this are not integrated (s): the bias's `½ b Δt²` grows with the square.
 const MAX_SPAN_SECS: f64 = 1.25;
 /// Velocity and gravity come from spans of this many accepted scans: an error that alternates
@@ -57,8 +67,20 @@ const GUESS_WINDOW_SECS: f64 = 1.0;
 pub(super) struct Inertial {
     /// `(stamp, world_from_sensor)` of the last [`KEPT_POSES`] accepted scans, oldest first.
     poses: VecDeque<(f64, Pose)>,
-    /// Recent estimates of gravity in the world frame (m/s², pointing down).
-    gravity: VecDeque<Vector3<f64>>,
+    /// Recent estimates of gravity in the world frame (m/s², pointing down), each with its
+    /// equation in gravity and the accelerometer's bias.
+    gravity: VecDeque<(Vector3<f64>, BiasRow)>,
+    /// Gravity (world) and the accelerometer's bias (IMU frame) solved from `gravity`'s
+    /// equations, once there are [`BIAS_MIN_ESTIMATES`].
+    solved: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// One pair of spans as an equation in gravity `g` and the bias `b`: `g − m b = y` (each side
+/// divided by `½ (Δ_A + Δ_B)`).
+#[derive(Clone, Copy, Debug)]
+struct BiasRow {
+    m: Matrix3<f64>,
+    y: Vector3<f64>,
 }
 
 /// What the accelerometer and the last two poses say at the last accepted scan.
@@ -70,6 +92,8 @@ struct State {
     position: Vector3<f64>,
     velocity: Vector3<f64>,
     gravity: Vector3<f64>,
+    /// The accelerometer's bias (IMU frame).
+    bias: Vector3<f64>,
 }
 
 impl Inertial {
@@ -81,7 +105,7 @@ impl Inertial {
         while self.poses.len() > KEPT_POSES {
             self.poses.pop_front();
         }
-        let Some(g) = self.gravity_of_last_steps(track) else {
+        let Some((g, row)) = self.gravity_of_last_steps(track) else {
             return;
         };
         let known = track
@@ -91,10 +115,11 @@ impl Inertial {
         let kept = (g.norm() - GRAVITY).abs() <= GRAVITY_NORM_TOLERANCE && known.is_some_and(near);
         tracing::debug!(stamp, ?g, ?known, kept, "gravity estimate");
         if kept {
-            self.gravity.push_back(g);
+            self.gravity.push_back((g, row));
             while self.gravity.len() > GRAVITY_ESTIMATES {
                 self.gravity.pop_front();
             }
+            self.solved = self.solve_bias();
         }
     }
 
@@ -113,16 +138,19 @@ impl Inertial {
         stamp: f64,
         world_from_track: &UnitQuaternion<f64>,
     ) -> Option<Vector3<f64>> {
+        if let Some((g, _)) = self.solved {
+            return Some(g);
+        }
         if !self.gravity.is_empty() {
             let median = |axis: usize| {
-                let mut values: Vec<f64> = self.gravity.iter().map(|g| g[axis]).collect();
+                let mut values: Vec<f64> = self.gravity.iter().map(|g| g.0[axis]).collect();
                 values.sort_by(f64::total_cmp);
                 values[values.len() / 2]
             };
             return Some(Vector3::new(median(0), median(1), median(2)));
         }
         let from = stamp - GUESS_WINDOW_SECS;
-        let dv = track.force_integrals(from, &[stamp])?[0].dv;
+        let dv = track.force_integrals(from, &[stamp], &self.bias())?[0].dv;
         Some(-(world_from_track * dv) / GUESS_WINDOW_SECS)
     }
 
@@ -140,9 +168,40 @@ impl Inertial {
         Some((*t, Self::imu_position(track, pose)))
     }
 
+    /// The accelerometer's bias (IMU frame) solved so far; zero before.
+    fn bias(&self) -> Vector3<f64> {
+        self.solved.map_or_else(Vector3::zeros, |(_, b)| b)
+    }
+
+    /// Gravity and the bias from the estimates' equations, least squares with the bias's prior
+    /// ([`BIAS_PRIOR`]); `None` before [`BIAS_MIN_ESTIMATES`].
+    fn solve_bias(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        if self.gravity.len() < BIAS_MIN_ESTIMATES {
+            return None;
+        }
+        let mut n =
+            Matrix6::from_diagonal(&Vector6::new(0.0, 0.0, 0.0, 1.0, 1.0, 1.0)) * BIAS_PRIOR;
+        let mut rhs = Vector6::zeros();
+        for (_, row) in &self.gravity {
+            let mut a = nalgebra::Matrix3x6::zeros();
+            a.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&Matrix3::identity());
+            a.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-row.m));
+            n += a.transpose() * a;
+            rhs += a.transpose() * row.y;
+        }
+        let x = n.cholesky()?.solve(&rhs);
+        let (g, b) = (
+            x.fixed_rows::<3>(0).into_owned(),
+            x.fixed_rows::<3>(3).into_owned(),
+        );
+        tracing::debug!(?g, ?b, "gravity and accelerometer bias");
+        Some((g, b))
+    }
+
     /// One gravity estimate from the last two spans of [`STRIDE`] steps each (five poses),
-    /// when the track covers them.
-    fn gravity_of_last_steps(&self, track: &AttitudeTrack) -> Option<Vector3<f64>> {
+    /// when the track covers them, at the bias solved so far; and its equation.
+    fn gravity_of_last_steps(&self, track: &AttitudeTrack) -> Option<(Vector3<f64>, BiasRow)> {
         let [(t0, p0), (t1, p1), (t2, p2)] = [
             self.back(track, 2 * STRIDE)?,
             self.back(track, STRIDE)?,
@@ -153,16 +212,20 @@ impl Inertial {
             return None;
         }
         let last = self.poses.back()?;
-        let world_from_track = track.world_from_track(last.0, &last.1.rotation)?;
-        let a = track.force_integrals(t0, &[t1])?[0];
-        let b = track.force_integrals(t1, &[t2])?[0];
-        let (dva, dpa, dpb) = (
-            world_from_track * a.dv,
-            world_from_track * a.dp,
-            world_from_track * b.dp,
-        );
-        let rhs = (p2 - p1) / db - (p1 - p0) / da - dpb / db - dva + dpa / da;
-        Some(rhs * (2.0 / (da + db)))
+        let r = track.world_from_track(last.0, &last.1.rotation)?;
+        let zero = Vector3::zeros();
+        let a = track.force_integrals(t0, &[t1], &zero)?[0];
+        let b = track.force_integrals(t1, &[t2], &zero)?[0];
+        let (jva, jpa) = track.attitude_integrals(t0, t1)?;
+        let (_, jpb) = track.attitude_integrals(t1, t2)?;
+        let rhs = (p2 - p1) / db - (p1 - p0) / da - r * b.dp / db - r * a.dv + r * a.dp / da;
+        let c = 0.5 * (da + db);
+        let rm = r.to_rotation_matrix().into_inner();
+        let row = BiasRow {
+            m: rm * (jpb / db + jva - jpa / da) / c,
+            y: rhs / c,
+        };
+        Some((row.y + row.m * self.bias(), row))
     }
 
     /// The IMU's state at the last accepted scan, from the last pose and the one [`STRIDE`]
@@ -188,7 +251,7 @@ impl Inertial {
         let last = self.poses.back()?;
         let world_from_track = track.world_from_track(t1, &last.1.rotation)?;
         let gravity = self.gravity(track, t1, &world_from_track)?;
-        let step = track.force_integrals(t0, &[t1])?[0];
+        let step = track.force_integrals(t0, &[t1], &self.bias())?[0];
         let v0 = (p1 - p0 - gravity * (0.5 * dt * dt) - world_from_track * step.dp) / dt;
         let (stamp, position, velocity) = if at_start {
             (t0, p0, v0)
@@ -201,6 +264,7 @@ impl Inertial {
             position,
             velocity,
             gravity,
+            bias: self.bias(),
         })
     }
 
@@ -212,7 +276,7 @@ impl Inertial {
         times: &[f64],
         rotation: impl Fn(f64) -> UnitQuaternion<f64>,
     ) -> Option<Vec<Vector3<f64>>> {
-        let integrals = track.force_integrals(s.stamp, times)?;
+        let integrals = track.force_integrals(s.stamp, times, &s.bias)?;
         let lever = track.sensor_from_imu().translation.vector;
         Some(
             times
@@ -325,7 +389,7 @@ mod tests {
             .unwrap()[0];
         inertial.accept(&track, 1.25, platform.world_from_sensor(1.25));
         assert_eq!(inertial.gravity.len(), 1);
-        let g = inertial.gravity[0];
+        let g = inertial.gravity[0].0;
         assert!((g - Vector3::new(0.0, 0.0, -GRAVITY)).norm() < 1e-6, "{g}");
         let truth = platform.world_from_sensor(2.0).translation.vector;
         assert!(
@@ -340,6 +404,60 @@ mod tests {
             let truth = platform.world_from_sensor(*t).translation.vector;
             assert!((p - truth).norm() < 1e-6, "{t}: {p} vs {truth}");
         }
+    }
+
+    #[test]
+    fn a_turning_platform_reveals_the_accelerometers_bias() {
+        let mut track = AttitudeTrack::new(&ImuConfig::default());
+        let (rate, bias) = (0.8, Vector3::new(0.06, -0.04, 0.03));
+        let (v0, accel) = (Vector3::new(0.5, 0.2, 0.1), Vector3::new(0.3, -0.2, 0.05));
+        let pose = |t: f64| {
+            let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rate * t);
+            Pose::from_parts((v0 * t + accel * (0.5 * t * t)).into(), rotation)
+        };
+        let samples: Vec<ImuSample> = (0..=1700)
+            .map(|k| {
+                let t = k as f64 * 0.005;
+                let force = pose(t).rotation.inverse() * (accel + Vector3::z() * GRAVITY) + bias;
+                ImuSample {
+                    stamp_secs: t,
+                    angular_velocity: Vector3::new(0.0, 0.0, rate) + still(k),
+                    linear_acceleration: force,
+                }
+            })
+            .collect();
+        // As a mapper gets them: the samples up to a scan, then its pose.
+        let mut inertial = Inertial::default();
+        let mut fed = 0;
+        for k in 4..=30 {
+            let t = k as f64 * 0.25;
+            while fed < samples.len() && samples[fed].stamp_secs <= t + 0.05 {
+                track.add(&samples[fed]);
+                fed += 1;
+            }
+            inertial.accept(&track, t, pose(t));
+        }
+        samples[fed..].iter().for_each(|s| track.add(s));
+        let (g, b) = inertial.solved.expect("solved");
+        // A yaw turn separates the horizontal bias from gravity; the vertical one stays with
+        // gravity (and its prior keeps it small), which predicts the same.
+        assert!((b.xy() - bias.xy()).norm() < 0.005, "{b} vs {bias}");
+        assert!((g.xy()).norm() < 0.005, "{g}");
+        let t = 7.6;
+        let p = inertial
+            .sensor_positions(&track, &[t], |t| pose(t).rotation)
+            .unwrap()[0];
+        let truth = pose(t).translation.vector;
+        assert!((p - truth).norm() < 1e-3, "{p} vs {truth}");
+        // Without the bias the same prediction is off by millimetres more.
+        let unbiased = Inertial {
+            solved: None,
+            ..inertial.clone()
+        };
+        let q = unbiased
+            .sensor_positions(&track, &[t], |t| pose(t).rotation)
+            .unwrap()[0];
+        assert!((q - truth).norm() > (p - truth).norm() + 2e-3, "{q} vs {p}");
     }
 
     #[test]

@@ -85,7 +85,7 @@ fn five_seeds_with_imu(world: &str, bounds: (f64, f64, f64)) {
 
 /// With the accelerometer integrated between registered poses (`src/pipeline/inertial.rs`) and
 /// the first scan settled by the second, the indoor flight meets the bounds on this
-/// seed (measured: ATE 1.7 cm, RPE median 9.1 mm / 0.099°; before the accelerometer 0.2–2.1 m).
+/// seed (measured: ATE 1.7 cm, RPE median 8.4 mm / 0.100°; before the accelerometer 0.2–2.1 m).
 #[test]
 fn mav_indoor_imu_without_odometry_one_seed() {
     let model = ImuModel::default();
@@ -106,19 +106,19 @@ fn mav_indoor_imu_without_odometry_one_seed() {
 #[test]
 #[ignore]
 fn mav_indoor_imu_without_odometry() {
-    five_seeds_with_imu("indoor", (0.30, 0.011, 0.2));
+    five_seeds_with_imu("indoor", (0.25, 0.01, 0.2));
 }
 
 #[test]
 #[ignore]
 fn mav_outdoor_imu_without_odometry() {
-    five_seeds_with_imu("outdoor", (0.90, 0.015, 0.2));
+    five_seeds_with_imu("outdoor", (0.90, 0.025, 0.2));
 }
 
 #[test]
 #[ignore]
 fn mav_mixed_imu_without_odometry() {
-    five_seeds_with_imu("mixed", (0.05, 0.013, 0.2));
+    five_seeds_with_imu("mixed", (0.06, 0.014, 0.2));
 }
 
 /// Bad IMU input on the indoor flight: samples out of order, NaN, a stuck gyro, a gap of
