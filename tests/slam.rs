@@ -126,6 +126,20 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
             last.keyframes.len(),
             summary.slam.as_ref().unwrap().stats.keyframes
         );
+        // ...and the global map, once per map period and at the end, as the live view's cloud.
+        let maps = stats.messages.get("/foxglove/global/map").copied();
+        assert!(maps.is_some_and(|n| n >= 2), "{maps:?}");
+        let last = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.channel.topic == "/foxglove/global/map")
+            .last()
+            .unwrap();
+        assert_eq!(last.channel.schema.as_ref().unwrap().name, "foxglove.PointCloud");
+        let cloud =
+            <::foxglove::messages::PointCloud as prost::Message>::decode(&*last.data).unwrap();
+        let points = cloud.data.len() / cloud.point_stride as usize;
+        assert!(points > 1000, "{points} points in the last global map");
     }
     let ego = summary.outputs.metrics.ate_rmse_m.unwrap();
     let slam = summary.slam.as_ref().unwrap();

@@ -33,7 +33,7 @@ pub use outputs::{Outputs, map_cells, map_cells_in};
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
 pub(crate) use outputs::{RunLog, write_outputs};
 #[cfg(all(feature = "zenoh", feature = "mcap"))]
-pub use record::{LiveReport, record_server};
+pub use record::{LiveReport, RecordQueries, record_server};
 pub use run::{RunOptions, RunSummary, run, run_offline};
 #[cfg(feature = "mcap")]
 pub use sim::{SimMcapError, SimMcapSummary, write_sim_lines_mcap, write_sim_mcap};

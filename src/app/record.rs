@@ -2,7 +2,9 @@
 //! section): scans, odometry, IMU samples, poses, map deltas, status and the allocentric layer's
 //! `global/trajectory` (with a Foxglove `PosesInFrame`) and `global/keyframes` as they are
 //! published, plus periodic
-//! `map/snapshot` queries (occupied cells), into MCAP with Foxglove's map and trajectory.
+//! `map/snapshot` queries (occupied cells) and, when asked, `global/map` queries (the global map
+//! as a Foxglove `PointCloud` on `/foxglove/global/map`), into MCAP with Foxglove's map and
+//! trajectory.
 //!
 //! Callbacks only decode and hand the message to the [`Recorder`]'s bounded queue without
 //! waiting (a full queue drops, counted), so recording never slows the publisher down.
@@ -35,6 +37,10 @@ pub struct LiveReport {
     pub snapshots: u64,
     /// Snapshot queries that failed (no server, timeout, error reply).
     pub snapshot_failures: u64,
+    /// Global maps recorded.
+    pub global_maps: u64,
+    /// `global/map` queries that failed.
+    pub global_map_failures: u64,
 }
 
 type Decoder = fn(&[u8]) -> Option<Vec<Entry>>;
@@ -138,15 +144,43 @@ async fn snapshot(client: &Client, recorder: &Recorder) -> bool {
     true
 }
 
+/// Asks for the global map at `voxel_m` and records it (ours is not recorded: Foxglove's cloud
+/// holds the same points).
+async fn global_map(client: &Client, recorder: &Recorder, voxel_m: f64) -> bool {
+    let request = proto::GlobalMapRequest {
+        voxel_m,
+        ..Default::default()
+    };
+    let Ok(map) = client.global_map(&request).await else {
+        return false;
+    };
+    let points: Vec<_> = (map.points_xyz.chunks_exact(3))
+        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]).cast::<f64>())
+        .collect();
+    recorder.record(foxglove::global_map_entry(&points, map.stamp_secs));
+    true
+}
+
+/// What [`record_server`] asks for besides what is published.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RecordQueries {
+    /// Period of the `map/snapshot` queries (s); `None`: none.
+    pub snapshot_period_secs: Option<f64>,
+    /// With each snapshot also `global/map` at this voxel (m); `None`: not asked (a server
+    /// without `--slam` refuses it).
+    pub global_map_voxel_m: Option<f64>,
+}
+
 /// Records the key space under `prefix` on `session` into `recorder` until `shutdown`
-/// resolves; a snapshot every `snapshot_period_secs` (none when `None`).
+/// resolves; a snapshot (and a global map) every `queries.snapshot_period_secs`.
 pub async fn record_server(
     session: &Session,
     prefix: &str,
     recorder: Recorder,
-    snapshot_period_secs: Option<f64>,
+    queries: RecordQueries,
     shutdown: impl Future<Output = ()>,
 ) -> Result<LiveReport, RunError> {
+    let snapshot_period_secs = queries.snapshot_period_secs;
     let keys = Keys::new(prefix);
     let recorder = Arc::new(recorder);
     let malformed = Arc::new(AtomicU64::new(0));
@@ -186,6 +220,12 @@ pub async fn record_server(
                     match snapshot(client, &recorder).await {
                         true => report.snapshots += 1,
                         false => report.snapshot_failures += 1,
+                    }
+                    if let Some(voxel_m) = queries.global_map_voxel_m {
+                        match global_map(client, &recorder, voxel_m).await {
+                            true => report.global_maps += 1,
+                            false => report.global_map_failures += 1,
+                        }
                     }
                 }
             }

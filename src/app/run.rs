@@ -266,8 +266,8 @@ pub fn run_offline<E: Into<RunError>>(
                 #[cfg(feature = "mcap")]
                 if let Some(r) = recorder.as_mut() {
                     r.scan(&mapper, &input, result.as_ref().ok());
-                    if let Some(trajectory) = &optimised {
-                        r.global_trajectory(trajectory);
+                    if let (Some(trajectory), Some(s)) = (&optimised, &slam) {
+                        r.global(trajectory, s.slam(), false);
                     }
                 }
                 #[cfg(not(feature = "mcap"))]
@@ -287,8 +287,8 @@ pub fn run_offline<E: Into<RunError>>(
     }
     let settled = slam.as_mut().and_then(slam::RunSlam::settle);
     #[cfg(feature = "mcap")]
-    if let (Some(r), Some(trajectory)) = (recorder.as_mut(), &settled) {
-        r.global_trajectory(trajectory);
+    if let (Some(r), Some(trajectory), Some(s)) = (recorder.as_mut(), &settled, &slam) {
+        r.global(trajectory, s.slam(), true);
     }
     #[cfg(not(feature = "mcap"))]
     drop(settled);

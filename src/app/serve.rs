@@ -88,7 +88,8 @@ pub async fn serve(
     let bridge = crate::server::ros2::start(session, setup)
         .await
         .map_err(|e| ServeError::Ros2(e.to_string()))?;
-    let recording = Recording::start(session, config)?;
+    let slam_on = options.slam || config.slam.enabled;
+    let recording = Recording::start(session, config, slam_on)?;
     let server_options = ServerOptions {
         recorder_dropped: recording.dropped(),
         exposure: options.exposure.clone(),
@@ -96,7 +97,7 @@ pub async fn serve(
         base_from_sensor: config.frames.base_from_sensor(),
         foxglove: options.foxglove.clone(),
         assembler: config.assembler.clone(),
-        slam: (options.slam || config.slam.enabled).then(|| server::SlamSetup {
+        slam: slam_on.then(|| server::SlamSetup {
             slam: config.slam.clone(),
             map: config.map.clone(),
             registration: config.registration.clone(),
@@ -150,7 +151,8 @@ type RecordingTask = (
 
 #[cfg(feature = "mcap")]
 impl Recording {
-    fn start(session: &Session, config: &Config) -> Result<Self, ServeError> {
+    /// With `slam`, the global map is recorded with each snapshot.
+    fn start(session: &Session, config: &Config, slam: bool) -> Result<Self, ServeError> {
         let Some(path) = &config.recording.path else {
             return Ok(Self(None));
         };
@@ -162,13 +164,16 @@ impl Recording {
         let dropped = recorder.dropped_counter();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let (session, prefix) = (session.clone(), config.server.key_prefix());
-        let period = config.recording.snapshot_period_secs;
+        let queries = super::RecordQueries {
+            snapshot_period_secs: config.recording.snapshot_period_secs,
+            global_map_voxel_m: slam.then_some(config.slam.view_voxel_m),
+        };
         tracing::info!("recording into {path}");
         let task = tokio::spawn(async move {
             let shutdown = async move {
                 let _ = stopped.await;
             };
-            super::record_server(&session, &prefix, recorder, period, shutdown).await
+            super::record_server(&session, &prefix, recorder, queries, shutdown).await
         });
         Ok(Self(Some((task, stop, dropped))))
     }
@@ -196,7 +201,7 @@ struct Recording;
 
 #[cfg(not(feature = "mcap"))]
 impl Recording {
-    fn start(_: &Session, config: &Config) -> Result<Self, ServeError> {
+    fn start(_: &Session, config: &Config, _: bool) -> Result<Self, ServeError> {
         match &config.recording.path {
             Some(_) => Err(ServeError::Recording(
                 "[recording] path needs the `mcap` feature".into(),

@@ -1,7 +1,7 @@
-//! The hand-off from the mapping thread to the live view (`server::foxglove`): one slot that
-//! keeps the newest frame, and the view's counters. The mapping thread never waits on it; a frame
-//! the view had no time to draw is replaced by the next one and counted
-//! (`status.viewer_frames_dropped`).
+//! The hand-off from the mapping thread and the SLAM thread to the live view
+//! (`server::foxglove`): one slot that keeps the newest frame of each, and the view's counters.
+//! Neither thread ever waits on it; a frame the view had no time to draw is replaced by the next
+//! one and counted (`status.viewer_frames_dropped`, both kinds).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use nalgebra::{Matrix6, Vector3};
 
+use crate::math::Pose;
 use crate::server::state::Published;
 
 /// What the live view draws of one scan.
@@ -22,6 +23,26 @@ pub struct Frame {
     pub covariance: Matrix6<f64>,
     /// The scan's points in the sensor frame.
     pub points: Vec<Vector3<f32>>,
+}
+
+/// What the live view draws of the allocentric layer, after an optimisation or a rebuilt map.
+#[derive(Debug, Default)]
+pub struct GlobalFrame {
+    /// The newest keyframe's stamp (s).
+    pub stamp_secs: f64,
+    /// The optimised keyframe poses, oldest first; `None`: unchanged since the last frame.
+    pub trajectory: Option<Vec<Pose>>,
+    /// The global map's points (voxel centroids in the world frame); `None`: unchanged.
+    pub map: Option<Vec<Vector3<f64>>>,
+}
+
+impl GlobalFrame {
+    /// `self`, with what it leaves unchanged taken from `older` (a frame not drawn yet).
+    fn over(mut self, older: Self) -> Self {
+        self.trajectory = self.trajectory.or(older.trajectory);
+        self.map = self.map.or(older.map);
+        self
+    }
 }
 
 /// What the live view counts, reported in `status`.
@@ -39,6 +60,7 @@ pub struct ViewerCounters {
 #[derive(Debug, Default)]
 struct Slot {
     frame: Option<Frame>,
+    global: Option<GlobalFrame>,
     closed: bool,
 }
 
@@ -55,6 +77,8 @@ pub struct Feed {
 pub enum Waited {
     /// The newest frame.
     Frame(Box<Frame>),
+    /// The allocentric layer's newest frame (served after the mapping thread's).
+    Global(Box<GlobalFrame>),
     /// No frame within the timeout.
     Idle,
     /// The feed was closed.
@@ -77,15 +101,36 @@ impl Feed {
         self.ready.notify_one();
     }
 
-    /// Waits up to `timeout` for a frame.
+    /// Offers the allocentric layer's `frame`; one still waiting is replaced (what `frame`
+    /// leaves unchanged is kept from it) and counted as dropped. Never blocks beyond the lock.
+    pub fn offer_global(&self, frame: GlobalFrame) {
+        let mut slot = self.lock();
+        let frame = match slot.global.take() {
+            Some(older) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                frame.over(older)
+            }
+            None => frame,
+        };
+        slot.global = Some(frame);
+        drop(slot);
+        self.ready.notify_one();
+    }
+
+    /// Waits up to `timeout` for a frame: the mapping thread's first, then the SLAM thread's.
     pub fn wait(&self, timeout: Duration) -> Waited {
         let slot = self.lock();
         let (mut slot, _) = self
             .ready
-            .wait_timeout_while(slot, timeout, |s| s.frame.is_none() && !s.closed)
+            .wait_timeout_while(slot, timeout, |s| {
+                s.frame.is_none() && s.global.is_none() && !s.closed
+            })
             .unwrap_or_else(|p| p.into_inner());
-        match slot.frame.take() {
-            Some(frame) => Waited::Frame(Box::new(frame)),
+        if let Some(frame) = slot.frame.take() {
+            return Waited::Frame(Box::new(frame));
+        }
+        match slot.global.take() {
+            Some(global) => Waited::Global(Box::new(global)),
             None if slot.closed => Waited::Closed,
             None => Waited::Idle,
         }
@@ -136,6 +181,28 @@ mod tests {
             other => panic!("expected a frame, got {other:?}"),
         }
         assert!(matches!(feed.wait(Duration::ZERO), Waited::Idle));
+        let map = vec![Vector3::new(1.0, 2.0, 3.0)];
+        feed.offer_global(GlobalFrame {
+            stamp_secs: 1.0,
+            trajectory: Some(vec![Pose::identity()]),
+            map: Some(map.clone()),
+        });
+        feed.offer(frame(3.0));
+        feed.offer_global(GlobalFrame {
+            stamp_secs: 2.0,
+            trajectory: Some(vec![Pose::identity(); 2]),
+            map: None,
+        });
+        assert_eq!(feed.dropped(), 3);
+        assert!(matches!(feed.wait(Duration::ZERO), Waited::Frame(f) if f.stamp_secs == 3.0));
+        match feed.wait(Duration::ZERO) {
+            Waited::Global(g) => {
+                assert_eq!(g.stamp_secs, 2.0);
+                assert_eq!(g.trajectory.map(|t| t.len()), Some(2));
+                assert_eq!(g.map, Some(map), "the map not drawn yet is kept");
+            }
+            other => panic!("expected a global frame, got {other:?}"),
+        }
         feed.close();
         assert!(matches!(feed.wait(Duration::from_secs(5)), Waited::Closed));
     }

@@ -144,10 +144,26 @@ impl<S, J, O, I> Inbox<S, J, O, I> {
         let lanes = self.lock();
         let mut lanes = self
             .ready
-            .wait_while(lanes, |l| {
-                l.scans.is_empty() && l.jobs.is_empty() && !l.closed
-            })
+            .wait_while(lanes, |l| Self::nothing(l))
             .unwrap_or_else(|poisoned| poisoned.into_inner());
+        Self::next(&mut lanes)
+    }
+
+    /// [`Inbox::wait`] for at most `timeout`: `None` when nothing came.
+    pub fn wait_timeout(&self, timeout: std::time::Duration) -> Option<Next<S, J>> {
+        let lanes = self.lock();
+        let (mut lanes, _) = self
+            .ready
+            .wait_timeout_while(lanes, timeout, |l| Self::nothing(l))
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        (!Self::nothing(&lanes)).then(|| Self::next(&mut lanes))
+    }
+
+    fn nothing(lanes: &Lanes<S, J, O, I>) -> bool {
+        lanes.scans.is_empty() && lanes.jobs.is_empty() && !lanes.closed
+    }
+
+    fn next(lanes: &mut Lanes<S, J, O, I>) -> Next<S, J> {
         let job_turn = lanes.scans.is_empty() || !lanes.last_was_job;
         if job_turn
             && !lanes.closed

@@ -8,7 +8,9 @@
 //! (`status.slam_keyframes_dropped`). The SLAM thread owns the [`Slam`]: it makes the keyframe
 //! (moved into its frame, subsampled), adds it, publishes it on `global/keyframes`, looks for its
 //! loop closures, optimises when one was added and publishes `global/trajectory`; between two
-//! keyframes it answers `global/map` requests (its job lane, refused when full). Obstacle
+//! keyframes it answers `global/map` requests (its job lane, refused when full). With the live
+//! view it also hands the view the optimised trajectory and, at most every
+//! `slam.view_period_secs`, the global map ([`super::slam_view`]), never waiting on it. Obstacle
 //! queries are answered from the egocentric map's state and never touch it.
 //!
 //! A `control/reset` restarts the trajectory in a new odometry frame: the mapping thread raises
@@ -29,6 +31,7 @@ use super::inbox::Next;
 use super::query::error::{ErrorKind, RequestError};
 use super::query::global_map::{self, GraphState};
 use super::slam_link::{Captured, SlamLink};
+use super::slam_view::SlamView;
 use super::transport::{self, Context, DeclareError, Job};
 use crate::slam::Slam;
 use crate::wire::{self, proto};
@@ -72,6 +75,8 @@ struct SlamThread {
     outputs: SlamOutputs,
     slam: Slam,
     epoch: u64,
+    /// The live view's feed, when `serve --foxglove` runs one.
+    view: Option<SlamView>,
 }
 
 /// Runs until the lane is closed; `global/map` requests still queued then are answered
@@ -84,15 +89,25 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
     // the mapper; under load it falls behind and its lane drops keyframes, counted.
     super::mapping::idle_priority();
     let slam = link.empty.clone();
+    let view = (ctx.viewer.clone()).map(|viewer| SlamView::new(viewer, &slam));
     let mut thread = SlamThread {
         ctx: ctx.clone(),
         outputs,
         slam,
         epoch: 0,
+        view,
     };
     loop {
-        let next = link.inbox.wait();
+        let due_in = thread.view.as_ref().and_then(SlamView::due_in);
+        let next = match due_in {
+            Some(timeout) => link.inbox.wait_timeout(timeout),
+            None => Some(link.inbox.wait()),
+        };
         thread.catch_up(link);
+        let Some(next) = next else {
+            thread.draw_if_due();
+            continue;
+        };
         match next {
             Next::Scan(captured) => {
                 thread.keyframe(link, captured);
@@ -101,6 +116,7 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
             Next::Job(job) => thread.job(&job),
             Next::Closed => break,
         }
+        thread.draw_if_due();
     }
     for job in link.inbox.drain_jobs() {
         let stopping = RequestError::new(ErrorKind::NotReady, "the server is stopping");
@@ -116,6 +132,16 @@ impl SlamThread {
             self.slam = link.empty.clone();
             self.epoch = epoch;
             link.start_epoch(epoch, &self.slam);
+            if let Some(view) = &mut self.view {
+                view.optimised(&self.slam);
+            }
+        }
+    }
+
+    /// Hands the view the global map when it is due.
+    fn draw_if_due(&mut self) {
+        if let Some(view) = &mut self.view {
+            view.draw_if_due(&self.slam);
         }
     }
 
@@ -146,6 +172,9 @@ impl SlamThread {
         if let Some(added) = wire::keyframe_added(&self.slam, self.epoch) {
             SlamOutputs::put(&self.outputs.keyframes, added.encode_to_vec());
         }
+        if let Some(view) = &mut self.view {
+            view.changed();
+        }
         let mut optimisation_ms = None;
         if self.slam.close_loops() > 0 {
             match self.slam.optimise() {
@@ -154,6 +183,9 @@ impl SlamThread {
                     optimisation_ms = Some(ms);
                     let trajectory = wire::trajectory_to_proto(&self.slam, self.epoch, ms);
                     SlamOutputs::put(&self.outputs.trajectory, trajectory.encode_to_vec());
+                    if let Some(view) = &mut self.view {
+                        view.optimised(&self.slam);
+                    }
                 }
                 Err(e) => tracing::warn!("slam: optimisation failed: {e}"),
             }

@@ -65,6 +65,12 @@ pub struct SlamConfig {
     pub loop_reject_chi2: f64,
     /// Levenberg–Marquardt iterations per optimisation.
     pub max_iterations: usize,
+    /// The global map drawn in the Foxglove live view and written to recordings
+    /// (`/foxglove/global/map`): one centroid per voxel of this edge (m), as `global/map`
+    /// answers at that voxel.
+    pub view_voxel_m: f64,
+    /// ...rebuilt at most this often (s), when keyframes were added or the graph optimised.
+    pub view_period_secs: f64,
 }
 
 impl Default for SlamConfig {
@@ -94,6 +100,8 @@ impl Default for SlamConfig {
             loop_kernel_scale: 3.0,
             loop_reject_chi2: 100.0,
             max_iterations: 50,
+            view_voxel_m: 0.2,
+            view_period_secs: 2.0,
         }
     }
 }
@@ -145,6 +153,19 @@ impl SlamConfig {
         positive("loop_sigma_floor_deg", self.loop_sigma_floor_deg)?;
         positive("loop_kernel_scale", self.loop_kernel_scale)?;
         positive("loop_reject_chi2", self.loop_reject_chi2)?;
+        // The bounds of a `global/map` request's voxel, which the recordings ask at this one.
+        if !(self.view_voxel_m >= 0.05 && self.view_voxel_m <= 100.0) {
+            return Err(ConfigError::invalid(
+                "slam.view_voxel_m",
+                "must be in [0.05, 100] (as a `global/map` voxel)",
+            ));
+        }
+        if !(self.view_period_secs >= 0.0 && self.view_period_secs <= 3600.0) {
+            return Err(ConfigError::invalid(
+                "slam.view_period_secs",
+                "must be in [0, 3600]",
+            ));
+        }
         let count = |key: &str, v: usize| {
             if v >= 1 {
                 Ok(())

@@ -25,6 +25,8 @@ pub const TOPIC_ODOMETRY: &str = "/foxglove/odometry";
 pub const TOPIC_PATH: &str = "/foxglove/path";
 /// Topic of the allocentric layer's optimised keyframe poses (`foxglove.PosesInFrame`).
 pub const TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE: &str = "/foxglove/global/trajectory";
+/// Topic of the allocentric layer's global map (`foxglove.PointCloud`, world frame).
+pub const TOPIC_GLOBAL_MAP_FOXGLOVE: &str = "/foxglove/global/map";
 /// Topic of the deskewed scan (`foxglove.PointCloud`, sensor frame).
 pub const TOPIC_SCAN: &str = "/foxglove/scan";
 /// Name of the world frame in the Foxglove channels.
@@ -309,6 +311,46 @@ pub fn scan_cloud(points: &[nalgebra::Vector3<f32>], stamp_secs: f64, frame: &st
     }
 }
 
+/// Bytes per point of [`global_map_cloud`]: x y z float32, red green blue alpha uint8.
+const COLOURED_POINT_STRIDE: u32 = 16;
+
+/// The global map's points (voxel centroids in `world_frame`) as a `foxglove.PointCloud`, each
+/// opaque and coloured by its height as the map grids are (turbo, over the 2nd..98th percentile
+/// of the points' heights), with its `z` as a field for Foxglove's own colour maps.
+pub fn global_map_cloud(
+    points: &[nalgebra::Vector3<f64>],
+    stamp_secs: f64,
+    world_frame: &str,
+) -> PointCloud {
+    let heights: Vec<f64> = points.iter().map(|p| p.z).collect();
+    let z_lo = crate::eval::percentile(&heights, 2.0).unwrap_or(0.0);
+    let z_hi = crate::eval::percentile(&heights, 98.0).unwrap_or(1.0);
+    let mut data = Vec::with_capacity(points.len() * COLOURED_POINT_STRIDE as usize);
+    for p in points {
+        for v in p.iter() {
+            data.extend_from_slice(&(*v as f32).to_le_bytes());
+        }
+        let colour = crate::plot::turbo(p.z, z_lo, z_hi.max(z_lo + 1e-6));
+        data.extend_from_slice(&[colour.0, colour.1, colour.2, 255]);
+    }
+    PointCloud {
+        timestamp: Some(timestamp(stamp_secs)),
+        frame_id: world_frame.into(),
+        pose: Some(pose(&Pose::identity())),
+        point_stride: COLOURED_POINT_STRIDE,
+        fields: vec![
+            field("x", 0, NumericType::Float32),
+            field("y", 4, NumericType::Float32),
+            field("z", 8, NumericType::Float32),
+            field("red", 12, NumericType::Uint8),
+            field("green", 13, NumericType::Uint8),
+            field("blue", 14, NumericType::Uint8),
+            field("alpha", 15, NumericType::Uint8),
+        ],
+        data: data.into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -336,6 +378,25 @@ mod tests {
         let mut expected = cells.to_vec();
         expected.sort_by_key(|c| c.0);
         assert_eq!(opaque, expected);
+    }
+
+    #[test]
+    fn global_map_cloud_holds_each_point_low_blue_high_red() {
+        let points: Vec<_> = (0..50)
+            .map(|i| nalgebra::Vector3::new(f64::from(i), -1.5, f64::from(i) * 0.1))
+            .collect();
+        let cloud = global_map_cloud(&points, 3.0, WORLD_FRAME);
+        let stride = cloud.point_stride as usize;
+        assert_eq!(cloud.data.len(), points.len() * stride);
+        for (p, bytes) in points.iter().zip(cloud.data.chunks(stride)) {
+            let xyz: Vec<f32> = (0..3)
+                .map(|a| f32::from_le_bytes(bytes[4 * a..4 * a + 4].try_into().unwrap()))
+                .collect();
+            assert_eq!(xyz, [p.x as f32, p.y as f32, p.z as f32]);
+            assert_eq!(bytes[15], 255);
+        }
+        let (low, high) = (&cloud.data[12..15], &cloud.data[49 * stride + 12..49 * stride + 15]);
+        assert!(low[2] > low[0] && high[0] > high[2], "low {low:?}, high {high:?}");
     }
 
     #[test]

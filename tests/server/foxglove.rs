@@ -301,7 +301,9 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
     )
     .unwrap();
     let panel = &layout["configById"]["3D!egomap"];
-    for topic in panel["topics"].as_object().unwrap().keys() {
+    // The allocentric layer's topics are advertised with `--slam` (`server::slam_view`).
+    let topics_of_layout = panel["topics"].as_object().unwrap().keys();
+    for topic in topics_of_layout.filter(|t| !t.starts_with("/foxglove/global/")) {
         viewer.channel_id(topic);
     }
     let service = &layout["configById"]["CallService!reset"]["serviceName"];

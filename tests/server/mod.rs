@@ -13,6 +13,7 @@ mod process;
 mod python;
 mod queries;
 mod slam;
+mod slam_view;
 
 use std::future::IntoFuture;
 use std::path::Path;
@@ -170,12 +171,25 @@ pub fn spawn_serve(
         Result<egomap::app::serve::ServeReport, egomap::app::serve::ServeError>,
     >,
 ) {
+    spawn_serve_with(session, config, egomap::app::serve::ServeOptions::default())
+}
+
+/// [`spawn_serve`] with `options`.
+pub fn spawn_serve_with(
+    session: zenoh::Session,
+    config: egomap::Config,
+    options: egomap::app::serve::ServeOptions,
+) -> (
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<
+        Result<egomap::app::serve::ServeReport, egomap::app::serve::ServeError>,
+    >,
+) {
     let (stop, stopped) = oneshot::channel::<()>();
     let served = tokio::spawn(async move {
         let shutdown = async move {
             let _ = stopped.await;
         };
-        let options = egomap::app::serve::ServeOptions::default();
         egomap::app::serve::serve(&session, &config, &options, shutdown).await
     });
     (stop, served)

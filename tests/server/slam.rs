@@ -28,7 +28,7 @@ fn setup(config: &egomap::Config) -> SlamSetup {
 }
 
 /// The packed points of a global map, checked: whole points, all finite.
-fn points_of(map: &proto::GlobalMap) -> Vec<[f32; 3]> {
+pub(super) fn points_of(map: &proto::GlobalMap) -> Vec<[f32; 3]> {
     assert_eq!(map.points_xyz.len() % 3, 0, "packed xyz");
     assert!(map.points_xyz.iter().all(|v| v.is_finite()));
     (map.points_xyz.chunks_exact(3))
@@ -53,13 +53,13 @@ async fn receive<M: Message + Default>(subscriber: &Received, count: usize) -> V
 }
 
 /// A subscriber with its queue of samples.
-type Received =
+pub(super) type Received =
     zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
 
 /// Sends each frame's odometry and scan, waits for its pose and paces itself on the SLAM
 /// thread so that no keyframe is dropped (the server never waits for it; a robot faster than
 /// the graph loses keyframes, counted); the scans sent.
-async fn fly(
+pub(super) async fn fly(
     frames: impl Iterator<Item = SimFrame>,
     sensor: &ScanPublisher,
     poses: &Received,
@@ -80,17 +80,9 @@ async fn fly(
     sent
 }
 
-fn decoded_pose(pose: Option<&proto::Pose>) -> Pose {
-    Pose::try_from(pose.expect("pose present")).expect("valid pose")
-}
-
-/// The indoor flight of `tests/slam.rs` (1.3 periods, a drifting odometry prior) mapped at the
-/// odometry's poses by a server with SLAM on: the loop back into the first rooms closes, the
-/// optimised trajectory is published, and the global map is a non-empty decodable answer. Then
-/// `control/reset`: the graph's figures in `status` restart, the refusals keep counting, and
-/// `global/map` and `global/keyframes` carry the next epoch.
-#[tokio::test(flavor = "multi_thread")]
-async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_and_map() {
+/// The indoor flight of `tests/slam.rs` (1.3 periods, a drifting odometry prior) and its
+/// length (s): it returns through its first rooms.
+pub(super) fn returning_flight() -> (Simulation, f64) {
     let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
     let seconds = trajectory.period_secs().unwrap() * 1.3;
     let odometry = OdometryModel {
@@ -104,6 +96,21 @@ async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_
         odometry,
         3,
     );
+    (sim, seconds)
+}
+
+pub(super) fn decoded_pose(pose: Option<&proto::Pose>) -> Pose {
+    Pose::try_from(pose.expect("pose present")).expect("valid pose")
+}
+
+/// The indoor flight of `tests/slam.rs` (1.3 periods, a drifting odometry prior) mapped at the
+/// odometry's poses by a server with SLAM on: the loop back into the first rooms closes, the
+/// optimised trajectory is published, and the global map is a non-empty decodable answer. Then
+/// `control/reset`: the graph's figures in `status` restart, the refusals keep counting, and
+/// `global/map` and `global/keyframes` carry the next epoch.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_returning_flight_served_with_slam_publishes_the_optimised_trajectory_and_map() {
+    let (sim, seconds) = returning_flight();
     let config = egomap::Config::default();
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "slam");

@@ -1,6 +1,7 @@
 //! The recording of an offline run: every scan, odometry and IMU sample it read, every estimate
 //! (ours and Foxglove's), with `--slam` each optimised trajectory (ours and Foxglove's) and,
-//! once per map period, the map clouds.
+//! once per map period, the map clouds (with `--slam` also the global map, at
+//! `slam.view_voxel_m`, as the live view's).
 
 use std::sync::Arc;
 
@@ -8,7 +9,8 @@ use super::RunOptions;
 use crate::app::RunError;
 use crate::app::source::ScanInput;
 use crate::io::mcap::foxglove::{
-    global_trajectory_entries, map_entries, odometry_entry, path_entry, pose_entries, scan_entry,
+    global_map_entry, global_trajectory_entries, map_entries, odometry_entry, path_entry,
+    pose_entries, scan_entry,
 };
 use crate::io::mcap::record::{Entry, Recorder, RecorderStats};
 use crate::pipeline::{LocalMapper, PoseEstimate};
@@ -19,6 +21,8 @@ pub(super) struct RunRecorder {
     sensor_frame: String,
     map_period_secs: f64,
     last_map: f64,
+    /// Stamp of the last global map recorded.
+    last_global_map: f64,
     /// Every accepted pose, for the Foxglove path.
     path: Vec<crate::math::Pose>,
 }
@@ -40,6 +44,7 @@ impl RunRecorder {
             sensor_frame: options.sensor_frame.clone(),
             map_period_secs: options.map_period_secs,
             last_map: f64::NEG_INFINITY,
+            last_global_map: f64::NEG_INFINITY,
             path: Vec::new(),
         }))
     }
@@ -83,10 +88,22 @@ impl RunRecorder {
         }
     }
 
-    /// The allocentric layer's optimised trajectory (ours and Foxglove's `PosesInFrame`).
-    pub(super) fn global_trajectory(&mut self, trajectory: &crate::wire::proto::GlobalTrajectory) {
+    /// The allocentric layer's optimised trajectory (ours and Foxglove's `PosesInFrame`) and,
+    /// once per map period or when `last`, its global map (Foxglove's `PointCloud`).
+    pub(super) fn global(
+        &mut self,
+        trajectory: &crate::wire::proto::GlobalTrajectory,
+        slam: &crate::slam::Slam,
+        last: bool,
+    ) {
         for entry in global_trajectory_entries(trajectory) {
             self.recorder.record_blocking(entry);
+        }
+        let stamp = trajectory.stamp_secs;
+        if last || stamp - self.last_global_map >= self.map_period_secs {
+            let map = slam.global_map(slam.config().view_voxel_m);
+            self.recorder.record_blocking(global_map_entry(&map, stamp));
+            self.last_global_map = stamp;
         }
     }
 

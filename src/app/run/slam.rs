@@ -52,6 +52,11 @@ impl RunSlam {
         Ok(Self { slam, failures: 0 })
     }
 
+    /// The layer.
+    pub(super) fn slam(&self) -> &Slam {
+        &self.slam
+    }
+
     /// After an accepted scan: a keyframe when due, its loop closures, an optimisation when
     /// one was added; the optimised trajectory when one ran (for the recording).
     pub(super) fn scan(

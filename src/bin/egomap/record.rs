@@ -26,6 +26,10 @@ pub struct RecordArgs {
     /// Seconds between two `map/snapshot` queries; 0: none.
     #[arg(long, default_value_t = 5.0)]
     pub snapshot_period: f64,
+    /// With each snapshot also `global/map` at this voxel (m), recorded as a Foxglove
+    /// `PointCloud` on `/foxglove/global/map` (the server must run `--slam`).
+    #[arg(long)]
+    pub global_map_voxel: Option<f64>,
     /// Stop after this many seconds (default: at Ctrl-C).
     #[arg(long)]
     pub seconds: Option<f64>,
@@ -38,7 +42,10 @@ pub fn run(args: RecordArgs) -> Result<()> {
         .unwrap_or_else(|| format!("egomap/{}", args.robot));
     let config = egomap::io::mcap::record::RecorderConfig::default();
     let recorder = Recorder::create(&args.out, &config)?;
-    let snapshots = (args.snapshot_period > 0.0).then_some(args.snapshot_period);
+    let queries = egomap::app::RecordQueries {
+        snapshot_period_secs: (args.snapshot_period > 0.0).then_some(args.snapshot_period),
+        global_map_voxel_m: args.global_map_voxel,
+    };
     runtime()?.block_on(async {
         let session = args.zenoh.open(ZenohDefault::Client).await?;
         eprintln!(
@@ -52,7 +59,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
                 None => stop_signal().await,
             }
         };
-        let report = record_server(&session, &prefix, recorder, snapshots, shutdown).await?;
+        let report = record_server(&session, &prefix, recorder, queries, shutdown).await?;
         let _ = session.close().await;
         let messages: Vec<_> = report
             .stats

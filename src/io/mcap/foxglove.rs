@@ -8,8 +8,9 @@ use super::record::{EncodedMessage, Entry, nanos};
 use crate::map::MultiResMap;
 use crate::math::Pose;
 use crate::wire::foxglove::{
-    TOPIC_FOXGLOVE_POSE, TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE, TOPIC_TF, WORLD_FRAME, frame_transform,
-    level_grid, map_topic, pose_in_frame, voxel_grid,
+    TOPIC_FOXGLOVE_POSE, TOPIC_GLOBAL_MAP_FOXGLOVE, TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE, TOPIC_TF,
+    WORLD_FRAME, frame_transform, global_map_cloud, level_grid, map_topic, pose_in_frame,
+    voxel_grid,
 };
 
 /// A recorder entry for a Foxglove message on `topic` at `stamp_secs`.
@@ -129,4 +130,11 @@ pub fn global_trajectory_entries(trajectory: &crate::wire::proto::GlobalTrajecto
         entry(TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE, stamp, &path),
         Entry::GlobalTrajectory(Box::new(trajectory.clone())),
     ]
+}
+
+/// The global map (voxel centroids in the world frame, as `global/map` answers them) as a
+/// Foxglove `PointCloud` on `/foxglove/global/map`, coloured by height.
+pub fn global_map_entry(points: &[nalgebra::Vector3<f64>], stamp_secs: f64) -> Entry {
+    let cloud = global_map_cloud(points, stamp_secs, WORLD_FRAME);
+    entry(TOPIC_GLOBAL_MAP_FOXGLOVE, stamp_secs, &cloud)
 }

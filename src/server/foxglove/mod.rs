@@ -5,7 +5,10 @@
 //! per level (`/foxglove/map/level<i>`, `foxglove.VoxelGrid`), the scan
 //! (`/foxglove/scan`, `foxglove.PointCloud` in the sensor frame), `/tf` (world → sensor),
 //! the pose (`/foxglove/pose`), the pose with its covariance (`/foxglove/odometry`), the path
-//! (`/foxglove/path`) and the server's status (`/egomap/status`, `egomap.v1.Status`). A viewer
+//! (`/foxglove/path`), the server's status (`/egomap/status`, `egomap.v1.Status`) and, with
+//! `--slam`, the global map (`/foxglove/global/map`, `foxglove.PointCloud` in the world frame)
+//! and the optimised trajectory (`/foxglove/global/trajectory`, `foxglove.PosesInFrame`), which
+//! the SLAM thread hands to the same feed (`GlobalFrame`). A viewer
 //! that subscribes late gets each channel's newest message at once. Services `control/reset` and
 //! `control/clear` go to the server's own queryables over Zenoh, so they take the same path
 //! (job lane, permission, reply) as any other client's.
@@ -32,7 +35,7 @@ use self::channels::{Channels, Listener};
 use self::robot::RobotView;
 pub use self::robot::TOPIC_STATUS;
 use super::client::Client;
-use super::feed::{Feed, Frame, ViewerCounters, Waited};
+use super::feed::{Feed, Frame, GlobalFrame, ViewerCounters, Waited};
 use super::transport::Context;
 use crate::wire::foxglove::Names;
 
@@ -97,6 +100,9 @@ impl LiveView {
         let levels = ctx.state.load().view.num_levels();
         let robot = RobotView::new(Names::single(), options.path_capacity);
         declare_channels(&robot, &channels, levels)?;
+        if ctx.slam.is_some() {
+            robot.declare_global(&channels)?;
+        }
         let client = Client::new(session, &ctx.keys.prefix, Duration::from_secs(10))
             .await
             .map_err(|e| LiveViewError::Client(e.to_string()))?;
@@ -169,6 +175,7 @@ impl Drawing {
         loop {
             match self.counters.feed.wait(period) {
                 Waited::Frame(frame) => self.draw(&frame),
+                Waited::Global(global) => self.draw_global(&global),
                 Waited::Idle => {}
                 Waited::Closed => break,
             }
@@ -188,6 +195,17 @@ impl Drawing {
         let integrated = state.id.scans_integrated;
         robot.draw_pose(channels, stamp, integrated, &pose, &frame.covariance);
         robot.draw_scan(channels, &frame.points, stamp);
+        self.counters.frames_sent.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn draw_global(&self, global: &GlobalFrame) {
+        let (robot, channels) = (&self.robot, &*self.channels);
+        if let Some(map) = &global.map {
+            robot.draw_global_map(channels, map, global.stamp_secs);
+        }
+        if let Some(trajectory) = &global.trajectory {
+            robot.draw_global_trajectory(channels, trajectory, global.stamp_secs);
+        }
         self.counters.frames_sent.fetch_add(1, Ordering::Relaxed);
     }
 }

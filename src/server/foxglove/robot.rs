@@ -1,5 +1,6 @@
 //! One robot's channels in a Foxglove view, under its [`Names`]: the map per level, `/tf`, the
-//! pose, the pose with its covariance, the path, the scan and the status. The live view of
+//! pose, the pose with its covariance, the path, the scan, the status and, with the allocentric
+//! layer, its global map and optimised trajectory. The live view of
 //! `egomap serve` draws one robot with [`Names::single`]; the monitor (`egomap view`) one per
 //! robot with [`Names::robot`]. Both draw through these functions, so a channel means the same
 //! in either.
@@ -85,6 +86,34 @@ impl RobotView {
         channels.declare::<Odometry>(&names.topic(fox::TOPIC_ODOMETRY))?;
         channels.declare::<PosesInFrame>(&names.topic(fox::TOPIC_PATH))?;
         channels.declare_egomap(&names.topic(TOPIC_STATUS), "egomap.v1.Status")
+    }
+
+    /// Declares the allocentric layer's channels: the global map and the optimised trajectory.
+    pub(crate) fn declare_global(&self, channels: &Channels) -> Result<(), FoxgloveError> {
+        channels.declare::<PointCloud>(&self.names.topic(fox::TOPIC_GLOBAL_MAP_FOXGLOVE))?;
+        channels.declare::<PosesInFrame>(&self.names.topic(fox::TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE))
+    }
+
+    /// Draws the global map (voxel centroids in the world frame).
+    pub(crate) fn draw_global_map(
+        &self,
+        channels: &Channels,
+        points: &[nalgebra::Vector3<f64>],
+        stamp_secs: f64,
+    ) {
+        let cloud = fox::global_map_cloud(points, stamp_secs, self.names.world());
+        channels.log(&self.names.topic(fox::TOPIC_GLOBAL_MAP_FOXGLOVE), &cloud);
+    }
+
+    /// Draws the optimised keyframe poses (in the world frame), oldest first.
+    pub(crate) fn draw_global_trajectory(
+        &self,
+        channels: &Channels,
+        world_from_keyframes: &[Pose],
+        stamp_secs: f64,
+    ) {
+        let path = fox::path(stamp_secs, world_from_keyframes, self.names.world());
+        channels.log(&self.names.topic(fox::TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE), &path);
     }
 
     /// Declares the scan channel.
