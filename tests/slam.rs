@@ -135,7 +135,10 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
             .filter(|m| m.channel.topic == "/foxglove/global/map")
             .last()
             .unwrap();
-        assert_eq!(last.channel.schema.as_ref().unwrap().name, "foxglove.PointCloud");
+        assert_eq!(
+            last.channel.schema.as_ref().unwrap().name,
+            "foxglove.PointCloud"
+        );
         let cloud =
             <::foxglove::messages::PointCloud as prost::Message>::decode(&*last.data).unwrap();
         let points = cloud.data.len() / cloud.point_stride as usize;

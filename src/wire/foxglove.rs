@@ -395,8 +395,14 @@ mod tests {
             assert_eq!(xyz, [p.x as f32, p.y as f32, p.z as f32]);
             assert_eq!(bytes[15], 255);
         }
-        let (low, high) = (&cloud.data[12..15], &cloud.data[49 * stride + 12..49 * stride + 15]);
-        assert!(low[2] > low[0] && high[0] > high[2], "low {low:?}, high {high:?}");
+        let (low, high) = (
+            &cloud.data[12..15],
+            &cloud.data[49 * stride + 12..49 * stride + 15],
+        );
+        assert!(
+            low[2] > low[0] && high[0] > high[2],
+            "low {low:?}, high {high:?}"
+        );
     }
 
     #[test]

@@ -27,7 +27,8 @@ fn sorted(mut points: Vec<[f32; 3]>) -> Vec<[f32; 3]> {
 /// The x y z (float32 at offsets 0, 4, 8) of a point cloud's packed data, sorted.
 fn cloud_points(data: &[u8], stride: usize) -> Vec<[f32; 3]> {
     assert_eq!(data.len() % stride, 0, "whole points");
-    let coordinate = |p: &[u8], a: usize| f32::from_le_bytes(p[4 * a..4 * a + 4].try_into().unwrap());
+    let coordinate =
+        |p: &[u8], a: usize| f32::from_le_bytes(p[4 * a..4 * a + 4].try_into().unwrap());
     sorted(
         (data.chunks_exact(stride))
             .map(|p| [0, 1, 2].map(|a| coordinate(p, a)))
@@ -95,9 +96,12 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     };
     let (stop, served) = spawn_serve_with(session, config, options);
     let (session, client) = client(&endpoint, "egomap/sv").await;
-    let poses = within("subscribe pose", session.declare_subscriber("egomap/sv/pose"))
-        .await
-        .unwrap();
+    let poses = within(
+        "subscribe pose",
+        session.declare_subscriber("egomap/sv/pose"),
+    )
+    .await
+    .unwrap();
     let trajectories = within(
         "subscribe trajectory",
         session.declare_subscriber("egomap/sv/global/trajectory"),
@@ -178,8 +182,15 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     reader.abort();
     let last_map = maps.last().expect("a global map in the view");
     let viewed = viewed_points(last_map);
-    assert_eq!(viewed.len(), expected.len(), "the view's points vs global/map's");
-    assert_eq!(viewed, expected, "the view's last cloud is the global/map answer");
+    assert_eq!(
+        viewed.len(),
+        expected.len(),
+        "the view's points vs global/map's"
+    );
+    assert_eq!(
+        viewed, expected,
+        "the view's last cloud is the global/map answer"
+    );
     let Value::Bytes(data) = field(last_map, &["data"]).into_owned() else {
         panic!("data is bytes");
     };
@@ -191,14 +202,18 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     // The view's trajectory is the last one published on global/trajectory.
     let mut published = Vec::new();
     while let Ok(Some(sample)) = trajectories.try_recv() {
-        published.push(<proto::GlobalTrajectory as prost::Message>::decode(&*sample.payload().to_bytes())
-                .unwrap());
+        published.push(
+            <proto::GlobalTrajectory as prost::Message>::decode(&*sample.payload().to_bytes())
+                .unwrap(),
+        );
     }
     assert_eq!(published.len() as u64, status.slam_optimisations);
     let last = published.last().expect("an optimisation");
     let optimised: Vec<[f64; 3]> = (last.keyframes.iter())
         .map(|k| {
-            let t = decoded_pose(k.world_from_keyframe_optimised.as_ref()).translation.vector;
+            let t = decoded_pose(k.world_from_keyframe_optimised.as_ref())
+                .translation
+                .vector;
             [t.x, t.y, t.z]
         })
         .collect();
@@ -238,7 +253,10 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     );
     let cloud = <::foxglove::messages::PointCloud as prost::Message>::decode(&*last.data).unwrap();
     assert_eq!(cloud.frame_id, "world");
-    assert_eq!(cloud_points(&cloud.data, cloud.point_stride as usize), expected);
+    assert_eq!(
+        cloud_points(&cloud.data, cloud.point_stride as usize),
+        expected
+    );
     println!(
         "recording: {} global maps ({} queries failed); test {:.1} s",
         recorded.len(),

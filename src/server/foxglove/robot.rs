@@ -113,7 +113,10 @@ impl RobotView {
         stamp_secs: f64,
     ) {
         let path = fox::path(stamp_secs, world_from_keyframes, self.names.world());
-        channels.log(&self.names.topic(fox::TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE), &path);
+        channels.log(
+            &self.names.topic(fox::TOPIC_GLOBAL_TRAJECTORY_FOXGLOVE),
+            &path,
+        );
     }
 
     /// Declares the scan channel.
