@@ -113,12 +113,14 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
         }
         let path = dir.path().join("recording.mcap");
         let bytes = std::fs::read(&path).unwrap();
-        let last = mcap::MessageStream::new(&bytes)
-            .unwrap()
-            .map(Result::unwrap)
-            .filter(|m| m.channel.topic == "/egomap/global/trajectory")
-            .last()
-            .unwrap();
+        let last_on = |topic: &str| {
+            (mcap::MessageStream::new(&bytes).unwrap())
+                .map(Result::unwrap)
+                .filter(|m| m.channel.topic == topic)
+                .last()
+                .unwrap()
+        };
+        let last = last_on("/egomap/global/trajectory");
         let last =
             <egomap::wire::proto::GlobalTrajectory as prost::Message>::decode(&*last.data).unwrap();
         assert_eq!(last.optimisations, optimisations);
@@ -129,12 +131,7 @@ fn slam_trajectory_beats_the_drifting_egocentric_one_on_a_returning_flight() {
         // ...and the global map, once per map period and at the end, as the live view's cloud.
         let maps = stats.messages.get("/foxglove/global/map").copied();
         assert!(maps.is_some_and(|n| n >= 2), "{maps:?}");
-        let last = mcap::MessageStream::new(&bytes)
-            .unwrap()
-            .map(Result::unwrap)
-            .filter(|m| m.channel.topic == "/foxglove/global/map")
-            .last()
-            .unwrap();
+        let last = last_on("/foxglove/global/map");
         assert_eq!(
             last.channel.schema.as_ref().unwrap().name,
             "foxglove.PointCloud"

@@ -199,6 +199,30 @@ fn field(name: &str, offset: u32, kind: NumericType) -> PackedElementField {
     }
 }
 
+/// The height colours of a map message: turbo, blue low to red high, over the 2nd..98th
+/// percentile of its heights (m).
+struct HeightScale {
+    low: f64,
+    high: f64,
+}
+
+impl HeightScale {
+    fn of(heights: &[f64]) -> Self {
+        let low = crate::eval::percentile(heights, 2.0).unwrap_or(0.0);
+        let high = crate::eval::percentile(heights, 98.0).unwrap_or(1.0);
+        Self {
+            low,
+            high: high.max(low + 1e-6),
+        }
+    }
+
+    /// The opaque colour of height `z`: red, green, blue, alpha.
+    fn rgba(&self, z: f64) -> [u8; 4] {
+        let colour = crate::plot::turbo(z, self.low, self.high);
+        [colour.0, colour.1, colour.2, 255]
+    }
+}
+
 /// Bytes per cell of [`voxel_grid`]: red green blue alpha uint8, log-odds float32.
 const CELL_STRIDE: u32 = 8;
 
@@ -219,8 +243,7 @@ pub fn voxel_grid(
         .iter()
         .map(|(k, _)| (f64::from(k[2]) + 0.5) * cell_size)
         .collect();
-    let z_lo = crate::eval::percentile(&heights, 2.0).unwrap_or(0.0);
-    let z_hi = crate::eval::percentile(&heights, 98.0).unwrap_or(1.0);
+    let scale = HeightScale::of(&heights);
     let mut data = Vec::with_capacity(dims.iter().product::<usize>() * CELL_STRIDE as usize);
     for _ in 0..dims.iter().product::<usize>() {
         data.extend_from_slice(&[0, 0, 0, 0]);
@@ -229,8 +252,7 @@ pub fn voxel_grid(
     for ((key, log_odds), z) in cells.iter().zip(&heights) {
         let [x, y, zk] = [0, 1, 2].map(|a| (key[a] - lo[a]) as usize);
         let at = ((zk * dims[1] + y) * dims[0] + x) * CELL_STRIDE as usize;
-        let colour = crate::plot::turbo(*z, z_lo, z_hi.max(z_lo + 1e-6));
-        data[at..at + 4].copy_from_slice(&[colour.0, colour.1, colour.2, 255]);
+        data[at..at + 4].copy_from_slice(&scale.rgba(*z));
         data[at + 4..at + 8].copy_from_slice(&log_odds.to_le_bytes());
     }
     let corner = nalgebra::Vector3::new(f64::from(lo[0]), f64::from(lo[1]), f64::from(lo[2]));
@@ -323,15 +345,13 @@ pub fn global_map_cloud(
     world_frame: &str,
 ) -> PointCloud {
     let heights: Vec<f64> = points.iter().map(|p| p.z).collect();
-    let z_lo = crate::eval::percentile(&heights, 2.0).unwrap_or(0.0);
-    let z_hi = crate::eval::percentile(&heights, 98.0).unwrap_or(1.0);
+    let scale = HeightScale::of(&heights);
     let mut data = Vec::with_capacity(points.len() * COLOURED_POINT_STRIDE as usize);
     for p in points {
         for v in p.iter() {
             data.extend_from_slice(&(*v as f32).to_le_bytes());
         }
-        let colour = crate::plot::turbo(p.z, z_lo, z_hi.max(z_lo + 1e-6));
-        data.extend_from_slice(&[colour.0, colour.1, colour.2, 255]);
+        data.extend_from_slice(&scale.rgba(p.z));
     }
     PointCloud {
         timestamp: Some(timestamp(stamp_secs)),

@@ -248,6 +248,12 @@ pub(super) fn opaque_cells(grid: &DynamicMessage) -> usize {
     data.chunks_exact(stride).filter(|c| c[3] == 255).count()
 }
 
+/// The shipped Foxglove layout, `config/foxglove/egomap.json`.
+pub(super) fn layout() -> serde_json::Value {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/foxglove/egomap.json");
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).expect("the layout is JSON")
+}
+
 /// A server with the live view on a free port, `scans` room scans processed.
 async fn served_room(
     dir: &Path,
@@ -292,14 +298,7 @@ async fn an_independent_foxglove_client_sees_the_map_and_the_pose_and_resets_the
         viewer.channel_id(topic);
     }
     // The shipped layout shows only what the live view advertises.
-    let layout: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/foxglove/egomap.json"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    let layout = layout();
     let panel = &layout["configById"]["3D!egomap"];
     // The allocentric layer's topics are advertised with `--slam` (`server::slam_view`).
     let topics_of_layout = panel["topics"].as_object().unwrap().keys();

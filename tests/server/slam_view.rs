@@ -12,7 +12,7 @@ use egomap::server::foxglove::LiveViewOptions;
 use egomap::wire::proto;
 use prost_reflect::{DynamicMessage, ReflectMessage, Value};
 
-use super::foxglove::{Viewer, field, free_addr, number};
+use super::foxglove::{Viewer, field, free_addr, layout, number};
 use super::slam::{decoded_pose, fly, points_of, returning_flight};
 use super::*;
 
@@ -76,8 +76,10 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     let dir = tempfile::tempdir().unwrap();
     let endpoint = socket(dir.path(), "slamview");
     let session = open(zenoh_config("peer", &[endpoint.as_str()], &[])).await;
-    let mut config = egomap::Config::default();
-    config.server = server_config("sv");
+    let mut config = egomap::Config {
+        server: server_config("sv"),
+        ..Default::default()
+    };
     // Every change is drawn, so the last cloud is the graph's final state.
     config.slam.view_period_secs = 0.0;
     let recording = dir.path().join("serve.mcap");
@@ -125,12 +127,7 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     )
     .await;
     // The shipped layout draws both.
-    let layout = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/config/foxglove/egomap.json"
-    ))
-    .unwrap();
-    let layout: serde_json::Value = serde_json::from_str(&layout).unwrap();
+    let layout = layout();
     let panel = &layout["configById"]["3D!egomap"]["topics"];
     assert_eq!(panel[MAP]["colorMode"], "rgba-fields");
     assert_eq!(panel[TRAJECTORY]["visible"], true);
