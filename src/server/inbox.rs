@@ -323,4 +323,18 @@ mod tests {
         assert_eq!(inbox.take_jobs(|j| j.starts_with('s')), ["s1", "s2"]);
         assert_eq!(inbox.drain_jobs(), ["c"]);
     }
+
+    #[test]
+    fn wait_timeout_gives_nothing_when_idle_and_what_came_in_turn() {
+        let inbox = inbox(2, 2);
+        let timeout = std::time::Duration::from_millis(20);
+        assert_eq!(inbox.wait_timeout(timeout), None);
+        inbox.push_scan(1);
+        inbox.push_job("j").unwrap();
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Job("j")));
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Scan(1)));
+        assert_eq!(inbox.wait_timeout(timeout), None);
+        inbox.close();
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Closed));
+    }
 }
