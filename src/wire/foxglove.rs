@@ -319,16 +319,29 @@ pub fn scan_cloud(points: &[nalgebra::Vector3<f32>], stamp_secs: f64, frame: &st
             data.extend_from_slice(&v.to_le_bytes());
         }
     }
+    point_cloud(stamp_secs, frame, POINT_STRIDE, Vec::new(), data)
+}
+
+/// Points packed `stride` bytes apart in `frame`: x y z float32 first, then `more` fields.
+fn point_cloud(
+    stamp_secs: f64,
+    frame: &str,
+    stride: u32,
+    more: Vec<PackedElementField>,
+    data: Vec<u8>,
+) -> PointCloud {
+    let mut fields = vec![
+        field("x", 0, NumericType::Float32),
+        field("y", 4, NumericType::Float32),
+        field("z", 8, NumericType::Float32),
+    ];
+    fields.extend(more);
     PointCloud {
         timestamp: Some(timestamp(stamp_secs)),
         frame_id: frame.into(),
         pose: Some(pose(&Pose::identity())),
-        point_stride: POINT_STRIDE,
-        fields: vec![
-            field("x", 0, NumericType::Float32),
-            field("y", 4, NumericType::Float32),
-            field("z", 8, NumericType::Float32),
-        ],
+        point_stride: stride,
+        fields,
         data: data.into(),
     }
 }
@@ -353,22 +366,12 @@ pub fn global_map_cloud(
         }
         data.extend_from_slice(&scale.rgba(p.z));
     }
-    PointCloud {
-        timestamp: Some(timestamp(stamp_secs)),
-        frame_id: world_frame.into(),
-        pose: Some(pose(&Pose::identity())),
-        point_stride: COLOURED_POINT_STRIDE,
-        fields: vec![
-            field("x", 0, NumericType::Float32),
-            field("y", 4, NumericType::Float32),
-            field("z", 8, NumericType::Float32),
-            field("red", 12, NumericType::Uint8),
-            field("green", 13, NumericType::Uint8),
-            field("blue", 14, NumericType::Uint8),
-            field("alpha", 15, NumericType::Uint8),
-        ],
-        data: data.into(),
-    }
+    let colour = ["red", "green", "blue", "alpha"]
+        .iter()
+        .zip(12..)
+        .map(|(name, offset)| field(name, offset, NumericType::Uint8))
+        .collect();
+    point_cloud(stamp_secs, world_frame, COLOURED_POINT_STRIDE, colour, data)
 }
 
 #[cfg(test)]
