@@ -144,10 +144,26 @@ impl<S, J, O, I> Inbox<S, J, O, I> {
         let lanes = self.lock();
         let mut lanes = self
             .ready
-            .wait_while(lanes, |l| {
-                l.scans.is_empty() && l.jobs.is_empty() && !l.closed
-            })
+            .wait_while(lanes, |l| Self::nothing(l))
             .unwrap_or_else(|poisoned| poisoned.into_inner());
+        Self::next(&mut lanes)
+    }
+
+    /// [`Inbox::wait`] for at most `timeout`: `None` when nothing came.
+    pub fn wait_timeout(&self, timeout: std::time::Duration) -> Option<Next<S, J>> {
+        let lanes = self.lock();
+        let (mut lanes, _) = self
+            .ready
+            .wait_timeout_while(lanes, timeout, |l| Self::nothing(l))
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        (!Self::nothing(&lanes)).then(|| Self::next(&mut lanes))
+    }
+
+    fn nothing(lanes: &Lanes<S, J, O, I>) -> bool {
+        lanes.scans.is_empty() && lanes.jobs.is_empty() && !lanes.closed
+    }
+
+    fn next(lanes: &mut Lanes<S, J, O, I>) -> Next<S, J> {
         let job_turn = lanes.scans.is_empty() || !lanes.last_was_job;
         if job_turn
             && !lanes.closed
@@ -306,5 +322,19 @@ mod tests {
         }
         assert_eq!(inbox.take_jobs(|j| j.starts_with('s')), ["s1", "s2"]);
         assert_eq!(inbox.drain_jobs(), ["c"]);
+    }
+
+    #[test]
+    fn wait_timeout_gives_nothing_when_idle_and_what_came_in_turn() {
+        let inbox = inbox(2, 2);
+        let timeout = std::time::Duration::from_millis(20);
+        assert_eq!(inbox.wait_timeout(timeout), None);
+        inbox.push_scan(1);
+        inbox.push_job("j").unwrap();
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Job("j")));
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Scan(1)));
+        assert_eq!(inbox.wait_timeout(timeout), None);
+        inbox.close();
+        assert_eq!(inbox.wait_timeout(timeout), Some(Next::Closed));
     }
 }
