@@ -10,7 +10,9 @@ use serde::Serialize;
 
 use super::edge::{Edge, EdgeKind, information_of, isotropic_covariance, right_covariance};
 use super::graph::{GraphError, OptimiseReport, OptimiseSettings, PoseGraph};
-use super::loops::{KeyframeMatch, LoopRejection, check_match, register_keyframes};
+use super::loops::{
+    KeyframeMatch, LoopRejection, check_match, register_keyframes, register_keyframes_globally,
+};
 use super::{Keyframe, KeyframeError, SlamConfig};
 use crate::config::ConfigError;
 use crate::map::MapConfig;
@@ -64,6 +66,20 @@ pub struct SlamStats {
     pub odometry_edges_registered: usize,
     /// Total time of those registrations (ms).
     pub odometry_registration_ms_total: f64,
+    /// Global registrations of loop candidates (`slam.loop_global_registration`).
+    pub loop_global_registrations: usize,
+    /// Loop closures accepted from a global registration (also in `loop_closures_accepted`).
+    pub loop_closures_global: usize,
+    /// Total time of the global registrations (ms).
+    pub loop_global_registration_ms_total: f64,
+    /// Rounds of re-registering edges after an optimisation (`slam.refine_rounds`).
+    pub refine_rounds: usize,
+    /// Edges re-registered from an optimised estimate.
+    pub edges_reregistered: usize,
+    /// Of those, edges whose measurement and information were replaced (the match verified).
+    pub edges_remeasured: usize,
+    /// Total time of the re-registrations (ms).
+    pub reregistration_ms_total: f64,
 }
 
 /// One loop candidate registered, and what became of it.
@@ -94,6 +110,8 @@ pub struct Slam {
     path_m: Vec<f64>,
     /// Path length at the last accepted closure.
     closure_path_m: f64,
+    /// The newest keyframe a global registration of a loop candidate ran for (one a keyframe).
+    global_tried_for: Option<usize>,
     stats: SlamStats,
     attempts: std::collections::VecDeque<LoopAttempt>,
 }
@@ -123,6 +141,7 @@ impl Slam {
             graph: PoseGraph::new(),
             path_m: Vec::new(),
             closure_path_m: 0.0,
+            global_tried_for: None,
             stats: SlamStats::default(),
             attempts: std::collections::VecDeque::new(),
         })
@@ -271,11 +290,7 @@ impl Slam {
     /// then gives the graph its relative motion instead of the prior's scale and yaw drift.
     /// Also the registration's time (ms) and whether the match was used.
     fn register_odometry(&self, prior: Edge, last: &Keyframe, new: &Keyframe) -> (Edge, f64, bool) {
-        let c = &self.config;
-        let registered_egocentric = (last.covariance.iter())
-            .chain(new.covariance.iter())
-            .all(|v| v.is_finite());
-        if !c.odometry_registration || registered_egocentric {
+        if !self.odometry_registrable(last, new) {
             return (prior, 0.0, false);
         }
         let guess = prior.from_from_to;
@@ -283,19 +298,15 @@ impl Slam {
             return (prior, 0.0, false);
         };
         let ms = found.secs * 1e3;
-        let d = guess.translation.vector.norm();
-        let bound_m = 3.0 * (c.odometry_sigma_floor_m + c.odometry_sigma_fraction * d);
-        let bound_deg = 3.0 * (c.odometry_sigma_floor_deg + c.odometry_sigma_deg_per_m * d);
-        let min_inliers = c.loop_min_inlier_fraction;
+        let (bound_m, bound_deg) = self.config.drift_bounds(guess.translation.vector.norm());
+        let min_inliers = self.config.loop_min_inlier_fraction;
         if check_match(&found, &guess, min_inliers, bound_m, bound_deg).is_err() {
             return (prior, ms, false);
         }
-        let z = found.target_from_source;
-        let floor = isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
-        match information_of(&(right_covariance(&z, &found.covariance) + floor)) {
+        match self.match_information(&found) {
             Some(information) => {
                 let edge = Edge {
-                    from_from_to: z,
+                    from_from_to: found.target_from_source,
                     information,
                     ..prior
                 };
@@ -303,6 +314,24 @@ impl Slam {
             }
             None => (prior, ms, false),
         }
+    }
+
+    /// `true` when the odometry edge `last → new` is registered keyframe to keyframe
+    /// (`slam.odometry_registration` on, and neither pose carries a registration covariance).
+    fn odometry_registrable(&self, last: &Keyframe, new: &Keyframe) -> bool {
+        let registered_egocentric = (last.covariance.iter())
+            .chain(new.covariance.iter())
+            .all(|v| v.is_finite());
+        self.config.odometry_registration && !registered_egocentric
+    }
+
+    /// The information of a registered keyframe pair's edge: the registration's covariance
+    /// moved to the right-hand twist plus the loop σ floor; `None` when not positive definite.
+    fn match_information(&self, found: &KeyframeMatch) -> Option<nalgebra::Matrix6<f64>> {
+        let c = &self.config;
+        let floor = isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
+        let z = &found.target_from_source;
+        information_of(&(right_covariance(z, &found.covariance) + floor))
     }
 
     /// Thins the keyframe with the most points (never the newest) until the bound holds.
@@ -364,8 +393,16 @@ impl Slam {
         }
         self.stats.loop_candidates += 1;
         let found = self.register(from, to);
-        let registered = found.as_ref().ok().map(|(f, _)| f.target_from_source);
-        let outcome = found.and_then(|(found, guess)| self.add_loop(from, to, &found, &guess));
+        let mut registered = found.as_ref().ok().map(|(f, _)| f.target_from_source);
+        let bounds = (self.search_radius_m(), self.config.loop_max_correction_deg);
+        let mut outcome =
+            found.and_then(|(found, guess)| self.add_loop(from, to, &found, &guess, bounds));
+        if outcome.is_err() && self.global_due(from, to) {
+            let (global, attempt) = self.try_global_loop(from, to);
+            registered = global.or(registered);
+            outcome = attempt;
+            self.stats.loop_closures_global += outcome.is_ok() as usize;
+        }
         match outcome {
             Ok(_) => {
                 self.stats.loop_closures_accepted += 1;
@@ -388,6 +425,56 @@ impl Slam {
         outcome
     }
 
+    /// Path (m) over which the drift model explains a correction of the pair's relative pose:
+    /// the path between them, at most the path of the newer since the last closure.
+    fn drift_path_m(&self, from: usize, to: usize) -> f64 {
+        let (older, newer) = (from.min(to), from.max(to));
+        let between = self.path_m[newer] - self.path_m[older];
+        between.min(self.path_m[newer] - self.closure_path_m).max(0.0)
+    }
+
+    /// `true` when a refused candidate should be registered globally: on, none yet for this
+    /// keyframe, and the drift model over the pair's path allows a larger turn than the local
+    /// registration is trusted with.
+    fn global_due(&self, from: usize, to: usize) -> bool {
+        let c = &self.config;
+        let newer = from.max(to);
+        let (_, bound_deg) = c.drift_bounds(self.drift_path_m(from, to));
+        c.loop_global_registration
+            && self.global_tried_for != Some(newer)
+            && bound_deg > c.loop_max_correction_deg
+    }
+
+    /// Registers keyframe `to` against `from` without a guess and adds the loop edge when it
+    /// verifies and its correction of the current estimate lies within 3σ of the drift model
+    /// over the pair's path (a place that only looks alike lies farther). What registration
+    /// found, and the outcome.
+    fn try_global_loop(
+        &mut self,
+        from: usize,
+        to: usize,
+    ) -> (Option<Pose>, Result<usize, LoopRejection>) {
+        self.global_tried_for = Some(from.max(to));
+        self.stats.loop_global_registrations += 1;
+        let found = register_keyframes_globally(
+            &self.keyframes[from],
+            &self.keyframes[to],
+            &self.map,
+            &self.registration,
+        );
+        let found = match found {
+            Ok(found) => found,
+            Err(e) => return (None, Err(e)),
+        };
+        self.stats.loop_global_registration_ms_total += found.secs * 1e3;
+        let poses = self.graph.poses();
+        let guess = poses[from].inverse() * poses[to];
+        let bounds = self.config.drift_bounds(self.drift_path_m(from, to));
+        let outcome = self.add_loop(from, to, &found, &guess, bounds);
+        tracing::debug!("slam: global loop {from} → {to}: {outcome:?}");
+        (Some(found.target_from_source), outcome)
+    }
+
     /// Registers keyframe `to` against `from` from the current estimate: the match and the
     /// guess it started from.
     fn register(&mut self, from: usize, to: usize) -> Result<(KeyframeMatch, Pose), LoopRejection> {
@@ -404,30 +491,25 @@ impl Slam {
         Ok((found, guess))
     }
 
-    /// Checks a registered candidate and adds it as a loop edge; the edge's index.
+    /// Checks a registered candidate (a correction of `guess` within `bounds`: metres,
+    /// degrees) and adds it as a loop edge; the edge's index.
     fn add_loop(
         &mut self,
         from: usize,
         to: usize,
         found: &KeyframeMatch,
         guess: &Pose,
+        bounds: (f64, f64),
     ) -> Result<usize, LoopRejection> {
-        let c = &self.config;
-        check_match(
-            found,
-            guess,
-            c.loop_min_inlier_fraction,
-            self.search_radius_m(),
-            c.loop_max_correction_deg,
-        )?;
-        let (z, covariance) = (found.target_from_source, found.covariance);
-        let floor = isotropic_covariance(c.loop_sigma_floor_m, c.loop_sigma_floor_deg.to_radians());
-        let information = information_of(&(right_covariance(&z, &covariance) + floor))
+        let min_inliers = self.config.loop_min_inlier_fraction;
+        check_match(found, guess, min_inliers, bounds.0, bounds.1)?;
+        let information = self
+            .match_information(found)
             .ok_or(LoopRejection::BadCovariance)?;
         let edge = Edge {
             from,
             to,
-            from_from_to: z,
+            from_from_to: found.target_from_source,
             information,
             kind: EdgeKind::Loop,
             active: true,
@@ -437,9 +519,36 @@ impl Slam {
             .map_err(|_| LoopRejection::BadCovariance)
     }
 
-    /// Optimises the graph; then switches off the loop edge of largest χ² while one exceeds
-    /// `loop_reject_chi2`, optimising again each time.
+    /// Optimises the graph (switching off the loop edge of largest χ² while one exceeds
+    /// `loop_reject_chi2`, optimising again each time); then, for up to `refine_rounds` rounds,
+    /// re-registers the edges the optimisation moved and optimises again, until no edge's
+    /// measurement changed by more than the loop σ floor. The report sums the iterations and
+    /// times of the optimisations (not of the re-registrations, counted apart).
     pub fn optimise(&mut self) -> Result<OptimiseReport, SlamError> {
+        let mut before = self.graph.poses().to_vec();
+        let mut total = self.optimise_graph()?;
+        for _ in 0..self.config.refine_rounds {
+            if self.refine_round(&before) == 0 {
+                break;
+            }
+            before = self.graph.poses().to_vec();
+            let next = self.optimise_graph()?;
+            total = OptimiseReport {
+                iterations: total.iterations + next.iterations,
+                secs: total.secs + next.secs,
+                initial_cost: total.initial_cost,
+                ..next
+            };
+        }
+        self.stats.optimisations += 1;
+        let ms = total.secs * 1e3;
+        self.stats.optimisation_ms_total += ms;
+        self.stats.optimisation_ms_max = self.stats.optimisation_ms_max.max(ms);
+        Ok(total)
+    }
+
+    /// One optimisation with the switch-off of inconsistent loops.
+    fn optimise_graph(&mut self) -> Result<OptimiseReport, SlamError> {
         let settings = OptimiseSettings {
             max_iterations: self.config.max_iterations,
             loop_kernel_scale: self.config.loop_kernel_scale,
@@ -447,12 +556,71 @@ impl Slam {
         let (report, switched) = self
             .graph
             .optimise_switching(&settings, self.config.loop_reject_chi2)?;
-        self.stats.optimisations += 1;
         self.stats.loop_closures_switched_off += switched.len();
-        let ms = report.secs * 1e3;
-        self.stats.optimisation_ms_total += ms;
-        self.stats.optimisation_ms_max = self.stats.optimisation_ms_max.max(ms);
         Ok(report)
+    }
+
+    /// `true` when a change (m, rad) exceeds the loop σ floor.
+    fn beyond_floor(&self, (translation_m, rotation_rad): (f64, f64)) -> bool {
+        let c = &self.config;
+        translation_m > c.loop_sigma_floor_m || rotation_rad > c.loop_sigma_floor_deg.to_radians()
+    }
+
+    /// Re-registers every active registered edge (loops, and odometry edges that
+    /// `odometry_registration` registers) whose keyframes moved relative to each other by more
+    /// than the loop σ floor since `before`; how many measurements changed by more than it.
+    fn refine_round(&mut self, before: &[Pose]) -> usize {
+        let poses = self.graph.poses();
+        let moved: Vec<usize> = (self.graph.edges().iter().enumerate())
+            .filter(|(_, e)| e.active && self.refinable(e))
+            .filter(|(_, e)| {
+                let was = before[e.from].inverse() * before[e.to];
+                let now = poses[e.from].inverse() * poses[e.to];
+                self.beyond_floor(se3::magnitude(&(was.inverse() * now)))
+            })
+            .map(|(i, _)| i)
+            .collect();
+        self.stats.refine_rounds += 1;
+        let changes: Vec<(f64, f64)> = moved.into_iter().filter_map(|i| self.reregister(i)).collect();
+        changes.into_iter().filter(|&c| self.beyond_floor(c)).count()
+    }
+
+    /// `true` for the edges a registration made: loops, and the odometry edges between
+    /// keyframes that `odometry_registration` registers.
+    fn refinable(&self, edge: &Edge) -> bool {
+        match edge.kind {
+            EdgeKind::Loop => true,
+            EdgeKind::Odometry => {
+                self.odometry_registrable(&self.keyframes[edge.from], &self.keyframes[edge.to])
+            }
+        }
+    }
+
+    /// Re-registers edge `index` from the current estimate with the checks it was added with
+    /// (loops: the search bounds; odometry: 3σ of the drift model); when the match passes, its
+    /// measurement and information replace the edge's. The change of the measurement (m, rad)
+    /// when replaced, else `None` (the edge is kept).
+    fn reregister(&mut self, index: usize) -> Option<(f64, f64)> {
+        let edge = self.graph.edges()[index];
+        let poses = self.graph.poses();
+        let guess = poses[edge.from].inverse() * poses[edge.to];
+        let (target, source) = (&self.keyframes[edge.from], &self.keyframes[edge.to]);
+        let found = register_keyframes(target, source, &guess, &self.map, &self.registration);
+        let found = found.ok()?;
+        self.stats.edges_reregistered += 1;
+        self.stats.reregistration_ms_total += found.secs * 1e3;
+        let c = &self.config;
+        let (bound_m, bound_deg) = match edge.kind {
+            EdgeKind::Loop => (self.search_radius_m(), c.loop_max_correction_deg),
+            EdgeKind::Odometry => c.drift_bounds(guess.translation.vector.norm()),
+        };
+        let min_inliers = c.loop_min_inlier_fraction;
+        check_match(&found, &guess, min_inliers, bound_m, bound_deg).ok()?;
+        let information = self.match_information(&found)?;
+        let z = found.target_from_source;
+        self.graph.remeasure(index, z, information).ok()?;
+        self.stats.edges_remeasured += 1;
+        Some(se3::magnitude(&(edge.from_from_to.inverse() * z)))
     }
 
     /// The global map: every keyframe's points in the world frame, at the graph's estimate

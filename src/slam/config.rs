@@ -63,8 +63,19 @@ pub struct SlamConfig {
     /// After optimisation, a loop edge with χ² above this is switched off and the graph
     /// optimised again without it.
     pub loop_reject_chi2: f64,
+    /// Loop candidates: when the local registration of a candidate fails or is refused and the
+    /// drift model's 3σ turn over the path since the last closure exceeds
+    /// `loop_max_correction_deg` (drift beyond the local registration's reach), the nearest
+    /// such candidate of a keyframe is registered globally (FPFH + RANSAC) and accepted when it
+    /// verifies and its correction lies within 3σ of the drift model over that path.
+    pub loop_global_registration: bool,
     /// Levenberg–Marquardt iterations per optimisation.
     pub max_iterations: usize,
+    /// After an optimisation, rounds of re-registering the edges whose keyframes it moved
+    /// relative to each other by more than the loop σ floor (from the new estimate, with the
+    /// same checks) and optimising again; fewer when no edge changed by more than that floor.
+    /// 0: each edge is registered once, when added.
+    pub refine_rounds: usize,
 }
 
 impl Default for SlamConfig {
@@ -93,7 +104,9 @@ impl Default for SlamConfig {
             loop_sigma_floor_deg: 0.2,
             loop_kernel_scale: 3.0,
             loop_reject_chi2: 100.0,
+            loop_global_registration: true,
             max_iterations: 50,
+            refine_rounds: 2,
         }
     }
 }
@@ -105,6 +118,13 @@ impl SlamConfig {
         let Some(last) = last else { return true };
         let (dist, angle) = se3::magnitude(&(last.inverse() * world_from_sensor));
         dist >= self.keyframe_distance_m || angle.to_degrees() >= self.keyframe_angle_deg
+    }
+
+    /// 3σ of the drift model over `distance_m` of path: (metres, degrees).
+    pub fn drift_bounds(&self, distance_m: f64) -> (f64, f64) {
+        let sigma_m = self.odometry_sigma_floor_m + self.odometry_sigma_fraction * distance_m;
+        let sigma_deg = self.odometry_sigma_floor_deg + self.odometry_sigma_deg_per_m * distance_m;
+        (3.0 * sigma_m, 3.0 * sigma_deg)
     }
 
     /// Rejects values the layer cannot work with.

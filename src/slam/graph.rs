@@ -151,6 +151,32 @@ impl PoseGraph {
         &self.edges
     }
 
+    /// Replaces edge `index`'s measurement and information after checking them (on an error,
+    /// or for an index out of range, the edge is unchanged).
+    pub fn remeasure(
+        &mut self,
+        index: usize,
+        from_from_to: Pose,
+        information: Matrix6<f64>,
+    ) -> Result<(), GraphError> {
+        let nodes = self.poses.len();
+        let Some(edge) = self.edges.get_mut(index) else {
+            return Err(GraphError::BadNodes {
+                from: index,
+                to: index,
+                nodes,
+            });
+        };
+        let replaced = Edge {
+            from_from_to,
+            information,
+            ..*edge
+        };
+        Self::check_edge(&replaced, nodes)?;
+        *edge = replaced;
+        Ok(())
+    }
+
     /// Switches edge `index` off (it stays listed, inactive).
     pub fn deactivate(&mut self, index: usize) {
         if let Some(e) = self.edges.get_mut(index) {

@@ -8,9 +8,10 @@ use nalgebra::Matrix6;
 use super::Keyframe;
 use crate::map::MapConfig;
 use crate::math::{Pose, se3};
+use crate::registration::global::align_global;
 use crate::registration::{
-    Registration, RegistrationConfig, ScanGeometry, Termination, Verification, target_surfels,
-    verify,
+    Registration, RegistrationConfig, ScanGeometry, SurfelGrid, Termination, Verification,
+    target_surfels, verify,
 };
 
 /// One keyframe registered against another.
@@ -53,6 +54,9 @@ pub enum LoopRejection {
         /// Rotation of the correction (degrees).
         rotation_deg: f64,
     },
+    /// Global registration found no agreeing triple of feature correspondences.
+    #[error("global registration found no match")]
+    NoGlobalMatch,
     /// The registration covariance is not finite and positive definite.
     #[error("registration covariance not finite and positive definite")]
     BadCovariance,
@@ -66,13 +70,7 @@ pub fn register_keyframes(
     map: &MapConfig,
     registration: &RegistrationConfig,
 ) -> Result<KeyframeMatch, LoopRejection> {
-    if target.points_in_keyframe.is_empty() || source.points_in_keyframe.is_empty() {
-        return Err(LoopRejection::NoPoints);
-    }
-    let start = Instant::now();
-    let grid = target_surfels(&target.points_f64(), map);
-    let registration =
-        Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
+    let (start, grid, registration) = prepare(target, source, map, registration)?;
     let source_points = source.points_f64();
     let result = registration.register(&grid, &source_points, guess);
     let sigma = registration.config().sigma_cell_fraction;
@@ -84,6 +82,50 @@ pub fn register_keyframes(
         verification,
         secs: start.elapsed().as_secs_f64(),
     })
+}
+
+/// Registers `source` against `target` without a guess (FPFH + RANSAC, refined and verified
+/// on the target's surfels: [`align_global`], its settings `registration.global`).
+pub fn register_keyframes_globally(
+    target: &Keyframe,
+    source: &Keyframe,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Result<KeyframeMatch, LoopRejection> {
+    let (start, grid, registration) = prepare(target, source, map, registration)?;
+    let found = align_global(
+        &registration,
+        &grid,
+        &target.points_f64(),
+        &nalgebra::Vector3::zeros(),
+        &source.points_f64(),
+        &registration.config().global,
+    )
+    .ok_or(LoopRejection::NoGlobalMatch)?;
+    Ok(KeyframeMatch {
+        target_from_source: found.target_from_source,
+        covariance: found.result.covariance,
+        termination: found.result.termination,
+        verification: found.verification,
+        secs: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The clock, the target's surfels and the registration of a keyframe pair.
+fn prepare(
+    target: &Keyframe,
+    source: &Keyframe,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Result<(Instant, SurfelGrid, Registration), LoopRejection> {
+    if target.points_in_keyframe.is_empty() || source.points_in_keyframe.is_empty() {
+        return Err(LoopRejection::NoPoints);
+    }
+    let start = Instant::now();
+    let grid = target_surfels(&target.points_f64(), map);
+    let registration =
+        Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
+    Ok((start, grid, registration))
 }
 
 /// The checks of a loop closure: converged, verified, and a correction of the guess within
