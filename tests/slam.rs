@@ -351,3 +351,54 @@ fn memory_stays_within_the_configured_budget() {
     assert!(stats.keyframes_thinned > 0);
     assert_eq!(slam.keyframes()[11].points_in_keyframe.len(), points.len());
 }
+
+/// Re-registration after an optimisation (issue 17, deliver 3). Five keyframes along a room,
+/// their poses an odometry prior that puts the middle one 8 cm off: the registrations of its
+/// two odometry edges are refused (beyond 3σ of the drift model) and keep the prior. Four loops
+/// to the middle keyframe pull it towards the truth; re-registering from that estimate then
+/// verifies, replaces both odometry edges and the graph settles on the truth. Without the
+/// re-registration (`refine_rounds = 0`) the keyframes stay centimetres off.
+#[test]
+fn reregistration_after_an_optimisation_corrects_edges_from_a_bad_guess() {
+    let run = |refine_rounds: usize| {
+        let mut config = Config::default();
+        config.slam.refine_rounds = refine_rounds;
+        let mut slam = Slam::new(&config.slam, &config.map, &config.registration).unwrap();
+        let a = room([6.0, 4.0, 3.0]);
+        let centre = Vector3::new(-1.5f32, -1.5, -1.2);
+        let unknown = Matrix6::from_element(f64::INFINITY);
+        for i in 0..5 {
+            let x = 0.5 * i as f64;
+            let prior_y = if i == 2 { 0.08 } else { 0.0 };
+            let points = shifted(&a, centre - Vector3::new(x as f32, 0.0, 0.0));
+            let keyframe = Keyframe::from_points(i as f64, at(x, prior_y), unknown, points, 1);
+            slam.add_keyframe(keyframe.unwrap()).unwrap();
+        }
+        assert_eq!(slam.stats().odometry_edges_registered, 2);
+        for (from, to) in [(0, 2), (2, 4), (1, 2), (2, 3)] {
+            slam.try_loop(from, to).unwrap();
+        }
+        slam.optimise().unwrap();
+        slam.graph().assert_well_formed();
+        let off_m = (slam.keyframe_poses().iter().enumerate())
+            .map(|(i, p)| (p.translation.vector - at(0.5 * i as f64, 0.0).translation.vector).norm())
+            .fold(0.0, f64::max);
+        (off_m, slam.stats())
+    };
+    let (off_once, once) = run(0);
+    let (off_refined, refined) = run(2);
+    println!(
+        "keyframes off the truth by at most {:.4} m registered once, {:.4} m re-registered \
+         ({} rounds, {} edges re-registered, {} replaced, {:.1} ms)",
+        off_once,
+        off_refined,
+        refined.refine_rounds,
+        refined.edges_reregistered,
+        refined.edges_remeasured,
+        refined.reregistration_ms_total
+    );
+    assert_eq!((once.refine_rounds, once.edges_reregistered), (0, 0));
+    assert!(off_once > 0.01, "registered once: {off_once:.4} m off");
+    assert!(refined.edges_remeasured >= 2, "{refined:?}");
+    assert!(off_refined < 0.005, "re-registered: {off_refined:.4} m off");
+}

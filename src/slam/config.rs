@@ -85,7 +85,7 @@ impl Default for SlamConfig {
             keyframe_distance_m: 1.0,
             keyframe_angle_deg: 20.0,
             keyframe_levels: 2,
-            keyframe_window_secs: 10.0,
+            keyframe_window_secs: 2.0,
             keyframe_voxel_m: 0.1,
             min_keyframe_points: 1000,
             max_points_total: 4_000_000,

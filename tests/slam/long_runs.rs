@@ -6,7 +6,8 @@ use std::f64::consts::PI;
 
 use egomap::Config;
 use egomap::sim::{
-    IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation, Trajectory, World,
+    DatasetOptions, IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation,
+    Trajectory, World,
 };
 
 use super::options;
@@ -62,7 +63,8 @@ fn assert_long_run(name: &str, run: &SimRun) {
          {drift:.2} m; slam ATE {slam_ate:.3} m; {} keyframes, {} odometry edges registered; \
          loops {} candidates, {} accepted, {} rejected, {} switched off; {} optimisations, \
          {:.1} ms total, {:.1} ms max, loop registration {:.0} ms total; mean map entropy {:.3} \
-         (odometry-only {:.3})",
+         (odometry-only {:.3}); re-registration: {} rounds, {} edges, {} replaced, {:.0} ms; \
+         global registration: {} tried, {} accepted, {:.0} ms",
         summary.accepted(),
         summary.sensor_secs,
         run.wall_secs,
@@ -78,6 +80,13 @@ fn assert_long_run(name: &str, run: &SimRun) {
         stats.loop_registration_ms_total,
         map.mean_map_entropy,
         odometry_map.mean_map_entropy,
+        stats.refine_rounds,
+        stats.edges_reregistered,
+        stats.edges_remeasured,
+        stats.reregistration_ms_total,
+        stats.loop_global_registrations,
+        stats.loop_closures_global,
+        stats.loop_global_registration_ms_total,
     );
     assert!(
         drift >= 0.5,
@@ -229,4 +238,59 @@ fn slam_closes_no_false_loop_between_identical_rooms() {
         slam_ate <= ego,
         "slam ATE {slam_ate:.3} m > egocentric {ego:.3} m"
     );
+}
+
+/// Global registration of loop candidates under large drift (issue 17, deliver 2): `egomap sim
+/// --seconds 60 --seed 1` (the default prior: 0.5°/s of yaw drift, 30° over the flight) mapped
+/// at the prior with 2 s keyframes, without odometry registration and with a drift model that
+/// admits the prior's drift (4 %, 0.5°/m). The first return lies ~22° off in the estimate,
+/// beyond the local registration's 15°: without the global registration no loop closes; with
+/// it the first closure comes from it, the estimate is back within local reach and the graph's
+/// ATE falls well below the egocentric one, with no false loop.
+#[test]
+fn slam_closes_loops_by_global_registration_when_drift_is_large() {
+    let sim = DatasetOptions {
+        seconds: 60.0,
+        seed: 1,
+        ..DatasetOptions::default()
+    }
+    .simulation()
+    .unwrap();
+    let run = |global: bool| {
+        let mut config = Config::default();
+        config.slam.keyframe_window_secs = 2.0;
+        config.slam.odometry_registration = false;
+        config.slam.odometry_sigma_fraction = 0.04;
+        config.slam.odometry_sigma_deg_per_m = 0.5;
+        config.slam.loop_global_registration = global;
+        let dir = tempfile::tempdir().unwrap();
+        let mut options = options(dir.path());
+        options.no_registration = true;
+        SimRun::new(&sim, 60.0, 1, &options, &config)
+    };
+    let (local, global) = (run(false), run(true));
+    let figures = |run: &SimRun| {
+        let metrics = run.summary.slam.as_ref().unwrap();
+        let ego = run.summary.outputs.metrics.ate_rmse_m.unwrap();
+        (ego, metrics.accuracy.ate_rmse_m.unwrap(), metrics.stats.clone())
+    };
+    let (ego, local_ate, local_stats) = figures(&local);
+    let (_, global_ate, stats) = figures(&global);
+    println!(
+        "large drift: ego ATE {ego:.3} m; local only {local_ate:.3} m ({} loops); with global \
+         registration {global_ate:.3} m ({} loops, {} global of {} tried, {:.0} ms)",
+        local_stats.loop_closures_accepted,
+        stats.loop_closures_accepted,
+        stats.loop_closures_global,
+        stats.loop_global_registrations,
+        stats.loop_global_registration_ms_total
+    );
+    assert_eq!(local_stats.loop_global_registrations, 0);
+    assert!(local_ate > 0.5, "local only: {local_ate:.3} m");
+    assert!(stats.loop_closures_global >= 1, "{stats:?}");
+    assert!(global_ate < 0.2 && global_ate < ego / 4.0, "{global_ate:.3} m vs {ego:.3} m");
+    let truth = global.keyframe_truth();
+    for (from, to, z) in super::truth::active_loops(global.slam()) {
+        assert!(!is_false(&truth, from, to, &z), "false loop {from} → {to}");
+    }
 }
