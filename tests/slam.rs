@@ -381,7 +381,9 @@ fn reregistration_after_an_optimisation_corrects_edges_from_a_bad_guess() {
         slam.optimise().unwrap();
         slam.graph().assert_well_formed();
         let off_m = (slam.keyframe_poses().iter().enumerate())
-            .map(|(i, p)| (p.translation.vector - at(0.5 * i as f64, 0.0).translation.vector).norm())
+            .map(|(i, p)| {
+                (p.translation.vector - at(0.5 * i as f64, 0.0).translation.vector).norm()
+            })
             .fold(0.0, f64::max);
         (off_m, slam.stats())
     };

@@ -430,7 +430,9 @@ impl Slam {
     fn drift_path_m(&self, from: usize, to: usize) -> f64 {
         let (older, newer) = (from.min(to), from.max(to));
         let between = self.path_m[newer] - self.path_m[older];
-        between.min(self.path_m[newer] - self.closure_path_m).max(0.0)
+        between
+            .min(self.path_m[newer] - self.closure_path_m)
+            .max(0.0)
     }
 
     /// `true` when a refused candidate should be registered globally: on, none yet for this
@@ -581,8 +583,14 @@ impl Slam {
             .map(|(i, _)| i)
             .collect();
         self.stats.refine_rounds += 1;
-        let changes: Vec<(f64, f64)> = moved.into_iter().filter_map(|i| self.reregister(i)).collect();
-        changes.into_iter().filter(|&c| self.beyond_floor(c)).count()
+        let changes: Vec<(f64, f64)> = moved
+            .into_iter()
+            .filter_map(|i| self.reregister(i))
+            .collect();
+        changes
+            .into_iter()
+            .filter(|&c| self.beyond_floor(c))
+            .count()
     }
 
     /// `true` for the edges a registration made: loops, and the odometry edges between

@@ -10,8 +10,8 @@ use crate::map::MapConfig;
 use crate::math::{Pose, se3};
 use crate::registration::global::align_global;
 use crate::registration::{
-    Registration, RegistrationConfig, ScanGeometry, SurfelGrid, Termination, Verification,
-    target_surfels, verify,
+    Registration, RegistrationConfig, RegistrationResult, ScanGeometry, SurfelGrid, Termination,
+    Verification, target_surfels, verify,
 };
 
 /// One keyframe registered against another.
@@ -27,6 +27,19 @@ pub struct KeyframeMatch {
     pub verification: Verification,
     /// Wall-clock time of surfels, registration and verification (s).
     pub secs: f64,
+}
+
+impl KeyframeMatch {
+    /// The match of a registration `result` verified as `verification`, timed from `start`.
+    fn of(result: &RegistrationResult, verification: Verification, start: Instant) -> Self {
+        Self {
+            target_from_source: result.world_from_sensor,
+            covariance: result.covariance,
+            termination: result.termination,
+            verification,
+            secs: start.elapsed().as_secs_f64(),
+        }
+    }
 }
 
 /// Why a loop candidate was refused.
@@ -75,13 +88,7 @@ pub fn register_keyframes(
     let result = registration.register(&grid, &source_points, guess);
     let sigma = registration.config().sigma_cell_fraction;
     let verification = verify(&grid, &source_points, &result.world_from_sensor, sigma);
-    Ok(KeyframeMatch {
-        target_from_source: result.world_from_sensor,
-        covariance: result.covariance,
-        termination: result.termination,
-        verification,
-        secs: start.elapsed().as_secs_f64(),
-    })
+    Ok(KeyframeMatch::of(&result, verification, start))
 }
 
 /// Registers `source` against `target` without a guess (FPFH + RANSAC, refined and verified
@@ -102,13 +109,7 @@ pub fn register_keyframes_globally(
         &registration.config().global,
     )
     .ok_or(LoopRejection::NoGlobalMatch)?;
-    Ok(KeyframeMatch {
-        target_from_source: found.target_from_source,
-        covariance: found.result.covariance,
-        termination: found.result.termination,
-        verification: found.verification,
-        secs: start.elapsed().as_secs_f64(),
-    })
+    Ok(KeyframeMatch::of(&found.result, found.verification, start))
 }
 
 /// The clock, the target's surfels and the registration of a keyframe pair.

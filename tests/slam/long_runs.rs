@@ -272,7 +272,11 @@ fn slam_closes_loops_by_global_registration_when_drift_is_large() {
     let figures = |run: &SimRun| {
         let metrics = run.summary.slam.as_ref().unwrap();
         let ego = run.summary.outputs.metrics.ate_rmse_m.unwrap();
-        (ego, metrics.accuracy.ate_rmse_m.unwrap(), metrics.stats.clone())
+        (
+            ego,
+            metrics.accuracy.ate_rmse_m.unwrap(),
+            metrics.stats.clone(),
+        )
     };
     let (ego, local_ate, local_stats) = figures(&local);
     let (_, global_ate, stats) = figures(&global);
@@ -288,7 +292,10 @@ fn slam_closes_loops_by_global_registration_when_drift_is_large() {
     assert_eq!(local_stats.loop_global_registrations, 0);
     assert!(local_ate > 0.5, "local only: {local_ate:.3} m");
     assert!(stats.loop_closures_global >= 1, "{stats:?}");
-    assert!(global_ate < 0.2 && global_ate < ego / 4.0, "{global_ate:.3} m vs {ego:.3} m");
+    assert!(
+        global_ate < 0.2 && global_ate < ego / 4.0,
+        "{global_ate:.3} m vs {ego:.3} m"
+    );
     let truth = global.keyframe_truth();
     for (from, to, z) in super::truth::active_loops(global.slam()) {
         assert!(!is_false(&truth, from, to, &z), "false loop {from} → {to}");
