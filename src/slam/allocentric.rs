@@ -319,10 +319,7 @@ impl Slam {
     /// `true` when the odometry edge `last → new` is registered keyframe to keyframe
     /// (`slam.odometry_registration` on, and neither pose carries a registration covariance).
     fn odometry_registrable(&self, last: &Keyframe, new: &Keyframe) -> bool {
-        let registered_egocentric = (last.covariance.iter())
-            .chain(new.covariance.iter())
-            .all(|v| v.is_finite());
-        self.config.odometry_registration && !registered_egocentric
+        self.config.odometry_registration && !registered_poses(last, new)
     }
 
     /// The information of a registered keyframe pair's edge: the registration's covariance
@@ -436,7 +433,9 @@ impl Slam {
     }
 
     /// `true` when a refused candidate should be registered globally: on, none yet for this
-    /// keyframe, and the drift model over the pair's path allows a larger turn than the local
+    /// keyframe, the newer keyframe's pose an odometry prior's (registered poses drift far less
+    /// than the drift model says; the first keyframe's pose has no registration covariance
+    /// either way) and the drift model over the pair's path allows a larger turn than the local
     /// registration is trusted with.
     fn global_due(&self, from: usize, to: usize) -> bool {
         let c = &self.config;
@@ -444,6 +443,7 @@ impl Slam {
         let (_, bound_deg) = c.drift_bounds(self.drift_path_m(from, to));
         c.loop_global_registration
             && self.global_tried_for != Some(newer)
+            && !registered_poses(&self.keyframes[newer], &self.keyframes[newer])
             && bound_deg > c.loop_max_correction_deg
     }
 
@@ -674,6 +674,14 @@ impl Slam {
             })
             .collect()
     }
+}
+
+/// `true` when both keyframes' poses carry a registration covariance (registered egocentric
+/// poses, scan to map), `false` when either is an odometry prior's (infinite covariance).
+fn registered_poses(a: &Keyframe, b: &Keyframe) -> bool {
+    (a.covariance.iter())
+        .chain(b.covariance.iter())
+        .all(|v| v.is_finite())
 }
 
 /// The correction at `stamp` between the keyframes around it.

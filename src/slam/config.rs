@@ -63,7 +63,8 @@ pub struct SlamConfig {
     /// After optimisation, a loop edge with χ² above this is switched off and the graph
     /// optimised again without it.
     pub loop_reject_chi2: f64,
-    /// Loop candidates: when the local registration of a candidate fails or is refused and the
+    /// Loop candidates: when the newer keyframe's pose is an odometry prior's (no registration
+    /// covariance), the local registration of a candidate fails or is refused and the
     /// drift model's 3σ turn over the path since the last closure exceeds
     /// `loop_max_correction_deg` (drift beyond the local registration's reach), the nearest
     /// such candidate of a keyframe is registered globally (FPFH + RANSAC) and accepted when it
