@@ -8,9 +8,10 @@ use nalgebra::Matrix6;
 use super::Keyframe;
 use crate::map::MapConfig;
 use crate::math::{Pose, se3};
+use crate::registration::global::align_global;
 use crate::registration::{
-    Registration, RegistrationConfig, ScanGeometry, Termination, Verification, target_surfels,
-    verify,
+    Registration, RegistrationConfig, RegistrationResult, ScanGeometry, SurfelGrid, Termination,
+    Verification, target_surfels, verify,
 };
 
 /// One keyframe registered against another.
@@ -26,6 +27,19 @@ pub struct KeyframeMatch {
     pub verification: Verification,
     /// Wall-clock time of surfels, registration and verification (s).
     pub secs: f64,
+}
+
+impl KeyframeMatch {
+    /// The match of a registration `result` verified as `verification`, timed from `start`.
+    fn of(result: &RegistrationResult, verification: Verification, start: Instant) -> Self {
+        Self {
+            target_from_source: result.world_from_sensor,
+            covariance: result.covariance,
+            termination: result.termination,
+            verification,
+            secs: start.elapsed().as_secs_f64(),
+        }
+    }
 }
 
 /// Why a loop candidate was refused.
@@ -53,6 +67,9 @@ pub enum LoopRejection {
         /// Rotation of the correction (degrees).
         rotation_deg: f64,
     },
+    /// Global registration found no agreeing triple of feature correspondences.
+    #[error("global registration found no match")]
+    NoGlobalMatch,
     /// The registration covariance is not finite and positive definite.
     #[error("registration covariance not finite and positive definite")]
     BadCovariance,
@@ -66,6 +83,42 @@ pub fn register_keyframes(
     map: &MapConfig,
     registration: &RegistrationConfig,
 ) -> Result<KeyframeMatch, LoopRejection> {
+    let (start, grid, registration) = prepare(target, source, map, registration)?;
+    let source_points = source.points_f64();
+    let result = registration.register(&grid, &source_points, guess);
+    let sigma = registration.config().sigma_cell_fraction;
+    let verification = verify(&grid, &source_points, &result.world_from_sensor, sigma);
+    Ok(KeyframeMatch::of(&result, verification, start))
+}
+
+/// Registers `source` against `target` without a guess (FPFH + RANSAC, refined and verified
+/// on the target's surfels: [`align_global`], its settings `registration.global`).
+pub fn register_keyframes_globally(
+    target: &Keyframe,
+    source: &Keyframe,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Result<KeyframeMatch, LoopRejection> {
+    let (start, grid, registration) = prepare(target, source, map, registration)?;
+    let found = align_global(
+        &registration,
+        &grid,
+        &target.points_f64(),
+        &nalgebra::Vector3::zeros(),
+        &source.points_f64(),
+        &registration.config().global,
+    )
+    .ok_or(LoopRejection::NoGlobalMatch)?;
+    Ok(KeyframeMatch::of(&found.result, found.verification, start))
+}
+
+/// The clock, the target's surfels and the registration of a keyframe pair.
+fn prepare(
+    target: &Keyframe,
+    source: &Keyframe,
+    map: &MapConfig,
+    registration: &RegistrationConfig,
+) -> Result<(Instant, SurfelGrid, Registration), LoopRejection> {
     if target.points_in_keyframe.is_empty() || source.points_in_keyframe.is_empty() {
         return Err(LoopRejection::NoPoints);
     }
@@ -73,17 +126,7 @@ pub fn register_keyframes(
     let grid = target_surfels(&target.points_f64(), map);
     let registration =
         Registration::new(registration.clone(), ScanGeometry::of_map(map).unbounded());
-    let source_points = source.points_f64();
-    let result = registration.register(&grid, &source_points, guess);
-    let sigma = registration.config().sigma_cell_fraction;
-    let verification = verify(&grid, &source_points, &result.world_from_sensor, sigma);
-    Ok(KeyframeMatch {
-        target_from_source: result.world_from_sensor,
-        covariance: result.covariance,
-        termination: result.termination,
-        verification,
-        secs: start.elapsed().as_secs_f64(),
-    })
+    Ok((start, grid, registration))
 }
 
 /// The checks of a loop closure: converged, verified, and a correction of the guess within
