@@ -269,7 +269,8 @@ impl Inertial {
     }
 
     /// The sensor's world positions at `times` (ascending, from `s`'s stamp on) that `s` and the
-    /// accelerometer say, for the sensor's world rotations `rotation(t)` there.
+    /// accelerometer say, for the sensor's world rotations `rotation(t)` there; `None` when one
+    /// is not finite (the caller falls back to constant velocity).
     fn positions(
         track: &AttitudeTrack,
         s: &State,
@@ -290,8 +291,10 @@ impl Inertial {
                         + s.world_from_track * f.dp;
                     imu - rotation(t) * lever
                 })
-                .collect(),
+                .collect::<Vec<_>>(),
         )
+        // Finite but absurd samples (a broken sensor) must not reach the deskew.
+        .filter(|p| p.iter().all(|v| v.iter().all(|x| x.is_finite())))
     }
 
     /// The sensor's world positions at `times` (ascending, from the last but one accepted scan

@@ -537,9 +537,10 @@ impl LocalMapper {
     /// the two poses bound the first scan, it is deskewed again between them (the IMU's path
     /// when there is one, else constant velocity), the map rebuilt from it, and the second scan
     /// deskewed again with the velocity now known and registered again from its pose, until
-    /// the pose settles ([`SETTLE_ROUNDS`], [`SETTLED`]). A round whose registration does not
-    /// pass verification, or moves the pose further than [`SETTLE_MAX_MOVE`], ends it with the
-    /// last pose and map that were right.
+    /// the pose settles ([`SETTLE_ROUNDS`], [`SETTLED`]). A round whose registration ends
+    /// unusable (verification is not asked of a map of one scan, as [`MIN_SCANS_VERIFIED`]
+    /// says), or moves the pose further than [`SETTLE_MAX_MOVE`], ends it with the last pose
+    /// and map that were right.
     fn settle(
         &mut self,
         first: &Scan,
@@ -601,7 +602,10 @@ impl LocalMapper {
             let Some(registered) = registered else {
                 // Back to the map the second scan was registered against.
                 std::mem::swap(&mut self.map, &mut map);
-                tracing::debug!(round, "settling the first scan: a round did not verify");
+                tracing::debug!(
+                    round,
+                    "settling the first scan: a registration was not usable"
+                );
                 return;
             };
             let pose = registered.best.result.world_from_sensor;

@@ -204,29 +204,19 @@ impl MotionHistory {
         }
         if gyro_covers {
             let start = self.predict(stamp_secs).pose.rotation;
+            // Translation: the accelerometer's positions over the scan, else the world velocity
+            // in the sensor frame at the stamp (predicted).
+            let from_imu = self.imu_motion(stamp_secs, duration_secs, start, |times, rotation| {
+                self.inertial.sensor_positions(&self.imu, times, rotation)
+            });
+            if let Some(motion) = from_imu {
+                return motion;
+            }
             let turn = |tau: f64| {
                 self.imu
                     .sensor_rotation(stamp_secs, stamp_secs + tau)
                     .unwrap_or_else(UnitQuaternion::identity)
             };
-            // Translation: the accelerometer's positions over the scan, else the world velocity
-            // in the sensor frame at the stamp (predicted).
-            let instants = ScanMotion::instants(duration_secs);
-            let times: Vec<f64> = instants.iter().map(|tau| stamp_secs + tau).collect();
-            if let Some(p) = self
-                .inertial
-                .sensor_positions(&self.imu, &times, |t| start * turn(t - stamp_secs))
-            {
-                let table = instants
-                    .iter()
-                    .zip(&p)
-                    .map(|(&tau, p_tau)| {
-                        let t = start.inverse() * (p_tau - p[0]);
-                        Pose::from_parts(t.into(), turn(tau))
-                    })
-                    .collect();
-                return ScanMotion::from_table(duration_secs, table);
-            }
             let v_sensor = start.inverse() * self.world_velocity().unwrap_or_else(Vector3::zeros);
             return ScanMotion::from_parts(duration_secs, |tau| (v_sensor * tau, turn(tau)));
         }
@@ -244,34 +234,55 @@ impl MotionHistory {
         let (Some(first), Some(last)) = (self.poses.front(), self.poses.back()) else {
             return ScanMotion::identity();
         };
-        let start = first.1.rotation;
-        let turn = |tau: f64| self.imu.sensor_rotation(stamp_secs, stamp_secs + tau);
-        let instants = ScanMotion::instants(duration_secs);
-        let times: Vec<f64> = instants.iter().map(|tau| stamp_secs + tau).collect();
-        let turns: Option<Vec<UnitQuaternion<f64>>> = instants.iter().map(|&t| turn(t)).collect();
-        let positions = turns.as_ref().and_then(|turns| {
-            let rotation = |t: f64| {
-                let k = times.partition_point(|&x| x < t).min(turns.len() - 1);
-                start * turns[k]
-            };
-            self.inertial
-                .sensor_positions_between(&self.imu, &times, rotation)
+        let bounded = first.0 == stamp_secs && last.0 > stamp_secs;
+        let from_imu = bounded.then(|| {
+            self.imu_motion(
+                stamp_secs,
+                duration_secs,
+                first.1.rotation,
+                |times, rotation| {
+                    self.inertial
+                        .sensor_positions_between(&self.imu, times, rotation)
+                },
+            )
         });
-        if let (Some(turns), Some(p)) = (turns, positions)
-            && first.0 == stamp_secs
-            && last.0 > stamp_secs
-        {
-            let table = turns
-                .into_iter()
-                .zip(&p)
-                .map(|(r, p_tau)| Pose::from_parts((start.inverse() * (p_tau - p[0])).into(), r))
-                .collect();
-            return ScanMotion::from_table(duration_secs, table);
+        if let Some(Some(motion)) = from_imu {
+            return motion;
         }
         match self.velocity() {
             Some(xi) => ScanMotion::constant_velocity(&xi, duration_secs),
             None => ScanMotion::identity(),
         }
+    }
+
+    /// The motion over a scan of `duration_secs` from `stamp_secs`, where the sensor's world
+    /// rotation is `start`: the gyro's turn and the world positions that `positions(times,
+    /// rotation)` gives at the motion table's instants, when both cover all of them.
+    fn imu_motion(
+        &self,
+        stamp_secs: f64,
+        duration_secs: f64,
+        start: UnitQuaternion<f64>,
+        positions: impl FnOnce(&[f64], &dyn Fn(f64) -> UnitQuaternion<f64>) -> Option<Vec<Vector3<f64>>>,
+    ) -> Option<ScanMotion> {
+        let instants = ScanMotion::instants(duration_secs);
+        let times: Vec<f64> = instants.iter().map(|tau| stamp_secs + tau).collect();
+        let turns = times
+            .iter()
+            .map(|&t| self.imu.sensor_rotation(stamp_secs, t))
+            .collect::<Option<Vec<UnitQuaternion<f64>>>>()?;
+        // `positions` asks for the rotation at the instants it was given.
+        let rotation = |t: f64| {
+            let k = times.partition_point(|&x| x < t).min(turns.len() - 1);
+            start * turns[k]
+        };
+        let p = positions(&times, &rotation)?;
+        let table = turns
+            .iter()
+            .zip(&p)
+            .map(|(r, p_tau)| Pose::from_parts((start.inverse() * (p_tau - p[0])).into(), *r))
+            .collect();
+        Some(ScanMotion::from_table(duration_secs, table))
     }
 
     /// `true` when the odometry covers a scan of `duration_secs` from `stamp_secs`.

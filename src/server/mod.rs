@@ -52,6 +52,7 @@ mod run;
 mod slam;
 #[cfg(feature = "zenoh")]
 pub mod slam_link;
+#[cfg(feature = "zenoh")]
 mod slam_view;
 #[cfg(feature = "zenoh")]
 mod transport;

@@ -52,7 +52,8 @@ impl RunSlam {
         Ok(Self { slam, failures: 0 })
     }
 
-    /// The layer.
+    /// The layer (for the recording).
+    #[cfg(feature = "mcap")]
     pub(super) fn slam(&self) -> &Slam {
         &self.slam
     }
