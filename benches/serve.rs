@@ -16,7 +16,8 @@
 //! The baseline, run first in the same command: a bare Zenoh queryable in a child process (this
 //! binary again, a fixed reply, no map), measured with the same client settings; the last line
 //! gives the server's figures as ratios of it. `EGOMAP_BENCH_UNIX=/tmp/x.sock` runs the baseline
-//! over a unix socket instead of TCP.
+//! over a unix socket instead of TCP. `EGOMAP_BENCH_SERVE_CONFIG=FILE` runs every `egomap serve`
+//! with `--config FILE` (default: the built-in configuration).
 #![allow(clippy::unwrap_used)] // a benchmark that cannot set up fails loudly
 
 use std::process::{Child, Command, Stdio};
@@ -54,9 +55,12 @@ impl Drop for Reaper {
 
 /// `egomap ARGS` (the binary of this build) from the repository, quiet, killed when dropped.
 fn spawn_egomap(args: &[&str]) -> Result<Reaper> {
-    let child = Command::new(env!("CARGO_BIN_EXE_egomap"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
+    let mut command = Command::new(env!("CARGO_BIN_EXE_egomap"));
+    command.current_dir(env!("CARGO_MANIFEST_DIR")).args(args);
+    if let Some(config) = std::env::var_os("EGOMAP_BENCH_SERVE_CONFIG") {
+        command.arg("--config").arg(config);
+    }
+    let child = command
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -36,6 +36,15 @@ pub struct ServerConfig {
     /// Nice value of the mapping thread (0 to 19; Linux, elsewhere ignored): above the network
     /// threads' 0, so that when the cores are busy, query answers go before registration work.
     pub mapping_nice: i32,
+    /// Time slice the mapping thread asks of Linux's EEVDF scheduler (ms, 0.1 to 100; 0 keeps
+    /// the kernel's default, about 3 ms; Linux 6.12 and later, elsewhere ignored). A slice
+    /// longer than the network threads' lets a thread that wakes to answer a query take the
+    /// core from the mapping thread at once, instead of waiting for the scheduler's next tick.
+    pub mapping_slice_ms: f64,
+    /// Time slice `egomap serve` asks for its network threads, the ones that answer queries
+    /// (ms, 0.1 to 100; 0 keeps the kernel's default; Linux 6.12 and later): shorter than the
+    /// mapping thread's, an answer takes the core from registration work at once.
+    pub network_slice_ms: f64,
     /// Limits that keep one request from stalling the server.
     pub limits: QueryLimits,
 }
@@ -78,6 +87,8 @@ impl Default for ServerConfig {
             status_period_secs: 1.0,
             publish_deltas: true,
             mapping_nice: 5,
+            mapping_slice_ms: 0.0,
+            network_slice_ms: 0.0,
             limits: QueryLimits::default(),
         }
     }
@@ -144,6 +155,17 @@ impl ServerConfig {
                 "server.mapping_nice",
                 "must be 0 (same priority as the network threads) to 19 (lowest)",
             ));
+        }
+        for (key, slice) in [
+            ("server.mapping_slice_ms", self.mapping_slice_ms),
+            ("server.network_slice_ms", self.network_slice_ms),
+        ] {
+            if !(slice == 0.0 || (0.1..=100.0).contains(&slice)) {
+                return Err(ConfigError::invalid(
+                    key,
+                    "must be 0 (the kernel's default) or 0.1 to 100",
+                ));
+            }
         }
         if !(self.status_period_secs.is_finite() && self.status_period_secs > 0.0) {
             return Err(ConfigError::invalid(

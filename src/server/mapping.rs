@@ -11,6 +11,7 @@ use super::delta::{OccupiedIndex, delta};
 use super::inbox::Next;
 use super::keys::Endpoint;
 use super::mapper::Mapper;
+use super::priority::thread_priority;
 use super::query::control::control;
 use super::query::error::{ErrorKind, RequestError};
 use super::query::request::{Encoded, Request};
@@ -36,7 +37,7 @@ struct Mapping<M> {
 
 /// Runs until the inbox is closed; jobs still queued then are answered "stopping".
 pub(crate) fn mapping_loop<M: Mapper>(mapper: M, ctx: Arc<Context>, outputs: Outputs) {
-    lower_priority(ctx.config.mapping_nice);
+    thread_priority(ctx.config.mapping_nice, ctx.config.mapping_slice_ms);
     let tap = ctx.slam.as_ref().map(SlamLink::tap);
     let mut m = Mapping {
         tap,
@@ -231,45 +232,4 @@ impl<M: Mapper> Mapping<M> {
             message: done.message,
         }))
     }
-}
-
-/// Puts the calling thread in Linux's `SCHED_IDLE` class (background work: any other thread
-/// that wakes up takes its core at once, where a nice-19 thread may finish its slice first),
-/// or, where that is refused, at nice 19; a failure only costs query latency under load.
-pub(crate) fn idle_priority() {
-    #[cfg(target_os = "linux")]
-    {
-        let param = libc::sched_param { sched_priority: 0 };
-        // SAFETY: a plain system call on the calling thread (pid 0); `param` outlives it.
-        let result = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
-        if result == 0 {
-            return;
-        }
-        tracing::debug!(
-            "SCHED_IDLE refused ({}): nice 19 instead",
-            std::io::Error::last_os_error()
-        );
-    }
-    lower_priority(19);
-}
-
-/// Gives the calling thread the nice value `nice` (Linux: nice is per thread); a failure only
-/// costs query latency under load, so it is logged, not fatal.
-pub(crate) fn lower_priority(nice: i32) {
-    #[cfg(target_os = "linux")]
-    if nice != 0 {
-        // SAFETY: plain system calls on the calling thread, no memory is passed.
-        let result = unsafe {
-            let tid = libc::gettid() as libc::id_t;
-            libc::setpriority(libc::PRIO_PROCESS, tid, nice)
-        };
-        if result != 0 {
-            tracing::warn!(
-                "cannot set the thread's nice value to {nice}: {}",
-                std::io::Error::last_os_error()
-            );
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = nice;
 }

@@ -32,6 +32,7 @@ pub mod inbox;
 mod keys;
 mod mapper;
 mod pipeline_mapper;
+pub mod priority;
 pub mod query;
 pub mod replica;
 pub mod ros2;

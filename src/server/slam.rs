@@ -87,7 +87,7 @@ pub(crate) fn slam_loop(ctx: Arc<Context>, outputs: SlamOutputs) {
     };
     // The lowest priority: the graph is background work that must not delay query answers or
     // the mapper; under load it falls behind and its lane drops keyframes, counted.
-    super::mapping::idle_priority();
+    super::priority::idle_priority();
     let slam = link.empty.clone();
     let view = (ctx.viewer.clone()).map(|viewer| SlamView::new(viewer, &slam));
     let mut thread = SlamThread {

@@ -58,6 +58,8 @@ pub fn run(args: ServeArgs) -> Result<()> {
                 ..Default::default()
             }),
     };
+    // Before the runtime and the session: their threads inherit the slice.
+    egomap::server::priority::network_priority(config.server.network_slice_ms);
     runtime()?.block_on(async {
         let session = zenoh::open(zenoh_config)
             .await
