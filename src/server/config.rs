@@ -87,8 +87,8 @@ impl Default for ServerConfig {
             status_period_secs: 1.0,
             publish_deltas: true,
             mapping_nice: 5,
-            mapping_slice_ms: 0.0,
-            network_slice_ms: 0.0,
+            mapping_slice_ms: 20.0,
+            network_slice_ms: 0.5,
             limits: QueryLimits::default(),
         }
     }

@@ -106,7 +106,8 @@ mod tests {
     fn reported() -> (u64, i32) {
         // SAFETY: `gettid` has no arguments and cannot fail.
         let tid = unsafe { libc::gettid() };
-        let sched = std::fs::read_to_string(format!("/proc/self/task/{tid}/sched")).unwrap();
+        let sched = std::fs::read_to_string(format!("/proc/self/task/{tid}/sched"))
+            .expect("Linux reports each thread's scheduling in /proc");
         let slice = sched
             .lines()
             .find(|l| l.starts_with("se.slice"))
@@ -130,7 +131,9 @@ mod tests {
                 return;
             }
             assert_eq!((slice, nice), (500_000, 0));
-            let child = std::thread::spawn(reported).join().unwrap();
+            let child = std::thread::spawn(reported)
+                .join()
+                .expect("the child thread ends");
             assert_eq!(child.0, 500_000, "a new thread inherits the slice");
             thread_priority(5, 0.0);
             assert_eq!(
@@ -140,6 +143,6 @@ mod tests {
             );
         })
         .join()
-        .unwrap();
+        .expect("the checks pass");
     }
 }
