@@ -71,6 +71,10 @@ pub enum PoseSource {
     /// ([`PipelineConfig::odometry_gate_m`](super::PipelineConfig::odometry_gate_m)): the pose is
     /// the prediction, the covariance the gate's size.
     OdometryGate,
+    /// Registration left the IMU's prediction by more than its gate
+    /// ([`ImuGate`](super::ImuGate)) at every attempt, and the prediction verified: the
+    /// pose is the prediction.
+    ImuGate,
     /// A mapper without registration ([`LocalMapper::odometry_only`](super::LocalMapper::odometry_only)):
     /// the odometry's pose at the stamp.
     Odometry,
@@ -87,6 +91,7 @@ impl PoseSource {
         match self {
             Self::Registration => "registration",
             Self::OdometryGate => "odometry-gate",
+            Self::ImuGate => "imu-gate",
             Self::Odometry => "odometry",
             Self::FirstScan => "first-scan",
             Self::Relocalised => "relocalised",

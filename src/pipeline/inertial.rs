@@ -123,6 +123,11 @@ impl Inertial {
         }
     }
 
+    /// `true` once gravity comes from the poses (not the accelerometer's mean alone).
+    pub fn gravity_from_poses(&self) -> bool {
+        !self.gravity.is_empty()
+    }
+
     /// Forgets all but the last pose (the velocity is unknown after a jump of the clock).
     pub fn forget_velocity(&mut self) {
         while self.poses.len() > 1 {

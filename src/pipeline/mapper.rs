@@ -148,7 +148,11 @@ impl LocalMapper {
         self.check(scan, odom)?;
         let odometry_rejected = self.check_stamp(scan, odom)?;
         let cropped = clock.time(|t| &mut t.preprocess_secs, || self.preprocess(scan));
-        let prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
+        let mut prediction = clock.time(|t| &mut t.predict_secs, || self.predict(scan.stamp_secs));
+        if self.first.is_some() {
+            // The scan that settles the first one registers against its smear.
+            prediction.imu_gate = None;
+        }
         let (mut points, mut motion) =
             clock.time(|t| &mut t.deskew_secs, || self.deskew(scan, &cropped));
         self.check_points(scan.seq, &points)?;
@@ -225,6 +229,8 @@ impl LocalMapper {
         } else {
             self.first = None;
         }
+        self.history
+            .record_imu_agreement(&prediction, &accepted.pose, accepted.source);
         self.history.accept(scan.stamp_secs, accepted.pose);
         self.scans_accepted += 1;
         Ok(PoseEstimate {
@@ -313,13 +319,9 @@ impl LocalMapper {
             Some(pose) => Prediction {
                 pose,
                 from_odometry: true,
-                blind: false,
+                ..Prediction::other(pose)
             },
-            None => Prediction {
-                pose: last,
-                from_odometry: false,
-                blind: false,
-            },
+            None => Prediction::other(last),
         }
     }
 
@@ -401,6 +403,23 @@ impl LocalMapper {
                 result: Box::new(*result),
             });
         }
+        // Outside the IMU's gate at every attempt: the prediction, where it verifies.
+        if verified.best.outside_imu_gate
+            && let Some(gate) = prediction.imu_gate
+        {
+            if verified
+                .at_prediction
+                .is_some_and(|at| robust::verification_passes(&at, &self.config))
+            {
+                let (m, r) = (gate.translation_m, gate.rotation_rad);
+                let diagonal = Vector6::new(m, m, m, r, r, r);
+                return Ok(Accepted {
+                    pose: prediction.pose,
+                    covariance: Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)),
+                    source: PoseSource::ImuGate,
+                });
+            }
+        }
         if !verified.best.passes(&self.config) && self.scans_accepted >= MIN_SCANS_VERIFIED {
             let min = self.config.min_inlier_fraction;
             if let Some(at) = verified.at_prediction
@@ -466,6 +485,7 @@ impl LocalMapper {
                 result: found.result,
                 verification: found.verification,
                 disagreement: (0.0, 0.0),
+                outside_imu_gate: false,
             };
         }
         better
@@ -580,11 +600,7 @@ impl LocalMapper {
             self.map.recentre(&accepted.pose.translation.vector);
             let second_motion = history.scan_motion(scan.stamp_secs, duration(cropped));
             let second_points = second_motion.deskew(&cropped.points);
-            let prediction = Prediction {
-                pose: accepted.pose,
-                from_odometry: false,
-                blind: false,
-            };
+            let prediction = Prediction::other(accepted.pose);
             let registered = rebuilt
                 .ok()
                 .map(|_| {

@@ -16,4 +16,4 @@ pub use config::{MapperConfig, PipelineConfig};
 pub use estimate::{PoseEstimate, PoseSource, ProcessError, StageTimings};
 pub use imu::{ImuConfig, ImuMount, ImuReport};
 pub use mapper::LocalMapper;
-pub use motion::{MotionHistory, Prediction};
+pub use motion::{ImuGate, MotionHistory, Prediction};

@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::PoseSource;
 use super::imu::AttitudeTrack;
 use super::inertial::Inertial;
 use crate::math::{Pose, se3};
@@ -30,6 +31,47 @@ pub const MAX_BLIND_STEP_SECS: f64 = 1.0;
 /// Odometry older than this before the last accepted scan is forgotten (s).
 const ODOM_KEEP_SECS: f64 = 2.0;
 
+/// Once the accelerometer has predicted [`IMU_TRUSTED_STEPS`] registrations in a row (within
+/// [`IMU_AGREED_M`]), a registration may leave an IMU prediction by at most this translation (m): its
+/// predictions of the simulated flights are 0.2–5 cm off then, the wrong minima that verified
+/// 13–53 cm.
+const IMU_GATE_M: f64 = 0.1;
+
+/// ... and by at most this rotation (rad): the gyro over a step of half a second is off by
+/// about 0.1° (bias 0.2°/s), the predictions of the simulated flights by at most 0.35°.
+const IMU_GATE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
+
+/// See [`IMU_GATE_M`].
+const IMU_TRUSTED_STEPS: usize = 4;
+
+/// A registration agrees with the accelerometer's prediction when they are at most this far
+/// apart (m; and [`IMU_GATE_RAD`]). Counting agreement up to the gate itself (10 cm) let the
+/// gate take predictions 10–45 cm off (outdoor seed 2 at a hover after a bad start, mixed
+/// seed 3), which the registrations before had left by 5–10 cm.
+const IMU_AGREED_M: f64 = 0.04;
+
+/// After this many scans in a row taken at the prediction by the gate, the accelerometer's
+/// translation is no longer trusted (the prediction, not the registrations, may be what is
+/// wrong).
+const IMU_MAX_GATED: usize = 2;
+
+/// How far registration may leave an IMU prediction before the prediction is taken instead.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuGate {
+    /// Translation (m).
+    pub translation_m: f64,
+    /// Rotation (rad).
+    pub rotation_rad: f64,
+}
+
+impl ImuGate {
+    /// `true` when `registered` left `predicted` by more than the gate.
+    pub fn is_outside(&self, predicted: &Pose, registered: &Pose) -> bool {
+        let (dt, dr) = se3::magnitude(&(predicted.inverse() * registered));
+        dr > self.rotation_rad || dt > self.translation_m
+    }
+}
+
 /// A predicted `world_from_sensor` and where it came from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Prediction {
@@ -41,14 +83,20 @@ pub struct Prediction {
     /// `true` when neither odometry nor an IMU covered a step longer than
     /// [`MAX_BLIND_STEP_SECS`]: the pose is the last one, and no better than a guess.
     pub blind: bool,
+    /// Set when the IMU without odometry gave the prediction and its accelerometer has
+    /// predicted the last registrations ([`IMU_TRUSTED_STEPS`]): how far registration may
+    /// leave it.
+    pub imu_gate: Option<ImuGate>,
 }
 
 impl Prediction {
-    fn other(pose: Pose) -> Self {
+    /// A prediction from neither odometry nor the IMU.
+    pub fn other(pose: Pose) -> Self {
         Self {
             pose,
             from_odometry: false,
             blind: false,
+            imu_gate: None,
         }
     }
 }
@@ -63,6 +111,10 @@ pub struct MotionHistory {
     pub(super) imu: AttitudeTrack,
     /// The accelerometer's translation between accepted poses.
     inertial: Inertial,
+    /// Accepted registrations in a row that the accelerometer predicted within [`IMU_AGREED_M`].
+    imu_agreed: usize,
+    /// Scans in a row that the IMU gate gave the prediction's pose.
+    imu_gated_in_row: usize,
 }
 
 impl MotionHistory {
@@ -83,6 +135,7 @@ impl MotionHistory {
             self.poses.pop_front();
         }
         self.inertial.forget_velocity();
+        self.imu_agreed = 0;
     }
 
     /// Appends odometry samples that are newer than the ones held.
@@ -125,21 +178,31 @@ impl MotionHistory {
                 pose: Pose::from_parts(pose.translation, rotation),
                 from_odometry: true,
                 blind: false,
+                imu_gate: None,
             };
         }
         if let Some(r) = gyro {
             let rotation = last_pose.rotation * r;
-            let t = self
+            let inertial = self
                 .inertial
-                .sensor_positions(&self.imu, &[stamp_secs], |_| rotation)
-                .map_or_else(
-                    || {
-                        let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
-                        last_pose.translation.vector + v * (stamp_secs - last_stamp)
-                    },
-                    |p| p[0],
-                );
-            return Prediction::other(Pose::from_parts(t.into(), rotation));
+                .sensor_positions(&self.imu, &[stamp_secs], |_| rotation);
+            let trusted = inertial.is_some()
+                && self.inertial.gravity_from_poses()
+                && self.imu_agreed >= IMU_TRUSTED_STEPS;
+            let t = inertial.map_or_else(
+                || {
+                    let v = self.world_velocity().unwrap_or_else(Vector3::zeros);
+                    last_pose.translation.vector + v * (stamp_secs - last_stamp)
+                },
+                |p| p[0],
+            );
+            return Prediction {
+                imu_gate: trusted.then_some(ImuGate {
+                    translation_m: IMU_GATE_M,
+                    rotation_rad: IMU_GATE_RAD,
+                }),
+                ..Prediction::other(Pose::from_parts(t.into(), rotation))
+            };
         }
         let step_secs = stamp_secs - last_stamp;
         if step_secs > MAX_BLIND_STEP_SECS {
@@ -152,6 +215,32 @@ impl MotionHistory {
             Some(xi) => last_pose * se3::exp(&(xi * step_secs)),
             None => last_pose,
         })
+    }
+
+    /// Records how the accepted pose of a scan relates to its prediction. A registration
+    /// within [`IMU_AGREED_M`] of the prediction counts towards trusting the accelerometer's
+    /// translation; the gate taking the prediction ([`PoseSource::ImuGate`]) leaves the count,
+    /// unless it did so [`IMU_MAX_GATED`] times in a row (then the prediction is what is wrong);
+    /// anything else ends it.
+    pub fn record_imu_agreement(
+        &mut self,
+        prediction: &Prediction,
+        pose: &Pose,
+        source: PoseSource,
+    ) {
+        let gate = ImuGate {
+            translation_m: IMU_AGREED_M,
+            rotation_rad: IMU_GATE_RAD,
+        };
+        let agreed = source == PoseSource::Registration && !gate.is_outside(&prediction.pose, pose);
+        if source == PoseSource::ImuGate {
+            self.imu_gated_in_row += 1;
+            if self.imu_gated_in_row < IMU_MAX_GATED {
+                return;
+            }
+        }
+        self.imu_gated_in_row = 0;
+        self.imu_agreed = if agreed { self.imu_agreed + 1 } else { 0 };
     }
 
     /// The odometry's own pose at `stamp_secs` (`odom_from_sensor`, for a mapper without
@@ -323,5 +412,65 @@ impl MotionHistory {
     fn velocity(&self) -> Option<crate::math::Twist> {
         let (a, b) = (self.poses.front()?, self.poses.back()?);
         body_velocity(&a.1, &b.1, b.0 - a.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64) -> Pose {
+        Pose::from_parts(Vector3::new(x, 0.0, 0.0).into(), UnitQuaternion::identity())
+    }
+
+    fn gated(x: f64) -> Prediction {
+        Prediction {
+            imu_gate: Some(ImuGate {
+                translation_m: IMU_GATE_M,
+                rotation_rad: IMU_GATE_RAD,
+            }),
+            ..Prediction::other(at(x))
+        }
+    }
+
+    #[test]
+    fn the_gate_measures_translation_and_rotation() {
+        let gate = ImuGate {
+            translation_m: 0.1,
+            rotation_rad: 0.02,
+        };
+        assert!(!gate.is_outside(&at(0.0), &at(0.09)));
+        assert!(gate.is_outside(&at(0.0), &at(0.11)));
+        let turned = Pose::from_parts(
+            at(0.0).translation,
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.03),
+        );
+        assert!(gate.is_outside(&at(0.0), &turned));
+    }
+
+    #[test]
+    fn agreement_is_counted_and_lost() {
+        let mut history = MotionHistory::default();
+        for _ in 0..IMU_TRUSTED_STEPS {
+            history.record_imu_agreement(&gated(0.0), &at(0.03), PoseSource::Registration);
+        }
+        assert_eq!(history.imu_agreed, IMU_TRUSTED_STEPS);
+        // One gated scan keeps the count, the second in a row ends it.
+        history.record_imu_agreement(&gated(0.0), &at(0.0), PoseSource::ImuGate);
+        assert_eq!(history.imu_agreed, IMU_TRUSTED_STEPS);
+        history.record_imu_agreement(&gated(0.0), &at(0.0), PoseSource::ImuGate);
+        assert_eq!(history.imu_agreed, 0);
+        // A registration further than the agreement from the prediction ends it too.
+        history.record_imu_agreement(&gated(0.0), &at(0.0), PoseSource::Registration);
+        assert_eq!(history.imu_agreed, 1);
+        history.record_imu_agreement(&gated(0.0), &at(0.05), PoseSource::Registration);
+        assert_eq!(history.imu_agreed, 0);
+        // Agreement is with whatever predicted the scan (the gate is off until it is trusted).
+        history.record_imu_agreement(
+            &Prediction::other(at(0.0)),
+            &at(0.0),
+            PoseSource::Registration,
+        );
+        assert_eq!(history.imu_agreed, 1);
     }
 }

@@ -29,13 +29,19 @@ pub struct Attempt {
     pub verification: Verification,
     /// How far the refinement moved the mixture's pose (m, rad); zero without refinement.
     pub disagreement: (f64, f64),
+    /// `true` when the pose left the IMU's prediction by more than its gate
+    /// ([`Prediction::imu_gate`]).
+    pub outside_imu_gate: bool,
 }
 
 impl Attempt {
-    /// A usable termination, verified above [`PipelineConfig::min_inlier_fraction`] and seen
-    /// through the map at most [`PipelineConfig::max_seen_through_fraction`].
+    /// A usable termination inside the IMU's gate, verified above
+    /// [`PipelineConfig::min_inlier_fraction`] and seen through the map at most
+    /// [`PipelineConfig::max_seen_through_fraction`].
     pub fn passes(&self, config: &PipelineConfig) -> bool {
-        self.result.termination.is_usable() && verification_passes(&self.verification, config)
+        self.result.termination.is_usable()
+            && !self.outside_imu_gate
+            && verification_passes(&self.verification, config)
     }
 
     /// Passes, converged, verified above [`PipelineConfig::retry_inlier_fraction`], and the
@@ -105,10 +111,14 @@ pub(super) fn register(
         let disagreement = mixture.map_or((0.0, 0.0), |m| {
             se3::magnitude(&(m.inverse() * result.world_from_sensor))
         });
+        let outside_imu_gate = prediction
+            .imu_gate
+            .is_some_and(|g| g.is_outside(&prediction.pose, &result.world_from_sensor));
         Attempt {
             result,
             verification: check(&result.world_from_sensor),
             disagreement,
+            outside_imu_gate,
         }
     };
     let first = attempt(registration, &prediction.pose);
@@ -130,7 +140,22 @@ pub(super) fn register(
         let mut coarse_config = registration.config().clone();
         coarse_config.coarse_to_fine = true;
         let coarse = Registration::new(coarse_config, registration.geometry().clone());
+        // Outside the IMU's gate, first the prediction with the directions the scan does not
+        // constrain held there: a degenerate registration slides along them.
+        if first.outside_imu_gate && !registration.config().hold_unconstrained {
+            let mut held_config = registration.config().clone();
+            held_config.hold_unconstrained = true;
+            let held = Registration::new(held_config, registration.geometry().clone());
+            let a = attempt(&held, &prediction.pose);
+            verified.attempts += 1;
+            if a.passes(config) && a.better_than(&verified.best, config) {
+                verified.best = a;
+            }
+        }
         for (coarse_to_fine, guess) in hypotheses(prediction, last, config) {
+            if verified.best.is_confident(config) {
+                break;
+            }
             let r = if coarse_to_fine {
                 &coarse
             } else {
@@ -146,7 +171,8 @@ pub(super) fn register(
             }
         }
     }
-    if prediction.from_odometry && !verified.best.passes(config) {
+    if (prediction.from_odometry || prediction.imu_gate.is_some()) && !verified.best.passes(config)
+    {
         verified.at_prediction = Some(check(&prediction.pose));
     }
     verified

@@ -3,7 +3,8 @@
 //! nothing.
 
 use egomap::Config;
-use egomap::pipeline::LocalMapper;
+use egomap::math::{Pose, se3};
+use egomap::pipeline::{LocalMapper, PoseEstimate};
 use egomap::scan::ImuSample;
 use egomap::sim::{ImuModel, Simulation};
 
@@ -35,6 +36,7 @@ pub fn run_with_imu(
     let mut mapper = LocalMapper::new(&config);
     let (mut truth, mut estimate, mut failed, mut scans) = (Vec::new(), Vec::new(), 0, 0);
     let mut fed = 0;
+    let log_steps = std::env::var_os("EGOMAP_LOG_STEPS").is_some();
     for frame in sim.frames(seconds) {
         let end = frame.scan.stamp_secs + f64::from(frame.scan.duration_secs());
         let upto = fed + samples[fed..].partition_point(|s| s.stamp_secs <= end);
@@ -43,6 +45,9 @@ pub fn run_with_imu(
         scans += 1;
         match mapper.process(&frame.scan, &[]) {
             Ok(e) => {
+                if log_steps {
+                    log_step(&truth, &estimate, &frame.gt_world_from_sensor, &e);
+                }
                 truth.push(frame.gt_world_from_sensor);
                 estimate.push(e.world_from_sensor);
             }
@@ -61,6 +66,54 @@ pub fn run_with_imu(
         rpe_rot_median_deg: median(errors.iter().map(|e| e.1.to_degrees()).collect()),
     };
     (stats, mapper)
+}
+
+/// One line per accepted scan (diagnostics, `EGOMAP_LOG_STEPS`): the step's error against the
+/// truth (cm, °), the prediction's error over the same step, the absolute error (the world is
+/// the first scan's frame), and what registration reported.
+fn log_step(truth: &[Pose], estimate: &[Pose], gt: &Pose, e: &PoseEstimate) {
+    let (Some(t0), Some(t1), Some(e1)) = (truth.first(), truth.last(), estimate.last()) else {
+        return;
+    };
+    let step_gt = t1.inverse() * gt;
+    let err = |step: Pose| se3::magnitude(&(step_gt.inverse() * step));
+    let (st, sr) = err(e1.inverse() * e.world_from_sensor);
+    let (pt, pr) = err(e1.inverse() * e.predicted);
+    let (at, _) = se3::magnitude(&((t0.inverse() * gt).inverse() * e.world_from_sensor));
+    let r = e.registration.as_ref();
+    println!(
+        "step {:3} t {:6.2} step {:6.2} cm {:5.2}° pred {:6.2} cm {:5.2}° abs {:6.2} cm move {:5.1} cm {:5.1}° {} {} it {} cond {:.1e} cov_t {:.1e}",
+        e.seq,
+        e.stamp_secs,
+        st * 100.0,
+        sr.to_degrees(),
+        pt * 100.0,
+        pr.to_degrees(),
+        at * 100.0,
+        step_gt.translation.vector.norm() * 100.0,
+        se3::magnitude(&step_gt).1.to_degrees(),
+        e.source.name(),
+        r.map_or("-", |r| r.termination.name()),
+        r.map_or(0, |r| r.iterations),
+        r.map_or(0.0, |r| r.condition),
+        e.covariance
+            .fixed_view::<3, 3>(0, 0)
+            .symmetric_eigen()
+            .eigenvalues
+            .max(),
+    );
+}
+
+/// One flight's steps (`EGOMAP_FLIGHT=indoor:2`, default `indoor:0`), logged.
+#[test]
+#[ignore]
+fn imu_steps_logged() {
+    let flight = std::env::var("EGOMAP_FLIGHT").unwrap_or_else(|_| "indoor:0".into());
+    let (world, seed) = flight.split_once(':').expect("world:seed");
+    let seed: u64 = seed.parse().expect("seed");
+    let model = ImuModel::default();
+    let (s, _) = run_with_imu(&mav(world, seed), 60.0, Some((&model, seed)), |s| s);
+    println!("{world} {seed}: {s:?}");
 }
 
 fn five_seeds_with_imu(world: &str, bounds: (f64, f64, f64)) {
