@@ -153,13 +153,15 @@ fn mav_indoor_imu_without_odometry_one_seed() {
 // The five seeds of each flight (the acceptance: ATE ≤ 3 cm, RPE median ≤ 1 cm / 0.2°,
 // no failed scan) take minutes, so they are measured, not run in CI:
 // `cargo test --release --test tests imu_without_odometry -- --ignored --nocapture`. The bounds
-// asserted are the ones reached (see the README): every scan tracked, the RPE near the issue's,
-// the ATE of a seed spoiled by one or two wrong steps (a registration off by decimetres at a
-// hover, kept because it verifies; outdoors the startup before gravity is known).
+// asserted are the ones reached (see the README): indoors the (with the IMU gate, which
+// retries a registration that left a trusted prediction by decimetres); in the mixed world and
+// outdoors every scan tracked and the RPE near the issue's, the ATE of a seed spoiled by the
+// start, while the velocity is unknown and gravity the accelerometer's mean (outdoors the
+// registrations are degenerate along the path, and the first ones metres and degrees off).
 #[test]
 #[ignore]
 fn mav_indoor_imu_without_odometry() {
-    five_seeds_with_imu("indoor", (0.25, 0.01, 0.2));
+    five_seeds_with_imu("indoor", (0.03, 0.01, 0.2));
 }
 
 #[test]
