@@ -406,19 +406,17 @@ impl LocalMapper {
         // Outside the IMU's gate at every attempt: the prediction, where it verifies.
         if verified.best.outside_imu_gate
             && let Some(gate) = prediction.imu_gate
-        {
-            if verified
+            && verified
                 .at_prediction
                 .is_some_and(|at| robust::verification_passes(&at, &self.config))
-            {
-                let (m, r) = (gate.translation_m, gate.rotation_rad);
-                let diagonal = Vector6::new(m, m, m, r, r, r);
-                return Ok(Accepted {
-                    pose: prediction.pose,
-                    covariance: Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)),
-                    source: PoseSource::ImuGate,
-                });
-            }
+        {
+            let (m, r) = (gate.translation_m, gate.rotation_rad);
+            let diagonal = Vector6::new(m, m, m, r, r, r);
+            return Ok(Accepted {
+                pose: prediction.pose,
+                covariance: Matrix6::from_diagonal(&diagonal.component_mul(&diagonal)),
+                source: PoseSource::ImuGate,
+            });
         }
         if !verified.best.passes(&self.config) && self.scans_accepted >= MIN_SCANS_VERIFIED {
             let min = self.config.min_inlier_fraction;
