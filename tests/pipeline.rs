@@ -4,7 +4,7 @@ mod bad_clocks;
 mod bad_input;
 mod gicp;
 mod global;
-mod imu;
+pub(crate) mod imu;
 mod lines;
 mod metrics;
 mod odometry_only;

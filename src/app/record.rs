@@ -154,9 +154,9 @@ async fn global_map(client: &Client, recorder: &Recorder, voxel_m: f64) -> bool 
     let Ok(map) = client.global_map(&request).await else {
         return false;
     };
-    let points: Vec<_> = (map.points_xyz.chunks_exact(3))
-        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]).cast::<f64>())
-        .collect();
+    let Ok(points) = crate::wire::global_map_points(&map) else {
+        return false;
+    };
     recorder.record(foxglove::global_map_entry(&points, map.stamp_secs));
     true
 }

@@ -26,7 +26,9 @@ pub use query::{cell_state, unknown_from_proto, unknown_to_proto};
 pub use scan::{
     DEFAULT_MAX_POINTS, ScanLimits, decode_scan, max_scan_bytes, scan_from_proto, scan_to_proto,
 };
-pub use slam::{global_keyframe, keyframe_added, trajectory_to_proto};
+pub use slam::{
+    global_keyframe, global_map_points, keyframe_added, optimised_poses, trajectory_to_proto,
+};
 
 /// The generated protobuf types of package `egomap.v1`.
 #[allow(missing_docs, clippy::all, clippy::pedantic)]

@@ -13,6 +13,7 @@ use prost_reflect::{DynamicMessage, ReflectMessage, Value};
 
 use super::foxglove::{Viewer, field, free_addr, number};
 use super::process::{EGOMAP, Reaper};
+use super::slam_view::{viewed_points, viewed_positions};
 use super::*;
 
 const ROBOTS: [&str; 2] = ["alpha", "bravo"];
@@ -539,4 +540,175 @@ async fn a_robot_that_never_answers_its_snapshot_holds_up_no_other_robot() {
         a.deltas_applied
     );
     alpha.stop().await;
+}
+
+/// The allocentric layer in `egomap view` (issue 17): a robot served with `--slam` (`app::serve`,
+/// mapping at the drifting prior) flies the returning flight of `server::slam` behind the
+/// router; the view draws its optimised trajectory and its global map under the robot's
+/// prefix. After the flight the view's last cloud is the robot's own `global/map` answer point
+/// for point, and its last trajectory is the last `global/trajectory` extended by the
+/// keyframes `global/keyframes` announced after it. A malformed trajectory put on the robot's
+/// key is counted, not drawn.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_view_shows_the_optimised_trajectory_and_global_map_of_a_robot_with_slam() {
+    const MAP: &str = "/gamma/foxglove/global/map";
+    const TRAJECTORY: &str = "/gamma/foxglove/global/trajectory";
+    const MONITOR: &str = "/egomap/monitor";
+    let started = Instant::now();
+    let router_port = free_addr().port();
+    let router_endpoint = format!("tcp/127.0.0.1:{router_port}");
+    let _router = open(zenoh_config("router", &[router_endpoint.as_str()], &[])).await;
+    let as_client = || zenoh_config("client", &[], &[router_endpoint.as_str()]);
+    let config = egomap::Config {
+        server: server_config("gamma"),
+        ..Default::default()
+    };
+    let options = egomap::app::serve::ServeOptions {
+        no_registration: true,
+        slam: true,
+        ..Default::default()
+    };
+    let (stop, served) = spawn_serve_with(open(as_client()).await, config, options);
+    let (_view, mut viewer) = start_view(&router_endpoint, &["--global-map-period", "0.5"]).await;
+
+    let session = open(as_client()).await;
+    let client = within("client", Client::new(&session, "egomap/gamma", TIMEOUT))
+        .await
+        .unwrap();
+    within("gamma appears", client.wait_for_server(TIMEOUT))
+        .await
+        .unwrap();
+    let subscribe = |key: &'static str| session.declare_subscriber(key);
+    let poses = within("subscribe pose", subscribe("egomap/gamma/pose"))
+        .await
+        .unwrap();
+    let trajectories = within(
+        "subscribe trajectory",
+        subscribe("egomap/gamma/global/trajectory"),
+    )
+    .await
+    .unwrap();
+    let keyframes = within(
+        "subscribe keyframes",
+        subscribe("egomap/gamma/global/keyframes"),
+    )
+    .await
+    .unwrap();
+    let scans = scan_publisher(&session, "egomap/gamma").await;
+
+    // The reader subscribes the global channels once the first keyframe advertised them, and
+    // hands every message over while the robot flies.
+    let (messages_in, mut messages) = tokio::sync::mpsc::unbounded_channel();
+    let reader = tokio::spawn(async move {
+        viewer
+            .read_until(|v| v.has(MAP) && v.has(TRAJECTORY) && v.has(MONITOR))
+            .await;
+        let topics = [MAP, TRAJECTORY, MONITOR];
+        viewer.subscribe(&topics).await;
+        loop {
+            let message = viewer.message(&topics).await;
+            if messages_in.send(message).is_err() {
+                break;
+            }
+        }
+    });
+    let (sim, seconds) = super::slam::returning_flight();
+    let sent = super::slam::fly(sim.frames(seconds), &scans, &poses, &client).await;
+    let status = wait_for_status(&client, |s| {
+        s.scans_processed == sent && s.slam_queue_depth == 0
+    })
+    .await;
+    assert!(status.slam_loops_accepted >= 1, "{status:?}");
+
+    // What the robot says: its global map now, its last trajectory and the keyframes after it.
+    let answer = within(
+        "global map",
+        client.global_map(&proto::GlobalMapRequest::default()),
+    )
+    .await
+    .unwrap();
+    let expected_map = super::slam_view::sorted(super::slam::points_of(&answer));
+    assert!(expected_map.len() > 1000, "{} points", expected_map.len());
+    let decode = |sample: zenoh::sample::Sample| sample.payload().to_bytes().into_owned();
+    let mut expected_path: Vec<[f64; 3]> = Vec::new();
+    let position = |pose: Option<&proto::Pose>| {
+        let t = super::slam::decoded_pose(pose).translation.vector;
+        [t.x, t.y, t.z]
+    };
+    let mut last = None;
+    while let Ok(Some(sample)) = trajectories.try_recv() {
+        last = Some(proto::GlobalTrajectory::decode(decode(sample).as_slice()).unwrap());
+    }
+    let last = last.expect("an optimisation was published");
+    let mut announced = Vec::new();
+    while let Ok(Some(sample)) = keyframes.try_recv() {
+        announced.push(proto::KeyframeAdded::decode(decode(sample).as_slice()).unwrap());
+    }
+    for k in &last.keyframes {
+        expected_path.push(position(k.world_from_keyframe_optimised.as_ref()));
+    }
+    for added in &announced {
+        let k = added.keyframe.as_ref().unwrap();
+        if k.id as usize >= expected_path.len() {
+            expected_path.push(position(k.world_from_keyframe_optimised.as_ref()));
+        }
+    }
+    assert_eq!(expected_path.len(), status.slam_keyframes as usize);
+    // Put after the test's own subscribers were drained (they receive it too).
+    session
+        .put("egomap/gamma/global/trajectory", vec![0xff, 0xff, 0xff])
+        .await
+        .unwrap();
+
+    // The view gets there: its newest cloud and trajectory equal them, and the monitor counted
+    // the malformed trajectory for gamma.
+    let (mut maps, mut paths) = (0, 0);
+    let (mut map_equal, mut path_equal, mut counted) = (false, false, None);
+    within("the view shows gamma's final global layer", async {
+        while !(map_equal && path_equal && counted.is_some()) {
+            let (subscription, message) = messages.recv().await.expect("the reader runs");
+            match subscription {
+                0 => {
+                    maps += 1;
+                    map_equal = viewed_points(&message, "gamma/world") == expected_map;
+                }
+                1 => {
+                    paths += 1;
+                    path_equal = viewed_positions(&message, "gamma/world") == expected_path;
+                }
+                _ => {
+                    let robots = robots_of(&message);
+                    counted = robots.into_iter().find(|r| {
+                        r.robot == "gamma"
+                            && r.malformed >= 1
+                            && r.global_keyframes == status.slam_keyframes
+                    });
+                }
+            }
+        }
+    })
+    .await;
+    reader.abort();
+    let gamma = counted.unwrap();
+    assert_eq!(gamma.malformed, 1, "{gamma:?}");
+    assert!(
+        gamma.global_maps >= 1 && gamma.global_trajectories >= 1,
+        "{gamma:?}"
+    );
+    println!(
+        "egomap view, gamma with --slam: {} keyframes, {} optimisations; the view drew {} \
+         global maps and {} trajectories seen by the viewer ({} trajectories, {} maps, {} \
+         map requests failed in the monitor); final cloud {} points; test {:.1} s",
+        status.slam_keyframes,
+        status.slam_optimisations,
+        maps,
+        paths,
+        gamma.global_trajectories,
+        gamma.global_maps,
+        gamma.global_map_failures,
+        expected_map.len(),
+        started.elapsed().as_secs_f64()
+    );
+    stop.send(()).unwrap();
+    within("serve stops", served).await.unwrap().unwrap();
 }

@@ -19,7 +19,7 @@ use super::*;
 const MAP: &str = "/foxglove/global/map";
 const TRAJECTORY: &str = "/foxglove/global/trajectory";
 
-fn sorted(mut points: Vec<[f32; 3]>) -> Vec<[f32; 3]> {
+pub(super) fn sorted(mut points: Vec<[f32; 3]>) -> Vec<[f32; 3]> {
     points.sort_by(|a, b| a.partial_cmp(b).expect("finite points"));
     points
 }
@@ -36,10 +36,10 @@ fn cloud_points(data: &[u8], stride: usize) -> Vec<[f32; 3]> {
     )
 }
 
-/// A decoded `foxglove.PointCloud` in the world frame with x y z and a colour: its points.
-fn viewed_points(cloud: &DynamicMessage) -> Vec<[f32; 3]> {
+/// A decoded `foxglove.PointCloud` in the frame `world` with x y z and a colour: its points.
+pub(super) fn viewed_points(cloud: &DynamicMessage, world: &str) -> Vec<[f32; 3]> {
     assert_eq!(cloud.descriptor().full_name(), "foxglove.PointCloud");
-    assert_eq!(field(cloud, &["frame_id"]).as_str(), Some("world"));
+    assert_eq!(field(cloud, &["frame_id"]).as_str(), Some(world));
     let Value::List(fields) = field(cloud, &["fields"]).into_owned() else {
         panic!("fields is a list");
     };
@@ -56,9 +56,9 @@ fn viewed_points(cloud: &DynamicMessage) -> Vec<[f32; 3]> {
     cloud_points(&data, number(cloud, &["point_stride"]) as usize)
 }
 
-/// The positions of a decoded `foxglove.PosesInFrame`.
-fn viewed_positions(poses: &DynamicMessage) -> Vec<[f64; 3]> {
-    assert_eq!(field(poses, &["frame_id"]).as_str(), Some("world"));
+/// The positions of a decoded `foxglove.PosesInFrame` in the frame `world`.
+pub(super) fn viewed_positions(poses: &DynamicMessage, world: &str) -> Vec<[f64; 3]> {
+    assert_eq!(field(poses, &["frame_id"]).as_str(), Some(world));
     let Value::List(list) = field(poses, &["poses"]).into_owned() else {
         panic!("poses is a list");
     };
@@ -178,7 +178,7 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
     }
     reader.abort();
     let last_map = maps.last().expect("a global map in the view");
-    let viewed = viewed_points(last_map);
+    let viewed = viewed_points(last_map, "world");
     assert_eq!(
         viewed.len(),
         expected.len(),
@@ -214,7 +214,7 @@ async fn the_live_view_and_the_recording_show_the_global_map_and_the_optimised_t
             [t.x, t.y, t.z]
         })
         .collect();
-    let viewed_path = viewed_positions(paths.last().expect("a trajectory in the view"));
+    let viewed_path = viewed_positions(paths.last().expect("a trajectory in the view"), "world");
     assert_eq!(viewed_path, optimised);
     println!(
         "view: {} global maps, {} trajectories; last cloud {} points, {} bytes; global/map at \

@@ -1,17 +1,18 @@
 //! Issue 17's acceptance on long runs and in a self-similar scene: a car driving ≥ 1 km of the
 //! outdoor road loop, a MAV flying ≥ 3 min of laps through the indoor rooms, and a flight down
-//! a corridor of identical rooms and back, all mapped at the 2 % drifting odometry prior.
+//! a corridor of identical rooms and back, all mapped at the 2 % drifting odometry prior; and
+//! the 3-minute flight with the IMU as its only prior, registered.
 
 use std::f64::consts::PI;
 
 use egomap::Config;
 use egomap::sim::{
-    DatasetOptions, IDENTICAL_ROOM_WIDTH_M, OdometryModel, ScannerKind, ScannerModel, Simulation,
-    Trajectory, World,
+    DatasetOptions, IDENTICAL_ROOM_WIDTH_M, ImuModel, OdometryModel, ScannerKind, ScannerModel,
+    Simulation, Trajectory, World,
 };
 
 use super::options;
-use super::truth::{LoopReport, SimRun, is_false, loop_error};
+use super::truth::{LoopReport, Prior, SimRun, is_false, loop_error};
 
 /// The drifting prior of the existing returning-flight test: 2 % scale, 0.1°/s yaw.
 fn drifting() -> OdometryModel {
@@ -44,9 +45,10 @@ fn drifting_run(
 }
 
 /// Prints a run's figures and asserts the acceptance: the egocentric trajectory drifted
-/// ≥ 0.5 m by the end, the SLAM trajectory's ATE ≤ 10 cm, no false loop active, and every
-/// revisit region of the ground truth closed by a loop edge.
-fn assert_long_run(name: &str, run: &SimRun) {
+/// ≥ `min_drift_m` by the end (the premise; `None`: only printed), the SLAM trajectory's ATE
+/// ≤ 10 cm, no false loop active, every revisit region of the ground truth closed by a loop
+/// edge, and the global map's mean entropy below the odometry-only map's.
+fn assert_long_run(name: &str, run: &SimRun, min_drift_m: Option<f64>) {
     let summary = &run.summary;
     let metrics = summary.slam.as_ref().unwrap();
     let stats = &metrics.stats;
@@ -88,10 +90,12 @@ fn assert_long_run(name: &str, run: &SimRun) {
         stats.loop_closures_global,
         stats.loop_global_registration_ms_total,
     );
-    assert!(
-        drift >= 0.5,
-        "{name}: the egocentric drift {drift:.2} m < 0.5 m"
-    );
+    if let Some(min_drift_m) = min_drift_m {
+        assert!(
+            drift >= min_drift_m,
+            "{name}: the egocentric drift {drift:.2} m < {min_drift_m} m"
+        );
+    }
     assert!(
         slam_ate <= 0.10,
         "{name}: slam ATE {slam_ate:.3} m > 0.10 m"
@@ -138,7 +142,7 @@ fn slam_closes_every_lap_of_a_1_km_drive() {
         .sum();
     println!("car: {length_m:.0} m driven");
     assert!(length_m >= 1000.0, "{length_m} m");
-    assert_long_run("car 1 km", &run);
+    assert_long_run("car 1 km", &run, Some(0.5));
 }
 
 /// The MAV flies ≥ 3 min of laps of the indoor flight, through the same rooms each lap.
@@ -160,7 +164,101 @@ fn slam_closes_every_return_of_a_3_minute_flight() {
         "{} s",
         run.summary.sensor_secs
     );
-    assert_long_run("MAV 3 min", &run);
+    assert_long_run("MAV 3 min", &run, Some(0.5));
+}
+
+/// The 3-minute flight with the IMU as its only prior (issue 17's IMU-only case): the scans
+/// registered to the local map with the IMU's prediction and deskew (`pipeline::inertial`), no
+/// odometry, the layer on. The acceptance's premise does not hold here: registered to its own
+/// map (whose coarsest level, 64 m, still holds the rooms when the flight returns), the
+/// egocentric trajectory drifts by centimetres, not ≥ 0.5 m (measured: 0.06 m at the end, ATE
+/// 4.4 cm), so the drift is printed, not asserted; the rest of the acceptance is, and the graph
+/// must not make the trajectory worse.
+#[test]
+fn slam_closes_every_return_of_a_3_minute_flight_with_the_imu_only() {
+    let trajectory = Trajectory::mav_flight("indoor", 3).unwrap();
+    let laps = (180.0 / trajectory.period_secs().unwrap()).ceil();
+    let seconds = trajectory.period_secs().unwrap() * laps + 1.0;
+    let mut config = Config::default();
+    config.slam.keyframe_window_secs = 2.0;
+    let (world, scanner) = (World::indoor(), ScannerKind::Rotating2d);
+    let run = imu_run(world, scanner, trajectory, (seconds, 1, 3), config);
+    assert_long_run("MAV 3 min, IMU only", &run, None);
+    let ego = run.summary.outputs.metrics.ate_rmse_m.unwrap();
+    let slam = run
+        .summary
+        .slam
+        .as_ref()
+        .unwrap()
+        .accuracy
+        .ate_rmse_m
+        .unwrap();
+    assert!(
+        slam <= ego + 0.005,
+        "slam ATE {slam:.3} m vs egocentric {ego:.3} m"
+    );
+}
+
+/// The 1 km drive with the IMU as its only prior, registered (issue 17's IMU-only case on the
+/// car; minutes, so measured, not in CI:
+/// `cargo test --release --test tests imu_only -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn slam_closes_every_lap_of_a_1_km_drive_with_the_imu_only() {
+    let mut config = crate::pipeline::sim_runs::car_config();
+    config.slam.keyframe_distance_m = 3.0;
+    config.slam.keyframe_window_secs = 1.0;
+    let trajectory = Trajectory::ground_vehicle(1);
+    let seconds = trajectory.period_secs().unwrap() * 5.6;
+    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
+    let run = imu_run(world, scanner, trajectory, (seconds, 2, 1), config);
+    assert_long_run("car 1 km, IMU only", &run, Some(0.5));
+}
+
+/// `seconds` of `trajectory` through `world` with `scanner` and the default IMU (seed `seed`) as
+/// the only prior, every `every`-th scan registered (the IMU samples of the skipped ones
+/// included), the layer on; every sample fed is integrated and every scan gets a pose.
+fn imu_run(
+    world: World,
+    scanner: ScannerKind,
+    trajectory: Trajectory,
+    (seconds, every, seed): (f64, usize, u64),
+    mut config: Config,
+) -> SimRun {
+    let model = ImuModel::default();
+    let mount = super::super::pipeline::imu::imu_config(&model).pipeline.imu;
+    config.pipeline.imu.sensor_from_imu_xyz_m = mount.sensor_from_imu_xyz_m;
+    config.pipeline.imu.sensor_from_imu_rpy_deg = mount.sensor_from_imu_rpy_deg;
+    let sim = Simulation::new(
+        world,
+        ScannerModel::new(scanner),
+        trajectory,
+        drifting(),
+        seed,
+    );
+    let samples = model.samples(sim.trajectory(), 0.0, seconds + 1.0, seed);
+    let dir = tempfile::tempdir().unwrap();
+    let options = options(dir.path());
+    let run = SimRun::with_prior(
+        &sim,
+        seconds,
+        every,
+        Prior::Imu(&samples),
+        &options,
+        &config,
+    );
+    let imu = &run.summary.imu;
+    let expected = model.rate_hz * run.summary.sensor_secs;
+    assert!(
+        imu.accepted as f64 >= 0.99 * expected && imu.gaps == 0,
+        "{imu:?}"
+    );
+    assert!(
+        run.summary.failures.is_empty(),
+        "{:?}",
+        run.summary.failures
+    );
+    run
 }
 
 /// Down the corridor of identical rooms and back, twice, with a search radius wider than a

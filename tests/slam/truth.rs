@@ -7,13 +7,22 @@ use std::collections::HashMap;
 use egomap::Config;
 use egomap::app::{GroundTruth, RunOptions, RunSummary, ScanInput, run_offline};
 use egomap::math::{Pose, se3};
+use egomap::scan::ImuSample;
 use egomap::sim::Simulation;
 use egomap::slam::{EdgeKind, Keyframe, Slam};
 use egomap::trajectory::StampedPose;
 use nalgebra::{Point3, Vector3};
 
+/// What the pipeline gets with the scans.
+pub enum Prior<'a> {
+    /// The simulation's odometry samples.
+    Odometry,
+    /// These IMU samples (time order) and no odometry: each scan gets those up to its end.
+    Imu(&'a [ImuSample]),
+}
+
 /// A run of `seconds` of `sim`, every `every`-th scan fed (with the odometry samples since the
-/// last one fed), with its ground truth per scan fed.
+/// last one fed, or the IMU samples), with its ground truth per scan fed.
 pub struct SimRun {
     pub summary: RunSummary,
     pub truth: Vec<StampedPose>,
@@ -28,11 +37,22 @@ impl SimRun {
         options: &RunOptions,
         config: &Config,
     ) -> Self {
+        Self::with_prior(sim, seconds, every, Prior::Odometry, options, config)
+    }
+
+    pub fn with_prior(
+        sim: &Simulation,
+        seconds: f64,
+        every: usize,
+        prior: Prior,
+        options: &RunOptions,
+        config: &Config,
+    ) -> Self {
         let start = std::time::Instant::now();
         let period = sim.scanner().scan_period_secs();
         let count = ((seconds - sim.scan_duration_secs()) / period + 1.0).floor() as u64;
         let mut truth = Vec::new();
-        let mut last_stamp = 0.0;
+        let (mut last_stamp, mut imu_fed) = (0.0, 0);
         let inputs: Vec<Result<ScanInput, egomap::app::RunError>> = (0..count)
             .step_by(every)
             .map(|k| {
@@ -42,6 +62,14 @@ impl SimRun {
                     frame.odom = sim.odom_samples(last_stamp, end);
                 }
                 last_stamp = frame.scan.stamp_secs;
+                let mut imu = Vec::new();
+                if let Prior::Imu(samples) = prior {
+                    frame.odom.clear();
+                    let rest = &samples[imu_fed..];
+                    let upto = rest.partition_point(|s| s.stamp_secs <= end);
+                    imu = rest[..upto].to_vec();
+                    imu_fed += upto;
+                }
                 truth.push(StampedPose {
                     stamp_secs: Some(frame.scan.stamp_secs),
                     world_from_sensor: frame.gt_world_from_sensor,
@@ -49,7 +77,7 @@ impl SimRun {
                 Ok(ScanInput {
                     scan: frame.scan,
                     odom: frame.odom,
-                    imu: Vec::new(),
+                    imu,
                     name: format!("scan {k}"),
                 })
             })
@@ -77,16 +105,29 @@ impl SimRun {
             .collect()
     }
 
-    /// The position error of the egocentric trajectory's last pose (m).
+    /// The position error of the egocentric trajectory's last pose relative to its first (m):
+    /// the drift accumulated over the run. Relative, because an IMU-only pipeline starts its
+    /// world at its first scan and not at the truth's origin (an odometry prior starts at the
+    /// true pose, where both measures agree).
     pub fn final_drift_m(&self) -> f64 {
-        let (last, truth) = (self.summary.trajectory.last(), self.truth.last());
-        let (last, truth) = (last.unwrap(), truth.unwrap());
+        let trajectory = &self.summary.trajectory;
+        let ends = |poses: &[StampedPose]| (poses.first().cloned(), poses.last().cloned());
+        let ((Some(first), Some(last)), (Some(first_truth), Some(last_truth))) =
+            (ends(trajectory), ends(&self.truth))
+        else {
+            panic!("no pose");
+        };
         assert_eq!(
-            last.stamp_secs, truth.stamp_secs,
+            first.stamp_secs, first_truth.stamp_secs,
+            "the first scan got a pose"
+        );
+        assert_eq!(
+            last.stamp_secs, last_truth.stamp_secs,
             "the last scan got a pose"
         );
-        (last.world_from_sensor.translation.vector - truth.world_from_sensor.translation.vector)
-            .norm()
+        let moved = first.world_from_sensor.inverse() * last.world_from_sensor;
+        let truly = first_truth.world_from_sensor.inverse() * last_truth.world_from_sensor;
+        (moved.translation.vector - truly.translation.vector).norm()
     }
 }
 

@@ -21,6 +21,10 @@ pub struct ViewArgs {
     /// and is asked again; the view follows the other robots meanwhile.
     #[arg(long, value_name = "SECS", default_value_t = 10.0, value_parser = positive_secs)]
     snapshot_timeout: f64,
+    /// The least time between two `global/map` requests to one robot served with `--slam` (s):
+    /// each costs its SLAM thread a build of the global map.
+    #[arg(long, value_name = "SECS", default_value_t = 2.0, value_parser = positive_secs)]
+    global_map_period: f64,
 }
 
 /// A finite duration > 0 in seconds.
@@ -38,6 +42,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
         addr: args.foxglove,
         root: args.root,
         snapshot_timeout: std::time::Duration::from_secs_f64(args.snapshot_timeout),
+        global_map_period: std::time::Duration::from_secs_f64(args.global_map_period),
         ..MonitorOptions::default()
     };
     runtime()?.block_on(async {
@@ -53,7 +58,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
         let status = report?.status;
         for r in &status.robots {
             eprintln!(
-                "egomap view: {} ({}): snapshots {} (failed {}), deltas applied {}, stale {}, gaps {}, malformed {}, poses {}",
+                "egomap view: {} ({}): snapshots {} (failed {}), deltas applied {}, stale {}, gaps {}, malformed {}, poses {}, global trajectories {} ({} keyframes), global maps {} (failed {})",
                 r.robot,
                 if r.alive { "alive" } else { "gone" },
                 r.snapshots,
@@ -62,7 +67,11 @@ pub fn run(args: ViewArgs) -> Result<()> {
                 r.deltas_stale,
                 r.gaps,
                 r.malformed,
-                r.poses
+                r.poses,
+                r.global_trajectories,
+                r.global_keyframes,
+                r.global_maps,
+                r.global_map_failures
             );
         }
         eprintln!(

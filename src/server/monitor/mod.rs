@@ -12,6 +12,11 @@
 //! `alive: false` in the monitor's status (`/egomap/monitor`, `egomap.v1.MonitorStatus`); if it
 //! comes back, it is asked a new snapshot.
 //!
+//! A robot served with `--slam` also publishes its allocentric layer ([`global`]): the monitor
+//! draws the optimised keyframe poses of each `global/trajectory`, extended by the keyframes
+//! `global/keyframes` announces after it, and asks the robot's `global/map` when either came,
+//! at most every `global_map_period`, without waiting (as for snapshots).
+//!
 //! Isolation: the Zenoh callbacks only decode the key and `try_send` the payload into one bounded
 //! queue; when it is full the message is dropped and counted (`events_dropped`; a dropped delta
 //! then shows up as a gap). The copies, snapshots and drawing run on the monitor's own thread,
@@ -21,10 +26,12 @@
 //!
 //! Per robot (`<robot>` = its name): `/<robot>/foxglove/map/level<i>` (`foxglove.VoxelGrid`, every
 //! occupied cell of the level in the copy), `/<robot>/tf`, `/<robot>/foxglove/pose`,
-//! `/<robot>/foxglove/odometry`, `/<robot>/foxglove/path`, `/<robot>/egomap/status`; frames
+//! `/<robot>/foxglove/odometry`, `/<robot>/foxglove/path`, `/<robot>/egomap/status`, and with
+//! `--slam` `/<robot>/foxglove/global/map` and `/<robot>/foxglove/global/trajectory`; frames
 //! `<robot>/world` and `<robot>/sensor`; services `<robot>/control/reset` and
 //! `<robot>/control/clear` through that robot's own queryables.
 
+mod global;
 mod robots;
 
 use std::future::Future;
@@ -64,6 +71,9 @@ pub struct MonitorOptions {
     pub snapshot_timeout: Duration,
     /// How often the monitor's status is sent (and a failed snapshot at most retried).
     pub status_period: Duration,
+    /// The least time between two `global/map` requests to one robot (each costs its SLAM
+    /// thread a build of the map: a few hundred ms for a few dozen keyframes).
+    pub global_map_period: Duration,
 }
 
 impl Default for MonitorOptions {
@@ -76,6 +86,7 @@ impl Default for MonitorOptions {
             queue_capacity: 1024,
             snapshot_timeout: Duration::from_secs(10),
             status_period: Duration::from_millis(500),
+            global_map_period: Duration::from_secs(2),
         }
     }
 }
@@ -115,6 +126,12 @@ enum Event {
     Status(String, Vec<u8>),
     /// The reply to a snapshot request (the encoded snapshot, or why there is none).
     Snapshot(String, Result<Vec<u8>, String>),
+    /// A `global/trajectory` payload.
+    Trajectory(String, Vec<u8>),
+    /// A `global/keyframes` payload.
+    Keyframe(String, Vec<u8>),
+    /// The reply to a `global/map` request (the encoded map, or why there is none).
+    GlobalMap(String, Result<Vec<u8>, String>),
 }
 
 /// The counters the callbacks share with the thread.
@@ -196,10 +213,12 @@ pub async fn run(
                 message: e.to_string(),
             })?
     };
-    let kinds: [(&str, Kind); 3] = [
+    let kinds: [(&str, Kind); 5] = [
         ("pose", Event::Pose),
         ("map/delta", Event::Delta),
         ("status", Event::Status),
+        ("global/trajectory", Event::Trajectory),
+        ("global/keyframes", Event::Keyframe),
     ];
     let mut subscribers = Vec::new();
     for (suffix, kind) in kinds {

@@ -12,6 +12,7 @@ use nalgebra::Matrix6;
 use prost::Message;
 use zenoh::Wait;
 
+use super::global::GlobalLayer;
 use super::{Event, Intake, MonitorOptions, TOPIC_MONITOR, hand_over, names};
 use crate::math::Pose;
 use crate::server::client::{Client, server_error};
@@ -40,6 +41,8 @@ pub(super) struct Robot {
     levels_declared: usize,
     /// The services were added to the view.
     services: bool,
+    /// Its allocentric layer (`--slam`).
+    global: GlobalLayer,
     counters: proto::MonitorRobot,
 }
 
@@ -77,6 +80,7 @@ impl Worker {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
             self.ask_snapshots();
+            self.ask_global_maps();
             self.draw_maps();
             if last_status.elapsed() >= period {
                 self.publish_status();
@@ -109,6 +113,7 @@ impl Worker {
                 dirty: BTreeSet::new(),
                 levels_declared: 0,
                 services: false,
+                global: GlobalLayer::default(),
                 counters: proto::MonitorRobot {
                     robot: name.to_owned(),
                     alive: true,
@@ -142,6 +147,30 @@ impl Worker {
                 }
             }
             Event::Snapshot(name, reply) => self.snapshot_reply(&name, reply),
+            Event::Trajectory(name, bytes) => {
+                let channels = self.channels.clone();
+                let robot = self.robot(&name);
+                let (view, counters) = (&robot.view, &mut robot.counters);
+                if let Err(e) = robot.global.trajectory(view, &channels, counters, &bytes) {
+                    malformed(robot, "global trajectory", &e);
+                }
+            }
+            Event::Keyframe(name, bytes) => {
+                let channels = self.channels.clone();
+                let robot = self.robot(&name);
+                let (view, counters) = (&robot.view, &mut robot.counters);
+                if let Err(e) = robot.global.keyframe(view, &channels, counters, &bytes) {
+                    malformed(robot, "global keyframe", &e);
+                }
+            }
+            Event::GlobalMap(name, reply) => {
+                let channels = self.channels.clone();
+                let robot = self.robot(&name);
+                let (view, counters) = (&robot.view, &mut robot.counters);
+                if let Err(e) = robot.global.map_reply(view, &channels, counters, reply) {
+                    tracing::warn!("egomap view: global map of {name}: {e}");
+                }
+            }
         }
     }
 
@@ -220,22 +249,57 @@ impl Worker {
         }
     }
 
+    /// Asks the global map of every robot whose graph changed since its last one was asked,
+    /// at most every `global_map_period` (a reply lost in a full queue counts as failed after
+    /// the timeout).
+    fn ask_global_maps(&mut self) {
+        let period = self.options.global_map_period;
+        let lost = self.options.snapshot_timeout + period;
+        let wanting: Vec<String> = (self.robots.iter())
+            .filter(|(_, r)| r.global.map_due(period, lost))
+            .map(|(name, _)| name.clone())
+            .collect();
+        for name in wanting {
+            let reply = self.reply(&name, Event::GlobalMap);
+            let (session, timeout) = (self.session.clone(), self.options.snapshot_timeout);
+            let robot = self.robot(&name);
+            let key = robot.keys.endpoint(Endpoint::GlobalMap);
+            // The server's default voxel (0.2 m, `query::global_map::DEFAULT_VOXEL_M`).
+            let request = Request::message(&proto::GlobalMapRequest::default());
+            let sent = ask(&session, &key, request, timeout, reply);
+            if let Err(e) = &sent {
+                tracing::warn!("egomap view: global map of {name}: {e}");
+            }
+            robot.global.asked(sent.is_ok(), &mut robot.counters);
+        }
+    }
+
+    /// Where the reply to a request about `name` goes: back into the queue as `kind`.
+    fn reply(&self, name: &str, kind: fn(String, Result<Vec<u8>, String>) -> Event) -> Reply {
+        Reply {
+            robot: name.to_owned(),
+            kind,
+            queue: self.queue.clone(),
+            intake: self.intake.clone(),
+            answered: AtomicBool::new(false),
+        }
+    }
+
     /// Asks `name`'s snapshot; the reply (or its absence at the timeout) comes back as an
     /// [`Event::Snapshot`].
     fn snapshot(&mut self, name: &str) {
         let timeout = self.options.snapshot_timeout;
         let session = self.session.clone();
-        let reply = Reply {
-            robot: name.to_owned(),
-            queue: self.queue.clone(),
-            intake: self.intake.clone(),
-            answered: AtomicBool::new(false),
-        };
+        let reply = self.reply(name, Event::Snapshot);
         let robot = self.robot(name);
         robot.asked = Some(Instant::now());
         robot.pending = true;
         let key = robot.keys.endpoint(Endpoint::Snapshot);
-        if let Err(e) = ask_snapshot(&session, &key, timeout, reply) {
+        let request = Request::message(&proto::MapSnapshotRequest {
+            content: proto::SnapshotContent::OccupiedCells as u32,
+            ..Default::default()
+        });
+        if let Err(e) = ask(&session, &key, request, timeout, reply) {
             robot.pending = false;
             robot.counters.snapshot_failures += 1;
             tracing::warn!("egomap view: snapshot of {name}: {e}");
@@ -360,10 +424,11 @@ fn malformed(robot: &mut Robot, what: &str, error: &dyn std::fmt::Display) {
     );
 }
 
-/// Where a snapshot's reply goes: the monitor's queue, once; when the query ends without a
-/// reply (the timeout), its drop says so.
+/// Where a request's reply goes: the monitor's queue, once, as `kind`; when the query ends
+/// without a reply (the timeout), its drop says so.
 struct Reply {
     robot: String,
+    kind: fn(String, Result<Vec<u8>, String>) -> Event,
     queue: SyncSender<Event>,
     intake: Arc<Intake>,
     answered: AtomicBool,
@@ -372,7 +437,7 @@ struct Reply {
 impl Reply {
     fn send(&self, result: Result<Vec<u8>, String>) {
         if !self.answered.swap(true, Ordering::Relaxed) {
-            let event = Event::Snapshot(self.robot.clone(), result);
+            let event = (self.kind)(self.robot.clone(), result);
             hand_over(&self.queue, &self.intake, event);
         }
     }
@@ -384,18 +449,15 @@ impl Drop for Reply {
     }
 }
 
-/// Asks the snapshot of the occupied cells on `key` without waiting: the first reply, or the
-/// query's end after `timeout`, goes to `reply`.
-fn ask_snapshot(
+/// Sends `request` to the queryable `key` without waiting: the first reply, or the query's end
+/// after `timeout`, goes to `reply`.
+fn ask(
     session: &zenoh::Session,
     key: &str,
+    request: Request,
     timeout: Duration,
     reply: Reply,
 ) -> Result<(), String> {
-    let request = Request::message(&proto::MapSnapshotRequest {
-        content: proto::SnapshotContent::OccupiedCells as u32,
-        ..Default::default()
-    });
     let encoding = zenoh::bytes::Encoding::APPLICATION_PROTOBUF
         .with_schema(request.schema.clone().unwrap_or_default());
     session
