@@ -184,6 +184,30 @@ fn slam_closes_every_return_of_a_3_minute_flight_with_the_imu_only() {
     let (world, scanner) = (World::indoor(), ScannerKind::Rotating2d);
     let run = imu_run(world, scanner, trajectory, (seconds, 1, 3), config);
     assert_long_run("MAV 3 min, IMU only", &run, None);
+    assert_no_worse(&run);
+}
+
+/// The 1 km drive with the IMU as its only prior, registered (issue 17's IMU-only case on the
+/// car; two minutes, so measured, not in CI:
+/// `cargo test --release --test tests imu_only -- --ignored --nocapture`). As on the flight the
+/// premise does not hold: registered to its own map the car drifts by centimetres over the
+/// 5.6 laps (measured: 0.05 m at the end, ATE 5.1 cm), so the drift is printed, not asserted.
+#[test]
+#[ignore]
+fn slam_closes_every_lap_of_a_1_km_drive_with_the_imu_only() {
+    let mut config = crate::pipeline::sim_runs::car_config();
+    config.slam.keyframe_distance_m = 3.0;
+    config.slam.keyframe_window_secs = 1.0;
+    let trajectory = Trajectory::ground_vehicle(1);
+    let seconds = trajectory.period_secs().unwrap() * 5.6;
+    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
+    let run = imu_run(world, scanner, trajectory, (seconds, 2, 1), config);
+    assert_long_run("car 1 km, IMU only", &run, None);
+    assert_no_worse(&run);
+}
+
+/// The graph did not make the egocentric trajectory worse (by more than 5 mm of ATE).
+fn assert_no_worse(run: &SimRun) {
     let ego = run.summary.outputs.metrics.ate_rmse_m.unwrap();
     let slam = run
         .summary
@@ -197,22 +221,6 @@ fn slam_closes_every_return_of_a_3_minute_flight_with_the_imu_only() {
         slam <= ego + 0.005,
         "slam ATE {slam:.3} m vs egocentric {ego:.3} m"
     );
-}
-
-/// The 1 km drive with the IMU as its only prior, registered (issue 17's IMU-only case on the
-/// car; minutes, so measured, not in CI:
-/// `cargo test --release --test tests imu_only -- --ignored --nocapture`).
-#[test]
-#[ignore]
-fn slam_closes_every_lap_of_a_1_km_drive_with_the_imu_only() {
-    let mut config = crate::pipeline::sim_runs::car_config();
-    config.slam.keyframe_distance_m = 3.0;
-    config.slam.keyframe_window_secs = 1.0;
-    let trajectory = Trajectory::ground_vehicle(1);
-    let seconds = trajectory.period_secs().unwrap() * 5.6;
-    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
-    let run = imu_run(world, scanner, trajectory, (seconds, 2, 1), config);
-    assert_long_run("car 1 km, IMU only", &run, Some(0.5));
 }
 
 /// `seconds` of `trajectory` through `world` with `scanner` and the default IMU (seed `seed`) as

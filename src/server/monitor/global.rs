@@ -97,16 +97,18 @@ impl GlobalLayer {
     }
 
     /// A map should be asked now: the graph changed, the last one was asked `period` ago or
-    /// more, and none is pending (or its reply is lost: asked `lost` ago).
+    /// more and none is pending; or the pending one's reply is lost (asked `lost` ago).
     pub(super) fn map_due(&self, period: Duration, lost: Duration) -> bool {
         let since = |d: Duration| self.asked.is_none_or(|t| t.elapsed() >= d);
-        self.wants_map && since(period) && (!self.pending || since(lost))
+        let changed = self.wants_map && since(period) && !self.pending;
+        changed || (self.pending && since(lost))
     }
 
-    /// A map is being asked (`sent`: the request went out; a failure counts).
+    /// A map is being asked (`sent`: the request went out; one that did not counts as failed
+    /// and is asked again after the period).
     pub(super) fn asked(&mut self, sent: bool, counters: &mut proto::MonitorRobot) {
         self.asked = Some(Instant::now());
-        self.wants_map = false;
+        self.wants_map = !sent;
         self.pending = sent;
         counters.global_map_failures += u64::from(!sent);
         counters.global_map_pending = sent;
