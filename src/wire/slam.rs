@@ -126,7 +126,7 @@ mod tests {
         };
         let good = keyframe(Some((&Pose::translation(1.0, 2.0, 3.0)).into()));
         let mut trajectory = proto::GlobalTrajectory {
-            keyframes: vec![good.clone()],
+            keyframes: vec![good],
             ..Default::default()
         };
         let poses = optimised_poses(&trajectory).unwrap();
