@@ -12,7 +12,7 @@
 //! `alive: false` in the monitor's status (`/egomap/monitor`, `egomap.v1.MonitorStatus`); if it
 //! comes back, it is asked a new snapshot.
 //!
-//! A robot served with `--slam` also publishes its allocentric layer ([`global`]): the monitor
+//! A robot served with `--slam` also publishes its allocentric layer (`global.rs`): the monitor
 //! draws the optimised keyframe poses of each `global/trajectory`, extended by the keyframes
 //! `global/keyframes` announces after it, and asks the robot's `global/map` when either came,
 //! at most every `global_map_period`, without waiting (as for snapshots).
