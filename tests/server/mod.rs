@@ -23,8 +23,9 @@ use egomap::server::client::{Client, ClientError, ScanPublisher, loopback_config
 use egomap::server::{Mapper, ServerConfig, ServerOptions, ServerReport};
 use tokio::sync::oneshot;
 
-/// Every await in these tests is bounded by this.
-pub const TIMEOUT: Duration = Duration::from_secs(20);
+/// Every await in these tests is bounded by this: a bound against a hang, not a timing target
+/// (a SLAM test on two loaded cores took 20 s for one await, and failed at the old 20 s).
+pub const TIMEOUT: Duration = Duration::from_secs(60);
 
 /// `fut`, or a panic naming `what` after [`TIMEOUT`].
 pub async fn within<T>(what: &str, fut: impl IntoFuture<Output = T>) -> T {
