@@ -9,7 +9,8 @@
 //! **Scan to map**, the target is the map surfel point-to-plane associates (the surfel of the
 //! point's cell, else the neighbour with the closest plane): the point of its plane nearest to
 //! `T p` (GICP's nearest target point, on the surfel's plane), with the plane prior on the
-//! surfel's normal as `C_t`. Surfels rather than the map's raw points: they are the map's own, incrementally
+//! surfel's normal as `C_t`, and the scan point's plane prior scaled to the patch it stands
+//! for (see [`GicpMapObjective::new`]). Surfels rather than the map's raw points: they are the map's own, incrementally
 //! maintained plane estimates over every scan that saw the cell (a raw map point would need a
 //! nearest-neighbour structure rebuilt over the changing ring buffers every scan, and its
 //! covariance a neighbourhood search the map's points have no topology for); the association and
@@ -75,9 +76,20 @@ pub fn combined_plane_information(
     m_source: &Vector3<f64>,
     epsilon: f64,
 ) -> Option<Matrix3<f64>> {
+    scaled_plane_information(n_target, m_source, epsilon, 1.0)
+}
+
+/// [`combined_plane_information`] with the source's plane prior scaled by `source_scale_m2`
+/// (`C_s = s (I − (1 − ε) n_s n_sᵀ)`): `((1 + s) I − (1 − ε)(n nᵀ + s m mᵀ))⁻¹`.
+pub fn scaled_plane_information(
+    n_target: &Vector3<f64>,
+    m_source: &Vector3<f64>,
+    epsilon: f64,
+    source_scale_m2: f64,
+) -> Option<Matrix3<f64>> {
     let a = 1.0 - epsilon;
-    let s = Matrix3::from_diagonal_element(2.0)
-        - a * (n_target * n_target.transpose() + m_source * m_source.transpose());
+    let s = Matrix3::from_diagonal_element(1.0 + source_scale_m2)
+        - a * (n_target * n_target.transpose() + source_scale_m2 * m_source * m_source.transpose());
     s.try_inverse()
 }
 
@@ -171,6 +183,7 @@ pub struct GicpMapObjective<'a, M: SurfelMap + ?Sized> {
     source: &'a CovariantPoints,
     kernel_cell_fraction: f64,
     epsilon: f64,
+    source_scale_m2: f64,
     factors: Vec<GicpFactor>,
     cache: Vec<Option<CachedPlane>>,
 }
@@ -178,17 +191,29 @@ pub struct GicpMapObjective<'a, M: SurfelMap + ?Sized> {
 impl<'a, M: SurfelMap + ?Sized> GicpMapObjective<'a, M> {
     /// The objective of `source` against `map`'s surfels with the plane prior `epsilon`; the
     /// robust kernel is `kernel_cell_fraction` of the association level's cell edge.
+    ///
+    /// `source_scale_m2` scales the scan points' plane priors: the in-plane variance of a point
+    /// (m²), i.e. the squared edge of the patch it stands for (the registration subset's voxel).
+    /// The target is already the nearest point of the surfel's plane, so the in-plane part of
+    /// `C_s` only says how far the point's plane, tilted by the angle θ between the two normals,
+    /// may lie off the surfel's plane: `s sin²θ` along the surfel normal. Segal's unit scale
+    /// (1 m²) made a 5° disagreement cost a point 4.8× its weight, and with 9° between the
+    /// lines the mesh normals disagree most at the edges that hold a corridor's or a doorway's
+    /// direction: the mixed flight slid 10 cm along its path in one scan (README, "Measured
+    /// figures").
     pub fn new(
         map: &'a M,
         source: &'a CovariantPoints,
         kernel_cell_fraction: f64,
         epsilon: f64,
+        source_scale_m2: f64,
     ) -> Self {
         Self {
             map,
             source,
             kernel_cell_fraction,
             epsilon,
+            source_scale_m2,
             factors: Vec::new(),
             cache: vec![None; source.len()],
         }
@@ -215,13 +240,17 @@ impl<'a, M: SurfelMap + ?Sized> GicpMapObjective<'a, M> {
         // The nearest point of the surfel's plane is the correspondence (GICP's nearest target
         // point on a continuous surface); the surfel mean itself would pull in the plane.
         let target = q - normal * normal.dot(&(q - mean));
-        let omega =
-            combined_plane_information(&normal, &(rot * self.source.normals[i]), self.epsilon)?;
+        let omega = scaled_plane_information(
+            &normal,
+            &(rot * self.source.normals[i]),
+            self.epsilon,
+            self.source_scale_m2,
+        )?;
         let r = q - target;
         let e = r.dot(&(omega * r));
         let k = self.kernel_cell_fraction * self.map.cell_size(level);
-        // The Mahalanobis error of an offset k along agreeing normals: k² / (2ε).
-        let kappa = k * k / (2.0 * self.epsilon);
+        // The Mahalanobis error of an offset k along agreeing normals: k² / ((1 + s) ε).
+        let kappa = k * k / ((1.0 + self.source_scale_m2) * self.epsilon);
         let w = (kappa / (kappa + e)).powi(2);
         Some(GicpFactor {
             point: p,
@@ -389,6 +418,19 @@ mod tests {
         .unwrap();
         let normal_form = combined_plane_information(&n_t, &(rot * n_s), 1e-3).unwrap();
         assert!((general - normal_form).norm() < 1e-9 * general.norm());
+        for scale in [1e-4, 0.01, 1.0, 3.0] {
+            let general = combined_information(
+                &plane_covariance(&n_t, 1e-3),
+                &(scale * plane_covariance(&n_s, 1e-3)),
+                &rot,
+            )
+            .unwrap();
+            let normal_form = scaled_plane_information(&n_t, &(rot * n_s), 1e-3, scale).unwrap();
+            assert!(
+                (general - normal_form).norm() < 1e-9 * general.norm(),
+                "scale {scale}"
+            );
+        }
     }
 
     #[test]

@@ -288,8 +288,15 @@ impl Registration {
             return early;
         }
         let c = &self.config;
-        let mut objective =
-            GicpMapObjective::new(map, source, c.sigma_cell_fraction, c.gicp.epsilon);
+        // A point of the subset stands for its voxel (all points: GICP's unit scale, 1 m²).
+        let source_scale_m2 = c.point_voxel_m.map_or(1.0, |v| v * v);
+        let mut objective = GicpMapObjective::new(
+            map,
+            source,
+            c.sigma_cell_fraction,
+            c.gicp.epsilon,
+            source_scale_m2,
+        );
         let lever = rms_norm(source.points.iter().copied());
         self.solve(
             &mut objective,
