@@ -81,6 +81,16 @@ pub struct Verified {
     pub at_prediction: Option<Verification>,
 }
 
+impl Verified {
+    /// One more attempt, kept when it passes and is better than the best so far.
+    fn consider(&mut self, attempt: Attempt, config: &PipelineConfig) {
+        self.attempts += 1;
+        if attempt.passes(config) && attempt.better_than(&self.best, config) {
+            self.best = attempt;
+        }
+    }
+}
+
 /// Registers `points` (sensor frame) against `map` from `prediction`, verifying and retrying as
 /// the module says; `last` is the last accepted pose (zero motion).
 pub(super) fn register(
@@ -146,11 +156,7 @@ pub(super) fn register(
             let mut held_config = registration.config().clone();
             held_config.hold_unconstrained = true;
             let held = Registration::new(held_config, registration.geometry().clone());
-            let a = attempt(&held, &prediction.pose);
-            verified.attempts += 1;
-            if a.passes(config) && a.better_than(&verified.best, config) {
-                verified.best = a;
-            }
+            verified.consider(attempt(&held, &prediction.pose), config);
         }
         for (coarse_to_fine, guess) in hypotheses(prediction, last, config) {
             if verified.best.is_confident(config) {
@@ -161,14 +167,7 @@ pub(super) fn register(
             } else {
                 registration
             };
-            let a = attempt(r, &guess);
-            verified.attempts += 1;
-            if a.passes(config) && a.better_than(&verified.best, config) {
-                verified.best = a;
-            }
-            if verified.best.is_confident(config) {
-                break;
-            }
+            verified.consider(attempt(r, &guess), config);
         }
     }
     if (prediction.from_odometry || prediction.imu_gate.is_some()) && !verified.best.passes(config)

@@ -46,13 +46,34 @@ pub(crate) fn thread_priority(nice: i32, slice_ms: f64) {
     let _ = (nice, slice_ms);
 }
 
-/// Asks for a time slice of `slice_ms` at nice 0 for the calling thread and every thread it
-/// creates from now on (`server.network_slice_ms`; 0 leaves the kernel's default). Call it
-/// before the async runtime and the Zenoh session exist, so that their threads inherit it.
+/// Asks for a time slice of `slice_ms` for the calling thread and every thread it creates from
+/// now on, at the nice value it has (`server.network_slice_ms`; 0 leaves the kernel's default).
+/// Call it before the async runtime and the Zenoh session exist, so that their threads inherit
+/// it.
 pub fn network_priority(slice_ms: f64) {
     if slice_ms > 0.0 {
-        thread_priority(0, slice_ms);
+        thread_priority(current_nice(), slice_ms);
     }
+}
+
+/// The calling thread's nice value (0 where there is none to read).
+fn current_nice() -> i32 {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: plain system calls on the calling thread, no memory is passed. -1 is also a
+        // valid nice value, so errno tells a failure apart.
+        unsafe {
+            *libc::__errno_location() = 0;
+            let nice = libc::getpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t);
+            if *libc::__errno_location() == 0 {
+                nice
+            } else {
+                0
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    0
 }
 
 /// `sched_setattr(2)` on the calling thread: `SCHED_OTHER` at `nice`, with a custom slice of
@@ -123,6 +144,7 @@ mod tests {
     fn a_thread_gets_its_slice_and_nice_and_its_children_inherit_the_slice() {
         std::thread::spawn(|| {
             let (default_slice, _) = reported();
+            thread_priority(3, 0.0);
             network_priority(0.5);
             let (slice, nice) = reported();
             if slice == default_slice && default_slice != 500_000 {
@@ -130,7 +152,7 @@ mod tests {
                 eprintln!("this kernel keeps no custom slice: not checked");
                 return;
             }
-            assert_eq!((slice, nice), (500_000, 0));
+            assert_eq!((slice, nice), (500_000, 3), "the slice, at the nice it had");
             let child = std::thread::spawn(reported)
                 .join()
                 .expect("the child thread ends");

@@ -127,11 +127,7 @@ fn assert_long_run(name: &str, run: &SimRun, min_drift_m: Option<f64>) {
 /// second scan fed (5 Hz).
 #[test]
 fn slam_closes_every_lap_of_a_1_km_drive() {
-    let mut config = crate::pipeline::sim_runs::car_config();
-    config.slam.keyframe_distance_m = 3.0;
-    config.slam.keyframe_window_secs = 1.0;
-    let trajectory = Trajectory::ground_vehicle(1);
-    let seconds = trajectory.period_secs().unwrap() * 5.6;
+    let (config, trajectory, seconds) = km_drive();
     let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
     let run = drifting_run(world, scanner, trajectory, (seconds, 2, 1), &config);
     let length_m: f64 = (run.truth.windows(2))
@@ -195,15 +191,22 @@ fn slam_closes_every_return_of_a_3_minute_flight_with_the_imu_only() {
 #[test]
 #[ignore]
 fn slam_closes_every_lap_of_a_1_km_drive_with_the_imu_only() {
+    let (config, trajectory, seconds) = km_drive();
+    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
+    let run = imu_run(world, scanner, trajectory, (seconds, 2, 1), config);
+    assert_long_run("car 1 km, IMU only", &run, None);
+    assert_no_worse(&run);
+}
+
+/// The car's configuration, road loop and duration of the 1 km drives (5.6 laps): a keyframe
+/// every 3 m, each of the last second of points.
+fn km_drive() -> (Config, Trajectory, f64) {
     let mut config = crate::pipeline::sim_runs::car_config();
     config.slam.keyframe_distance_m = 3.0;
     config.slam.keyframe_window_secs = 1.0;
     let trajectory = Trajectory::ground_vehicle(1);
     let seconds = trajectory.period_secs().unwrap() * 5.6;
-    let (world, scanner) = (World::outdoor(), ScannerKind::Vlp16);
-    let run = imu_run(world, scanner, trajectory, (seconds, 2, 1), config);
-    assert_long_run("car 1 km, IMU only", &run, None);
-    assert_no_worse(&run);
+    (config, trajectory, seconds)
 }
 
 /// The graph did not make the egocentric trajectory worse (by more than 5 mm of ATE).
